@@ -1,0 +1,152 @@
+"""The "+" mixer: rotor speeds <-> collective thrust and body torques (one copy, used by both sides).
+
+Layout in the body FLU frame (seen from above, x forward, y left)::
+
+              1 (+x, front, CW)
+                    |
+    4 (+y, left, CCW) --+-- 2 (-y, right, CCW)
+                    |
+              3 (-x, rear, CW)
+
+Rotors 1 and 3 spin clockwise seen from above (angular velocity along -z body), 2 and 4
+counter-clockwise (+z). A rotor's drag reaction acts on the body opposite to its spin, so the
+mixer of Bouabdallah (paper-notes) holds with these signs, each positive torque giving a
+positive body acceleration about its axis:
+
+    U1 = alpha (w1^2 + w2^2 + w3^2 + w4^2)          thrust along body +z, N
+    U2 = d alpha (w4^2 - w2^2)                       roll torque about +x, N m
+    U3 = d alpha (w3^2 - w1^2)                       pitch torque about +y, N m
+    U4 = alpha_d (w1^2 - w2^2 + w3^2 - w4^2)         yaw torque about +z, N m
+
+Rotor speeds are signed: ``w|w|`` replaces ``w^2`` so that, with limits off, any wrench is
+reproduced exactly (the paper's model applies U directly; a negative "speed" is a rotor
+producing negative thrust). With limits on, speeds stay in [w_min, w_max] >= 0.
+The rotors' angular momentum about body z is ``I_r (-w1 + w2 - w3 + w4)``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from quad_common.vehicle import VehicleParams
+
+__all__ = ["SPIN", "MixResult", "Mixer", "wrench_from_speeds"]
+
+SPIN: tuple[float, float, float, float] = (-1.0, 1.0, -1.0, 1.0)
+"""Spin direction of each rotor about body +z (+1 = counter-clockwise seen from above)."""
+
+
+def wrench_from_speeds(
+    w1: float, w2: float, w3: float, w4: float, arm: float, alpha: float, alpha_d: float
+) -> tuple[float, float, float, float]:
+    """(U1 N, U2 N m, U3 N m, U4 N m) produced by signed rotor speeds (rad/s)."""
+    s1, s2, s3, s4 = w1 * abs(w1), w2 * abs(w2), w3 * abs(w3), w4 * abs(w4)
+    return (
+        alpha * (s1 + s2 + s3 + s4),
+        arm * alpha * (s4 - s2),
+        arm * alpha * (s3 - s1),
+        alpha_d * (s1 - s2 + s3 - s4),
+    )
+
+
+class MixResult(NamedTuple):
+    """Rotor speed commands (rad/s) and which priority level had to give way."""
+
+    speeds: tuple[float, float, float, float]
+    thrust_saturated: bool
+    roll_pitch_saturated: bool
+    yaw_saturated: bool
+
+    @property
+    def saturated(self) -> bool:
+        """Any level saturated."""
+        return self.thrust_saturated or self.roll_pitch_saturated or self.yaw_saturated
+
+
+def _signed_sqrt(s: float) -> float:
+    return math.sqrt(s) if s >= 0.0 else -math.sqrt(-s)
+
+
+class Mixer:
+    """Inverse mixer of a nominal vehicle: wrench -> rotor speed commands.
+
+    With ``limits=False`` the exact inverse (signed speeds). With ``limits=True`` the squared
+    speeds are kept in [w_min^2, w_max^2] by priorities: roll/pitch torque first (collective
+    thrust is shifted to make room; if even the full range cannot hold it, roll/pitch are scaled
+    down together, keeping their direction), then collective thrust (clamped), then yaw (cut to
+    what is left). This is what keeps the paper's huge alpha_d from turning a clipped rotor into
+    a yaw torque of thousands of N m.
+    """
+
+    __slots__ = ("_kr", "_kt", "_ky", "_limits", "_smax", "_smin")
+
+    def __init__(self, vehicle: VehicleParams, limits: bool) -> None:
+        self._kt = 1.0 / (4.0 * vehicle.lift_coefficient)
+        self._kr = 1.0 / (2.0 * vehicle.arm_length * vehicle.lift_coefficient)
+        self._ky = (
+            1.0 / (4.0 * vehicle.drag_torque_coefficient) if vehicle.drag_torque_coefficient > 0 else 0.0
+        )
+        self._limits = limits
+        self._smin = vehicle.min_rotor_speed**2
+        self._smax = vehicle.max_rotor_speed**2
+
+    def mix(self, u1: float, u2: float, u3: float, u4: float) -> MixResult:
+        """Rotor speed commands for thrust u1 (N) and torques u2, u3, u4 (N m)."""
+        t = u1 * self._kt
+        a = u2 * self._kr
+        b = u3 * self._kr
+        c = u4 * self._ky
+        if not self._limits:
+            return MixResult(
+                (
+                    _signed_sqrt(t - b + c),
+                    _signed_sqrt(t - a - c),
+                    _signed_sqrt(t + b + c),
+                    _signed_sqrt(t + a - c),
+                ),
+                False,
+                False,
+                False,
+            )
+        smin, smax = self._smin, self._smax
+        # 1. roll/pitch: rotors 2, 4 get t -+ a, rotors 1, 3 get t -+ b.
+        m = max(abs(a), abs(b))
+        rp_sat = False
+        thrust_sat = False
+        if 2.0 * m > smax - smin:
+            scale = (smax - smin) / (2.0 * m)
+            a *= scale
+            b *= scale
+            m = 0.5 * (smax - smin)
+            rp_sat = True
+        # 2. collective thrust inside the room roll/pitch leave.
+        lo, hi = smin + m, smax - m
+        if t < lo:
+            t = lo
+            thrust_sat = True
+        elif t > hi:
+            t = hi
+            thrust_sat = True
+        s1, s2, s3, s4 = t - b, t - a, t + b, t + a
+        # 3. yaw: +c on rotors 1, 3 and -c on 2, 4, cut to the common feasible interval.
+        c_hi = min(smax - s1, smax - s3, s2 - smin, s4 - smin)
+        c_lo = max(smin - s1, smin - s3, s2 - smax, s4 - smax)
+        yaw_sat = False
+        if c > c_hi:
+            c = c_hi
+            yaw_sat = True
+        elif c < c_lo:
+            c = c_lo
+            yaw_sat = True
+        return MixResult(
+            (
+                math.sqrt(max(s1 + c, 0.0)),
+                math.sqrt(max(s2 - c, 0.0)),
+                math.sqrt(max(s3 + c, 0.0)),
+                math.sqrt(max(s4 - c, 0.0)),
+            ),
+            thrust_sat,
+            rp_sat,
+            yaw_sat,
+        )

@@ -1,0 +1,121 @@
+"""The topic contract: one table that the recorder, the launcher, the nodes and the docs read.
+
+Names are relative to the vehicle namespace (``/quad`` by default) except ``/clock``.
+``docs/topics.md`` is this table in prose; ``test_topics`` keeps the two in step.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+__all__ = ["CONTRACT", "Topic", "by_key", "resolve"]
+
+
+class Topic(NamedTuple):
+    """One topic of the contract."""
+
+    key: str
+    """Short identifier used in code (``"gt_odom"``)."""
+    name: str
+    """Name relative to the namespace (``"ground_truth/odom"``); absolute when it starts with /."""
+    type_name: str
+    """ROS 2 type, ``pkg/msg/Type``."""
+    frame_id: str
+    """header.frame_id (empty for types without a header)."""
+    publisher: str
+    """Node that publishes it."""
+    rate: str
+    """Which rate of the schedule it follows (``"step"`` = every simulation step)."""
+
+
+CONTRACT: tuple[Topic, ...] = (
+    Topic("clock", "/clock", "rosgraph_msgs/msg/Clock", "", "dynamics_node", "step"),
+    Topic("gt_odom", "ground_truth/odom", "nav_msgs/msg/Odometry", "world", "dynamics_node", "step"),
+    Topic(
+        "gt_rotors",
+        "ground_truth/rotor_speeds",
+        "sensor_msgs/msg/JointState",
+        "base_link",
+        "dynamics_node",
+        "step",
+    ),
+    Topic(
+        "gt_disturbance",
+        "ground_truth/disturbance",
+        "geometry_msgs/msg/WrenchStamped",
+        "world",
+        "dynamics_node",
+        "step",
+    ),
+    Topic("imu", "imu", "sensor_msgs/msg/Imu", "base_link", "sensors_node", "imu"),
+    Topic("baro", "baro", "sensor_msgs/msg/FluidPressure", "base_link", "sensors_node", "baro"),
+    Topic("gps", "gps", "sensor_msgs/msg/NavSatFix", "base_link", "sensors_node", "gps"),
+    Topic("mocap", "mocap/pose", "geometry_msgs/msg/PoseStamped", "world", "sensors_node", "mocap"),
+    Topic("odom", "odom", "nav_msgs/msg/Odometry", "world", "sensors_node", "measured"),
+    Topic(
+        "reference",
+        "reference",
+        "trajectory_msgs/msg/MultiDOFJointTrajectory",
+        "world",
+        "reference_node",
+        "position",
+    ),
+    Topic(
+        "attitude_sp",
+        "attitude_setpoint",
+        "geometry_msgs/msg/Vector3Stamped",
+        "world",
+        "position_ctrl_node",
+        "position",
+    ),
+    Topic(
+        "thrust_sp",
+        "thrust_setpoint",
+        "geometry_msgs/msg/WrenchStamped",
+        "base_link",
+        "position_ctrl_node",
+        "position",
+    ),
+    Topic(
+        "pos_adapt",
+        "position_ctrl/adaptation",
+        "geometry_msgs/msg/Vector3Stamped",
+        "world",
+        "position_ctrl_node",
+        "position",
+    ),
+    Topic(
+        "motor_cmd", "motor_cmd", "sensor_msgs/msg/JointState", "base_link", "attitude_ctrl_node", "attitude"
+    ),
+    Topic(
+        "wrench_cmd",
+        "wrench_cmd",
+        "geometry_msgs/msg/WrenchStamped",
+        "base_link",
+        "attitude_ctrl_node",
+        "attitude",
+    ),
+    Topic(
+        "att_adapt",
+        "attitude_ctrl/adaptation",
+        "geometry_msgs/msg/Vector3Stamped",
+        "base_link",
+        "attitude_ctrl_node",
+        "attitude",
+    ),
+)
+
+_BY_KEY = {t.key: t for t in CONTRACT}
+
+
+def by_key(key: str) -> Topic:
+    """The contract entry with this key."""
+    return _BY_KEY[key]
+
+
+def resolve(name: str, namespace: str = "/quad") -> str:
+    """Absolute topic name of a contract name under ``namespace``."""
+    if name.startswith("/"):
+        return name
+    ns = namespace.rstrip("/")
+    return f"{ns}/{name}" if ns else f"/{name}"

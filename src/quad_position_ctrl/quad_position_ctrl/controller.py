@@ -1,0 +1,173 @@
+"""Outer loop: the position law (13) and the arcsin mapping to desired roll and pitch.
+
+Per axis, with e1 = x_d - x, e2 = dx_d - dx (world frame, measured state):
+
+    a_cmd = ddx_d + k1 dx + kp e1 + kd e2 + theta_hat_L sign(S_L) + g e3          (13, corrected)
+    F     = m_nom a_cmd                  desired world force, N
+    U1    = max(F . R(Theta) e3, 0)      collective thrust: F projected on the body z axis
+                                         (the third row of the paper's U_t = m R^T a_cmd)
+
+The robust term carries the stabilising sign (see :mod:`quad_common.adaptive`). ``k1`` is the
+paper's drag-compensation gain: it cancels the drag exactly only when k1 = L/m; the paper's
+k1 = 25 reduces the damping of e to kd - (k1 - L/m).
+
+Arcsin mapping (paper section III, corrected): with u = F / |F| and psi_d the desired yaw,
+
+    phi_d   = arcsin(u_x sin psi_d - u_y cos psi_d)
+    theta_d = arcsin((u_x cos psi_d + u_y sin psi_d) / cos phi_d)
+
+so that R(phi_d, theta_d, psi_d) e3 = u. The paper divides by cos psi_d (a typo) and feeds
+raw force components (not a unit vector). Before the mapping the tilt of F is clamped to
+``max_tilt`` (keeping its horizontal direction) and F_z is kept positive; ``tilt_clamped``
+reports when that acts.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Literal, NamedTuple
+
+from quad_common.adaptive import AdaptiveBound, AdaptiveParams
+from quad_common.frames import Vec3
+from quad_common.params import Params, check_len, check_nonneg, check_range
+from quad_common.vehicle import VehicleParams
+from quad_common.wire import Adaptation, AttitudeSetpoint, Odom, ReferencePoint, ThrustSetpoint
+
+__all__ = ["PositionController", "PositionCtrlParams", "PositionOutput", "arcsin_mapping"]
+
+
+@dataclass(frozen=True)
+class PositionCtrlParams(Params):
+    """Gains and limits of the outer loop (defaults: the paper's)."""
+
+    rate: float = 100.0
+    """Loop rate, Hz (an integer decimation of the simulation step)."""
+    kp: Vec3 = (25.0, 25.0, 25.0)
+    """k_p1, 1/s^2."""
+    kd: Vec3 = (25.0, 25.0, 25.0)
+    """k_d1, 1/s."""
+    k1: Vec3 = (25.0, 25.0, 25.0)
+    """Velocity (drag compensation) gain k1, 1/s; exact drag cancellation at k1 = L/m."""
+    adaptive: AdaptiveParams = field(default_factory=AdaptiveParams)
+    max_tilt: float = 1.2
+    """Largest tilt of the desired thrust from vertical, rad."""
+    min_vertical_force: float = 0.05
+    """F_z is kept at or above this fraction of m_nom g, so the mapping stays defined."""
+    mapping_yaw: Literal["desired", "measured"] = "desired"
+    """Yaw used in the arcsin mapping: ``desired`` psi_d (the paper) or the ``measured`` yaw, which
+    keeps the thrust pointing the right way while the yaw loop lags or saturates."""
+
+    def validate(self) -> None:
+        for name in ("kp", "kd", "k1"):
+            check_len(self, name, 3)
+        check_range(self, "kp", 0.0, lo_open=True)
+        check_range(self, "kd", 0.0, lo_open=True)
+        check_nonneg(self, "k1")
+        check_range(self, "rate", 0.0, 1e5, lo_open=True)
+        check_range(self, "max_tilt", 0.0, 0.5 * math.pi, lo_open=True, hi_open=True)
+        check_range(self, "min_vertical_force", 0.0, 1.0, lo_open=True)
+
+
+class PositionOutput(NamedTuple):
+    """What one outer-loop update publishes, plus its diagnostics."""
+
+    attitude: AttitudeSetpoint
+    thrust: ThrustSetpoint
+    adaptation: Adaptation
+    tilt_clamped: bool
+    position_error: Vec3
+    """e1, m (world)."""
+
+
+def _clamp1(x: float) -> float:
+    return 1.0 if x > 1.0 else (-1.0 if x < -1.0 else x)
+
+
+def arcsin_mapping(fx: float, fy: float, fz: float, psi: float) -> tuple[float, float]:
+    """(phi_d, theta_d), rad, with R(phi_d, theta_d, psi) e3 = F/|F|; needs fz > 0."""
+    n = math.sqrt(fx * fx + fy * fy + fz * fz)
+    ux, uy = fx / n, fy / n
+    sp, cp = math.sin(psi), math.cos(psi)
+    phi = math.asin(_clamp1(ux * sp - uy * cp))
+    theta = math.asin(_clamp1((ux * cp + uy * sp) / math.cos(phi)))
+    return phi, theta
+
+
+class PositionController:
+    """The outer loop of one vehicle. ``update`` is called at ``params.rate``."""
+
+    def __init__(self, params: PositionCtrlParams, nominal: VehicleParams) -> None:
+        self.nominal = nominal
+        self.params = params
+        self.dt = 1.0 / params.rate
+        self.bound = AdaptiveBound(params.adaptive, params.kp, params.kd)
+        self._tan_tilt = math.tan(params.max_tilt)
+        self._measured_yaw = params.mapping_yaw == "measured"
+
+    def set_gains(self, kp: Vec3, kd: Vec3, k1: Vec3) -> None:
+        """Change gains in flight (the adaptive estimate is kept)."""
+        self.params = dataclasses.replace(self.params, kp=kp, kd=kd, k1=k1)
+        self.bound.set_gains(kp, kd)
+
+    def update(self, stamp_ns: int, odom: Odom, ref: ReferencePoint) -> PositionOutput:
+        """One outer-loop step at ``stamp_ns`` from the latest measured state and reference."""
+        prm = self.params
+        m = self.nominal.mass
+        g = self.nominal.gravity
+        qw, qx, qy, qz = odom.orientation
+        # Rotation matrix rows of q (body to world): world velocity = R v_body.
+        r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
+        r01 = 2.0 * (qx * qy - qw * qz)
+        r02 = 2.0 * (qx * qz + qw * qy)
+        r10 = 2.0 * (qx * qy + qw * qz)
+        r11 = 1.0 - 2.0 * (qx * qx + qz * qz)
+        r12 = 2.0 * (qy * qz - qw * qx)
+        r20 = 2.0 * (qx * qz - qw * qy)
+        r21 = 2.0 * (qy * qz + qw * qx)
+        r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+        bx, by, bz = odom.linear_velocity
+        v = (r00 * bx + r01 * by + r02 * bz, r10 * bx + r11 * by + r12 * bz, r20 * bx + r21 * by + r22 * bz)
+        p = odom.position
+        pd, vd, ad = ref.position, ref.velocity, ref.acceleration
+        e1 = (pd[0] - p[0], pd[1] - p[1], pd[2] - p[2])
+        e2 = (vd[0] - v[0], vd[1] - v[1], vd[2] - v[2])
+        bound = self.bound
+        s = bound.sliding(e1, e2)
+        rob = bound.robust(s)
+        kp, kd, k1 = prm.kp, prm.kd, prm.k1
+        fx = m * (ad[0] + k1[0] * v[0] + kp[0] * e1[0] + kd[0] * e2[0] + rob[0])
+        fy = m * (ad[1] + k1[1] * v[1] + kp[1] * e1[1] + kd[1] * e2[1] + rob[1])
+        fz = m * (ad[2] + k1[2] * v[2] + kp[2] * e1[2] + kd[2] * e2[2] + rob[2] + g)
+        bound.update(s, self.dt)
+        # Tilt clamp: keep F_z positive and the horizontal part inside the cone.
+        clamped = False
+        fz_min = prm.min_vertical_force * m * g
+        if fz < fz_min:
+            fz = fz_min
+            clamped = True
+        fh = math.sqrt(fx * fx + fy * fy)
+        fh_max = fz * self._tan_tilt
+        if fh > fh_max:
+            scale = fh_max / fh
+            fx *= scale
+            fy *= scale
+            clamped = True
+        rw, rz = ref.orientation[0], ref.orientation[3]
+        psi_d = 2.0 * math.atan2(rz, rw)
+        if psi_d >= math.pi:
+            psi_d -= 2.0 * math.pi
+        psi_map = math.atan2(r10, r00) if self._measured_yaw else psi_d
+        phi_d, theta_d = arcsin_mapping(fx, fy, fz, psi_map)
+        u1 = fx * r02 + fy * r12 + fz * r22
+        if u1 < 0.0:
+            u1 = 0.0
+        stamp = stamp_ns
+        return PositionOutput(
+            AttitudeSetpoint(stamp, (phi_d, theta_d, psi_d)),
+            ThrustSetpoint(stamp, u1),
+            Adaptation(stamp, bound.estimate),
+            clamped,
+            e1,
+        )

@@ -1,0 +1,201 @@
+"""The direct loop: the five stages of the node graph called in the schedule's order, without ROS.
+
+At each step k (t = k dt), exactly as the lockstep node graph does (quad_common.schedule):
+
+1. dynamics publishes the ground truth of step k (and /clock = k dt);
+2. sensors sample it (each sensor when due) -> imu, baro, gps, mocap/pose, odom;
+3. reference and position controller, when due at the position rate, from the latest odom;
+4. attitude controller, when due, from the latest odom and setpoints -> motor command;
+5. dynamics integrates k -> k+1 with the latest motor command (zero-order hold).
+
+Every stage is the same core object a node wraps, fed the same wire tuples; a ``sink``
+receives every value the graph would publish, keyed by contract topic (quad_common.topics).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from quad_attitude_ctrl.controller import AttitudeController
+from quad_common.seeds import STREAM_DYNAMICS, STREAM_SENSORS, stream
+from quad_dynamics.core import DynamicsCore, Status
+from quad_position_ctrl.controller import PositionController
+from quad_reference.trajectories import make_reference, to_wire
+from quad_sensors.sensors import SensorSuite
+from quadsim.scenario import Scenario
+
+__all__ = ["FlightLog", "FlightResult", "Sink", "Stages", "fly"]
+
+
+class Sink(Protocol):
+    """Receives every published value: ``write(key, stamp_ns, value)``; ``value`` is a wire
+    tuple (an int of nanoseconds for ``clock``)."""
+
+    def write(self, key: str, stamp_ns: int, value: object) -> None: ...
+
+
+class Stages:
+    """The five cores of one vehicle, built from a scenario as the five nodes build them."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        sc = scenario
+        ctrl = sc.controller.effective()
+        self.scenario = sc
+        self.dynamics = DynamicsCore(
+            sc.plant, sc.environment, sc.envelope, stream(sc.seed, STREAM_DYNAMICS), sc.dt, sc.duration
+        )
+        self.sensors = SensorSuite(
+            sc.sensors, stream(sc.seed, STREAM_SENSORS), sc.dt, g=sc.plant.vehicle.gravity
+        )
+        self.reference = make_reference(sc.reference)
+        self.position = PositionController(ctrl.position, ctrl.nominal)
+        self.attitude = AttitudeController(ctrl.attitude, ctrl.nominal)
+
+
+@dataclass
+class FlightLog:
+    """What the summary needs, kept in memory (lists appended per update, cheap)."""
+
+    t: list[float] = field(default_factory=list)
+    """Position-loop update times, s."""
+    position: list[tuple] = field(default_factory=list)
+    """True position at those times, m."""
+    reference: list[tuple] = field(default_factory=list)
+    """Reference position, m."""
+    euler: list[tuple] = field(default_factory=list)
+    """True (phi, theta, psi), rad."""
+    setpoint: list[tuple] = field(default_factory=list)
+    """(phi_d, theta_d, psi_d), rad."""
+    thrust: list[float] = field(default_factory=list)
+    """U1 setpoint, N."""
+    tilt_clamps: int = 0
+    mixer_saturations: int = 0
+    attitude_updates: int = 0
+    pos_estimate: tuple = (0.0, 0.0, 0.0)
+    att_estimate: tuple = (0.0, 0.0, 0.0)
+    max_rotor_speed: float = 0.0
+
+
+@dataclass
+class FlightResult:
+    """How a run went."""
+
+    scenario: Scenario
+    status: Status
+    steps: int
+    """Steps integrated."""
+    end_time: float
+    """Simulated time reached, s."""
+    wall_time: float
+    """s."""
+    log: FlightLog
+
+    @property
+    def real_time_factor(self) -> float:
+        """Simulated seconds per wall second."""
+        return self.end_time / self.wall_time if self.wall_time > 0 else math.inf
+
+
+_ZERO = (0.0, 0.0, 0.0)
+_SENSOR_KEYS = ("imu", "baro", "gps", "mocap", "odom")
+
+
+def _euler(q: tuple) -> tuple[float, float, float]:
+    qw, qx, qy, qz = q
+    s = 2.0 * (qw * qy - qz * qx)
+    s = 1.0 if s > 1.0 else (-1.0 if s < -1.0 else s)
+    return (
+        math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy)),
+        math.asin(s),
+        math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz)),
+    )
+
+
+def fly(
+    scenario: Scenario,
+    sink: Sink | None = None,
+    progress: Callable[[int, FlightLog], None] | None = None,
+    progress_every: int = 1000,
+) -> FlightResult:
+    """Fly ``scenario`` on the direct loop; every published value goes to ``sink``."""
+    st = Stages(scenario)
+    rates = scenario.rates()
+    n_pos, n_att = rates.position, rates.attitude
+    dyn, sens, refr, pos, att = st.dynamics, st.sensors, st.reference, st.position, st.attitude
+    step_ns = dyn.step_ns
+    dt = scenario.dt
+    log = FlightLog()
+    write = sink.write if sink is not None else None
+    odom = att_sp = thrust_sp = None
+    cmd = (0.0, 0.0, 0.0, 0.0)
+    status = Status.RUNNING
+    n = scenario.steps
+    imu_n = sens.decimations.get("imu", 0)
+    k = 0
+    wall0 = time.perf_counter()
+    for k in range(n):
+        stamp = k * step_ns
+        truth = dyn.truth()
+        out = sens.step(k, truth, dyn.acceleration() if imu_n and k % imu_n == 0 else _ZERO)
+        if out.measured is not None:
+            odom = out.measured
+        if write is not None:
+            write("clock", stamp, stamp)
+            write("gt_odom", stamp, truth)
+            write("gt_rotors", stamp, dyn.rotor_speeds())
+            write("gt_disturbance", stamp, dyn.disturbance())
+            for key, value in zip(_SENSOR_KEYS, out[1:], strict=False):
+                if value is not None:
+                    write(key, stamp, value)
+        if k % n_pos == 0:
+            ref = to_wire(refr.sample(k * dt), stamp)
+            po = pos.update(stamp, odom, ref)
+            att_sp, thrust_sp = po.attitude, po.thrust
+            log.t.append(k * dt)
+            log.position.append(truth.position)
+            log.reference.append(ref.position)
+            log.euler.append(_euler(truth.orientation))
+            log.setpoint.append(att_sp.angles)
+            log.thrust.append(thrust_sp.thrust)
+            log.pos_estimate = po.adaptation.estimate
+            if po.tilt_clamped:
+                log.tilt_clamps += 1
+            if write is not None:
+                write("reference", stamp, ref)
+                write("attitude_sp", stamp, att_sp)
+                write("thrust_sp", stamp, thrust_sp)
+                write("pos_adapt", stamp, po.adaptation)
+        if k % n_att == 0:
+            ao = att.update(stamp, odom, att_sp, thrust_sp)
+            cmd = ao.motor.speeds
+            log.attitude_updates += 1
+            log.att_estimate = ao.adaptation.estimate
+            if ao.mix.saturated:
+                log.mixer_saturations += 1
+            if write is not None:
+                write("motor_cmd", stamp, ao.motor)
+                write("wrench_cmd", stamp, ao.wrench)
+                write("att_adapt", stamp, ao.adaptation)
+        status = dyn.step(cmd)
+        if progress is not None and k % progress_every == 0:
+            progress(k, log)
+        if status is not Status.RUNNING:
+            break
+    else:
+        status = Status.COMPLETED
+    wall = time.perf_counter() - wall0
+    steps = dyn.k
+    x = dyn.plant.x
+    log.max_rotor_speed = max(log.max_rotor_speed, *(abs(v) for v in x[13:17]))
+    return FlightResult(scenario, status, steps, steps * dt, wall, log)
+
+
+def rmse(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Per-column root-mean-square of a - b."""
+    return np.sqrt(np.mean((a - b) ** 2, axis=0))

@@ -1,0 +1,76 @@
+"""Recording a flight: the sink that turns wire tuples into contract messages in a bag.
+
+The direct loop and (later) the recorder node write through the same :class:`BagWriter`, so a
+direct-mode bag and a node-graph bag hold the same topics, types, frames and stamps.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import yaml
+
+from quad_common import msgs
+from quad_common.params import to_mapping
+from quad_common.topics import CONTRACT, resolve
+from quadsim.bag import BagWriter
+from quadsim.scenario import Scenario
+
+__all__ = ["BagSink"]
+
+
+class BagSink:
+    """A :class:`quadsim.flight.Sink` writing every contract topic into a rosbag2 MCAP bag.
+
+    The scenario (fully resolved, as YAML) is kept in the bag's custom metadata under
+    ``quadsim.scenario``, with ``quadsim.controller`` and ``quadsim.mode``.
+    """
+
+    def __init__(
+        self,
+        path: Path | str,
+        scenario: Scenario,
+        *,
+        namespace: str = "/quad",
+        mode: str = "direct",
+        overwrite: bool = False,
+    ) -> None:
+        custom = {
+            "quadsim.scenario": yaml.safe_dump(to_mapping(scenario), sort_keys=False),
+            "quadsim.scenario_name": scenario.name,
+            "quadsim.controller": scenario.controller.type,
+            "quadsim.mode": mode,
+        }
+        self.writer = BagWriter(path, overwrite=overwrite, custom_data=custom)
+        self.path = Path(path)
+        self._names: dict[str, str] = {}
+        self._msgs: dict[str, object] = {}
+        self._fill = dict(msgs.FILL)
+        self.counts: dict[str, int] = {}
+        for topic in CONTRACT:
+            name = resolve(topic.name, namespace)
+            self.writer.add_topic(name, topic.type_name)
+            self._names[topic.key] = name
+            self._msgs[topic.key] = msgs.new_message(topic.key)
+            self.counts[name] = 0
+
+    def write(self, key: str, stamp_ns: int, value: object) -> None:
+        """Convert and write one published value."""
+        msg = self._msgs[key]
+        if key == "clock":
+            msgs.fill_clock(msg, value)  # type: ignore[arg-type]
+        else:
+            self._fill[key](msg, value)
+        name = self._names[key]
+        self.writer.write(name, stamp_ns, msg)
+        self.counts[name] += 1
+
+    def close(self) -> None:
+        """Finish the bag (summary, metadata.yaml)."""
+        self.writer.close()
+
+    def __enter__(self) -> BagSink:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

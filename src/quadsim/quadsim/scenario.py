@@ -1,0 +1,232 @@
+"""Scenario files: one YAML document says everything about a run.
+
+Top-level keys (all optional but ``name``; defaults are the paper's values)::
+
+    name, description, duration (s), dt (s), seed,
+    plant:        quad_dynamics.plant.PlantParams
+    environment:  quad_dynamics.core.EnvironmentParams (wind, force, torque schedules)
+    envelope:     quad_dynamics.core.EnvelopeParams (where a run is stopped as diverged)
+    sensors:      quad_sensors.suite.SensorSuiteParams
+    reference:    one of quad_reference.trajectories' kinds, selected by ``kind``
+    controller:   ControllerParams (type adaptive | pd, nominal model, position and attitude loops)
+
+Loading rejects unknown keys, wrong types, NaN and out-of-range values, and rates that are not
+integer decimations of ``dt``, with one :class:`ScenarioError` line naming the file and the
+dotted key. ``--set KEY=VALUE`` overrides use the same dotted keys; VALUE is parsed as YAML.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import yaml
+
+from quad_attitude_ctrl.controller import AttitudeCtrlParams
+from quad_common.params import ParameterError, Params, check_range, from_mapping, replace_path
+from quad_common.schedule import decimation, dt_ns
+from quad_common.vehicle import VehicleParams
+from quad_dynamics.core import EnvelopeParams, EnvironmentParams
+from quad_dynamics.plant import PlantParams
+from quad_position_ctrl.controller import PositionCtrlParams
+from quad_reference.trajectories import HoverParams, ReferenceParams, reference_from_mapping
+from quad_sensors.sensors import SensorSuite, SensorSuiteParams
+
+__all__ = [
+    "ControllerParams",
+    "Rates",
+    "Scenario",
+    "ScenarioError",
+    "load_scenario",
+    "scenario_from_mapping",
+    "scenario_path",
+    "shipped_scenarios",
+]
+
+
+class ScenarioError(ValueError):
+    """A scenario file or override is not acceptable: ``str()`` is one line naming file and key."""
+
+    def __init__(self, source: str, key: str, reason: str) -> None:
+        self.source = source
+        self.key = key
+        self.reason = reason
+        where = f"{source}: {key}" if key else source
+        super().__init__(f"{where}: {reason}")
+
+
+@dataclass(frozen=True)
+class ControllerParams(Params):
+    """The controller pair and its nominal model (separate from the plant: model error is explicit)."""
+
+    type: Literal["adaptive", "pd"] = "adaptive"
+    """``adaptive``: the paper's laws (13), (14); ``pd``: the PD-like terms alone (adaptation off)."""
+    nominal: VehicleParams = field(default_factory=VehicleParams)
+    """What the controllers believe the vehicle is."""
+    position: PositionCtrlParams = field(default_factory=PositionCtrlParams)
+    attitude: AttitudeCtrlParams = field(default_factory=AttitudeCtrlParams)
+
+    def effective(self) -> ControllerParams:
+        """With ``type: pd`` the adaptive terms of both loops switched off."""
+        if self.type != "pd":
+            return self
+        pos = dataclasses.replace(
+            self.position, adaptive=dataclasses.replace(self.position.adaptive, enabled=False)
+        )
+        att = dataclasses.replace(
+            self.attitude, adaptive=dataclasses.replace(self.attitude.adaptive, enabled=False)
+        )
+        return dataclasses.replace(self, position=pos, attitude=att)
+
+
+@dataclass(frozen=True)
+class Rates:
+    """Decimations (in simulation steps) of every periodic activity."""
+
+    position: int
+    attitude: int
+
+
+@dataclass(frozen=True)
+class Scenario(Params):
+    """A whole run."""
+
+    name: str = "unnamed"
+    description: str = ""
+    duration: float = 10.0
+    """Simulated time, s."""
+    dt: float = 0.001
+    """Simulation step, s (RK4)."""
+    seed: int = 0
+    """Seed of every random stream of the run."""
+    plant: PlantParams = field(default_factory=PlantParams)
+    environment: EnvironmentParams = field(default_factory=EnvironmentParams)
+    envelope: EnvelopeParams = field(default_factory=EnvelopeParams)
+    sensors: SensorSuiteParams = field(default_factory=SensorSuiteParams)
+    reference: ReferenceParams = field(
+        default_factory=HoverParams, metadata={"loader": reference_from_mapping}
+    )
+    controller: ControllerParams = field(default_factory=ControllerParams)
+
+    def validate(self) -> None:
+        check_range(self, "duration", 0.0, 1e6, lo_open=True)
+        check_range(self, "dt", 1e-6, 0.1)
+        dt_ns(self.dt)
+        if self.seed < 0:
+            raise ParameterError("seed", f"must be >= 0, got {self.seed}")
+        self.rates()
+        try:  # sensor rates and latencies must fit the step: the suite checks them on construction
+            SensorSuite(self.sensors, np.random.default_rng(0), self.dt, self.plant.vehicle.gravity)
+        except ParameterError as exc:
+            raise exc.prefixed("sensors") from None
+
+    def rates(self) -> Rates:
+        """The loop decimations; ParameterError naming the key when a rate does not divide dt."""
+        c = self.controller
+        return Rates(
+            decimation(c.position.rate, self.dt, "controller.position.rate"),
+            decimation(c.attitude.rate, self.dt, "controller.attitude.rate"),
+        )
+
+    @property
+    def steps(self) -> int:
+        """Number of simulation steps."""
+        return round(self.duration / self.dt)
+
+
+def scenario_from_mapping(data: Mapping[str, Any], source: str = "<scenario>") -> Scenario:
+    """Build a scenario from a mapping; ScenarioError naming ``source`` and the key."""
+    try:
+        return from_mapping(Scenario, data)
+    except ParameterError as exc:
+        raise ScenarioError(source, exc.key, exc.reason) from None
+
+
+def _parse_override(item: str) -> tuple[str, Any]:
+    key, sep, raw = item.partition("=")
+    key = key.strip()
+    if not sep or not key:
+        raise ScenarioError("--set", item, "must be KEY=VALUE with a dotted KEY")
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else ""
+    except yaml.YAMLError as exc:
+        raise ScenarioError("--set", key, f"VALUE is not valid YAML: {exc}") from None
+    return key, value
+
+
+def shipped_scenarios() -> dict[str, Path]:
+    """Name -> path of the scenario files that ship with quadsim."""
+    base = resources.files("quadsim") / "scenarios"
+    out = {}
+    for entry in sorted(base.iterdir(), key=lambda p: p.name):
+        if entry.name.endswith(".yaml"):
+            out[entry.name[: -len(".yaml")]] = Path(str(entry))
+    return out
+
+
+def scenario_path(name_or_path: str) -> Path:
+    """A shipped scenario by name, or a file path; ScenarioError naming it when neither exists."""
+    p = Path(name_or_path)
+    if p.suffix in (".yaml", ".yml") or "/" in name_or_path:
+        if not p.is_file():
+            raise ScenarioError(str(p), "", "no such scenario file")
+        return p
+    shipped = shipped_scenarios()
+    if name_or_path in shipped:
+        return shipped[name_or_path]
+    raise ScenarioError(name_or_path, "", f"no such scenario (shipped: {', '.join(shipped)})")
+
+
+def load_raw(name_or_path: str) -> tuple[dict[str, Any], str]:
+    """The YAML mapping of a scenario and its source path."""
+    path = scenario_path(name_or_path)
+    source = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ScenarioError(source, "", f"cannot read: {exc.strerror}") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise ScenarioError(source, "", f"invalid YAML{where}: {getattr(exc, 'problem', exc)}") from None
+    if not isinstance(data, dict):
+        raise ScenarioError(source, "", "must be a YAML mapping")
+    return data, source
+
+
+def apply_overrides(data: dict[str, Any], overrides: Iterable[str]) -> dict[str, Any]:
+    """``data`` with each KEY=VALUE applied."""
+    for item in overrides:
+        key, value = _parse_override(item)
+        try:
+            data = replace_path(data, key, value)
+        except ParameterError as exc:
+            raise ScenarioError("--set", exc.key, exc.reason) from None
+    return data
+
+
+def load_scenario(
+    name_or_path: str,
+    overrides: Iterable[str] = (),
+    *,
+    duration: float | None = None,
+    seed: int | None = None,
+    controller: str | None = None,
+) -> Scenario:
+    """Load a scenario by shipped name or path, with ``--set`` overrides and CLI shortcuts."""
+    data, source = load_raw(name_or_path)
+    data = apply_overrides(data, overrides)
+    if duration is not None:
+        data = replace_path(data, "duration", duration)
+    if seed is not None:
+        data = replace_path(data, "seed", seed)
+    if controller is not None:
+        data = replace_path(data, "controller.type", controller)
+    return scenario_from_mapping(data, source)

@@ -1,0 +1,78 @@
+# paper-sim-feasible: the study of figs. 2-7 changed only where a real vehicle could not fly it.
+# Kept from paper-sim: mass 5 kg, arm 0.2 m, alpha, the linear drag L, the four-fold model error
+# (controller nominal = 1/4 of the plant's mass and inertia), the inertia drift (same ratios),
+# the force disturbances in [-3, 4] N, the [2, 2, 2] m/s wind, the paper's PD gains, the yaw step.
+# Changed, and why:
+# - reference omega 10 -> 1 rad/s: sin(10 t) at 1 m asks ~100 m/s^2 lateral (84 deg tilt, ~10x hover
+#   thrust) and is faster than the attitude loop's bandwidth (sqrt(50) ~ 7 rad/s); 1 rad/s asks 1 m/s^2.
+# - inertia 10x smaller, (0.2, 0.3, 0.5) kg m^2 drifting to (0.3, 0.4, 0.4), with the angular drag and
+#   the torque disturbances scaled by the same 1/10: four rotors on a 0.2 m arm give at most ~6 N m, so
+#   the printed inertia (2 to 5 kg m^2) cannot be steered at the printed gains.
+# - alpha_d 0.0032 -> 5.6e-7 N m s^2 (alpha_d/alpha = 0.016 m, a real propeller; the printed 91 m
+#   turns any rotor imbalance into an enormous yaw torque).
+# - rotational air velocity 2 rad/s -> 0: with M it is a constant torque of 6 to 10 N m, beyond any
+#   rotor authority; the translational wind [2, 2, 2] m/s is kept.
+# - motor lag (20 ms) and rotor-speed limits [100, 950] rad/s on (~2.6x hover thrust), with the
+#   prioritising mixer; starts on the ground.
+# - adaptation: per-axis bound estimates with projection to [0, 3] (x, y) and [0, 35] (z) m/s^2 and
+#   [0, 2] rad/s^2 (attitude), Gamma 1000 / 100 and a boundary layer eps = 0.02; the printed scalar
+#   estimate with Gamma = 1 grows too slowly to matter in 20 s and chatters (paper-notes). Inside the
+#   layer the robust term is a gain theta/eps on S: with the 20 ms motor lag, eps below ~0.015 makes
+#   the altitude loop ring (the price: a residual altitude error of eps (needed/theta_max) / p12).
+# - the arcsin mapping uses the measured yaw: with real yaw authority the 1 rad yaw step takes ~2 s,
+#   and mapping with psi_d would point the thrust the wrong way meanwhile.
+# - k1 = L/m_nom: the printed 25 leaves the position loop almost undamped (kd - (k1 - L/m) = 0.4).
+name: paper-sim-feasible
+description: The paper's study with a 1 rad/s trajectory, consistent inertia, motor limits and lag; 4x model error.
+duration: 20.0
+dt: 0.001
+seed: 1
+plant:
+  vehicle: {mass: 5.0, inertia: [0.2, 0.3, 0.5], arm_length: 0.2, lift_coefficient: 3.5e-5,
+            drag_torque_coefficient: 5.6e-7, gravity: 9.81, min_rotor_speed: 100.0, max_rotor_speed: 950.0}
+  linear_drag: [2.0, 5.0, 6.0]
+  angular_drag: [0.3, 0.5, 0.3]
+  air_angular_velocity: [0.0, 0.0, 0.0]
+  rotor_inertia: 1.0e-4
+  motor: {lag_enabled: true, time_constant: 0.02, limits_enabled: true}
+  ground: true
+  inertia_drift: {enabled: true, t_start: 0.0, t_end: 20.0, inertia_end: [0.3, 0.4, 0.4]}
+environment:
+  wind: {mean: [2.0, 2.0, 2.0]}
+  force:
+    terms:
+      - {kind: sine, axis: x, offset: 0.5, amplitude: 3.5, frequency_hz: 0.5}
+      - {kind: sine, axis: y, offset: 0.5, amplitude: 3.5, frequency_hz: 0.3}
+      - {kind: sine, axis: z, offset: 0.5, amplitude: 3.5, frequency_hz: 0.7}
+  torque:
+    terms:
+      - {kind: sine, axis: x, offset: 0.05, amplitude: 0.35, frequency_hz: 0.4}
+      - {kind: sine, axis: y, offset: 0.05, amplitude: 0.35, frequency_hz: 0.6}
+      - {kind: sine, axis: z, offset: 0.05, amplitude: 0.35, frequency_hz: 0.2}
+reference:
+  kind: paper
+  amplitude: 1.0
+  omega: 1.0
+  rate: 5.0
+  height: 1.0
+  yaw_final: 1.0
+sensors:
+  measured: {source: truth, velocity_noise_std: 0.0, rate_hz: 1000.0}
+controller:
+  type: adaptive
+  nominal: {mass: 1.25, inertia: [0.05, 0.075, 0.125], arm_length: 0.2, lift_coefficient: 3.5e-5,
+            drag_torque_coefficient: 5.6e-7, gravity: 9.81, min_rotor_speed: 100.0, max_rotor_speed: 950.0}
+  position:
+    rate: 100.0
+    kp: [25.0, 25.0, 25.0]
+    kd: [25.0, 25.0, 25.0]
+    k1: [1.6, 4.0, 4.8]
+    max_tilt: 0.6
+    mapping_yaw: measured
+    adaptive: {gamma: 1000.0, shape: per_axis, boundary_layer: 0.02, maximum: [3.0, 3.0, 35.0]}
+  attitude:
+    rate: 1000.0
+    kp: [50.0, 50.0, 50.0]
+    kd: [50.0, 50.0, 50.0]
+    mixer_limits: true
+    adaptive: {gamma: 100.0, shape: per_axis, boundary_layer: 0.02, maximum: [2.0, 2.0, 2.0]}
