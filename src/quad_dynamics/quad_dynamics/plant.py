@@ -22,7 +22,8 @@ it. Everything is deterministic.
 
 Ground contact (z = 0 plane, optional): after each step, a vehicle below the ground is put
 on it with its downward velocity removed (no bounce); while the thrust and vertical force
-cannot lift its weight it rests: velocity and body rates zero, roll and pitch level, yaw kept.
+cannot lift its weight it rests: velocity and body rates zero, roll and pitch level, yaw kept,
+and once resting static friction holds its position and yaw.
 """
 
 from __future__ import annotations
@@ -318,10 +319,10 @@ class Plant:
             self._alpha_d * (s1 - s2 + s3 - s4),
         )
         if self._ground:
-            self._contact(xn, exo)
+            self._contact(xn, x, exo)
         self.x = xn
 
-    def _contact(self, x: list[float], exo: Exogenous) -> None:
+    def _contact(self, x: list[float], before: list[float], exo: Exogenous) -> None:
         if x[2] > 0.0:
             self.on_ground = False
             return
@@ -332,6 +333,9 @@ class Plant:
         bz = 1.0 - 2.0 * (qx * qx + qy * qy)
         lift = self.thrust * bz + exo.force[2]
         if lift <= exo.mass * self._g:
+            if self.on_ground:  # it was resting: static friction holds it where and as it was
+                x[0], x[1] = before[0], before[1]
+                qw, qx, qy, qz = before[6], before[7], before[8], before[9]
             yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
             x[3] = x[4] = x[5] = 0.0
             x[10] = x[11] = x[12] = 0.0

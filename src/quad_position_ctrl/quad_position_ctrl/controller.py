@@ -155,9 +155,7 @@ class PositionController:
             fy *= scale
             clamped = True
         rw, rz = ref.orientation[0], ref.orientation[3]
-        psi_d = 2.0 * math.atan2(rz, rw)
-        if psi_d >= math.pi:
-            psi_d -= 2.0 * math.pi
+        psi_d = (2.0 * math.atan2(rz, rw) + math.pi) % (2.0 * math.pi) - math.pi
         psi_map = math.atan2(r10, r00) if self._measured_yaw else psi_d
         phi_d, theta_d = arcsin_mapping(fx, fy, fz, psi_map)
         u1 = fx * r02 + fy * r12 + fz * r22

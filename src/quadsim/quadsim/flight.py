@@ -8,6 +8,9 @@ At each step k (t = k dt), exactly as the lockstep node graph does (quad_common.
 4. attitude controller, when due, from the latest odom and setpoints -> motor command;
 5. dynamics integrates k -> k+1 with the latest motor command (zero-order hold).
 
+Until the first measured state arrives (a sensor with latency) the controllers wait and the
+rotors stay at rest; the nodes behave the same way.
+
 Every stage is the same core object a node wraps, fed the same wire tuples; a ``sink``
 receives every value the graph would publish, keyed by contract topic (quad_common.topics).
 """
@@ -153,7 +156,7 @@ def fly(
             for key, value in zip(_SENSOR_KEYS, out[1:], strict=False):
                 if value is not None:
                     write(key, stamp, value)
-        if k % n_pos == 0:
+        if odom is not None and k % n_pos == 0:
             ref = to_wire(refr.sample(k * dt), stamp)
             po = pos.update(stamp, odom, ref)
             att_sp, thrust_sp = po.attitude, po.thrust
@@ -171,7 +174,7 @@ def fly(
                 write("attitude_sp", stamp, att_sp)
                 write("thrust_sp", stamp, thrust_sp)
                 write("pos_adapt", stamp, po.adaptation)
-        if k % n_att == 0:
+        if att_sp is not None and k % n_att == 0:
             ao = att.update(stamp, odom, att_sp, thrust_sp)
             cmd = ao.motor.speeds
             log.attitude_updates += 1

@@ -163,7 +163,7 @@ def shipped_scenarios() -> dict[str, Path]:
     """Name -> path of the scenario files that ship with quadsim."""
     base = resources.files("quadsim") / "scenarios"
     out = {}
-    for entry in sorted(base.iterdir(), key=lambda p: p.name):
+    for entry in sorted(base.iterdir(), key=lambda p: p.name.rsplit(".", 1)[0]):
         if entry.name.endswith(".yaml"):
             out[entry.name[: -len(".yaml")]] = Path(str(entry))
     return out

@@ -1,0 +1,189 @@
+"""Tests of the robust adaptive term: the Lyapunov matrix, the sliding weights, the stabilising
+sign of theta_hat sign(S) (a closed-loop test that fails with the printed sign), projection,
+the scalar shape and the PD-only mode."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from quad_common.adaptive import AdaptiveBound, AdaptiveParams, lyapunov_matrix, sliding_weights
+from quad_common.params import ParameterError
+
+SEED = 5501
+KP = (25.0, 25.0, 25.0)
+KD = (25.0, 25.0, 25.0)
+
+
+# --------------------------------------------------------------------------------------------
+# Lyapunov matrix and sliding weights
+# --------------------------------------------------------------------------------------------
+
+
+def test_lyapunov_matrix_solves_the_equation() -> None:
+    rng = np.random.default_rng(SEED)
+    cases = [(25.0, 25.0, 1.0), (50.0, 50.0, 1.0), (1.0, 0.3, 2.5)]
+    cases += [
+        (float(a), float(b), float(c)) for a, b, c in rng.uniform([0.1, 0.1, 0.1], [200, 100, 10], (30, 3))
+    ]
+    for kp, kd, l in cases:
+        a = np.array([[0.0, 1.0], [-kp, -kd]])
+        p = lyapunov_matrix(kp, kd, l)
+        res = a.T @ p + p @ a + l * np.eye(2)
+        assert np.max(np.abs(res)) < 1e-12 * max(1.0, l, kp)
+        np.testing.assert_array_equal(p, p.T)
+        assert np.all(np.linalg.eigvalsh(p) > 0.0)
+        # Closed form of the per-axis solution.
+        p12 = l / (2.0 * kp)
+        p22 = (l + 2.0 * p12) / (2.0 * kd)
+        assert p[0, 1] == pytest.approx(p12, rel=1e-12)
+        assert p[1, 1] == pytest.approx(p22, rel=1e-12)
+
+
+def test_paper_gains_weights() -> None:
+    p12, p22 = sliding_weights(KP, KD)
+    # paper-notes: p12 = 0.0200 and p22 = 0.0208 for kp = kd = 25.
+    np.testing.assert_allclose(p12, (0.0200,) * 3, rtol=1e-12)
+    np.testing.assert_allclose(p22, (0.0208,) * 3, rtol=1e-12)
+    b = AdaptiveBound(AdaptiveParams(), (25.0, 50.0, 1.0), (25.0, 50.0, 2.0))
+    s = b.sliding((1.0, -2.0, 0.5), (0.3, 0.7, -4.0))
+    w12, w22 = sliding_weights((25.0, 50.0, 1.0), (25.0, 50.0, 2.0))
+    expected = [
+        w12[i] * e1 + w22[i] * e2 for i, (e1, e2) in enumerate(((1.0, 0.3), (-2.0, 0.7), (0.5, -4.0)))
+    ]
+    np.testing.assert_allclose(s, expected, rtol=1e-15)
+    b.set_gains(KP, KD)
+    np.testing.assert_allclose(b.p12, (0.02,) * 3, rtol=1e-12)
+
+
+# --------------------------------------------------------------------------------------------
+# The sign of the robust term, closed loop
+# --------------------------------------------------------------------------------------------
+
+DIST = (10.0, -7.0, 3.0)  # constant unknown disturbance per axis, m/s^2 (bound max 35)
+
+
+def simulate(
+    robust_sign: float, enabled: bool = True, dt: float = 1e-3, t_end: float = 20.0, printed: bool = False
+):
+    """de1 = e2, de2 = -kp e1 - kd e2 + d - robust_sign * r (forward Euler, small steps).
+
+    r = AdaptiveBound.robust(S) is the term added to the control; robust_sign = +1 is the
+    stabilising law, -1 the printed "- theta_hat sign(S)" applied by hand; ``printed`` selects
+    the module's own ``robust_sign="printed"`` option instead. Returns the largest |e1| over the
+    last second and the final estimate.
+    """
+    bound = AdaptiveBound(
+        AdaptiveParams(
+            enabled=enabled,
+            gamma=1000.0,
+            boundary_layer=0.0,
+            maximum=(35.0,) * 3,
+            robust_sign="printed" if printed else "stabilising",
+        ),
+        KP,
+        KD,
+    )
+    e1, e2 = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
+    n = round(t_end / dt)
+    tail = 0.0
+    for k in range(n):
+        s = bound.sliding((e1[0], e1[1], e1[2]), (e2[0], e2[1], e2[2]))
+        r = bound.robust(s)
+        bound.update(s, dt)
+        for i in range(3):
+            de2 = -KP[i] * e1[i] - KD[i] * e2[i] + DIST[i] - robust_sign * r[i]
+            e1[i] += dt * e2[i]
+            e2[i] += dt * de2
+        if k >= n - round(1.0 / dt):
+            tail = max(tail, max(abs(v) for v in e1))
+    return tail, bound.estimate
+
+
+def test_robust_term_removes_the_steady_state_error() -> None:
+    pd_tail, pd_est = simulate(+1.0, enabled=False)
+    # PD only: e1 settles at d / kp.
+    assert pd_tail == pytest.approx(max(abs(d) for d in DIST) / KP[0], rel=1e-6)
+    assert pd_est == (0.0, 0.0, 0.0)
+    tail, est = simulate(+1.0)
+    assert tail < 1e-4  # vs 0.4 with PD only
+    # The estimate stops growing once it bounds the disturbance: it ends at |d| per axis.
+    np.testing.assert_allclose(est, [abs(d) for d in DIST], rtol=1e-4)
+
+
+def test_printed_sign_makes_the_error_worse() -> None:
+    pd_tail, _ = simulate(+1.0, enabled=False)
+    tail, est = simulate(-1.0)
+    assert tail > 1.5 * pd_tail
+    # It winds the estimate up to its bound and settles at (|d| + theta_max) / kp.
+    assert est == (35.0, 35.0, 35.0)
+    assert tail == pytest.approx((10.0 + 35.0) / 25.0, rel=1e-6)
+    # The module's "printed" option is exactly that negation.
+    assert simulate(+1.0, printed=True) == (tail, est)
+
+
+# --------------------------------------------------------------------------------------------
+# Law details
+# --------------------------------------------------------------------------------------------
+
+
+def test_robust_is_theta_hat_sign_or_saturation() -> None:
+    b = AdaptiveBound(AdaptiveParams(initial=(2.0, 3.0, 4.0)), KP, KD)
+    assert b.robust((0.5, -1e-9, 0.0)) == (2.0, -3.0, 0.0)
+    bl = AdaptiveBound(AdaptiveParams(initial=(2.0, 3.0, 4.0), boundary_layer=0.1), KP, KD)
+    np.testing.assert_allclose(bl.robust((0.05, -0.5, -0.02)), (1.0, -3.0, -0.8), rtol=1e-15)
+
+
+def test_printed_option_negates_the_robust_term_only() -> None:
+    b = AdaptiveBound(AdaptiveParams(initial=(2.0, 3.0, 4.0), robust_sign="printed"), KP, KD)
+    assert b.robust((0.5, -1e-9, 0.0)) == (-2.0, 3.0, 0.0)
+    b.update((0.5, -0.5, 0.0), 0.1)
+    np.testing.assert_allclose(b.estimate, (2.05, 3.05, 4.0), rtol=1e-15)  # adaptation unchanged
+
+
+def test_update_integrates_gamma_abs_s() -> None:
+    b = AdaptiveBound(AdaptiveParams(gamma=3.0, initial=(1.0, 1.0, 1.0)), KP, KD)
+    b.update((0.2, -0.5, 0.0), 0.01)
+    np.testing.assert_allclose(b.estimate, (1.0 + 3.0 * 0.2 * 0.01, 1.0 + 3.0 * 0.5 * 0.01, 1.0), rtol=1e-15)
+
+
+def test_projection_keeps_the_estimate_in_bounds() -> None:
+    prm = AdaptiveParams(
+        gamma=50.0, initial=(1.0, 2.0, 3.0), minimum=(1.0, 2.0, 0.5), maximum=(4.0, 5.0, 6.0)
+    )
+    b = AdaptiveBound(prm, KP, KD)
+    rng = np.random.default_rng(SEED + 1)
+    for _ in range(2000):
+        s = tuple(float(v) for v in rng.normal(scale=0.5, size=3))
+        b.update(s, 0.01)
+        for i in range(3):
+            assert prm.minimum[i] <= b.estimate[i] <= prm.maximum[i]
+    assert b.estimate == prm.maximum  # it only grows, so it ends at the upper bound
+    b.update((1e9, -1e9, 1e9), 1.0)
+    assert b.estimate == prm.maximum
+
+
+def test_scalar_shape_drives_all_axes_by_sum_abs_s() -> None:
+    b = AdaptiveBound(AdaptiveParams(shape="scalar", gamma=2.0), KP, KD)
+    b.update((0.1, -0.2, 0.3), 0.5)
+    np.testing.assert_allclose(b.estimate, (0.6,) * 3, rtol=1e-14)
+    per_axis = AdaptiveBound(AdaptiveParams(shape="per_axis", gamma=2.0), KP, KD)
+    per_axis.update((0.1, -0.2, 0.3), 0.5)
+    np.testing.assert_allclose(per_axis.estimate, (0.1, 0.2, 0.3), rtol=1e-14)
+
+
+def test_pd_mode_has_no_robust_term() -> None:
+    b = AdaptiveBound(AdaptiveParams(enabled=False, initial=(5.0, 5.0, 5.0), gamma=10.0), KP, KD)
+    assert b.estimate == (0.0, 0.0, 0.0)
+    assert b.robust((1.0, -1.0, 2.0)) == (0.0, 0.0, 0.0)
+    b.update((1.0, -1.0, 2.0), 1.0)
+    assert b.estimate == (0.0, 0.0, 0.0)
+
+
+def test_parameters_are_validated() -> None:
+    with pytest.raises(ParameterError) as exc:
+        AdaptiveParams(initial=(0.0, 40.0, 0.0))
+    assert exc.value.key == "initial[1]"
+    with pytest.raises(ParameterError) as exc:
+        AdaptiveParams(gamma=-1.0)
+    assert exc.value.key == "gamma"

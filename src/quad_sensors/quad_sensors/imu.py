@@ -1,0 +1,165 @@
+"""Inertial measurement unit: gyro, accelerometer and an AHRS attitude estimate.
+
+The paper processes the on-board gyros and accelerometers "at about 300 Hz". The default rate
+is 1000/3 Hz = 333.3 Hz, decimation 3 of the 1 kHz base step (300 Hz itself is not an integer
+decimation of 1 kHz).
+
+Model, per sample j at t_j = j T (T = n dt the sample interval, rate f = 1/T):
+
+- gyro  ``w_m = w + b_g + n_g``, ``n_g ~ N(0, (N_g sqrt(f))^2)`` per axis, with ``N_g`` the noise
+  density (rad/s/sqrt(Hz)) and ``w`` the true body rate;
+- accel ``f_m = R^T (a + g e3) + b_a + n_a``: the specific force in the body frame, ``a`` the
+  world kinematic acceleration (gravity not included), ``R`` body to world. At rest it reads
+  ``+g`` on body z; in free fall it reads zero;
+- biases ``b_{j+1} = b_j + K sqrt(T) w_j``, ``w_j ~ N(0, 1)``, ``K`` the bias random-walk
+  (instability) density (rad/s^2/sqrt(Hz) for the gyro, m/s^3/sqrt(Hz) for the accel), starting
+  from the constant initial bias. Sample j carries ``b_j``, so ``Var b(t) = K^2 t`` exactly;
+- orientation: the truth turned by a small random body-frame rotation vector with independent
+  N(0, attitude_noise^2) components (an AHRS estimate): ``q_m = q * exp(d/2)``.
+
+Every noise channel has its own generator, so setting one density to zero changes nothing in
+the others. Zero noise, zero walk and zero initial bias give the truth exactly. The noise of
+1024 samples is drawn at a time (numpy, per channel), the per-sample work is plain floats.
+
+Default densities are those of the ADIS16448 used by the RotorS/PX4 Gazebo IMU plugin
+(gyro 3.39e-4 rad/s/sqrt(Hz), 3.88e-5 rad/s^2/sqrt(Hz); accel 4e-3 m/s^2/sqrt(Hz),
+6e-3 m/s^3/sqrt(Hz)).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from quad_common.frames import Vec3
+from quad_common.params import Params, check_len, check_nonneg, check_positive, check_range
+from quad_common.schedule import decimation
+from quad_common.wire import ImuSample, Odom
+from quad_sensors.noise import RowSource, normal_block, random_walk_block, rotation_block, spawn
+
+__all__ = ["Imu", "ImuParams"]
+
+
+@dataclass(frozen=True)
+class ImuParams(Params):
+    """IMU model parameters."""
+
+    enabled: bool = True
+    """Produce IMU samples."""
+    rate_hz: float = 1000.0 / 3.0
+    """Sample rate, Hz ("about 300 Hz"; must be an integer decimation of the base step)."""
+    gyro_noise_density: float = 3.39198e-4
+    """Gyro white-noise density, rad/s/sqrt(Hz); discrete std = density * sqrt(rate)."""
+    gyro_bias_walk_density: float = 3.8765e-5
+    """Gyro bias random-walk (instability) density, rad/s^2/sqrt(Hz)."""
+    gyro_bias_initial: Vec3 = (0.0, 0.0, 0.0)
+    """Gyro bias at t = 0, rad/s (body)."""
+    accel_noise_density: float = 4.0e-3
+    """Accelerometer white-noise density, m/s^2/sqrt(Hz)."""
+    accel_bias_walk_density: float = 6.0e-3
+    """Accelerometer bias random-walk density, m/s^3/sqrt(Hz)."""
+    accel_bias_initial: Vec3 = (0.0, 0.0, 0.0)
+    """Accelerometer bias at t = 0, m/s^2 (body)."""
+    attitude_noise: float = 0.002
+    """Std of the orientation estimate error per body axis, rad (0: exactly the truth)."""
+
+    def validate(self) -> None:
+        check_positive(self, "rate_hz")
+        check_nonneg(
+            self,
+            "gyro_noise_density",
+            "gyro_bias_walk_density",
+            "accel_noise_density",
+            "accel_bias_walk_density",
+        )
+        check_len(self, "gyro_bias_initial", 3)
+        check_len(self, "accel_bias_initial", 3)
+        check_range(self, "attitude_noise", 0.0, 0.5)
+
+
+class Imu:
+    """The IMU of one vehicle. ``sample`` is called at the steps it is due (every ``n`` steps).
+
+    ``rng`` feeds five independent channels (gyro noise, gyro walk, accel noise, accel walk,
+    attitude), ``dt`` is the base step (s), ``g`` gravity (m/s^2). The noise of ``BLOCK_ROWS``
+    samples is drawn at once (biases included, as a cumulative sum of the increments).
+    """
+
+    BLOCK_ROWS = 1024
+
+    def __init__(self, params: ImuParams, rng: np.random.Generator, dt: float, g: float = 9.81) -> None:
+        self.params = params
+        self.n = decimation(params.rate_hz, dt, "imu.rate_hz")
+        """Decimation of the base step."""
+        period = self.n * dt
+        root_rate = math.sqrt(1.0 / period)
+        root_period = math.sqrt(period)
+        self._ch = spawn(rng, 5)
+        self._std = (
+            params.gyro_noise_density * root_rate,
+            params.gyro_bias_walk_density * root_period,
+            params.accel_noise_density * root_rate,
+            params.accel_bias_walk_density * root_period,
+            params.attitude_noise,
+        )
+        self._g = float(g)
+        self._bg = tuple(float(b) for b in params.gyro_bias_initial)
+        self._ba = tuple(float(b) for b in params.accel_bias_initial)
+        sgn, sgw, san, saw, satt = self._std
+        self._gyro_err = sgn > 0.0 or sgw > 0.0 or any(b != 0.0 for b in self._bg)
+        self._accel_err = san > 0.0 or saw > 0.0 or any(b != 0.0 for b in self._ba)
+        self._att_err = satt > 0.0
+        noisy = self._gyro_err or self._accel_err or self._att_err
+        self._rows = RowSource(self._fill, self.BLOCK_ROWS) if noisy else None
+
+    def _fill(self, rows: int) -> np.ndarray:
+        """Rows [gyro error (3), accel error (3), attitude error quaternion (4)] of ``rows`` samples."""
+        c = self._ch
+        sgn, sgw, san, saw, satt = self._std
+        gb, self._bg = random_walk_block(c[1], sgw, rows, self._bg)
+        ab, self._ba = random_walk_block(c[3], saw, rows, self._ba)
+        return np.hstack(
+            (
+                normal_block(c[0], sgn, rows, 3) + gb,
+                normal_block(c[2], san, rows, 3) + ab,
+                rotation_block(c[4], satt, rows),
+            )
+        )
+
+    def sample(self, stamp_ns: int, truth: Odom, accel_world: Vec3) -> ImuSample:
+        """The IMU sample of the state ``truth`` with world kinematic acceleration ``accel_world`` (m/s^2)."""
+        q = truth.orientation
+        w, x, y, z = q
+        # R^T (a + g e3), R = matrix_from_quat(q) written out (same expressions, same rounding).
+        ax = accel_world[0]
+        ay = accel_world[1]
+        az = accel_world[2] + self._g
+        r00 = 1.0 - 2.0 * (y * y + z * z)
+        r01 = 2.0 * (x * y - w * z)
+        r02 = 2.0 * (x * z + w * y)
+        r10 = 2.0 * (x * y + w * z)
+        r11 = 1.0 - 2.0 * (x * x + z * z)
+        r12 = 2.0 * (y * z - w * x)
+        r20 = 2.0 * (x * z - w * y)
+        r21 = 2.0 * (y * z + w * x)
+        r22 = 1.0 - 2.0 * (x * x + y * y)
+        f = (r00 * ax + r10 * ay + r20 * az, r01 * ax + r11 * ay + r21 * az, r02 * ax + r12 * ay + r22 * az)
+        om = truth.angular_velocity
+        if self._rows is not None:
+            e = self._rows.next()
+            if self._gyro_err:
+                om = (om[0] + e[0], om[1] + e[1], om[2] + e[2])
+            if self._accel_err:
+                f = (f[0] + e[3], f[1] + e[4], f[2] + e[5])
+            if self._att_err:
+                # q * dq (Hamilton), renormalised; keeps the sign of q.
+                bw, bx, by, bz = e[6], e[7], e[8], e[9]
+                qw = w * bw - x * bx - y * by - z * bz
+                qx = w * bx + x * bw + y * bz - z * by
+                qy = w * by - x * bz + y * bw + z * bx
+                qz = w * bz + x * by - y * bx + z * bw
+                s = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+                q = (qw * s, qx * s, qy * s, qz * s)
+        return ImuSample(stamp_ns, q, om, f)

@@ -1,0 +1,274 @@
+"""The measured state: the odometry the controllers use, built from the sensor samples.
+
+The paper's stability analysis assumes that "the position, orientation and their first
+derivatives are available for measurement". This module says where each comes from.
+
+Position and attitude, by ``source``:
+
+- ``mocap`` (indoor, the paper's visual tracker): position and orientation of the latest motion
+  capture sample, held between samples (so they are ``mocap.latency`` plus up to one mocap
+  period old);
+- ``gps_baro`` (outdoor): east and north from the latest GPS fix converted back to ENU
+  (:class:`quad_sensors.gps.LocalTangentFrame`), up from the latest barometer pressure through
+  :func:`quad_sensors.baro.altitude_from_pressure` minus ``baro.ground_altitude_msl``,
+  orientation from the latest IMU sample (its AHRS estimate), each held between samples;
+- ``truth``: the plant state of the current step, every field exact (no sensor involved;
+  ``velocity_source`` is then ignored). For controller studies without measurement effects.
+
+Linear velocity (the first derivative of position), by ``velocity_source``:
+
+- ``truth_noise`` (default): the true world velocity at the capture time of the latest position
+  sample (so delayed and held exactly like the position: for ``mocap`` the state the mocap sample
+  was made from; for ``gps_baro`` east/north from the step of the latest GPS fix and up from that
+  of the latest barometer sample), plus white Gaussian noise of std ``velocity_noise_std`` (m/s)
+  per world axis, drawn once per position sample;
+- ``differentiated``: the finite difference of successive position measurements,
+  ``r_j = (p_j - p_{j-1}) / T`` (T the position source's sample interval), through a first-order
+  low-pass of time constant ``velocity_tau`` (s) discretised exactly for a held input:
+  ``v_j = v_{j-1} + a (r_j - v_{j-1})``, ``a = 1 - exp(-T / tau)`` (tau = 0: no filter). The
+  filter starts at rest (v = 0) at the first sample, so a constant velocity is approached as
+  ``(1 - a)^j``. Lag: for a constant acceleration the steady-state estimate equals the true
+  velocity of ``T/2 + T (1 - a) / a`` seconds before the newest position sample (the quotient
+  is the mean velocity over the last interval, the filter adds ``T (1-a)/a`` = about
+  ``tau - T/2`` for tau >> T), i.e. about ``tau`` plus the source's latency, plus the hold
+  between samples. Mocap at 100 Hz with tau = 0.02 s: 0.0204 s + 5 ms latency. Position noise
+  of std s enters the quotient as about ``sqrt(2) s / T`` before filtering. For ``gps_baro``
+  east/north are differentiated at the GPS rate and up at the barometer rate, separately.
+
+The linear velocity is output in the body frame (REP 105 odometry twist in ``base_link``): the
+world estimate rotated by the measured orientation, ``v_b = R_m^T v_w``. (When the measured
+orientation is exactly the captured true one, the true body velocity is passed through
+unrotated, so zero noise gives the truth bit for bit.)
+
+Angular velocity (the first derivative of attitude, as body rates): the latest gyro sample,
+bias and noise included, for ``mocap`` and ``gps_baro``.
+
+The output is ``None`` until every sample it needs has arrived (with the loop started at k = 0,
+all sensors are due at step 0, so the first output is at step 0).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from quad_common.frames import Quat, Vec3, quat_rotate, quat_rotate_inverse
+from quad_common.params import ParameterError, Params, check_nonneg, check_positive, check_range
+from quad_common.schedule import decimation
+from quad_common.wire import BaroSample, GpsSample, ImuSample, MocapSample, Odom
+from quad_sensors.baro import BaroParams, altitude_from_pressure
+from quad_sensors.gps import GpsParams, LocalTangentFrame
+from quad_sensors.noise import NormalStream, spawn
+
+__all__ = [
+    "SOURCES",
+    "VELOCITY_SOURCES",
+    "Differentiator",
+    "MeasuredParams",
+    "MeasuredState",
+    "differentiator_lag",
+]
+
+Source = Literal["mocap", "gps_baro", "truth"]
+VelocitySource = Literal["truth_noise", "differentiated"]
+SOURCES: tuple[str, ...] = ("mocap", "gps_baro", "truth")
+VELOCITY_SOURCES: tuple[str, ...] = ("truth_noise", "differentiated")
+
+
+@dataclass(frozen=True)
+class MeasuredParams(Params):
+    """Measured-state parameters."""
+
+    enabled: bool = True
+    """Produce the measured odometry."""
+    rate_hz: float | None = None
+    """Output rate, Hz (an integer decimation of the base step); None: the IMU rate."""
+    source: Source = "mocap"
+    """Position and attitude source: ``mocap``, ``gps_baro`` or ``truth``."""
+    velocity_source: VelocitySource = "truth_noise"
+    """Linear velocity: ``truth_noise`` or ``differentiated``."""
+    velocity_noise_std: float = 0.01
+    """``truth_noise``: std of the velocity error per world axis, m/s."""
+    velocity_tau: float = 0.02
+    """``differentiated``: time constant of the low-pass on the position differences, s."""
+
+    def validate(self) -> None:
+        if self.rate_hz is not None:
+            check_positive(self, "rate_hz")
+        if self.source not in SOURCES:
+            raise ParameterError("source", f"must be one of {list(SOURCES)}, got {self.source!r}")
+        if self.velocity_source not in VELOCITY_SOURCES:
+            raise ParameterError(
+                "velocity_source", f"must be one of {list(VELOCITY_SOURCES)}, got {self.velocity_source!r}"
+            )
+        check_nonneg(self, "velocity_noise_std")
+        check_range(self, "velocity_tau", 0.0, 10.0)
+
+
+def differentiator_lag(period: float, tau: float) -> float:
+    """Steady-state lag (s) of :class:`Differentiator` behind the true velocity for a constant
+    acceleration, measured from the newest position sample: ``T/2 + T (1 - a)/a``."""
+    if tau <= 0.0:
+        return 0.5 * period
+    a = -math.expm1(-period / tau)
+    return 0.5 * period + period * (1.0 - a) / a
+
+
+class Differentiator:
+    """Low-passed finite difference of position samples (any number of axes), starting at rest."""
+
+    __slots__ = ("_a", "_h", "_p", "_t", "_tau", "value")
+
+    def __init__(self, tau: float, dims: int) -> None:
+        self._tau = float(tau)
+        self._t: int | None = None
+        self._p: tuple[float, ...] = ()
+        self._h = -1.0
+        self._a = 1.0
+        self.value: tuple[float, ...] = (0.0,) * dims
+        """Current velocity estimate, m/s per axis."""
+
+    def update(self, stamp_ns: int, p: tuple[float, ...]) -> tuple[float, ...]:
+        """Take the position sample ``p`` (m) of time ``stamp_ns``; return the new estimate (m/s)."""
+        t_prev = self._t
+        if t_prev is not None and stamp_ns > t_prev:
+            h = (stamp_ns - t_prev) * 1e-9
+            if h != self._h:
+                self._h = h
+                self._a = -math.expm1(-h / self._tau) if self._tau > 0.0 else 1.0
+            a = self._a
+            inv_h = 1.0 / h
+            self.value = tuple(
+                v + a * ((pi - qi) * inv_h - v) for v, pi, qi in zip(self.value, p, self._p, strict=True)
+            )
+        self._t = stamp_ns
+        self._p = p
+        return self.value
+
+
+class MeasuredState:
+    """Builds the measured :class:`Odom` from the sensor samples (see the module docstring).
+
+    The suite feeds every new sample with ``on_imu`` / ``on_mocap`` / ``on_gps`` / ``on_baro``
+    (with the true state the sample was made from) and asks for ``output`` at the due steps.
+    ``rng`` feeds two channels (horizontal or 3-axis velocity noise, vertical velocity noise).
+    """
+
+    def __init__(
+        self,
+        params: MeasuredParams,
+        rng: np.random.Generator,
+        dt: float,
+        imu_rate_hz: float,
+        baro: BaroParams | None = None,
+        gps: GpsParams | None = None,
+    ) -> None:
+        self.params = params
+        rate = params.rate_hz if params.rate_hz is not None else imu_rate_hz
+        self.n = decimation(rate, dt, "measured.rate_hz")
+        """Decimation of the base step."""
+        self.source = params.source
+        baro = baro if baro is not None else BaroParams()
+        gps = gps if gps is not None else GpsParams()
+        self._p0 = baro.p0
+        self._h0 = baro.ground_altitude_msl
+        self._frame = LocalTangentFrame(gps.lat0, gps.lon0, gps.alt0)
+        ch = spawn(rng, 2)
+        self._noise = NormalStream(ch[0], params.velocity_noise_std)
+        self._noise_up = NormalStream(ch[1], params.velocity_noise_std)
+        diff = params.velocity_source == "differentiated"
+        tau = params.velocity_tau
+        self._diff3 = Differentiator(tau, 3) if diff else None
+        self._diff_xy = Differentiator(tau, 2) if diff else None
+        self._diff_z = Differentiator(tau, 1) if diff else None
+        self._gyro: Vec3 | None = None
+        self._q_imu: Quat | None = None
+        self._pos: Vec3 | None = None
+        self._q: Quat | None = None
+        self._vb: Vec3 = (0.0, 0.0, 0.0)
+        self._xy: tuple[float, float] | None = None
+        self._z: float | None = None
+        self._vxy: tuple[float, ...] = (0.0, 0.0)
+        self._vz = 0.0
+
+    # ---------------------------------------------------------------------------- inputs
+
+    def on_imu(self, s: ImuSample) -> None:
+        """A new IMU sample: gyro (and, for ``gps_baro``, orientation)."""
+        self._gyro = s.angular_velocity
+        self._q_imu = s.orientation
+
+    def on_mocap(self, s: MocapSample, captured: Odom) -> None:
+        """A new mocap sample, made from the true state ``captured``."""
+        if self.source != "mocap":
+            return
+        q = s.orientation
+        self._pos = s.position
+        self._q = q
+        if self._diff3 is not None:
+            self._vb = quat_rotate_inverse(q, self._diff3.update(s.stamp_ns, s.position))  # type: ignore[arg-type]
+            return
+        vb = captured.linear_velocity
+        noisy = self._noise.std > 0.0
+        if q == captured.orientation:
+            if noisy:
+                d = quat_rotate_inverse(q, self._noise.draw3())
+                vb = (vb[0] + d[0], vb[1] + d[1], vb[2] + d[2])
+        else:
+            vw = quat_rotate(captured.orientation, vb)
+            if noisy:
+                d = self._noise.draw3()
+                vw = (vw[0] + d[0], vw[1] + d[1], vw[2] + d[2])
+            vb = quat_rotate_inverse(q, vw)
+        self._vb = vb
+
+    def on_gps(self, s: GpsSample, captured: Odom) -> None:
+        """A new GPS fix, made from the true state ``captured``."""
+        if self.source != "gps_baro":
+            return
+        x, y, _ = self._frame.geodetic_to_enu(s.latitude, s.longitude, s.altitude)
+        self._xy = (x, y)
+        if self._diff_xy is not None:
+            self._vxy = self._diff_xy.update(s.stamp_ns, (x, y))
+            return
+        vw = quat_rotate(captured.orientation, captured.linear_velocity)
+        if self._noise.std > 0.0:
+            self._vxy = (vw[0] + self._noise.draw(), vw[1] + self._noise.draw())
+        else:
+            self._vxy = (vw[0], vw[1])
+
+    def on_baro(self, s: BaroSample, captured: Odom) -> None:
+        """A new barometer sample, made from the true state ``captured``."""
+        if self.source != "gps_baro":
+            return
+        z = altitude_from_pressure(s.pressure, self._p0) - self._h0
+        self._z = z
+        if self._diff_z is not None:
+            self._vz = self._diff_z.update(s.stamp_ns, (z,))[0]
+            return
+        vz = quat_rotate(captured.orientation, captured.linear_velocity)[2]
+        if self._noise_up.std > 0.0:
+            vz += self._noise_up.draw()
+        self._vz = vz
+
+    # ---------------------------------------------------------------------------- output
+
+    def output(self, stamp_ns: int, truth: Odom) -> Odom | None:
+        """The measured odometry at ``stamp_ns`` (``truth``: the plant state of this step)."""
+        src = self.source
+        if src == "mocap":
+            if self._pos is None or self._gyro is None:
+                return None
+            return Odom(stamp_ns, self._pos, self._q, self._vb, self._gyro)  # type: ignore[arg-type]
+        if src == "gps_baro":
+            if self._xy is None or self._z is None or self._gyro is None:
+                return None
+            q = self._q_imu
+            vb = quat_rotate_inverse(q, (self._vxy[0], self._vxy[1], self._vz))  # type: ignore[arg-type]
+            return Odom(stamp_ns, (self._xy[0], self._xy[1], self._z), q, vb, self._gyro)  # type: ignore[arg-type]
+        return Odom(
+            stamp_ns, truth.position, truth.orientation, truth.linear_velocity, truth.angular_velocity
+        )

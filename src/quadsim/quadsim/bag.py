@@ -1,0 +1,1135 @@
+"""The project's one bag writer and reader: rosbag2 (ROS 2 Jazzy) MCAP bags.
+
+A bag written by :class:`BagWriter` is laid out as ``ros2 bag record -s mcap`` lays it out in
+Jazzy, so that ``ros2 bag play``/``info``, Foxglove Studio, PlotJuggler, ``rosbags`` and the
+``mcap`` tools open it without help::
+
+    <path>/                      the bag directory (refused if it exists, unless overwrite=True)
+      metadata.yaml              rosbag2_bagfile_information, version 9, ros_distro jazzy
+      <basename>_0.mcap          MCAP, profile "ros2"
+
+The MCAP file holds one Schema record per message type (encoding ``ros2msg``, the text built
+by :func:`quadsim.schemas.message_definition` exactly as rosbag2's MCAP plugin builds it), one
+Channel per topic (message encoding ``cdr``, metadata ``offered_qos_profiles`` -- the QoS list as
+YAML text -- and ``topic_type_hash`` -- the RIHS01 hash), the messages in zstd-compressed chunks
+each followed by its Message Index records, the ``rosbag2`` Metadata record
+(``serialized_metadata``: the same YAML as ``metadata.yaml`` without its top key, as the Jazzy
+plugin's ``update_metadata`` writes it) and a summary section: Schemas, Channels, Statistics,
+Chunk Indexes, Metadata Indexes and Summary Offsets, with the summary CRC and the data-section
+CRC filled in (rosbag2 leaves both 0; readers verify them when non-zero).
+
+Differences from ``ros2 bag record``, all allowed by the formats: MCAP message ``sequence``
+numbers count per channel from 1 (Jazzy's recorder writes 0, "not used"), chunk CRCs are set,
+and message payloads are cut to their true CDR length with zeroed padding (see
+:mod:`quadsim.schemas` for the ``serialize_message`` length bug this repairs).
+
+Crash safety: the file is written unbuffered; every finished chunk (with its message indexes)
+reaches the operating system in one write, so a crash of the process loses at most the pending
+chunk: ``chunk_size`` bytes of uncompressed records (default 256 KiB, about 0.2 s of the
+simulation's 1 kHz topic mix) or ``chunk_interval_ns`` of log time (default 1 s), whichever comes
+first. :class:`BagReader` reads such a truncated bag (no summary, no ``metadata.yaml``) by
+scanning it (``recovered`` is then true).
+
+Times: ``log_time = publish_time = stamp_ns`` (ns, the simulation clock). Not thread-safe.
+"""
+
+from __future__ import annotations
+
+import array
+import contextlib
+import errno
+import heapq
+import operator
+import os
+import re
+import struct
+import sys
+import zlib
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal, NamedTuple
+
+import yaml
+from mcap.reader import make_reader
+from mcap.records import Channel, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+from rclpy.serialization import deserialize_message, serialize_message
+
+from quad_common.params import ParameterError, Params
+from quadsim import schemas
+from quadsim.schemas import CdrError, UnknownMessageTypeError
+
+__all__ = [
+    "BEST_EFFORT_KEEP_LAST_1_VOLATILE",
+    "BEST_EFFORT_KEEP_LAST_5_VOLATILE",
+    "DEFAULT_CHUNK_SIZE",
+    "METADATA_VERSION",
+    "RELIABLE_KEEP_LAST_1_TRANSIENT_LOCAL",
+    "RELIABLE_KEEP_LAST_10_VOLATILE",
+    "ROS_DISTRO",
+    "BagClosedError",
+    "BagError",
+    "BagExistsError",
+    "BagFormatError",
+    "BagPathError",
+    "BagReader",
+    "BagWriter",
+    "CdrError",
+    "MessageTypeError",
+    "QosProfile",
+    "TopicError",
+    "TopicInfo",
+    "UnknownMessageTypeError",
+    "qos_profiles_yaml",
+]
+
+METADATA_VERSION = 9
+"""rosbag2 metadata version written by Jazzy."""
+ROS_DISTRO = "jazzy"
+DEFAULT_CHUNK_SIZE = 256 * 1024
+"""Default uncompressed chunk size, bytes."""
+_LIBRARY = "quadsim.bag (rosbag2 jazzy mcap layout)"
+
+# --------------------------------------------------------------------------------------------
+# Errors
+# --------------------------------------------------------------------------------------------
+
+
+class BagError(Exception):
+    """Base of this module's errors; each concrete one also derives from a builtin error."""
+
+
+class BagExistsError(BagError, FileExistsError):
+    """The bag directory already exists and ``overwrite`` is false (or it is not a bag)."""
+
+
+class BagPathError(BagError, OSError):
+    """The bag path cannot be created, written or read (``filename`` is the path)."""
+
+
+class BagFormatError(BagError, ValueError):
+    """A file is not a readable rosbag2/MCAP bag (the message names the file)."""
+
+
+class BagClosedError(BagError, ValueError):
+    """The writer is closed."""
+
+
+class TopicError(BagError, ValueError):
+    """Unknown topic on write, invalid topic name, or a topic re-added with another type or QoS."""
+
+
+class MessageTypeError(BagError, TypeError):
+    """The message written is neither an instance of the topic's class nor bytes."""
+
+
+# --------------------------------------------------------------------------------------------
+# QoS
+# --------------------------------------------------------------------------------------------
+
+_INFINITE = {"sec": 9223372036, "nsec": 854775807}  # RMW_DURATION_INFINITE, as Jazzy records it
+_RELIABILITY = ("reliable", "best_effort", "system_default", "best_available")
+_DURABILITY = ("volatile", "transient_local", "system_default", "best_available")
+_HISTORY = ("keep_last", "keep_all", "system_default")
+# rmw enum values, for version <= 8 metadata that stores them as integers.
+_HISTORY_INT = {0: "system_default", 1: "keep_last", 2: "keep_all"}
+_RELIABILITY_INT = {0: "system_default", 1: "reliable", 2: "best_effort", 4: "best_available"}
+_DURABILITY_INT = {0: "system_default", 1: "transient_local", 2: "volatile", 4: "best_available"}
+
+
+@dataclass(frozen=True)
+class QosProfile(Params):
+    """The QoS a topic's publisher offered, as rosbag2 records it (``offered_qos_profiles``).
+
+    Deadline, lifespan and liveliness lease are recorded as infinite, liveliness as
+    ``automatic`` -- what an rclpy publisher with default settings reports in Jazzy.
+    """
+
+    reliability: Literal["reliable", "best_effort", "system_default", "best_available"] = "reliable"
+    """Reliability policy name (rmw string form)."""
+    durability: Literal["volatile", "transient_local", "system_default", "best_available"] = "volatile"
+    """Durability policy name."""
+    history: Literal["keep_last", "keep_all", "system_default"] = "keep_last"
+    """History policy name."""
+    depth: int = 10
+    """History depth, messages (>= 1 for keep_last; recorded as given otherwise)."""
+
+    def validate(self) -> None:
+        for name, allowed in (
+            ("reliability", _RELIABILITY),
+            ("durability", _DURABILITY),
+            ("history", _HISTORY),
+        ):
+            if getattr(self, name) not in allowed:
+                raise ParameterError(name, f"must be one of {list(allowed)}, got {getattr(self, name)!r}")
+        if isinstance(self.depth, bool) or not isinstance(self.depth, int) or self.depth < 0:
+            raise ParameterError("depth", f"must be an integer >= 0, got {self.depth!r}")
+        if self.history == "keep_last" and self.depth < 1:
+            raise ParameterError("depth", "must be >= 1 for keep_last")
+
+    def rosbag2_mapping(self) -> dict[str, Any]:
+        """The profile as rosbag2 (metadata version 9) serialises it, keys in Jazzy's order."""
+        return {
+            "history": self.history,
+            "depth": self.depth,
+            "reliability": self.reliability,
+            "durability": self.durability,
+            "deadline": dict(_INFINITE),
+            "lifespan": dict(_INFINITE),
+            "liveliness": "automatic",
+            "liveliness_lease_duration": dict(_INFINITE),
+            "avoid_ros_namespace_conventions": False,
+        }
+
+    @classmethod
+    def from_rosbag2(cls, data: Mapping[str, Any]) -> QosProfile:
+        """Parse one profile of ``offered_qos_profiles`` (version 9 names or version <= 8 ints).
+
+        Raises:
+            ParameterError: a policy is missing or not one :class:`QosProfile` represents.
+        """
+
+        def policy(key: str, ints: Mapping[int, str]) -> str:
+            value = data.get(key)
+            if isinstance(value, int) and not isinstance(value, bool):
+                if value not in ints:
+                    raise ParameterError(key, f"unknown policy value {value}")
+                return ints[value]
+            if not isinstance(value, str):
+                raise ParameterError(key, f"missing or not a string: {value!r}")
+            return value
+
+        depth = data.get("depth", 0)
+        if isinstance(depth, bool) or not isinstance(depth, int):
+            raise ParameterError("depth", f"must be an integer, got {depth!r}")
+        return cls(
+            reliability=policy("reliability", _RELIABILITY_INT),  # type: ignore[arg-type]
+            durability=policy("durability", _DURABILITY_INT),  # type: ignore[arg-type]
+            history=policy("history", _HISTORY_INT),  # type: ignore[arg-type]
+            depth=depth,
+        )
+
+
+RELIABLE_KEEP_LAST_10_VOLATILE = QosProfile()
+"""rclpy's default publisher QoS (``QoSProfile(depth=10)``)."""
+RELIABLE_KEEP_LAST_1_TRANSIENT_LOCAL = QosProfile(durability="transient_local", depth=1)
+"""Latched topics (static transforms, descriptions)."""
+BEST_EFFORT_KEEP_LAST_5_VOLATILE = QosProfile(reliability="best_effort", depth=5)
+"""rclpy's ``qos_profile_sensor_data``."""
+BEST_EFFORT_KEEP_LAST_1_VOLATILE = QosProfile(reliability="best_effort", depth=1)
+"""The ``/clock`` publisher QoS (``rclcpp::ClockQoS``)."""
+
+
+# --------------------------------------------------------------------------------------------
+# YAML in yaml-cpp's block layout (what rosbag2 writes)
+# --------------------------------------------------------------------------------------------
+
+_PLAIN_RE = re.compile(r"^[A-Za-z_/][A-Za-z0-9_./:+\-]*$")
+_RESERVED = frozenset(("true", "false", "yes", "no", "on", "off", "null", "y", "n"))
+_ESCAPES = {'"': '\\"', "\\": "\\\\", "\n": "\\n", "\t": "\\t", "\r": "\\r", "\0": "\\0"}
+
+
+def _yaml_scalar(value: Any) -> str:
+    if value is None:
+        return "~"
+    if value is True:
+        return "true"
+    if value is False:
+        return "false"
+    if isinstance(value, int):
+        return str(value)
+    if not isinstance(value, str):
+        raise TypeError(f"cannot write {type(value).__name__} {value!r} to bag metadata")
+    if value == "":
+        return '""'
+    if _PLAIN_RE.match(value) and value.lower() not in _RESERVED and not value.endswith(":"):
+        return value
+    out = []
+    for ch in value:
+        code = ord(ch)
+        if ch in _ESCAPES:
+            out.append(_ESCAPES[ch])
+        elif (
+            code < 0x20 or 0x7F <= code <= 0x9F or code in (0x2028, 0x2029, 0xFEFF) or 0xD800 <= code < 0xE000
+        ):
+            out.append(f"\\x{code:02x}" if code < 0x100 else f"\\u{code:04x}")
+        else:
+            out.append(ch)
+    return '"' + "".join(out) + '"'
+
+
+def _yaml_lines(node: Any, indent: int) -> list[str]:
+    pad = " " * indent
+    if isinstance(node, Mapping):
+        lines = []
+        for key, value in node.items():
+            head = f"{pad}{_yaml_scalar(key)}:"
+            if (isinstance(value, Mapping) and value) or (isinstance(value, (list, tuple)) and value):
+                lines.append(head)
+                lines.extend(_yaml_lines(value, indent + 2))
+            elif isinstance(value, Mapping):
+                lines.append(f"{head} {{}}")
+            elif isinstance(value, (list, tuple)):
+                lines.append(f"{head} []")
+            else:
+                lines.append(f"{head} {_yaml_scalar(value)}")
+        return lines
+    if isinstance(node, (list, tuple)):
+        lines = []
+        for item in node:
+            if isinstance(item, (Mapping, list, tuple)) and item:
+                sub = _yaml_lines(item, indent + 2)
+                sub[0] = f"{pad}- {sub[0][indent + 2 :]}"
+                lines.extend(sub)
+            elif isinstance(item, Mapping):
+                lines.append(f"{pad}- {{}}")
+            elif isinstance(item, (list, tuple)):
+                lines.append(f"{pad}- []")
+            else:
+                lines.append(f"{pad}- {_yaml_scalar(item)}")
+        return lines
+    return [pad + _yaml_scalar(node)]
+
+
+def _yaml_dump(node: Any) -> str:
+    """``YAML::Dump`` of ``node`` (no trailing newline), in yaml-cpp's block layout."""
+    if isinstance(node, (Mapping, list, tuple)) and not node:
+        return "{}" if isinstance(node, Mapping) else "[]"
+    return "\n".join(_yaml_lines(node, 0))
+
+
+def qos_profiles_yaml(profiles: Sequence[QosProfile]) -> str:
+    """The ``offered_qos_profiles`` channel-metadata string (``YAML::Dump`` of the list)."""
+    return _yaml_dump([p.rosbag2_mapping() for p in profiles])
+
+
+# --------------------------------------------------------------------------------------------
+# MCAP records
+# --------------------------------------------------------------------------------------------
+
+_MAGIC = b"\x89MCAP0\r\n"
+_OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE = 0x01, 0x02, 0x03, 0x04, 0x05
+_OP_CHUNK, _OP_MESSAGE_INDEX, _OP_CHUNK_INDEX = 0x06, 0x07, 0x08
+_OP_STATISTICS, _OP_METADATA, _OP_METADATA_INDEX, _OP_SUMMARY_OFFSET, _OP_DATA_END = (
+    0x0B,
+    0x0C,
+    0x0D,
+    0x0E,
+    0x0F,
+)
+_MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # opcode, length, channel id, sequence, log time, publish time
+_U64_MAX = (1 << 64) - 1
+_LITTLE = sys.byteorder == "little"
+
+
+def _u16(v: int) -> bytes:
+    return struct.pack("<H", v)
+
+
+def _u32(v: int) -> bytes:
+    return struct.pack("<I", v)
+
+
+def _u64(v: int) -> bytes:
+    return struct.pack("<Q", v)
+
+
+def _string(s: str) -> bytes:
+    raw = s.encode("utf-8")
+    return _u32(len(raw)) + raw
+
+
+def _string_map(m: Mapping[str, str]) -> bytes:
+    body = b"".join(_string(k) + _string(v) for k, v in m.items())
+    return _u32(len(body)) + body
+
+
+def _record(opcode: int, body: bytes) -> bytes:
+    return struct.pack("<BQ", opcode, len(body)) + body
+
+
+def _index_bytes(entries: array.array) -> bytes:
+    if not _LITTLE:
+        entries = array.array("Q", entries)
+        entries.byteswap()
+    return entries.tobytes()
+
+
+class _Compressor:
+    def __init__(self, compression: str, level: int) -> None:
+        self.name = compression
+        if compression == "zstd":
+            try:
+                import zstandard
+            except ImportError:  # pragma: no cover - zstandard is pinned in requirements.txt
+                raise ValueError("compression 'zstd' needs the zstandard package") from None
+            self._compress = zstandard.ZstdCompressor(level=level).compress
+        elif compression == "lz4":
+            try:
+                import lz4.frame
+            except ImportError:
+                raise ValueError("compression 'lz4' needs the lz4 package") from None
+            self._compress = lz4.frame.compress
+        elif compression == "":
+            self._compress = bytes
+        else:
+            raise ValueError(f"compression must be 'zstd', 'lz4' or '', got {compression!r}")
+
+    def __call__(self, data: bytearray) -> bytes:
+        return self._compress(bytes(data)) if self.name == "lz4" else self._compress(data)
+
+
+class _Topic:
+    __slots__ = ("cls", "count", "fix", "id", "index", "name", "qos", "schema_id", "seq", "type_name")
+
+    def __init__(self, name: str, type_name: str, qos: tuple[QosProfile, ...], cid: int, sid: int) -> None:
+        self.name = name
+        self.type_name = type_name
+        self.qos = qos
+        self.id = cid
+        self.schema_id = sid
+        self.cls: type = type(None)
+        self.fix: Any = None
+        self.seq = 0
+        self.count = 0
+        self.index = array.array("Q")
+
+
+_TOPIC_RE = re.compile(r"^(/[A-Za-z_][A-Za-z0-9_]*)+$")
+_BAG_FILE_RE = re.compile(r".*\.(mcap|db3)(\.zstd)?$|^metadata\.yaml$")
+
+
+# --------------------------------------------------------------------------------------------
+# Writer
+# --------------------------------------------------------------------------------------------
+
+
+class BagWriter:
+    """Write a rosbag2 (Jazzy, MCAP) bag directory.
+
+    Args:
+        path: bag directory; created with its parents. The MCAP file is ``<path>/<name>_0.mcap``
+            with ``name`` the directory's base name.
+        overwrite: replace an existing bag directory (one holding only ``metadata.yaml`` and
+            ``.mcap``/``.db3`` files); a directory with anything else is never removed.
+        chunk_size: uncompressed size at which a chunk is finished and written, bytes (> 0).
+        chunk_interval_ns: log-time span at which a chunk is finished and written, ns (> 0).
+        compression: chunk compression, ``"zstd"`` (default), ``"lz4"`` or ``""``.
+        compression_level: zstd level (default 3).
+        custom_data: ``str -> str`` pairs for ``metadata.yaml``'s ``custom_data`` and the MCAP
+            ``rosbag2`` metadata (e.g. the scenario); more can be set before :meth:`close`.
+        zero_padding: cut every payload to its true CDR length and zero its padding (default;
+            makes the bag's bytes reproducible). When false only types affected by the
+            ``serialize_message`` length bug are cut, and padding keeps whatever bytes it had.
+
+    Raises:
+        BagExistsError: ``path`` exists and ``overwrite`` is false, or it is not a bag directory.
+        BagPathError: the directory or file cannot be created (not writable, parent is a file...).
+        ValueError, TypeError: invalid arguments (nothing is created then).
+
+    Use as a context manager: the bag is closed (summary, ``metadata.yaml``) also when the block
+    raises.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        *,
+        overwrite: bool = False,
+        chunk_size: int = DEFAULT_CHUNK_SIZE,
+        chunk_interval_ns: int = 1_000_000_000,
+        compression: str = "zstd",
+        compression_level: int = 3,
+        custom_data: Mapping[str, str] | None = None,
+        zero_padding: bool = True,
+    ) -> None:
+        self._closed = False
+        for name, value in (("chunk_size", chunk_size), ("chunk_interval_ns", chunk_interval_ns)):
+            if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        self._custom: dict[str, str] = {}
+        for key, value in (custom_data or {}).items():
+            self.set_custom_data(key, value)
+        self._compress = _Compressor(compression, compression_level)
+        self._chunk_size = chunk_size
+        self._chunk_interval = chunk_interval_ns
+        self._zero_padding = bool(zero_padding)
+
+        self.path = Path(os.fspath(path))
+        self.mcap_path = self.path / f"{self.path.name}_0.mcap"
+        """The MCAP file, ``<path>/<basename>_0.mcap``."""
+        self._prepare_directory(overwrite)
+        try:
+            fd = os.open(
+                self.mcap_path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0), 0o644
+            )
+        except OSError as exc:
+            self._remove_created_directory()
+            raise BagPathError(
+                exc.errno, f"cannot create bag file: {exc.strerror}", str(self.mcap_path)
+            ) from None
+        self._file = open(fd, "wb", buffering=0)  # noqa: SIM115 - closed in close()
+        self._pos = 0
+        self._crc = 0
+
+        self._topics: dict[str, _Topic] = {}
+        self._schemas: dict[str, int] = {}
+        self._schema_records: list[bytes] = []
+        self._channel_records: list[bytes] = []
+        self._chunk = bytearray()
+        self._chunk_start = _U64_MAX
+        self._chunk_end = 0
+        self._chunk_indexes: list[bytes] = []
+        self._start = _U64_MAX
+        self._end = 0
+        self._monotonic = True
+        self._write(_MAGIC + _record(_OP_HEADER, _string("ros2") + _string(_LIBRARY)))
+
+    # -- set-up ------------------------------------------------------------------------------
+
+    def _prepare_directory(self, overwrite: bool) -> None:
+        path = self.path
+        self._created_dir = False
+        if path.exists() or path.is_symlink():
+            if not overwrite:
+                raise BagExistsError(
+                    errno.EEXIST, "bag directory exists (pass overwrite=True to replace it)", str(path)
+                )
+            if not path.is_dir() or path.is_symlink():
+                raise BagExistsError(
+                    errno.EEXIST, "exists and is not a bag directory, not replacing it", str(path)
+                )
+            entries = list(path.iterdir())
+            foreign = [e.name for e in entries if not (e.is_file() and _BAG_FILE_RE.match(e.name))]
+            if foreign:
+                raise BagExistsError(
+                    errno.EEXIST,
+                    f"exists and holds files that are not bag files ({', '.join(sorted(foreign)[:5])}), "
+                    "not replacing it",
+                    str(path),
+                )
+            try:
+                for entry in entries:
+                    entry.unlink()
+            except OSError as exc:
+                raise BagPathError(
+                    exc.errno, f"cannot remove the old bag: {exc.strerror}", str(path)
+                ) from None
+            return
+        try:
+            path.mkdir(parents=True)
+        except OSError as exc:
+            raise BagPathError(exc.errno, f"cannot create bag directory: {exc.strerror}", str(path)) from None
+        self._created_dir = True
+
+    def _remove_created_directory(self) -> None:
+        if self._created_dir:
+            with contextlib.suppress(OSError):
+                self.path.rmdir()  # only the empty directory this writer made
+
+    def _write(self, data: bytes | bytearray) -> None:
+        view = memoryview(data)
+        while view:
+            n = self._file.write(view)
+            if n is None:  # pragma: no cover - non-blocking files only
+                continue
+            view = view[n:]
+        self._crc = zlib.crc32(data, self._crc)
+        self._pos += len(data)
+
+    def set_custom_data(self, key: str, value: str) -> None:
+        """Set one ``custom_data`` entry (written at :meth:`close`)."""
+        self._check_open()
+        if not isinstance(key, str) or not isinstance(value, str):
+            raise TypeError(f"custom_data must map str to str, got {key!r}: {type(value).__name__}")
+        self._custom[key] = value
+
+    def add_topic(
+        self,
+        name: str,
+        type_name: str,
+        qos: QosProfile | Sequence[QosProfile] = RELIABLE_KEEP_LAST_10_VOLATILE,
+    ) -> int:
+        """Declare topic ``name`` of type ``type_name`` (``pkg/msg/Type``); returns its channel id.
+
+        ``qos`` is the offered QoS profile (or a list, one per publisher). Adding the same topic
+        again with the same type and QoS returns the same id.
+
+        Raises:
+            TopicError: invalid (not fully qualified) name, or re-added with another type or QoS.
+            UnknownMessageTypeError: the type's definition, hash or class is not installed
+                (raised before anything is written).
+            BagClosedError: the writer is closed.
+        """
+        self._check_open()
+        profiles = (qos,) if isinstance(qos, QosProfile) else tuple(qos)
+        if not all(isinstance(p, QosProfile) for p in profiles):
+            raise TypeError(f"qos must be a QosProfile or a sequence of them, got {qos!r}")
+        if not isinstance(name, str) or not _TOPIC_RE.match(name):
+            raise TopicError(f"topic name {name!r} is not a fully qualified ROS name like /a/b_c")
+        old = self._topics.get(name)
+        if old is not None:
+            if old.type_name != type_name or old.qos != profiles:
+                raise TopicError(
+                    f"topic {name} already added as {old.type_name} with QoS {old.qos}, "
+                    f"not {type_name} with {profiles}"
+                )
+            return old.id
+        definition = schemas.message_definition(type_name)
+        rihs = schemas.type_hash(type_name)
+        cls = schemas.message_class(type_name)
+        fix = None
+        if self._zero_padding or schemas.has_length_bug(type_name):
+            fix = schemas.cdr_fixer(type_name, zero_padding=self._zero_padding)
+
+        sid = self._schemas.get(type_name)
+        if sid is None:
+            sid = len(self._schemas) + 1
+            body = _u16(sid) + _string(type_name) + _string(definition.encoding)
+            body += _u32(len(definition.text.encode("utf-8"))) + definition.text.encode("utf-8")
+            record = _record(_OP_SCHEMA, body)
+            self._write(record)
+            self._schemas[type_name] = sid
+            self._schema_records.append(record)
+        topic = _Topic(name, type_name, profiles, len(self._topics) + 1, sid)
+        topic.cls = cls
+        topic.fix = fix
+        metadata = {"offered_qos_profiles": qos_profiles_yaml(profiles), "topic_type_hash": rihs}
+        record = _record(
+            _OP_CHANNEL, _u16(topic.id) + _u16(sid) + _string(name) + _string("cdr") + _string_map(metadata)
+        )
+        self._write(record)
+        self._channel_records.append(record)
+        self._topics[name] = topic
+        return topic.id
+
+    # -- writing -----------------------------------------------------------------------------
+
+    def write(self, topic: str, stamp_ns: int, message: Any) -> None:
+        """Append ``message`` on ``topic`` with log and publish time ``stamp_ns`` (ns, >= 0).
+
+        ``message`` is an instance of the topic's rclpy message class (serialised here) or
+        CDR bytes of that type (encapsulation header included).
+
+        Raises:
+            TopicError: ``topic`` was not added.
+            MessageTypeError: ``message`` is of another class.
+            CdrError: bytes shorter than the type needs, or not plain CDR.
+            ValueError: ``stamp_ns`` outside ``[0, 2**64)``.
+            BagClosedError: the writer is closed.
+        """
+        if self._closed:
+            raise BagClosedError(f"bag {self.path} is closed")
+        entry = self._topics.get(topic)
+        if entry is None:
+            raise TopicError(f"topic {topic!r} was not added (add_topic) to bag {self.path}")
+        if type(message) is entry.cls:
+            data = serialize_message(message)
+        elif isinstance(message, (bytes, bytearray, memoryview)):
+            data = message
+        else:
+            raise MessageTypeError(
+                f"topic {topic} carries {entry.type_name}, "
+                f"got {type(message).__module__}.{type(message).__name__}"
+            )
+        fix = entry.fix
+        if fix is not None:
+            data = fix(data)
+        if type(stamp_ns) is not int:
+            stamp_ns = operator.index(stamp_ns)
+        if stamp_ns < 0 or stamp_ns > _U64_MAX:
+            raise ValueError(f"stamp_ns must lie in [0, 2**64), got {stamp_ns}")
+        seq = entry.seq + 1
+        if seq > 0xFFFFFFFF:
+            seq = 0
+        entry.seq = seq
+        entry.count += 1
+        chunk = self._chunk
+        offset = len(chunk)
+        chunk += _MESSAGE_HEAD.pack(_OP_MESSAGE, 22 + len(data), entry.id, seq, stamp_ns, stamp_ns)
+        chunk += data
+        index = entry.index
+        if index and stamp_ns < index[-2]:
+            self._monotonic = False
+        index.append(stamp_ns)
+        index.append(offset)
+        if stamp_ns < self._chunk_start:
+            self._chunk_start = stamp_ns
+        if stamp_ns > self._chunk_end:
+            self._chunk_end = stamp_ns
+        if len(chunk) >= self._chunk_size or self._chunk_end - self._chunk_start >= self._chunk_interval:
+            self._finish_chunk()
+
+    def flush(self) -> None:
+        """Finish and write the pending chunk now."""
+        self._check_open()
+        self._finish_chunk()
+
+    def _finish_chunk(self) -> None:
+        records = self._chunk
+        if not records:
+            return
+        compressed = self._compress(records)
+        start, end = self._chunk_start, self._chunk_end
+        body = b"".join(
+            (
+                _u64(start),
+                _u64(end),
+                _u64(len(records)),
+                _u32(zlib.crc32(records)),
+                _string(self._compress.name),
+                _u64(len(compressed)),
+            )
+        )
+        out = bytearray(_record(_OP_CHUNK, body + compressed))
+        chunk_start_offset = self._pos
+        chunk_length = len(out)
+        index_offsets = []
+        for entry in self._topics.values():
+            entries = entry.index
+            if not entries:
+                continue
+            if not self._monotonic:
+                pairs = sorted(zip(entries[0::2], entries[1::2], strict=True))
+                entries = array.array("Q", [v for pair in pairs for v in pair])
+            raw = _index_bytes(entries)
+            index_offsets.append((entry.id, self._pos + len(out)))
+            out += _record(_OP_MESSAGE_INDEX, _u16(entry.id) + _u32(len(raw)) + raw)
+            entry.index = array.array("Q")
+        self._write(out)
+        offsets = b"".join(_u16(cid) + _u64(off) for cid, off in index_offsets)
+        self._chunk_indexes.append(
+            _record(
+                _OP_CHUNK_INDEX,
+                b"".join(
+                    (
+                        _u64(start),
+                        _u64(end),
+                        _u64(chunk_start_offset),
+                        _u64(chunk_length),
+                        _u32(len(offsets)),
+                        offsets,
+                        _u64(len(out) - chunk_length),
+                        _string(self._compress.name),
+                        _u64(len(compressed)),
+                        _u64(len(records)),
+                    )
+                ),
+            )
+        )
+        self._start = min(self._start, start)
+        self._end = max(self._end, end)
+        self._chunk = bytearray()
+        self._chunk_start, self._chunk_end = _U64_MAX, 0
+        self._monotonic = True
+
+    # -- closing -----------------------------------------------------------------------------
+
+    @property
+    def closed(self) -> bool:
+        """Whether :meth:`close` has run."""
+        return self._closed
+
+    @property
+    def topic_counts(self) -> dict[str, int]:
+        """Messages written so far per topic."""
+        return {name: t.count for name, t in self._topics.items()}
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise BagClosedError(f"bag {self.path} is closed")
+
+    def _bag_metadata(self) -> dict[str, Any]:
+        count = sum(t.count for t in self._topics.values())
+        if count:
+            start, duration = self._start, self._end - self._start
+        else:  # rosbag2 leaves starting_time at time_point::max() when nothing was recorded
+            start, duration = (1 << 63) - 1, 0
+        rel = self.mcap_path.name
+        return {
+            "version": METADATA_VERSION,
+            "storage_identifier": "mcap",
+            "duration": {"nanoseconds": duration},
+            "starting_time": {"nanoseconds_since_epoch": start},
+            "message_count": count,
+            "topics_with_message_count": [
+                {
+                    "topic_metadata": {
+                        "name": t.name,
+                        "type": t.type_name,
+                        "serialization_format": "cdr",
+                        "offered_qos_profiles": [p.rosbag2_mapping() for p in t.qos],
+                        "type_description_hash": schemas.type_hash(t.type_name),
+                    },
+                    "message_count": t.count,
+                }
+                for t in self._topics.values()
+            ],
+            "compression_format": "",
+            "compression_mode": "",
+            "relative_file_paths": [rel],
+            "files": [
+                {
+                    "path": rel,
+                    "starting_time": {"nanoseconds_since_epoch": start},
+                    "duration": {"nanoseconds": duration},
+                    "message_count": count,
+                }
+            ],
+            "custom_data": dict(self._custom) or None,
+            "ros_distro": ROS_DISTRO,
+        }
+
+    def close(self) -> None:
+        """Write the last chunk, the rosbag2 metadata, the summary and ``metadata.yaml``.
+
+        Idempotent. The file is closed even when writing fails.
+        """
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._finish_chunk()
+            info = self._bag_metadata()
+            metadata_offset = self._pos
+            metadata_record = _record(
+                _OP_METADATA, _string("rosbag2") + _string_map({"serialized_metadata": _yaml_dump(info)})
+            )
+            self._write(metadata_record)
+            self._write(_record(_OP_DATA_END, _u32(self._crc)))
+            self._write_summary(metadata_offset, len(metadata_record))
+        finally:
+            self._file.close()
+        text = _yaml_dump({"rosbag2_bagfile_information": info}) + "\n"
+        target = self.path / "metadata.yaml"
+        tmp = self.path / "metadata.yaml.tmp"
+        try:
+            tmp.write_text(text, encoding="utf-8")
+            os.replace(tmp, target)
+        except OSError as exc:
+            raise BagPathError(exc.errno, f"cannot write metadata: {exc.strerror}", str(target)) from None
+
+    def _write_summary(self, metadata_offset: int, metadata_length: int) -> None:
+        summary_start = self._pos
+        summary = bytearray()
+        groups: list[tuple[int, int, int]] = []
+
+        def group(opcode: int, records: Iterable[bytes]) -> None:
+            begin = len(summary)
+            for rec in records:
+                summary.extend(rec)
+            if len(summary) > begin:
+                groups.append((opcode, summary_start + begin, len(summary) - begin))
+
+        counts = [(t.id, t.count) for t in self._topics.values() if t.count]
+        total = sum(c for _, c in counts)
+        stats = b"".join(
+            (
+                _u64(total),
+                _u16(len(self._schemas)),
+                _u32(len(self._topics)),
+                _u32(0),
+                _u32(1),
+                _u32(len(self._chunk_indexes)),
+                _u64(self._start if total else 0),
+                _u64(self._end if total else 0),
+                _u32(10 * len(counts)),
+                b"".join(_u16(cid) + _u64(c) for cid, c in counts),
+            )
+        )
+        group(_OP_SCHEMA, self._schema_records)
+        group(_OP_CHANNEL, self._channel_records)
+        group(_OP_STATISTICS, [_record(_OP_STATISTICS, stats)])
+        group(_OP_CHUNK_INDEX, self._chunk_indexes)
+        group(
+            _OP_METADATA_INDEX,
+            [_record(_OP_METADATA_INDEX, _u64(metadata_offset) + _u64(metadata_length) + _string("rosbag2"))],
+        )
+        summary_offset_start = summary_start + len(summary)
+        for opcode, begin, length in groups:
+            summary.extend(_record(_OP_SUMMARY_OFFSET, bytes((opcode,)) + _u64(begin) + _u64(length)))
+        footer_head = struct.pack("<BQQQ", _OP_FOOTER, 20, summary_start, summary_offset_start)
+        crc = zlib.crc32(footer_head, zlib.crc32(summary))
+        self._write(bytes(summary) + footer_head + _u32(crc) + _MAGIC)
+
+    def __enter__(self) -> BagWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+# --------------------------------------------------------------------------------------------
+# Reader
+# --------------------------------------------------------------------------------------------
+
+
+class TopicInfo(NamedTuple):
+    """One topic of a bag."""
+
+    name: str
+    type: str
+    """Message type, ``pkg/msg/Type``."""
+    count: int
+    """Messages on the topic."""
+    qos: QosProfile | None
+    """First offered QoS profile, ``None`` when none (or none this module represents) is recorded."""
+
+
+def _parse_qos(text: str) -> QosProfile | None:
+    try:
+        profiles = yaml.safe_load(text) if text else None
+        if isinstance(profiles, list) and profiles and isinstance(profiles[0], Mapping):
+            return QosProfile.from_rosbag2(profiles[0])
+    except (yaml.YAMLError, ParameterError):
+        return None
+    return None
+
+
+class _McapFile:
+    """One MCAP file: channels, schemas, counts and messages; scans it when it has no summary."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        try:
+            self._stream = open(path, "rb")  # noqa: SIM115 - closed in close()
+        except OSError as exc:
+            raise BagPathError(exc.errno, f"cannot open bag file: {exc.strerror}", str(path)) from None
+        self.recovered = False
+        self.custom_metadata: dict[str, dict[str, str]] = {}
+        try:
+            self._reader = make_reader(self._stream, validate_crcs=True)
+            header = self._reader.get_header()
+            summary = self._reader.get_summary()
+            if summary is None or summary.statistics is None:
+                raise ValueError("no summary")
+        except Exception as exc:  # any failure of the indexed path means: scan
+            self._scan(exc)
+            return
+        if header.profile != "ros2":
+            self.close()
+            raise BagFormatError(f"{path}: MCAP profile is {header.profile!r}, not 'ros2'")
+        self.schemas = {sid: (s.name, s.encoding, s.data) for sid, s in summary.schemas.items()}
+        self.channels = {
+            cid: (c.topic, c.schema_id, c.message_encoding, dict(c.metadata))
+            for cid, c in summary.channels.items()
+        }
+        self.counts = dict(summary.statistics.channel_message_counts)
+        self.start = summary.statistics.message_start_time
+        self.end = summary.statistics.message_end_time
+        try:
+            for record in self._reader.iter_metadata():
+                self.custom_metadata[record.name] = dict(record.metadata)
+        except Exception as exc:
+            raise BagFormatError(f"{path}: unreadable metadata records ({exc})") from None
+        self._messages: list[tuple[int, int, int, bytes]] | None = None
+
+    def _scan(self, cause: BaseException) -> None:
+        """Read records in file order up to the first damaged one (a crashed writer's file)."""
+        self.recovered = True
+        self.schemas, self.channels, self.counts = {}, {}, {}
+        messages: list[tuple[int, int, int, bytes]] = []
+        self._stream.seek(0)
+        try:
+            if self._stream.read(8) != _MAGIC:
+                self.close()
+                raise BagFormatError(f"{self.path}: not an MCAP file ({cause})")
+            self._stream.seek(0)
+            for position, record in enumerate(StreamReader(self._stream, validate_crcs=True).records):
+                if isinstance(record, Schema):
+                    self.schemas[record.id] = (record.name, record.encoding, record.data)
+                elif isinstance(record, Channel):
+                    self.channels[record.id] = (
+                        record.topic,
+                        record.schema_id,
+                        record.message_encoding,
+                        dict(record.metadata),
+                    )
+                elif isinstance(record, Message):
+                    messages.append((record.log_time, position, record.channel_id, record.data))
+                elif isinstance(record, Metadata):
+                    self.custom_metadata[record.name] = dict(record.metadata)
+        except BagFormatError:
+            raise
+        except Exception:  # the damaged tail ends the scan
+            pass
+        messages.sort(key=lambda m: (m[0], m[1]))
+        for _, _, cid, _ in messages:
+            self.counts[cid] = self.counts.get(cid, 0) + 1
+        self.start = messages[0][0] if messages else 0
+        self.end = messages[-1][0] if messages else 0
+        self._messages = messages
+
+    def type_of(self, cid: int) -> str:
+        sid = self.channels[cid][1]
+        return self.schemas[sid][0] if sid in self.schemas else ""
+
+    def messages(self, topics: set[str] | None) -> Iterator[tuple[int, int, str, str, bytes]]:
+        """``(log_time, order, topic, type, data)`` in log-time order."""
+        if self._messages is not None:
+            for log_time, position, cid, data in self._messages:
+                topic = self.channels[cid][0] if cid in self.channels else None
+                if topic is not None and (topics is None or topic in topics):
+                    yield log_time, position, topic, self.type_of(cid), data
+            return
+        try:
+            for position, (schema, channel, message) in enumerate(
+                self._reader.iter_messages(
+                    topics=None if topics is None else sorted(topics), log_time_order=True
+                )
+            ):
+                yield message.log_time, position, channel.topic, schema.name if schema else "", message.data
+        except BagError:
+            raise
+        except Exception as exc:  # mcap raises assorted errors on damaged files
+            raise BagFormatError(f"{self.path}: cannot read messages ({exc})") from None
+
+    def close(self) -> None:
+        self._stream.close()
+
+
+class BagReader:
+    """Read a rosbag2 MCAP bag: a bag directory or a single ``.mcap`` file.
+
+    A directory's files come from ``metadata.yaml`` (``relative_file_paths``) or, when it has
+    none (a writer that crashed), from the ``.mcap`` files in it. A file without summary is read
+    by scanning up to its first damaged record; :attr:`recovered` then says so.
+
+    Raises:
+        BagPathError: the path does not exist or cannot be read.
+        BagFormatError: not a bag (no MCAP files, bad magic, wrong profile, unsupported
+            file-level compression, unreadable ``metadata.yaml``).
+    """
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        self.path = Path(os.fspath(path))
+        self.metadata: dict[str, Any] | None = None
+        """``rosbag2_bagfile_information`` (from ``metadata.yaml`` or the MCAP metadata record)."""
+        if self.path.is_dir():
+            meta_path = self.path / "metadata.yaml"
+            if meta_path.is_file():
+                try:
+                    doc = yaml.safe_load(meta_path.read_text(encoding="utf-8"))
+                    self.metadata = doc["rosbag2_bagfile_information"]
+                    names = list(self.metadata["relative_file_paths"])
+                except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
+                    raise BagFormatError(f"{meta_path}: unreadable rosbag2 metadata ({exc})") from None
+                if self.metadata.get("compression_mode"):
+                    raise BagFormatError(f"{meta_path}: file compression is not supported")
+                files = [self.path / n for n in names]
+            else:
+                files = sorted(self.path.glob("*.mcap"))
+            if not files:
+                raise BagFormatError(f"{self.path}: no MCAP files in the bag directory")
+        elif self.path.is_file():
+            files = [self.path]
+        else:
+            raise BagPathError(errno.ENOENT, "no such bag", str(self.path))
+        self._files: list[_McapFile] = []
+        try:
+            for f in files:
+                self._files.append(_McapFile(f))
+        except BaseException:
+            self.close()
+            raise
+        if self.metadata is None:
+            for f in self._files:
+                text = f.custom_metadata.get("rosbag2", {}).get("serialized_metadata")
+                if text:
+                    try:
+                        parsed = yaml.safe_load(text)
+                    except yaml.YAMLError:
+                        parsed = None
+                    if isinstance(parsed, dict):
+                        self.metadata = parsed
+                        break
+
+    @property
+    def recovered(self) -> bool:
+        """Whether any file had to be scanned (no summary: the writer did not close it)."""
+        return any(f.recovered for f in self._files)
+
+    @property
+    def custom_data(self) -> dict[str, str]:
+        """``custom_data`` of the bag metadata (empty when none)."""
+        data = (self.metadata or {}).get("custom_data") or {}
+        return {str(k): str(v) for k, v in data.items()}
+
+    @property
+    def start_ns(self) -> int:
+        """Earliest log time, ns (0 for an empty bag)."""
+        starts = [f.start for f in self._files if sum(f.counts.values())]
+        return min(starts) if starts else 0
+
+    @property
+    def end_ns(self) -> int:
+        """Latest log time, ns (0 for an empty bag)."""
+        ends = [f.end for f in self._files if sum(f.counts.values())]
+        return max(ends) if ends else 0
+
+    @property
+    def message_count(self) -> int:
+        """Messages in the bag."""
+        return sum(sum(f.counts.values()) for f in self._files)
+
+    def topics(self) -> list[TopicInfo]:
+        """``(name, type, count, qos)`` per topic, in channel order."""
+        out: dict[str, list[Any]] = {}
+        for f in self._files:
+            for cid, (topic, _sid, _enc, meta) in sorted(f.channels.items()):
+                entry = out.setdefault(
+                    topic, [f.type_of(cid), 0, _parse_qos(meta.get("offered_qos_profiles", ""))]
+                )
+                entry[1] += f.counts.get(cid, 0)
+        return [TopicInfo(name, t, c, q) for name, (t, c, q) in out.items()]
+
+    def definitions(self) -> dict[str, tuple[str, str]]:
+        """``type -> (schema encoding, schema text)`` as stored in the bag."""
+        out = {}
+        for f in self._files:
+            for name, encoding, data in f.schemas.values():
+                out.setdefault(name, (encoding, bytes(data).decode("utf-8")))
+        return out
+
+    def channel_metadata(self) -> dict[str, dict[str, str]]:
+        """``topic -> MCAP channel metadata`` (``offered_qos_profiles``, ``topic_type_hash``)."""
+        out: dict[str, dict[str, str]] = {}
+        for f in self._files:
+            for topic, _sid, _enc, meta in f.channels.values():
+                out.setdefault(topic, dict(meta))
+        return out
+
+    def messages(self, topics: Iterable[str] | None = None) -> Iterator[tuple[str, str, int, bytes]]:
+        """``(topic, type_name, stamp_ns, cdr_bytes)`` in log-time order (ties in file order).
+
+        ``topics`` restricts to those topics (a single string is one topic).
+        """
+        wanted = None if topics is None else ({topics} if isinstance(topics, str) else set(topics))
+        streams = [
+            ((t, i, n, topic, typ, data) for t, n, topic, typ, data in f.messages(wanted))
+            for i, f in enumerate(self._files)
+        ]
+        source = streams[0] if len(streams) == 1 else heapq.merge(*streams, key=lambda m: (m[0], m[1], m[2]))
+        for log_time, _i, _n, topic, typ, data in source:
+            yield topic, typ, log_time, data
+
+    @staticmethod
+    def deserialize(type_name: str, data: bytes | bytearray | memoryview) -> Any:
+        """The rclpy message of ``type_name`` decoded from CDR ``data``.
+
+        Raises:
+            UnknownMessageTypeError: the type's class is not installed.
+        """
+        return deserialize_message(bytes(data), schemas.message_class(type_name))
+
+    def close(self) -> None:
+        """Close the files (idempotent)."""
+        for f in self._files:
+            f.close()
+
+    def __enter__(self) -> BagReader:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
