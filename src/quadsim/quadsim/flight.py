@@ -23,9 +23,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Protocol
 
-import numpy as np
-
 from quad_attitude_ctrl.controller import AttitudeController
+from quad_common.frames import euler_from_quat
 from quad_common.seeds import STREAM_DYNAMICS, STREAM_SENSORS, stream
 from quad_dynamics.core import DynamicsCore, Status
 from quad_position_ctrl.controller import PositionController
@@ -82,7 +81,6 @@ class FlightLog:
     attitude_updates: int = 0
     pos_estimate: tuple = (0.0, 0.0, 0.0)
     att_estimate: tuple = (0.0, 0.0, 0.0)
-    max_rotor_speed: float = 0.0
 
 
 @dataclass
@@ -107,17 +105,6 @@ class FlightResult:
 
 _ZERO = (0.0, 0.0, 0.0)
 _SENSOR_KEYS = ("imu", "baro", "gps", "mocap", "odom")
-
-
-def _euler(q: tuple) -> tuple[float, float, float]:
-    qw, qx, qy, qz = q
-    s = 2.0 * (qw * qy - qz * qx)
-    s = 1.0 if s > 1.0 else (-1.0 if s < -1.0 else s)
-    return (
-        math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy)),
-        math.asin(s),
-        math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz)),
-    )
 
 
 def fly(
@@ -163,7 +150,7 @@ def fly(
             log.t.append(k * dt)
             log.position.append(truth.position)
             log.reference.append(ref.position)
-            log.euler.append(_euler(truth.orientation))
+            log.euler.append(euler_from_quat(truth.orientation))
             log.setpoint.append(att_sp.angles)
             log.thrust.append(thrust_sp.thrust)
             log.pos_estimate = po.adaptation.estimate
@@ -194,11 +181,4 @@ def fly(
         status = Status.COMPLETED
     wall = time.perf_counter() - wall0
     steps = dyn.k
-    x = dyn.plant.x
-    log.max_rotor_speed = max(log.max_rotor_speed, *(abs(v) for v in x[13:17]))
     return FlightResult(scenario, status, steps, steps * dt, wall, log)
-
-
-def rmse(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Per-column root-mean-square of a - b."""
-    return np.sqrt(np.mean((a - b) ** 2, axis=0))

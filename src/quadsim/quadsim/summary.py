@@ -12,9 +12,6 @@ from quadsim.flight import FlightResult
 
 __all__ = ["Summary", "format_summary", "summarize"]
 
-AXES = ("x", "y", "z")
-ANGLES = ("roll", "pitch", "yaw")
-
 
 @dataclass(frozen=True)
 class Summary:
