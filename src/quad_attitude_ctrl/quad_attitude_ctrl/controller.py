@@ -29,7 +29,7 @@ from scipy.linalg import expm
 from quad_common.adaptive import AdaptiveBound, AdaptiveParams
 from quad_common.frames import Vec3
 from quad_common.mixer import Mixer, MixResult
-from quad_common.params import Params, check_len, check_nonneg, check_range
+from quad_common.params import ParameterError, Params, check_len, check_nonneg, check_range
 from quad_common.vehicle import VehicleParams
 from quad_common.wire import Adaptation, AttitudeSetpoint, Odom, RotorSpeeds, ThrustSetpoint, WrenchCmd
 
@@ -134,6 +134,23 @@ class AttitudeController:
         """Change gains in flight (the adaptive estimate is kept)."""
         self.params = dataclasses.replace(self.params, kp=kp, kd=kd)
         self.bound.set_gains(kp, kd)
+
+    def reconfigure(self, params: AttitudeCtrlParams, nominal: VehicleParams | None = None) -> None:
+        """Take a new parameter set in flight (gains, limits, adaptation, filter, nominal model).
+
+        The adaptive estimate is kept, projected onto the new interval (it restarts from
+        ``adaptive.initial`` when adaptation is switched on); the command filter keeps its state
+        unless its frequency or damping changed (then it restarts from the current setpoint).
+        The rate is fixed: a different one raises ParameterError.
+        """
+        if params.rate != self.params.rate:
+            raise ParameterError("rate", f"is fixed while running ({self.params.rate} Hz)")
+        old = self.params
+        estimate, was_on, filt = self.bound.estimate, self.bound.on, self.filter
+        AttitudeController.__init__(self, params, self.nominal if nominal is None else nominal)
+        self.bound.keep(estimate, was_on)
+        if (old.filter_frequency, old.filter_damping) == (params.filter_frequency, params.filter_damping):
+            self.filter = filt
 
     def update(
         self, stamp_ns: int, odom: Odom, attitude: AttitudeSetpoint, thrust: ThrustSetpoint

@@ -106,29 +106,30 @@ class AdaptiveBound:
 
     def sliding(self, e1: Vec3, e2: Vec3) -> Vec3:
         """S per axis."""
-        p12, p22 = self.p12, self.p22
-        return (
-            p12[0] * e1[0] + p22[0] * e2[0],
-            p12[1] * e1[1] + p22[1] * e2[1],
-            p12[2] * e1[2] + p22[2] * e2[2],
-        )
+        a0, a1, a2 = self.p12
+        b0, b1, b2 = self.p22
+        return (a0 * e1[0] + b0 * e2[0], a1 * e1[1] + b1 * e2[1], a2 * e1[2] + b2 * e2[2])
 
     def robust(self, s: Vec3) -> Vec3:
         """The robust term ``+ theta_hat sign(S)`` (or sat(S/eps)) to add to the control."""
         if not self.on:
             return (0.0, 0.0, 0.0)
-        th = self.estimate
+        th0, th1, th2 = self.estimate
+        s0, s1, s2 = s
         eps = self._eps
-        out = []
-        for i in range(3):
-            si = s[i]
-            if eps > 0.0:
-                z = si / eps
-                sw = 1.0 if z > 1.0 else (-1.0 if z < -1.0 else z)
-            else:
-                sw = 1.0 if si > 0.0 else (-1.0 if si < 0.0 else 0.0)
-            out.append(self._sgn * th[i] * sw)
-        return (out[0], out[1], out[2])
+        sgn = self._sgn
+        if eps > 0.0:
+            z = s0 / eps
+            w0 = 1.0 if z > 1.0 else (-1.0 if z < -1.0 else z)
+            z = s1 / eps
+            w1 = 1.0 if z > 1.0 else (-1.0 if z < -1.0 else z)
+            z = s2 / eps
+            w2 = 1.0 if z > 1.0 else (-1.0 if z < -1.0 else z)
+        else:
+            w0 = 1.0 if s0 > 0.0 else (-1.0 if s0 < 0.0 else 0.0)
+            w1 = 1.0 if s1 > 0.0 else (-1.0 if s1 < 0.0 else 0.0)
+            w2 = 1.0 if s2 > 0.0 else (-1.0 if s2 < 0.0 else 0.0)
+        return (sgn * th0 * w0, sgn * th1 * w1, sgn * th2 * w2)
 
     def update(self, s: Vec3, dt: float) -> None:
         """theta_hat += Gamma |S| dt, projected onto [minimum, maximum]."""
@@ -136,17 +137,27 @@ class AdaptiveBound:
             return
         g = self._gamma * dt
         if self._scalar:
-            inc = g * (abs(s[0]) + abs(s[1]) + abs(s[2]))
-            incs = (inc, inc, inc)
+            i0 = i1 = i2 = g * (abs(s[0]) + abs(s[1]) + abs(s[2]))
         else:
-            incs = (g * abs(s[0]), g * abs(s[1]), g * abs(s[2]))
-        lo, hi, th = self._lo, self._hi, self.estimate
-        new = []
-        for i in range(3):
-            v = th[i] + incs[i]
-            new.append(lo[i] if v < lo[i] else (hi[i] if v > hi[i] else v))
-        self.estimate = (new[0], new[1], new[2])
+            i0, i1, i2 = g * abs(s[0]), g * abs(s[1]), g * abs(s[2])
+        lo0, lo1, lo2 = self._lo
+        hi0, hi1, hi2 = self._hi
+        th0, th1, th2 = self.estimate
+        v0, v1, v2 = th0 + i0, th1 + i1, th2 + i2
+        self.estimate = (
+            lo0 if v0 < lo0 else (hi0 if v0 > hi0 else v0),
+            lo1 if v1 < lo1 else (hi1 if v1 > hi1 else v1),
+            lo2 if v2 < lo2 else (hi2 if v2 > hi2 else v2),
+        )
 
     def set_gains(self, kp: Vec3, kd: Vec3) -> None:
         """Recompute the sliding weights after a gain change (estimate kept)."""
         self.p12, self.p22 = sliding_weights(kp, kd, self.params.lyapunov_weight)
+
+    def keep(self, estimate: Vec3, was_on: bool) -> None:
+        """After a reconfiguration: carry ``estimate`` over (projected onto [minimum, maximum])
+        when adaptation was and is on."""
+        if not (self.on and was_on):
+            return
+        lo, hi = self._lo, self._hi
+        self.estimate = tuple(min(max(e, lo[i]), hi[i]) for i, e in enumerate(estimate))  # type: ignore[assignment]

@@ -11,7 +11,7 @@ message); ``*_from_msg`` build the wire tuple from a received message.
 from __future__ import annotations
 
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import PoseStamped, Transform, Twist, Vector3Stamped, WrenchStamped
+from geometry_msgs.msg import AccelStamped, PoseStamped, Transform, Twist, Vector3Stamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, Imu, JointState, NavSatFix, NavSatStatus
@@ -19,6 +19,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectory
 
 from quad_common.topics import by_key
 from quad_common.wire import (
+    Accel,
     Adaptation,
     AttitudeSetpoint,
     BaroSample,
@@ -58,6 +59,7 @@ def new_message(key: str):
         "gt_rotors": JointState,
         "motor_cmd": JointState,
         "gt_disturbance": WrenchStamped,
+        "gt_accel": AccelStamped,
         "thrust_sp": WrenchStamped,
         "wrench_cmd": WrenchStamped,
         "imu": Imu,
@@ -107,6 +109,13 @@ def fill_odom(msg: Odometry, w: Odom) -> Odometry:
     t = msg.twist.twist
     t.linear.x, t.linear.y, t.linear.z = w.linear_velocity
     t.angular.x, t.angular.y, t.angular.z = w.angular_velocity
+    return msg
+
+
+def fill_accel(msg: AccelStamped, w: Accel) -> AccelStamped:
+    set_stamp(msg.header.stamp, w.stamp_ns)
+    a = msg.accel.linear
+    a.x, a.y, a.z = w.linear
     return msg
 
 
@@ -202,6 +211,7 @@ FILL = {
     "gt_rotors": fill_rotors,
     "motor_cmd": fill_rotors,
     "gt_disturbance": fill_disturbance,
+    "gt_accel": fill_accel,
     "imu": fill_imu,
     "baro": fill_baro,
     "gps": fill_gps,
@@ -257,3 +267,31 @@ def attitude_sp_from_msg(msg: Vector3Stamped) -> AttitudeSetpoint:
 
 def thrust_from_msg(msg: WrenchStamped) -> ThrustSetpoint:
     return ThrustSetpoint(stamp_ns(msg.header.stamp), msg.wrench.force.z)
+
+
+def accel_from_msg(msg: AccelStamped) -> Accel:
+    a = msg.accel.linear
+    return Accel(stamp_ns(msg.header.stamp), (a.x, a.y, a.z))
+
+
+def clock_from_msg(msg: Clock) -> int:
+    """Simulation time of a /clock message, ns."""
+    return stamp_ns(msg.clock)
+
+
+FROM_MSG = {
+    "clock": clock_from_msg,
+    "gt_odom": odom_from_msg,
+    "odom": odom_from_msg,
+    "gt_accel": accel_from_msg,
+    "motor_cmd": rotors_from_msg,
+    "reference": reference_from_msg,
+    "attitude_sp": attitude_sp_from_msg,
+    "thrust_sp": thrust_from_msg,
+}
+"""Contract key -> builder of its wire value from a received message (the topics nodes read)."""
+
+
+def message_class(key: str) -> type:
+    """The rclpy message class of contract topic ``key``."""
+    return type(new_message(key))

@@ -18,6 +18,7 @@ from typing import NamedTuple
 from quad_common.frames import Quat, Vec3
 
 __all__ = [
+    "Accel",
     "Adaptation",
     "AttitudeSetpoint",
     "BaroSample",
@@ -31,6 +32,15 @@ __all__ = [
     "ThrustSetpoint",
     "WrenchCmd",
 ]
+
+
+class Accel(NamedTuple):
+    """geometry_msgs/AccelStamped, frame ``world``: the plant's kinematic acceleration (what the
+    IMU model needs and an Odometry does not carry). ``linear`` is world ENU, m/s^2, gravity not
+    included; angular acceleration is not published (zero)."""
+
+    stamp_ns: int
+    linear: Vec3
 
 
 class Odom(NamedTuple):

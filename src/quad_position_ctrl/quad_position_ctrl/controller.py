@@ -31,7 +31,7 @@ from typing import Literal, NamedTuple
 
 from quad_common.adaptive import AdaptiveBound, AdaptiveParams
 from quad_common.frames import Vec3
-from quad_common.params import Params, check_len, check_nonneg, check_range
+from quad_common.params import ParameterError, Params, check_len, check_nonneg, check_range
 from quad_common.vehicle import VehicleParams
 from quad_common.wire import Adaptation, AttitudeSetpoint, Odom, ReferencePoint, ThrustSetpoint
 
@@ -110,6 +110,19 @@ class PositionController:
         """Change gains in flight (the adaptive estimate is kept)."""
         self.params = dataclasses.replace(self.params, kp=kp, kd=kd, k1=k1)
         self.bound.set_gains(kp, kd)
+
+    def reconfigure(self, params: PositionCtrlParams, nominal: VehicleParams | None = None) -> None:
+        """Take a new parameter set in flight (gains, limits, adaptation, nominal model).
+
+        The adaptive estimate is kept, projected onto the new interval (it restarts from
+        ``adaptive.initial`` when adaptation is switched on). The rate is fixed: a different
+        one raises ParameterError.
+        """
+        if params.rate != self.params.rate:
+            raise ParameterError("rate", f"is fixed while running ({self.params.rate} Hz)")
+        estimate, was_on = self.bound.estimate, self.bound.on
+        PositionController.__init__(self, params, self.nominal if nominal is None else nominal)
+        self.bound.keep(estimate, was_on)
 
     def update(self, stamp_ns: int, odom: Odom, ref: ReferencePoint) -> PositionOutput:
         """One outer-loop step at ``stamp_ns`` from the latest measured state and reference."""

@@ -1,12 +1,15 @@
 """``quadsim``: the project's command.
 
     quadsim scenarios
-    quadsim run SCENARIO [--mode direct] [--bag PATH] [--overwrite] [--duration S] [--seed N]
-                         [--controller adaptive|pd] [--set KEY=VALUE ...] [--quiet]
+    quadsim run SCENARIO [--mode processes|single|direct] [--bag PATH] [--overwrite]
+                         [--duration S] [--seed N] [--controller adaptive|pd]
+                         [--set KEY=VALUE ...] [--domain-id N] [--rtf R] [--timeout S] [--quiet]
+    quadsim params SCENARIO [--out FILE] [...the same scenario options]
 
 Exit codes: 0 the simulation ran (a vehicle that left the envelope is a result, reported in the
-summary's status line, not an error); 2 bad arguments, scenario, parameters or bag path (one
-line naming file, key and reason; nothing written).
+summary's status line, not an error); 1 the node graph failed (a node died, a message is
+missing from the bag); 2 bad arguments, scenario, parameters or bag path (one line naming file,
+key and reason; nothing written); 130 interrupted (SIGINT/SIGTERM; the bag is closed).
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from quadsim.scenario import ScenarioError, load_raw, load_scenario, shipped_scenarios
 
@@ -28,10 +32,38 @@ def _parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     sub.add_parser("scenarios", help="list the scenarios that ship, one line each")
     r = sub.add_parser("run", help="fly a scenario")
-    r.add_argument("scenario", help="shipped scenario name or path to a YAML file")
-    r.add_argument("--mode", choices=["direct"], default="direct", help="direct: the ROS-free loop")
+    _scenario_args(r)
+    r.add_argument(
+        "--mode",
+        choices=["processes", "single", "direct"],
+        default="processes",
+        help="processes: each node in its own process (default); single: all nodes in this process; "
+        "direct: the ROS-free loop",
+    )
     r.add_argument("--bag", metavar="PATH", help="write the run as a rosbag2 MCAP bag directory")
     r.add_argument("--overwrite", action="store_true", help="replace an existing bag at PATH")
+    r.add_argument(
+        "--domain-id", type=int, metavar="N", help="join ROS domain N (default: a free one, localhost only)"
+    )
+    r.add_argument(
+        "--rtf",
+        type=float,
+        metavar="R",
+        help="free-running at R times real time instead of lockstep (node graph modes)",
+    )
+    r.add_argument(
+        "--timeout", type=float, default=2.0, metavar="S", help="lockstep wait for a missing input, s"
+    )
+    r.add_argument("--log-dir", metavar="DIR", help="keep the params file and node logs here")
+    r.add_argument("--quiet", action="store_true", help="no progress line")
+    q = sub.add_parser("params", help="write the ROS 2 params file of every node for a scenario")
+    _scenario_args(q)
+    q.add_argument("--out", metavar="FILE", help="file to write (default: standard output)")
+    return p
+
+
+def _scenario_args(r: argparse.ArgumentParser) -> None:
+    r.add_argument("scenario", help="shipped scenario name or path to a YAML file")
     r.add_argument("--duration", type=float, metavar="S", help="simulated seconds (overrides the scenario)")
     r.add_argument("--seed", type=int, metavar="N", help="random seed (overrides the scenario)")
     r.add_argument(
@@ -44,8 +76,6 @@ def _parser() -> argparse.ArgumentParser:
         metavar="KEY=VALUE",
         help="override a scenario key by dotted path",
     )
-    r.add_argument("--quiet", action="store_true", help="no progress line")
-    return p
 
 
 def _cmd_scenarios() -> int:
@@ -59,17 +89,74 @@ def _cmd_scenarios() -> int:
     return EXIT_OK
 
 
-def _cmd_run(args: argparse.Namespace) -> int:
-    from quadsim.flight import fly
-    from quadsim.summary import format_summary, summarize
+def _load(args: argparse.Namespace):
+    return load_scenario(
+        args.scenario, args.set, duration=args.duration, seed=args.seed, controller=args.controller
+    )
+
+
+def _cmd_params(args: argparse.Namespace) -> int:
+    from quadsim.launch import node_parameters, write_params_file
 
     try:
-        scenario = load_scenario(
-            args.scenario, args.set, duration=args.duration, seed=args.seed, controller=args.controller
-        )
+        scenario = _load(args)
     except ScenarioError as exc:
         print(f"quadsim: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    params = node_parameters(scenario)
+    params["dynamics_node"]["wait_for_nodes"] = [n for n in params if n != "dynamics_node"]
+    if args.out:
+        write_params_file(Path(args.out), params)
+    else:
+        import tempfile
+
+        with tempfile.TemporaryDirectory() as tmp:
+            print(write_params_file(Path(tmp) / "p.yaml", params).read_text(), end="")
+    return EXIT_OK
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    try:
+        scenario = _load(args)
+        if args.mode != "direct":
+            from quadsim.launch import node_parameters
+
+            node_parameters(scenario)  # every value must have a ROS form: fail before flying
+    except ScenarioError as exc:
+        print(f"quadsim: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    if args.timeout is not None and not 0.01 <= args.timeout <= 3600:
+        print(f"quadsim: --timeout: must lie in [0.01, 3600] s, got {args.timeout}", file=sys.stderr)
+        return EXIT_USAGE
+    if args.rtf is not None and not 1e-3 <= args.rtf <= 1e3:
+        print(f"quadsim: --rtf: must lie in [0.001, 1000], got {args.rtf}", file=sys.stderr)
+        return EXIT_USAGE
+    if args.mode == "direct":
+        return _run_direct(args, scenario)
+    return _run_graph(args, scenario)
+
+
+def _progress_printer(args: argparse.Namespace):
+    if args.quiet or not sys.stderr.isatty():
+        return None
+
+    def progress(info: dict) -> None:
+        err = info.get("error")
+        err_s = f"   |e| {err:6.3f} m (max {info.get('max_error', err):6.3f})" if err is not None else ""
+        print(
+            f"\r t = {info['t']:7.2f} s   {info['rtf']:5.2f}x real time{err_s}",
+            end="",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    return progress
+
+
+def _run_direct(args: argparse.Namespace, scenario) -> int:
+    from quadsim.flight import fly
+    from quadsim.summary import format_summary, summarize
+
     sink = None
     if args.bag:
         from quadsim.bag import BagError
@@ -101,11 +188,81 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _run_graph(args: argparse.Namespace, scenario) -> int:
+    import shutil
+    import tempfile
+
+    from quad_dynamics.core import Status
+    from quadsim.bag import BagError
+    from quadsim.launch import LaunchError, run_graph
+    from quadsim.record import open_bag
+    from quadsim.summary import format_summary, result_from_bag, summarize
+
+    tmp = None
+    bag_path = args.bag
+    if not bag_path:
+        tmp = tempfile.mkdtemp(prefix="quadsim-bag-")
+        bag_path = str(Path(tmp) / "run")
+    try:
+        writer = open_bag(bag_path, scenario, mode=args.mode, overwrite=args.overwrite)
+    except (BagError, OSError) as exc:
+        print(f"quadsim: cannot write bag: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    progress = _progress_printer(args)
+    try:
+        try:
+            run = run_graph(
+                scenario,
+                writer,
+                mode=args.mode,
+                domain_id=args.domain_id,
+                lockstep=args.rtf is None,
+                timeout=args.timeout,
+                realtime_factor=args.rtf or 1.0,
+                progress=progress,
+                log_dir=Path(args.log_dir) if args.log_dir else None,
+            )
+        except LaunchError as exc:
+            print(f"quadsim: {exc}", file=sys.stderr)
+            return EXIT_USAGE
+        finally:
+            writer.close()
+        if progress is not None:
+            print(file=sys.stderr)
+        status = Status.COMPLETED if run.status == "completed" else _status_of(run.reason)
+        result = result_from_bag(bag_path, scenario, status, run.wall_time)
+        print(format_summary(summarize(result), scenario.duration))
+        print(f"{'topic':42} {'messages':>9}")
+        for name, count in run.counts.items():
+            print(f"{name:42} {count:9d}")
+        extra = f", {run.timeouts} lockstep timeouts" if run.timeouts else ""
+        print(f"mode {run.mode}: {run.status}{extra}" + (f" -- {run.reason}" if run.reason else ""))
+        if run.exit_code != 0 and run.log_dir is not None:
+            print(f"node logs: {run.log_dir}")
+        if tmp is None:
+            print(f"bag {bag_path} ({sum(run.counts.values())} messages on {len(run.counts)} topics)")
+        return run.exit_code
+    finally:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _status_of(reason: str):
+    from quad_dynamics.core import Status
+
+    for st in Status:
+        if st is not Status.COMPLETED and st is not Status.RUNNING and st.value in reason:
+            return st
+    return Status.RUNNING
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``quadsim`` console script."""
     args = _parser().parse_args(argv)
     if args.command == "scenarios":
         return _cmd_scenarios()
+    if args.command == "params":
+        return _cmd_params(args)
     return _cmd_run(args)
 
 

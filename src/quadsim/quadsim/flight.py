@@ -2,7 +2,8 @@
 
 At each step k (t = k dt), exactly as the lockstep node graph does (quad_common.schedule):
 
-1. dynamics publishes the ground truth of step k (and /clock = k dt);
+1. dynamics publishes the ground truth of step k (and /clock = k dt; the kinematic acceleration
+   when the IMU is due);
 2. sensors sample it (each sensor when due) -> imu, baro, gps, mocap/pose, odom;
 3. reference and position controller, when due at the position rate, from the latest odom;
 4. attitude controller, when due, from the latest odom and setpoints -> motor command;
@@ -26,10 +27,12 @@ from typing import Protocol
 from quad_attitude_ctrl.controller import AttitudeController
 from quad_common.frames import euler_from_quat
 from quad_common.seeds import STREAM_DYNAMICS, STREAM_SENSORS, stream
+from quad_common.wire import Accel, RotorSpeeds
 from quad_dynamics.core import DynamicsCore, Status
 from quad_position_ctrl.controller import PositionController
 from quad_reference.trajectories import make_reference, to_wire
 from quad_sensors.sensors import SensorSuite
+from quadsim.graph import graph_config
 from quadsim.scenario import Scenario
 
 __all__ = ["FlightLog", "FlightResult", "Sink", "Stages", "fly"]
@@ -46,18 +49,17 @@ class Stages:
     """The five cores of one vehicle, built from a scenario as the five nodes build them."""
 
     def __init__(self, scenario: Scenario) -> None:
-        sc = scenario
-        ctrl = sc.controller.effective()
-        self.scenario = sc
+        g = graph_config(scenario)
+        self.scenario = scenario
+        self.config = g
+        d, s, r, p, a = g.dynamics, g.sensors, g.reference, g.position, g.attitude
         self.dynamics = DynamicsCore(
-            sc.plant, sc.environment, sc.envelope, stream(sc.seed, STREAM_DYNAMICS), sc.dt, sc.duration
+            d.plant, d.environment, d.envelope, stream(d.seed, STREAM_DYNAMICS), g.dt, g.duration
         )
-        self.sensors = SensorSuite(
-            sc.sensors, stream(sc.seed, STREAM_SENSORS), sc.dt, g=sc.plant.vehicle.gravity
-        )
-        self.reference = make_reference(sc.reference)
-        self.position = PositionController(ctrl.position, ctrl.nominal)
-        self.attitude = AttitudeController(ctrl.attitude, ctrl.nominal)
+        self.sensors = SensorSuite(s.sensors, stream(s.seed, STREAM_SENSORS), g.dt, g=s.gravity)
+        self.reference = make_reference(r.reference)
+        self.position = PositionController(p.controller, p.nominal)
+        self.attitude = AttitudeController(a.controller, a.nominal)
 
 
 @dataclass
@@ -104,6 +106,7 @@ class FlightResult:
 
 
 _ZERO = (0.0, 0.0, 0.0)
+_REST = (0.0, 0.0, 0.0, 0.0)
 _SENSOR_KEYS = ("imu", "baro", "gps", "mocap", "odom")
 
 
@@ -132,7 +135,9 @@ def fly(
     for k in range(n):
         stamp = k * step_ns
         truth = dyn.truth()
-        out = sens.step(k, truth, dyn.acceleration() if imu_n and k % imu_n == 0 else _ZERO)
+        accel_due = imu_n and k % imu_n == 0
+        acc = dyn.acceleration() if accel_due else _ZERO
+        out = sens.step(k, truth, acc)
         if out.measured is not None:
             odom = out.measured
         if write is not None:
@@ -140,6 +145,8 @@ def fly(
             write("gt_odom", stamp, truth)
             write("gt_rotors", stamp, dyn.rotor_speeds())
             write("gt_disturbance", stamp, dyn.disturbance())
+            if accel_due:
+                write("gt_accel", stamp, Accel(stamp, acc))
             for key, value in zip(_SENSOR_KEYS, out[1:], strict=False):
                 if value is not None:
                     write(key, stamp, value)
@@ -161,17 +168,23 @@ def fly(
                 write("attitude_sp", stamp, att_sp)
                 write("thrust_sp", stamp, thrust_sp)
                 write("pos_adapt", stamp, po.adaptation)
-        if att_sp is not None and k % n_att == 0:
-            ao = att.update(stamp, odom, att_sp, thrust_sp)
-            cmd = ao.motor.speeds
-            log.attitude_updates += 1
-            log.att_estimate = ao.adaptation.estimate
-            if ao.mix.saturated:
-                log.mixer_saturations += 1
-            if write is not None:
-                write("motor_cmd", stamp, ao.motor)
-                write("wrench_cmd", stamp, ao.wrench)
-                write("att_adapt", stamp, ao.adaptation)
+        if k % n_att == 0:
+            if att_sp is not None and odom is not None:
+                ao = att.update(stamp, odom, att_sp, thrust_sp)
+                cmd = ao.motor.speeds
+                log.attitude_updates += 1
+                log.att_estimate = ao.adaptation.estimate
+                if ao.mix.saturated:
+                    log.mixer_saturations += 1
+                if write is not None:
+                    write("motor_cmd", stamp, ao.motor)
+                    write("wrench_cmd", stamp, ao.wrench)
+                    write("att_adapt", stamp, ao.adaptation)
+            else:
+                # No measured state or setpoint yet: rotors at rest (the node does the same).
+                cmd = _REST
+                if write is not None:
+                    write("motor_cmd", stamp, RotorSpeeds(stamp, _REST))
         status = dyn.step(cmd)
         if progress is not None and k % progress_every == 0:
             progress(k, log)

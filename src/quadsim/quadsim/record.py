@@ -13,10 +13,26 @@ import yaml
 from quad_common import msgs
 from quad_common.params import to_mapping
 from quad_common.topics import CONTRACT, resolve
-from quadsim.bag import BagWriter
+from quadsim.bag import BagWriter, QosProfile
 from quadsim.scenario import Scenario
 
-__all__ = ["BagSink"]
+__all__ = ["CONTRACT_QOS_PROFILE", "BagSink", "open_bag"]
+
+CONTRACT_QOS_PROFILE = QosProfile(durability="transient_local", depth=1000)
+"""The QoS every contract publisher offers (quad_common.rosnode.CONTRACT_QOS), as a bag records it."""
+
+
+def open_bag(path: Path | str, scenario: Scenario, *, mode: str, overwrite: bool = False) -> BagWriter:
+    """A bag writer for a run of ``scenario``: the scenario (fully resolved, as YAML) in the bag's
+    custom metadata under ``quadsim.scenario``, with its name, ``quadsim.controller`` and
+    ``quadsim.mode``. Refuses an existing bag unless ``overwrite``."""
+    custom = {
+        "quadsim.scenario": yaml.safe_dump(to_mapping(scenario), sort_keys=False),
+        "quadsim.scenario_name": scenario.name,
+        "quadsim.controller": scenario.controller.type,
+        "quadsim.mode": mode,
+    }
+    return BagWriter(path, overwrite=overwrite, custom_data=custom)
 
 
 class BagSink:
@@ -35,13 +51,7 @@ class BagSink:
         mode: str = "direct",
         overwrite: bool = False,
     ) -> None:
-        custom = {
-            "quadsim.scenario": yaml.safe_dump(to_mapping(scenario), sort_keys=False),
-            "quadsim.scenario_name": scenario.name,
-            "quadsim.controller": scenario.controller.type,
-            "quadsim.mode": mode,
-        }
-        self.writer = BagWriter(path, overwrite=overwrite, custom_data=custom)
+        self.writer = open_bag(path, scenario, mode=mode, overwrite=overwrite)
         self.path = Path(path)
         self._names: dict[str, str] = {}
         self._msgs: dict[str, object] = {}
@@ -49,7 +59,7 @@ class BagSink:
         self.counts: dict[str, int] = {}
         for topic in CONTRACT:
             name = resolve(topic.name, namespace)
-            self.writer.add_topic(name, topic.type_name)
+            self.writer.add_topic(name, topic.type_name, CONTRACT_QOS_PROFILE)
             self._names[topic.key] = name
             self._msgs[topic.key] = msgs.new_message(topic.key)
             self.counts[name] = 0

@@ -89,7 +89,13 @@ class Rates:
     """Decimations (in simulation steps) of every periodic activity."""
 
     position: int
+    """Position loop and reference."""
     attitude: int
+    """Attitude loop (motor commands)."""
+    imu: int = 0
+    """IMU samples and the plant's ground-truth acceleration (0: IMU disabled)."""
+    measured: int = 0
+    """Measured state ``odom`` (0: disabled)."""
 
 
 @dataclass(frozen=True)
@@ -128,9 +134,16 @@ class Scenario(Params):
     def rates(self) -> Rates:
         """The loop decimations; ParameterError naming the key when a rate does not divide dt."""
         c = self.controller
+        s = self.sensors
+        imu = decimation(s.imu.rate_hz, self.dt, "sensors.imu.rate_hz") if s.imu.enabled else 0
+        meas_rate = s.measured.rate_hz if s.measured.rate_hz is not None else s.imu.rate_hz
+        key = "sensors.measured.rate_hz" if s.measured.rate_hz is not None else "sensors.imu.rate_hz"
+        measured = decimation(meas_rate, self.dt, key) if s.measured.enabled else 0
         return Rates(
             decimation(c.position.rate, self.dt, "controller.position.rate"),
             decimation(c.attitude.rate, self.dt, "controller.attitude.rate"),
+            imu,
+            measured,
         )
 
     @property

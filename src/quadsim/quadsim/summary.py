@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from quad_dynamics.core import Status
-from quadsim.flight import FlightResult
+from quadsim.flight import FlightLog, FlightResult
+from quadsim.scenario import Scenario
 
-__all__ = ["Summary", "format_summary", "summarize"]
+__all__ = ["Summary", "format_summary", "result_from_bag", "summarize"]
 
 
 @dataclass(frozen=True)
@@ -115,3 +117,78 @@ def format_summary(s: Summary, duration: float) -> str:
         f"wall time {s.wall_time:.2f} s   real-time factor {s.real_time_factor:.1f}",
     ]
     return "\n".join(lines)
+
+
+def result_from_bag(path: str | Path, scenario: Scenario, status: Status, wall_time: float) -> FlightResult:
+    """The :class:`FlightResult` of a recorded run, rebuilt from its bag (any mode).
+
+    Tracking samples are taken at the position-loop stamps (as the direct loop logs them).
+    Mixer saturations are recounted by mixing each recorded ``wrench_cmd`` again with the
+    controller's nominal model (the mixer is a pure function); tilt-clamp activations are the
+    attitude setpoints whose tilt ``acos(cos phi_d cos theta_d)`` is at ``max_tilt``.
+    """
+    from quad_common.frames import euler_from_quat
+    from quad_common.mixer import Mixer
+    from quadsim.bag import BagReader
+    from quadsim.graph import graph_config
+
+    g = graph_config(scenario)
+    ns = "/quad"
+    names = {
+        key: f"{ns}/{rel}"
+        for key, rel in (
+            ("gt_odom", "ground_truth/odom"),
+            ("reference", "reference"),
+            ("attitude_sp", "attitude_setpoint"),
+            ("thrust_sp", "thrust_setpoint"),
+            ("pos_adapt", "position_ctrl/adaptation"),
+            ("att_adapt", "attitude_ctrl/adaptation"),
+            ("wrench_cmd", "wrench_cmd"),
+        )
+    }
+    key_of = {v: k for k, v in names.items()}
+    mixer = Mixer(g.attitude.nominal, g.attitude.controller.mixer_limits)
+    max_tilt = g.position.controller.max_tilt
+    truth: dict[int, tuple] = {}
+    per_stamp: dict[int, dict[str, object]] = {}
+    log = FlightLog()
+    last_clock = -1
+    with BagReader(path) as bag:
+        for topic, type_name, stamp, data in bag.messages(set(names.values()) | {"/clock"}):
+            if topic == "/clock":
+                last_clock = max(last_clock, stamp)
+                continue
+            key = key_of[topic]
+            msg = BagReader.deserialize(type_name, data)
+            if key == "gt_odom":
+                p, o = msg.pose.pose.position, msg.pose.pose.orientation
+                truth[stamp] = ((p.x, p.y, p.z), euler_from_quat((o.w, o.x, o.y, o.z)))
+            elif key == "wrench_cmd":
+                f, t = msg.wrench.force, msg.wrench.torque
+                log.attitude_updates += 1
+                if mixer.mix(f.z, t.x, t.y, t.z).saturated:
+                    log.mixer_saturations += 1
+            elif key == "att_adapt":
+                v = msg.vector
+                log.att_estimate = (v.x, v.y, v.z)
+            else:
+                per_stamp.setdefault(stamp, {})[key] = msg
+    for stamp in sorted(per_stamp):
+        item = per_stamp[stamp]
+        if stamp not in truth or not {"reference", "attitude_sp", "thrust_sp"} <= item.keys():
+            continue
+        ref = item["reference"].points[0].transforms[0].translation
+        sp = item["attitude_sp"].vector
+        log.t.append(stamp * 1e-9)
+        log.position.append(truth[stamp][0])
+        log.euler.append(truth[stamp][1])
+        log.reference.append((ref.x, ref.y, ref.z))
+        log.setpoint.append((sp.x, sp.y, sp.z))
+        log.thrust.append(item["thrust_sp"].wrench.force.z)
+        if math.acos(max(-1.0, min(1.0, math.cos(sp.x) * math.cos(sp.y)))) >= max_tilt - 1e-9:
+            log.tilt_clamps += 1
+        if "pos_adapt" in item:
+            v = item["pos_adapt"].vector
+            log.pos_estimate = (v.x, v.y, v.z)
+    steps = (last_clock // round(scenario.dt * 1e9)) + 1 if last_clock >= 0 else 0
+    return FlightResult(scenario, status, steps, steps * scenario.dt, wall_time, log)

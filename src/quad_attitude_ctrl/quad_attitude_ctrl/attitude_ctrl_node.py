@@ -1,0 +1,80 @@
+"""attitude_ctrl_node: the inner loop, law (14), the inverse mixer and rotor-speed commands.
+
+Subscribes ``odom`` (the measured state: orientation and body rates; the paper assumes attitude
+and its first derivative are measured, and ``odom`` is where the sensors node puts them -- the
+gyro rates, the AHRS or motion-capture attitude), ``attitude_setpoint`` and ``thrust_setpoint``;
+at each of its steps publishes ``motor_cmd`` (sensor_msgs/JointState, velocity = commanded rotor
+speeds, rad/s), ``wrench_cmd`` (U1..U4 before saturation) and ``attitude_ctrl/adaptation``,
+through :class:`quad_attitude_ctrl.controller.AttitudeController`.
+
+Without a measured state or setpoints (only when an input was lost), it commands the rotors at
+rest. Gains, limits, adaptation, filter and nominal model may change in flight; the rate and
+input decimations are read-only.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from quad_attitude_ctrl.config import AttitudeCtrlConfig
+from quad_attitude_ctrl.controller import AttitudeController
+from quad_common.lockstep import InputSpec, Step
+from quad_common.rosnode import GraphNode, main_for
+from quad_common.rosparams import ParamBinding
+from quad_common.schedule import decimation
+from quad_common.wire import RotorSpeeds
+
+__all__ = ["AttitudeCtrlNode", "main"]
+
+_READ_ONLY = ("controller.rate", "odom_decimation", "setpoint_decimation")
+_REST = (0.0, 0.0, 0.0, 0.0)
+
+
+class AttitudeCtrlNode(GraphNode):
+    """The inner loop of one vehicle as a node (see the module docstring)."""
+
+    def __init__(self, **kwargs: object) -> None:
+        super().__init__("attitude_ctrl_node", **kwargs)
+        self.binding = ParamBinding(
+            self, AttitudeCtrlConfig(), read_only=_READ_ONLY, on_change=self._reconfigure
+        )
+        cfg = self.binding.value
+        self.controller = AttitudeController(cfg.controller, cfg.nominal)
+        n = decimation(cfg.controller.rate, self.dt, "controller.rate")
+        for key in ("motor_cmd", "wrench_cmd", "att_adapt"):
+            self.publisher(key)
+        self.saturations = 0
+        self.setup_inputs(
+            n,
+            [
+                InputSpec("odom", cfg.odom_decimation),
+                InputSpec("attitude_sp", cfg.setpoint_decimation),
+                InputSpec("thrust_sp", cfg.setpoint_decimation),
+            ],
+        )
+
+    def _reconfigure(self, cfg: AttitudeCtrlConfig) -> None:
+        self.controller.reconfigure(cfg.controller, cfg.nominal)
+        self.get_logger().info("parameters changed: acting from the next step")
+
+    def compute(self, step: Step) -> None:
+        v = step.values
+        odom, att, thrust = v.get("odom"), v.get("attitude_sp"), v.get("thrust_sp")
+        if odom is None or att is None or thrust is None:
+            self.publish("motor_cmd", RotorSpeeds(step.stamp_ns, _REST))
+            return
+        out = self.controller.update(step.stamp_ns, odom, att, thrust)
+        if out.mix.saturated:
+            self.saturations += 1
+        self.publish("motor_cmd", out.motor)
+        self.publish("wrench_cmd", out.wrench)
+        self.publish("att_adapt", out.adaptation)
+
+
+def main(args: list[str] | None = None) -> int:
+    """``ros2 run quad_attitude_ctrl attitude_ctrl_node``."""
+    return main_for(AttitudeCtrlNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,205 @@
+"""The lockstep rule of the node graph, as a pure object every node holds (no rclpy).
+
+The schedule (:mod:`quad_common.schedule`): the base step is ``step_ns``; a node with decimation
+``n`` computes at the steps k with ``k % n == 0`` and stamps what it publishes ``k * step_ns``;
+each of its inputs comes from a producer with its own decimation ``m`` that publishes at every
+one of its due steps. At step k the value of an input is the producer's message stamped
+``m * floor(k / m) * step_ns`` (the latest one due at or before k: zero-order hold).
+
+:class:`Gate` applies that rule to the messages as they arrive, in any order and from any
+number of processes:
+
+- :meth:`Gate.offer` buffers a message by its stamp (messages of one input arrive in stamp
+  order: one publisher, reliable QoS);
+- :meth:`Gate.ready` is true when, for every input, the message required by the next due step
+  has arrived (or a later one: then the required one was never sent, and the latest one at or
+  before the required stamp is used);
+- :meth:`Gate.take` returns that step and the value of each input at it, and moves on to the
+  next due step.
+
+A node may therefore compute a step before the plant has reached it, when every input it
+needs is already held (the attitude loop between two measured-state samples): its result is
+the same, because it depends only on those inputs and on the node's own past. The plant never
+runs ahead: it needs the motor command of every step.
+
+A missing producer never deadlocks the graph: :meth:`Gate.force` proceeds with what is held,
+counting the inputs it had to do without, and marks them *lost*; a lost input is not waited for
+again until a message of it arrives. The node decides when to force (a wall-clock timeout).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Iterable, Mapping
+from typing import Any, NamedTuple
+
+__all__ = ["Gate", "InputSpec", "Step"]
+
+
+class InputSpec(NamedTuple):
+    """One input of a node."""
+
+    name: str
+    """Identifier (the contract key, e.g. ``"odom"``)."""
+    decimation: int
+    """Decimation of its producer (it publishes at steps ``k % decimation == 0``)."""
+
+
+class Step(NamedTuple):
+    """A step a node may compute now."""
+
+    k: int
+    """Step index."""
+    stamp_ns: int
+    """``k * step_ns``, ns."""
+    values: dict[str, Any]
+    """Input name -> the value of that input at k (None if nothing was ever received)."""
+    missing: tuple[str, ...]
+    """Inputs whose required message had not arrived (only after :meth:`Gate.force`)."""
+
+
+class _Input:
+    __slots__ = ("buf", "lost", "n", "name")
+
+    def __init__(self, name: str, n: int) -> None:
+        self.name = name
+        self.n = n
+        self.buf: deque[tuple[int, Any]] = deque()
+        self.lost = False
+
+
+class Gate:
+    """When a node with decimation ``decimation`` may compute its next step.
+
+    Args:
+        step_ns: base step, ns (> 0).
+        decimation: the node's own decimation (>= 1).
+        inputs: the node's inputs with their producers' decimations.
+        start_k: first step to compute (a multiple of ``decimation``).
+        end_k: last step that may be computed (inclusive), None for no end.
+
+    Raises:
+        ValueError: a non-positive step or decimation, a duplicate input name, or ``start_k``
+            not a due step.
+    """
+
+    def __init__(
+        self,
+        step_ns: int,
+        decimation: int,
+        inputs: Iterable[InputSpec],
+        *,
+        start_k: int = 0,
+        end_k: int | None = None,
+    ) -> None:
+        if step_ns <= 0:
+            raise ValueError(f"step_ns must be > 0, got {step_ns}")
+        if decimation < 1:
+            raise ValueError(f"decimation must be >= 1, got {decimation}")
+        if start_k < 0 or start_k % decimation:
+            raise ValueError(f"start_k {start_k} is not a due step of decimation {decimation}")
+        self.step_ns = step_ns
+        self.decimation = decimation
+        self.next_k = start_k
+        """The next step to compute."""
+        self.end_k = end_k
+        self._inputs: dict[str, _Input] = {}
+        for spec in inputs:
+            if spec.name in self._inputs:
+                raise ValueError(f"input {spec.name!r} given twice")
+            if spec.decimation < 1:
+                raise ValueError(f"input {spec.name!r}: decimation must be >= 1, got {spec.decimation}")
+            self._inputs[spec.name] = _Input(spec.name, spec.decimation)
+        self._list = tuple(self._inputs.values())
+        self.forced = 0
+        """Steps computed by :meth:`force` with an input missing."""
+        self.missed: dict[str, int] = {name: 0 for name in self._inputs}
+        """Input name -> steps computed without its required message."""
+        self.late: dict[str, int] = {name: 0 for name in self._inputs}
+        """Input name -> messages that arrived after the step that needed them was forced."""
+
+    @property
+    def finished(self) -> bool:
+        """True when the last step (``end_k``) has been computed."""
+        return self.end_k is not None and self.next_k > self.end_k
+
+    def required_ns(self, name: str, k: int | None = None) -> int:
+        """Stamp of the message of input ``name`` that step k (default: the next) needs, ns."""
+        inp = self._inputs[name]
+        k = self.next_k if k is None else k
+        return (k - k % inp.n) * self.step_ns
+
+    def offer(self, name: str, stamp_ns: int, value: Any) -> None:
+        """Buffer a message of input ``name`` stamped ``stamp_ns``.
+
+        A message older than what the next step needs (it arrived after that step was forced)
+        is counted in :attr:`late` and dropped; a message clears its input's *lost* mark.
+
+        Raises:
+            KeyError: ``name`` is not an input.
+        """
+        inp = self._inputs[name]
+        inp.lost = False
+        if stamp_ns < self.required_ns(name) and inp.buf and inp.buf[-1][0] >= stamp_ns:
+            self.late[name] += 1
+            return
+        inp.buf.append((stamp_ns, value))
+
+    def ready(self) -> bool:
+        """True when the next step may be computed with every required message held."""
+        if self.end_k is not None and self.next_k > self.end_k:
+            return False
+        k = self.next_k
+        step = self.step_ns
+        for inp in self._list:
+            if inp.lost:
+                continue
+            buf = inp.buf
+            if not buf or buf[-1][0] < (k - k % inp.n) * step:
+                return False
+        return True
+
+    def waiting_for(self) -> tuple[str, ...]:
+        """Inputs whose required message for the next step has not arrived (not lost ones)."""
+        k = self.next_k
+        out = []
+        for inp in self._list:
+            if inp.lost:
+                continue
+            buf = inp.buf
+            if not buf or buf[-1][0] < (k - k % inp.n) * self.step_ns:
+                out.append(inp.name)
+        return tuple(out)
+
+    def take(self) -> Step:
+        """The next step and each input's value at it (call only when :meth:`ready`)."""
+        return self._advance(())
+
+    def force(self) -> Step:
+        """The next step with what is held: inputs still missing are counted, marked lost (not
+        waited for until they speak again) and given their latest held value (or None)."""
+        missing = self.waiting_for()
+        for name in missing:
+            self._inputs[name].lost = True
+            self.missed[name] += 1
+        if missing:
+            self.forced += 1
+        return self._advance(missing)
+
+    def _advance(self, missing: tuple[str, ...]) -> Step:
+        k = self.next_k
+        step = self.step_ns
+        values: dict[str, Any] = {}
+        for inp in self._list:
+            req = (k - k % inp.n) * step
+            buf = inp.buf
+            # Keep the latest message stamped at or before the required stamp, and later ones.
+            while len(buf) > 1 and buf[1][0] <= req:
+                buf.popleft()
+            values[inp.name] = buf[0][1] if buf and buf[0][0] <= req else None
+        self.next_k = k + self.decimation
+        return Step(k, k * step, values, missing)
+
+    def held(self) -> Mapping[str, int | None]:
+        """Input name -> stamp of the newest buffered message (None if none), for diagnostics."""
+        return {inp.name: (inp.buf[-1][0] if inp.buf else None) for inp in self._list}

@@ -1,0 +1,327 @@
+"""What every node of the graph shares: QoS, the lockstep gate driven by messages, timeouts,
+the common parameters, and ``main``.
+
+Only the nodes import this module (it imports rclpy); the cores never do.
+
+A node built on :class:`GraphNode` declares its inputs (contract keys with their producers'
+decimations) and implements :meth:`GraphNode.compute`, called once per due step with each
+input's value at that step, in step order:
+
+- **lockstep** (parameter ``lockstep``, default true): a step is computed when every input's
+  required message is held (:class:`quad_common.lockstep.Gate`); when the graph has started and
+  the node has waited ``lockstep_timeout`` seconds of wall time without progress, it proceeds
+  with what it holds, counts the step and the missing inputs, and logs a warning;
+- **free-running**: the node computes at each due step of ``/clock`` with the latest input of
+  each kind, whatever its stamp (as on a real vehicle).
+
+Contract topics are relative names under the node's namespace (``/quad`` unless remapped with
+``-r __ns:=/other``): two vehicles can share one graph.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from quad_common import msgs
+from quad_common.lockstep import Gate, InputSpec, Step
+from quad_common.topics import by_key
+
+__all__ = ["CONTRACT_QOS", "GraphNode", "all_fields", "main_for", "make_executor", "spin_nodes"]
+
+CONTRACT_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+"""Every contract topic: reliable (lockstep must not lose a message), keep last 1000 (one second
+of the fastest topic buffered for a slow reader such as the recorder), transient local (a reader
+that matches late still gets what was published: nobody misses the take-off)."""
+
+DEFAULT_NAMESPACE = "quad"
+
+
+def _descriptor(
+    description: str,
+    *,
+    read_only: bool = False,
+    float_range: tuple[float, float] | None = None,
+    int_range: tuple[int, int] | None = None,
+) -> ParameterDescriptor:
+    d = ParameterDescriptor(description=description, read_only=read_only)
+    if float_range is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=float_range[0], to_value=float_range[1])]
+    if int_range is not None:
+        d.integer_range = [IntegerRange(from_value=int_range[0], to_value=int_range[1], step=1)]
+    return d
+
+
+class GraphNode(Node):
+    """Base of the five nodes: common parameters, contract publishers/subscriptions, the gate.
+
+    Common parameters (all read-only: they fix the schedule):
+
+    - ``dt`` (s): the simulation base step;
+    - ``duration`` (s): the run length; the node computes no step at or after it (0: no end);
+    - ``lockstep`` (bool), ``lockstep_timeout`` (s of wall time).
+    """
+
+    def __init__(self, name: str, *, namespace: str = DEFAULT_NAMESPACE, **kwargs: Any) -> None:
+        kwargs.setdefault("automatically_declare_parameters_from_overrides", False)
+        super().__init__(name, namespace=namespace, **kwargs)
+        self.dt: float = self._ro("dt", 0.001, "Simulation base step, s", float_range=(1e-6, 1.0))
+        self.duration: float = self._ro(
+            "duration",
+            0.0,
+            "Run length, s (the last step computed is duration/dt - 1); 0: no end",
+            float_range=(0.0, 1e7),
+        )
+        self.lockstep: bool = self._ro(
+            "lockstep", True, "Deterministic lockstep (true) or free-running on /clock (false)"
+        )
+        self.lockstep_timeout: float = self._ro(
+            "lockstep_timeout",
+            2.0,
+            "Wall time to wait for a missing input before going on, s",
+            float_range=(0.01, 3600.0),
+        )
+        self.step_ns = round(self.dt * 1e9)
+        if abs(self.step_ns - self.dt * 1e9) > 1e-6 or self.step_ns <= 0:
+            raise ValueError(f"dt: must be a positive whole number of nanoseconds, got {self.dt!r}")
+        self.end_k: int | None = round(self.duration / self.dt) - 1 if self.duration > 0.0 else None
+        self._pubs: dict[str, Any] = {}
+        self._msg: dict[str, Any] = {}
+        self.gate: Gate | None = None
+        self._free_inputs: dict[str, Any] = {}
+        self._started = False
+        self._last_progress = time.monotonic()
+        self.timeouts = 0
+        """Steps computed after a lockstep timeout."""
+        self.steps = 0
+        """Steps computed."""
+        self.done = False
+        """True when the node has computed its last step (or the run ended)."""
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+
+    # -- parameters ----------------------------------------------------------------------------
+
+    def _ro(self, name: str, default: Any, description: str, **ranges: Any) -> Any:
+        """Declare a read-only parameter and return its value."""
+        return self.declare_parameter(name, default, _descriptor(description, read_only=True, **ranges)).value
+
+    def decimation_param(self, name: str, default: int, description: str) -> int:
+        """A read-only decimation parameter (integer >= 0; 0 = the producer is off)."""
+        return int(self._ro(name, default, description, int_range=(0, 1_000_000)))
+
+    # -- topics --------------------------------------------------------------------------------
+
+    def publisher(self, key: str) -> None:
+        """Create the publisher of contract topic ``key`` (relative name, contract QoS)."""
+        topic = by_key(key)
+        self._pubs[key] = self.create_publisher(msgs.message_class(key), topic.name, CONTRACT_QOS)
+        self._msg[key] = msgs.new_message(key)
+
+    def publish(self, key: str, value: Any) -> None:
+        """Fill the reused message of ``key`` from its wire value and publish it."""
+        msg = self._msg[key]
+        if key == "clock":
+            msgs.fill_clock(msg, value)
+        else:
+            msgs.FILL[key](msg, value)
+        self._pubs[key].publish(msg)
+
+    def subscribe(self, key: str, handler: Callable[[Any], None]) -> None:
+        """Subscribe contract topic ``key``; ``handler`` receives its wire value."""
+        convert = msgs.FROM_MSG[key]
+        self.create_subscription(
+            msgs.message_class(key), by_key(key).name, lambda m: handler(convert(m)), CONTRACT_QOS
+        )
+
+    # -- the gate --------------------------------------------------------------------------------
+
+    def setup_inputs(
+        self, decimation: int, inputs: Sequence[InputSpec], *, start_k: int = 0, always_lockstep: bool = False
+    ) -> None:
+        """Declare the node's own decimation and its inputs, and subscribe them.
+
+        In lockstep (or with ``always_lockstep``) the inputs feed the gate. Free-running, they
+        are only held, and the node computes at each of its due steps seen on ``/clock``, with
+        the latest value of each input (a backlog of missed steps is skipped, not replayed).
+        """
+        self._decimation = decimation
+        if self.lockstep or always_lockstep:
+            self.gate = Gate(self.step_ns, decimation, inputs, start_k=start_k, end_k=self.end_k)
+            for spec in inputs:
+                self.subscribe(spec.name, self._make_gate_handler(spec.name))
+        else:
+            self._free_next = start_k
+            for spec in inputs:
+                if spec.name != "clock":
+                    self.subscribe(spec.name, self._make_free_handler(spec.name))
+            self.subscribe("clock", self._on_free_clock)
+        self._timer = self.create_timer(
+            max(0.005, self.lockstep_timeout / 4.0), self._check_timeout, clock=self._steady
+        )
+
+    def _make_gate_handler(self, name: str) -> Callable[[Any], None]:
+        gate = self.gate
+        assert gate is not None
+        stamp_of = _stamp_of
+
+        def handler(value: Any) -> None:
+            gate.offer(name, stamp_of(value), value)
+            self._started = True
+            self.pump()
+
+        return handler
+
+    def _make_free_handler(self, name: str) -> Callable[[Any], None]:
+        held = self._free_inputs
+
+        def handler(value: Any) -> None:
+            held[name] = value
+
+        return handler
+
+    def _on_free_clock(self, ns: int) -> None:
+        k = ns // self.step_ns
+        k -= k % self._decimation
+        if k < self._free_next or (self.end_k is not None and k > self.end_k):
+            return
+        self._free_next = k + self._decimation
+        values = dict(self._free_inputs)
+        values["clock"] = ns
+        self.steps += 1
+        self.compute(Step(k, k * self.step_ns, values, ()))
+
+    def pump(self) -> None:
+        """Compute every step that is ready."""
+        gate = self.gate
+        if gate is None:
+            return
+        progressed = False
+        while gate.ready():
+            self.steps += 1
+            self.compute(gate.take())
+            progressed = True
+        if progressed:
+            self._last_progress = time.monotonic()
+        if gate.finished:
+            self.done = True
+
+    def _check_timeout(self) -> None:
+        gate = self.gate
+        if gate is None or not self._started or self.done or gate.finished:
+            return
+        if time.monotonic() - self._last_progress < self.lockstep_timeout:
+            return
+        if gate.ready():
+            self.pump()
+            return
+        step = gate.force()
+        self.timeouts += 1
+        self.get_logger().warning(
+            f"lockstep timeout at step {step.k} (t = {step.stamp_ns * 1e-9:.3f} s): went on without "
+            f"{', '.join(step.missing)} after {self.lockstep_timeout:g} s (timeouts so far: {self.timeouts})"
+        )
+        self.steps += 1
+        self.compute(step)
+        self._last_progress = time.monotonic()
+        self.pump()
+
+    def compute(self, step: Step) -> None:  # pragma: no cover - abstract
+        """Compute one due step (override)."""
+        raise NotImplementedError
+
+    # -- shutdown --------------------------------------------------------------------------------
+
+    def flush(self, timeout: float = 5.0) -> bool:
+        """Wait until every subscriber acknowledged what this node published (reliable QoS):
+        called before exiting so that nothing in flight is lost. True when all were."""
+        ok = True
+        for pub in self._pubs.values():
+            try:
+                ok = pub.wait_for_all_acked(Duration(seconds=timeout)) and ok
+            except Exception:  # the context is already shut down: nothing more to do
+                return False
+        return ok
+
+    def report(self) -> str:
+        """One line for the log at exit."""
+        gate = self.gate
+        lost = {k: v for k, v in gate.missed.items() if v} if gate else {}
+        return f"{self.steps} steps computed, {self.timeouts} lockstep timeouts" + (
+            f", inputs missed: {lost}" if lost else ""
+        )
+
+
+def all_fields(cls: type) -> tuple[str, ...]:
+    """Every top-level field name of a parameter dataclass (to make them all read-only)."""
+    return tuple(f.name for f in dataclasses.fields(cls))
+
+
+def _stamp_of(value: Any) -> int:
+    """Stamp of a wire value (ns): its ``stamp_ns`` field, or the value itself for /clock."""
+    return value if type(value) is int else value.stamp_ns
+
+
+def spin_nodes(nodes: Sequence[GraphNode], executor: Any, until: Callable[[], bool]) -> None:
+    """Spin ``executor`` (holding ``nodes``) until ``until()`` is true or the context ends."""
+    ctx = nodes[0].context
+    while ctx.ok() and not until():
+        executor.spin_once(timeout_sec=0.1)
+
+
+def make_executor(context: Any = None) -> Any:
+    """The EventsExecutor (about twice the SingleThreadedExecutor's throughput here)."""
+    import os
+
+    if os.environ.get("QUADSIM_EXECUTOR") == "single":  # for debugging: rclpy's reference executor
+        from rclpy.executors import SingleThreadedExecutor
+
+        return SingleThreadedExecutor(context=context)
+    from rclpy.experimental import EventsExecutor
+
+    return EventsExecutor(context=context)
+
+
+def main_for(factory: Callable[[], GraphNode], args: Sequence[str] | None = None) -> int:
+    """``main`` of a node executable: init, spin until done or Ctrl-C, flush, destroy, shutdown.
+
+    Returns the process exit code: 0, or 2 when the node refused its parameters (the reason is
+    printed, naming the parameter).
+    """
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        try:
+            node = factory()
+        except ValueError as exc:  # ParameterError and friends: a clear line, no traceback
+            print(f"error: {exc}", flush=True)
+            return 2
+        executor = make_executor()
+        executor.add_node(node)
+        spin_nodes([node], executor, lambda: node.done)
+        code = getattr(node, "exit_code", 0)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            if rclpy.ok():
+                node.flush()
+            node.get_logger().info(node.report())
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

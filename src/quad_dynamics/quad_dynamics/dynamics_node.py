@@ -1,0 +1,196 @@
+"""dynamics_node: integrates the plant, and is the graph's only clock.
+
+Publishes ``/clock`` and ``ground_truth/{odom, rotor_speeds, disturbance, accel}`` for every
+step k (accel at the IMU decimation), then integrates k -> k+1 with the motor command due at k
+(``motor_cmd``, the attitude loop's decimation; zero-order hold between commands).
+
+Lockstep (default): step k is integrated only once the motor command stamped at the latest
+attitude step <= k has arrived. Time does not start until the graph is complete (parameter
+``start``: ``graph`` waits until every node named in ``wait_for_nodes`` is up and every topic it
+exchanges has both ends; ``service`` waits for a call of ``~/start`` (std_srvs/srv/Trigger);
+``now`` starts at once). Free-running (``lockstep: false``): a wall-clock timer steps the plant
+at ``realtime_factor`` times real time with whatever motor command arrived last.
+
+Exit code: 0 when the run completed, 3 when the plant left its envelope (the reason is logged).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+from std_srvs.srv import Trigger
+
+from quad_common.lockstep import InputSpec, Step
+from quad_common.rosnode import GraphNode, all_fields, main_for
+from quad_common.rosparams import ParamBinding
+from quad_common.seeds import STREAM_DYNAMICS, stream
+from quad_common.wire import Accel
+from quad_dynamics.config import DynamicsConfig
+from quad_dynamics.core import DynamicsCore, Status
+
+__all__ = ["DynamicsNode", "main"]
+
+_ZERO4 = (0.0, 0.0, 0.0, 0.0)
+_LOCKSTEP_TOPICS = (
+    "ground_truth/odom",
+    "odom",
+    "reference",
+    "attitude_setpoint",
+    "thrust_setpoint",
+    "motor_cmd",
+)
+_DEFAULT_WAIT = ["sensors_node", "reference_node", "position_ctrl_node", "attitude_ctrl_node"]
+
+
+class DynamicsNode(GraphNode):
+    """The plant of one vehicle as a node (see the module docstring)."""
+
+    def __init__(self, **kwargs: object) -> None:
+        super().__init__("dynamics_node", **kwargs)
+        self.binding = ParamBinding(self, DynamicsConfig(), read_only=all_fields(DynamicsConfig))
+        cfg = self.binding.value
+        if self.end_k is None:
+            raise ValueError("duration: the dynamics node needs a run length > 0 s")
+        self.start_mode: str = self._ro("start", "graph", "When time starts: graph | service | now")
+        if self.start_mode not in ("graph", "service", "now"):
+            raise ValueError(f"start: must be graph, service or now, got {self.start_mode!r}")
+        self.wait_for: list[str] = list(
+            self._ro(
+                "wait_for_nodes", _DEFAULT_WAIT, "Nodes that must be up before time starts (start: graph)"
+            )
+        )
+        self.realtime_factor: float = self._ro(
+            "realtime_factor", 1.0, "Free-running pace, simulated s per wall s", float_range=(1e-3, 1e3)
+        )
+        self.core = DynamicsCore(
+            cfg.plant,
+            cfg.environment,
+            cfg.envelope,
+            stream(cfg.seed, STREAM_DYNAMICS),
+            self.dt,
+            self.duration,
+        )
+        self.accel_n = cfg.accel_decimation
+        for key in ("clock", "gt_odom", "gt_rotors", "gt_disturbance"):
+            self.publisher(key)
+        if self.accel_n:
+            self.publisher("gt_accel")
+        self.status = Status.RUNNING
+        self.exit_code = 0
+        self._held_cmd = _ZERO4
+        if self.lockstep:
+            self.setup_inputs(1, [InputSpec("motor_cmd", cfg.motor_cmd_decimation)])
+            self._running = False
+        else:
+            self.subscribe("motor_cmd", self._hold_cmd)
+            self._running = False
+        self._start_srv = self.create_service(Trigger, "~/start", self._on_start)
+        self._graph_timer = self.create_timer(0.02, self._check_graph, clock=self._steady)
+
+    # -- start -------------------------------------------------------------------------------------
+
+    def _on_start(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        if self._running:
+            response.success, response.message = False, "already running"
+        else:
+            self._begin()
+            response.success, response.message = True, "time started"
+        return response
+
+    def graph_complete(self) -> bool:
+        """Every node of ``wait_for_nodes`` is up and every lockstep topic has both ends."""
+        ns = self.get_namespace().rstrip("/")
+        present = {f"{n_ns.rstrip('/')}/{name}" for name, n_ns in self.get_node_names_and_namespaces()}
+        for name in self.wait_for:
+            fqn = name if name.startswith("/") else f"{ns}/{name}"
+            if fqn not in present:
+                return False
+        for rel in _LOCKSTEP_TOPICS:
+            topic = f"{ns}/{rel}"
+            if self.count_publishers(topic) < 1 or self.count_subscribers(topic) < 1:
+                return False
+        return True
+
+    def _check_graph(self) -> None:
+        if self._running:
+            self._graph_timer.cancel()
+            return
+        if self.start_mode == "now" or (self.start_mode == "graph" and self.graph_complete()):
+            self._begin()
+
+    def _begin(self) -> None:
+        self._running = True
+        self._graph_timer.cancel()
+        self.get_logger().info(
+            f"time starts: {self.end_k + 1} steps of {self.dt:g} s, "
+            f"{'lockstep' if self.lockstep else f'free-running at {self.realtime_factor:g}x'}"
+        )
+        self._wall0 = time.monotonic()
+        self.publish_state()
+        if self.lockstep:
+            self.pump()
+        else:
+            period = self.dt / self.realtime_factor
+            self._free_timer = self.create_timer(period, self._free_tick, clock=self._steady)
+
+    # -- stepping ----------------------------------------------------------------------------------
+
+    def publish_state(self) -> None:
+        """Publish the ground truth of the current step (all stamped k dt)."""
+        core = self.core
+        k = core.k
+        stamp = k * self.step_ns
+        self.publish("clock", stamp)
+        self.publish("gt_odom", core.truth())
+        if self.accel_n and k % self.accel_n == 0:
+            self.publish("gt_accel", Accel(stamp, core.acceleration()))
+        self.publish("gt_rotors", core.rotor_speeds())
+        self.publish("gt_disturbance", core.disturbance())
+
+    def pump(self) -> None:
+        if self._running:
+            super().pump()
+
+    def compute(self, step: Step) -> None:
+        cmd = step.values["motor_cmd"]
+        self._integrate(cmd.speeds if cmd is not None else self._held_cmd, step.k)
+
+    def _integrate(self, speeds: tuple[float, float, float, float], k: int) -> None:
+        self._held_cmd = speeds
+        status = self.core.step(speeds)
+        if status is not Status.RUNNING:
+            self._finish(status)
+        elif self.end_k is not None and k >= self.end_k:
+            self._finish(Status.COMPLETED)
+        else:
+            self.publish_state()
+
+    def _hold_cmd(self, cmd: object) -> None:
+        self._held_cmd = cmd.speeds  # type: ignore[attr-defined]
+
+    def _free_tick(self) -> None:
+        if not self.done:
+            self._integrate(self._held_cmd, self.core.k)
+
+    def _finish(self, status: Status) -> None:
+        self.status = status
+        self.done = True
+        t = self.core.k * self.dt
+        wall = time.monotonic() - self._wall0
+        if status is Status.COMPLETED:
+            self.get_logger().info(f"completed at t = {t:.3f} s ({t / wall:.2f}x real time)")
+        else:
+            self.exit_code = 3
+            self.get_logger().error(f"left the envelope at t = {t:.3f} s: {status.value}")
+        if hasattr(self, "_free_timer"):
+            self._free_timer.cancel()
+
+
+def main(args: list[str] | None = None) -> int:
+    """``ros2 run quad_dynamics dynamics_node``."""
+    return main_for(DynamicsNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

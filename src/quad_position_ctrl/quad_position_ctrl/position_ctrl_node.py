@@ -1,0 +1,68 @@
+"""position_ctrl_node: the outer loop, law (13), with the arcsin mapping.
+
+Subscribes ``odom`` (the measured state) and ``reference``; at each of its steps publishes
+``attitude_setpoint`` (x = phi_d, y = theta_d, z = psi_d, rad), ``thrust_setpoint``
+(force.z = U1, N) and ``position_ctrl/adaptation`` (the bound estimates, m/s^2), all stamped with
+the step's time, through :class:`quad_position_ctrl.controller.PositionController`.
+
+Gains, limits, adaptation and the nominal model are ROS parameters that may change in flight
+(validated as a whole; a rejected value keeps the old one and says why); the new values act
+from the next step, with the adaptive estimate kept. The rate and input decimations are
+read-only.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from quad_common.lockstep import InputSpec, Step
+from quad_common.rosnode import GraphNode, main_for
+from quad_common.rosparams import ParamBinding
+from quad_common.schedule import decimation
+from quad_position_ctrl.config import PositionCtrlConfig
+from quad_position_ctrl.controller import PositionController
+
+__all__ = ["PositionCtrlNode", "main"]
+
+_READ_ONLY = ("controller.rate", "odom_decimation")
+
+
+class PositionCtrlNode(GraphNode):
+    """The outer loop of one vehicle as a node (see the module docstring)."""
+
+    def __init__(self, **kwargs: object) -> None:
+        super().__init__("position_ctrl_node", **kwargs)
+        self.binding = ParamBinding(
+            self, PositionCtrlConfig(), read_only=_READ_ONLY, on_change=self._reconfigure
+        )
+        cfg = self.binding.value
+        self.controller = PositionController(cfg.controller, cfg.nominal)
+        n = decimation(cfg.controller.rate, self.dt, "controller.rate")
+        for key in ("attitude_sp", "thrust_sp", "pos_adapt"):
+            self.publisher(key)
+        self.tilt_clamps = 0
+        self.setup_inputs(n, [InputSpec("odom", cfg.odom_decimation), InputSpec("reference", n)])
+
+    def _reconfigure(self, cfg: PositionCtrlConfig) -> None:
+        self.controller.reconfigure(cfg.controller, cfg.nominal)
+        self.get_logger().info("parameters changed: acting from the next step")
+
+    def compute(self, step: Step) -> None:
+        odom, ref = step.values.get("odom"), step.values.get("reference")
+        if odom is None or ref is None:
+            return
+        out = self.controller.update(step.stamp_ns, odom, ref)
+        if out.tilt_clamped:
+            self.tilt_clamps += 1
+        self.publish("attitude_sp", out.attitude)
+        self.publish("thrust_sp", out.thrust)
+        self.publish("pos_adapt", out.adaptation)
+
+
+def main(args: list[str] | None = None) -> int:
+    """``ros2 run quad_position_ctrl position_ctrl_node``."""
+    return main_for(PositionCtrlNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,534 @@
+"""The launcher: the five nodes of one vehicle, as OS processes or in one process, recorded.
+
+``processes`` (the default of ``quadsim run``): each node in its own OS process
+(``python -m <pkg>.<node>`` with ``--ros-args --params-file``), the recorder in the launcher's
+own process (so that the launcher sees every message counted as it arrives and closes the bag
+itself). ``single``: the five nodes and the recorder on one EventsExecutor in this process.
+
+Both modes:
+
+- **Isolated** by default: a free ROS_DOMAIN_ID (held with a lock file for the run, so that
+  parallel runs never share one) and ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``. With
+  ``domain_id`` given, that domain and the caller's discovery range are used, so another program
+  can join the graph.
+- **Parameters** come from the scenario through :func:`quadsim.graph.graph_config`, written as
+  one params file with a section per node (kept next to the node logs).
+- **Lockstep** by default: the dynamics node starts time when the other nodes and the recorder
+  are up; it ends the run. Then the launcher waits until the recorder holds every message due up
+  to the final step, stops the other nodes (SIGINT, then SIGKILL after a grace period), and
+  closes the bag. A message missing from the bag fails the run.
+- **Failures**: a node that fails (exits with a non-zero code or a signal; code 0 is a node that
+  computed its last step) before the dynamics node is done stops the run: the others
+  are stopped, the bag is closed, and the result names the node (exit code 1). SIGINT/SIGTERM to
+  the launcher does the same (exit code 130). Children get SIGTERM if the launcher itself dies
+  (PR_SET_PDEATHSIG), so nothing survives it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import fcntl
+import math
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from quad_common.flatparams import flatten, params_yaml
+from quadsim.graph import NODE_NAMES, graph_config, topic_decimations
+from quadsim.scenario import Scenario
+
+__all__ = ["DomainLease", "GraphRun", "LaunchError", "node_parameters", "run_graph", "write_params_file"]
+
+MODULES = {
+    "dynamics_node": "quad_dynamics.dynamics_node",
+    "sensors_node": "quad_sensors.sensors_node",
+    "reference_node": "quad_reference.reference_node",
+    "position_ctrl_node": "quad_position_ctrl.position_ctrl_node",
+    "attitude_ctrl_node": "quad_attitude_ctrl.attitude_ctrl_node",
+}
+"""Node name -> the module whose ``main`` runs it (the console_scripts of each package)."""
+
+NAMESPACE = "/quad"
+EXIT_DIVERGED = 3
+"""Exit code of the dynamics node when the plant left its envelope."""
+
+
+class LaunchError(RuntimeError):
+    """The graph could not be started (no free domain, a node refused its parameters...)."""
+
+
+# -- ROS domain ---------------------------------------------------------------------------------
+
+
+class DomainLease:
+    """A ROS_DOMAIN_ID held for the life of this object (an exclusive lock file per id).
+
+    ``explicit``: use that id without locking. Otherwise the first id in ``1..101`` (domains
+    above 101 collide with Linux's ephemeral ports) whose lock is free is taken.
+    """
+
+    LOCK_DIR = Path(tempfile.gettempdir()) / "quadsim-domains"
+
+    def __init__(self, explicit: int | None = None) -> None:
+        self._fd: int | None = None
+        if explicit is not None:
+            if not 0 <= explicit <= 232:
+                raise LaunchError(f"--domain-id must lie in 0..232, got {explicit}")
+            self.domain_id = explicit
+            return
+        self.LOCK_DIR.mkdir(parents=True, exist_ok=True)
+        start = os.getpid() % 101
+        for i in range(101):
+            candidate = (start + i) % 101 + 1
+            fd = os.open(self.LOCK_DIR / f"{candidate}.lock", os.O_CREAT | os.O_RDWR, 0o666)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                os.close(fd)
+                continue
+            self._fd = fd
+            self.domain_id = candidate
+            return
+        raise LaunchError("no free ROS domain id in 1..101 (every lock in /tmp/quadsim-domains is held)")
+
+    def release(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+
+    def __enter__(self) -> DomainLease:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+
+# -- parameters -----------------------------------------------------------------------------------
+
+
+def node_parameters(
+    scenario: Scenario, *, lockstep: bool = True, timeout: float = 2.0, realtime_factor: float = 1.0
+) -> dict[str, dict[str, Any]]:
+    """Node name -> its ROS parameters (flat name -> value) for ``scenario``."""
+    g = graph_config(scenario)
+    common = {
+        "use_sim_time": True,
+        "dt": g.dt,
+        "duration": g.duration,
+        "lockstep": lockstep,
+        "lockstep_timeout": float(timeout),
+    }
+    out: dict[str, dict[str, Any]] = {}
+    for name, cfg in g.by_node().items():
+        params = {p.name: p.value for p in flatten(cfg)}
+        params.update(common)
+        out[name] = params
+    out["dynamics_node"].update(
+        start="graph",
+        wait_for_nodes=[n for n in NODE_NAMES if n != "dynamics_node"] + ["recorder"],
+        realtime_factor=float(realtime_factor),
+    )
+    # The dynamics node is the clock: it must not wait for a /clock of its own.
+    out["dynamics_node"]["use_sim_time"] = False
+    return out
+
+
+def write_params_file(path: Path, params: dict[str, dict[str, Any]], namespace: str = NAMESPACE) -> Path:
+    """Write one params file with a section per node (``/<ns>/<node>``)."""
+    ns = namespace.rstrip("/")
+    text = "".join(params_yaml(f"{ns}/{name}", values) for name, values in params.items())
+    path.write_text(text)
+    return path
+
+
+# -- the run ------------------------------------------------------------------------------------
+
+
+@dataclass
+class GraphRun:
+    """How a node-graph run went."""
+
+    mode: str
+    exit_code: int = 0
+    """0 completed (or the plant left its envelope: see ``status``), 1 failed, 130 interrupted."""
+    status: str = "running"
+    """``completed``, ``left the envelope``, ``failed``, ``interrupted``."""
+    reason: str = ""
+    """Why it failed or stopped (names the node)."""
+    final_ns: int = -1
+    """Stamp of the last step the plant published, ns."""
+    wall_time: float = 0.0
+    """From time start to the end of the run, s."""
+    counts: dict[str, int] = field(default_factory=dict)
+    """Topic -> messages recorded."""
+    missing: dict[str, int] = field(default_factory=dict)
+    """Topic -> messages due but not in the bag."""
+    beyond_end: int = 0
+    timeouts: int = 0
+    """Lockstep timeouts reported by the nodes."""
+    log_dir: Path | None = None
+
+    @property
+    def real_time_factor(self) -> float:
+        t = max(self.final_ns, 0) * 1e-9
+        return t / self.wall_time if self.wall_time > 0 else math.inf
+
+
+class _Stop:
+    """SIGINT/SIGTERM to the launcher: remembered, acted on by the monitor loop."""
+
+    def __init__(self) -> None:
+        self.event = threading.Event()
+        self.signal = 0
+        self._old: dict[int, Any] = {}
+
+    def __enter__(self) -> _Stop:
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._old[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum: int, frame: object) -> None:
+        self.signal = signum
+        self.event.set()
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+
+
+def _pdeathsig() -> None:  # runs in the child between fork and exec
+    with contextlib.suppress(Exception):
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+
+
+def run_graph(
+    scenario: Scenario,
+    writer: Any,
+    *,
+    mode: str = "processes",
+    domain_id: int | None = None,
+    lockstep: bool = True,
+    timeout: float = 2.0,
+    realtime_factor: float = 1.0,
+    progress: Callable[[dict[str, Any]], None] | None = None,
+    log_dir: Path | None = None,
+    drain_timeout: float = 10.0,
+) -> GraphRun:
+    """Fly ``scenario`` through the node graph, recording into ``writer`` (an open BagWriter;
+    the caller closes it). See the module docstring."""
+    if mode not in ("processes", "single"):
+        raise ValueError(f"mode must be processes or single, got {mode!r}")
+    params = node_parameters(scenario, lockstep=lockstep, timeout=timeout, realtime_factor=realtime_factor)
+    decimations = topic_decimations(scenario)
+    step_ns = round(scenario.dt * 1e9)
+    final_expected = (scenario.steps - 1) * step_ns
+    own_logs = log_dir is None
+    logs = Path(log_dir) if log_dir is not None else Path(tempfile.mkdtemp(prefix="quadsim-run-"))
+    logs.mkdir(parents=True, exist_ok=True)
+    params_file = write_params_file(logs / "params.yaml", params)
+    run = GraphRun(mode=mode, log_dir=logs)
+    lease = DomainLease(domain_id)
+    saved_env = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")}
+    os.environ["ROS_DOMAIN_ID"] = str(lease.domain_id)
+    if domain_id is None:
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    try:
+        with _Stop() as stop:
+            if mode == "processes":
+                _run_processes(
+                    run,
+                    writer,
+                    params_file,
+                    decimations,
+                    step_ns,
+                    final_expected,
+                    stop,
+                    progress,
+                    drain_timeout,
+                )
+            else:
+                _run_single(
+                    run,
+                    writer,
+                    params_file,
+                    decimations,
+                    step_ns,
+                    final_expected,
+                    stop,
+                    progress,
+                    drain_timeout,
+                )
+    finally:
+        for key, value in saved_env.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+        lease.release()
+    if own_logs and run.exit_code == 0:
+        shutil.rmtree(logs, ignore_errors=True)
+        run.log_dir = None
+    return run
+
+
+def _init_context(args: list[str] | None = None) -> Any:
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    ctx = rclpy.Context()
+    rclpy.init(args=args, context=ctx, signal_handler_options=SignalHandlerOptions.NO)
+    return ctx
+
+
+def _progress_info(recorder: Any, wall0: float | None) -> dict[str, Any]:
+    t = max(recorder.clock_ns, 0) * 1e-9
+    wall = time.monotonic() - wall0 if wall0 is not None else 0.0
+    err = recorder.tracking_error()
+    return {"t": t, "rtf": t / wall if wall > 0 else 0.0, "error": err, "max_error": recorder.max_error}
+
+
+def _finish_recording(run: GraphRun, recorder: Any, final_ns: int) -> None:
+    recorder.finish()
+    run.final_ns = final_ns
+    run.counts = recorder.counts()
+    run.missing = recorder.missing(final_ns)
+    run.beyond_end = recorder.beyond_end
+
+
+def _run_processes(
+    run: GraphRun,
+    writer: Any,
+    params_file: Path,
+    decimations: dict[str, int],
+    step_ns: int,
+    final_expected: int,
+    stop: _Stop,
+    progress: Callable[[dict[str, Any]], None] | None,
+    drain_timeout: float,
+) -> None:
+    from quad_common.rosnode import make_executor
+    from quadsim.recorder import Recorder
+
+    ctx = _init_context()
+    recorder = Recorder(writer, namespace=NAMESPACE, decimations=decimations, step_ns=step_ns, context=ctx)
+    executor = make_executor(context=ctx)
+    executor.add_node(recorder)
+    spinning = threading.Event()
+    spinning.set()
+
+    def spin() -> None:
+        while spinning.is_set() and ctx.ok():
+            executor.spin_once(timeout_sec=0.05)
+
+    spinner = threading.Thread(target=spin, name="recorder", daemon=True)
+    spinner.start()
+    env = dict(os.environ)
+    env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    env["PYTHONUNBUFFERED"] = "1"
+    children: dict[str, subprocess.Popen] = {}
+    log_files = []
+    assert run.log_dir is not None
+    try:
+        for name in NODE_NAMES:
+            log = open(run.log_dir / f"{name}.log", "wb")  # noqa: SIM115 - closed below
+            log_files.append(log)
+            children[name] = subprocess.Popen(
+                [
+                    sys.executable,
+                    "-m",
+                    MODULES[name],
+                    "--ros-args",
+                    "--params-file",
+                    str(params_file),
+                    "-r",
+                    f"__ns:={NAMESPACE}",
+                ],
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                env=env,
+                start_new_session=True,
+                preexec_fn=_pdeathsig,
+            )
+        wall0: float | None = None
+        last_progress = 0.0
+        dyn = children["dynamics_node"]
+        while True:
+            if stop.event.is_set():
+                run.status, run.exit_code = "interrupted", 130
+                run.reason = f"stopped by signal {signal.Signals(stop.signal).name}"
+                break
+            code = dyn.poll()
+            if code is not None:
+                if code == 0:
+                    run.status = "completed"
+                elif code == EXIT_DIVERGED:
+                    run.status = "left the envelope"
+                    run.reason = _last_line(run.log_dir / "dynamics_node.log")
+                else:
+                    run.status, run.exit_code = "failed", 1
+                    last = _last_line(run.log_dir / "dynamics_node.log")
+                    run.reason = f"dynamics_node exited with code {code}: {last}"
+                break
+            dead = [
+                (n, p.returncode)
+                for n, p in children.items()
+                if n != "dynamics_node" and p.poll() not in (None, 0)
+            ]
+            if dead:
+                name, code = dead[0]
+                run.status, run.exit_code = "failed", 1
+                run.reason = (
+                    f"{name} exited with code {code} mid-run: {_last_line(run.log_dir / f'{name}.log')}"
+                )
+                break
+            if wall0 is None and recorder.clock_ns >= 0:
+                wall0 = time.monotonic()
+            now = time.monotonic()
+            if progress is not None and wall0 is not None and now - last_progress >= 0.5:
+                last_progress = now
+                progress(_progress_info(recorder, wall0))
+            stop.event.wait(0.05)
+        run.wall_time = time.monotonic() - wall0 if wall0 is not None else 0.0
+        final_ns = recorder.clock_ns
+        if run.status in ("completed", "left the envelope"):
+            # The dynamics node acknowledged its messages before exiting; wait for the rest.
+            deadline = time.monotonic() + drain_timeout
+            while not recorder.complete(final_ns) and time.monotonic() < deadline and not stop.event.is_set():
+                stop.event.wait(0.02)
+    finally:
+        _stop_children(children)
+        spinning.clear()
+        spinner.join(timeout=5.0)
+        for log in log_files:
+            log.close()
+        run.timeouts = sum(
+            _count_in(run.log_dir / f"{n}.log", "lockstep timeout at step") for n in NODE_NAMES
+        )
+        _finish_recording(run, recorder, recorder.clock_ns)
+        if hasattr(executor, "shutdown"):
+            executor.shutdown()
+        recorder.destroy_node()
+        ctx.try_shutdown()
+    if run.exit_code == 0 and run.status == "completed" and final_ns != final_expected:
+        run.status, run.exit_code = "failed", 1
+        run.reason = f"the run ended at {final_ns * 1e-9:.3f} s, not at {final_expected * 1e-9:.3f} s"
+    if run.exit_code == 0 and run.missing:
+        run.status, run.exit_code = "failed", 1
+        run.reason = f"messages missing from the bag: {run.missing}"
+
+
+def _stop_children(children: dict[str, subprocess.Popen], grace: float = 5.0) -> None:
+    """SIGINT every child still running; SIGKILL what is left after ``grace`` seconds."""
+    for p in children.values():
+        if p.poll() is None:
+            with contextlib.suppress(ProcessLookupError):
+                p.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + grace
+    for p in children.values():
+        try:
+            p.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            with contextlib.suppress(ProcessLookupError):
+                p.kill()
+            p.wait()
+
+
+def _last_line(path: Path) -> str:
+    try:
+        lines = [ln for ln in path.read_text(errors="replace").splitlines() if ln.strip()]
+    except OSError:
+        return ""
+    return lines[-1].strip() if lines else "(no output)"
+
+
+def _count_in(path: Path, needle: str) -> int:
+    try:
+        return path.read_text(errors="replace").count(needle)
+    except OSError:
+        return 0
+
+
+def _run_single(
+    run: GraphRun,
+    writer: Any,
+    params_file: Path,
+    decimations: dict[str, int],
+    step_ns: int,
+    final_expected: int,
+    stop: _Stop,
+    progress: Callable[[dict[str, Any]], None] | None,
+    drain_timeout: float,
+) -> None:
+    from quad_attitude_ctrl.attitude_ctrl_node import AttitudeCtrlNode
+    from quad_common.rosnode import make_executor
+    from quad_dynamics.dynamics_node import DynamicsNode
+    from quad_position_ctrl.position_ctrl_node import PositionCtrlNode
+    from quad_reference.reference_node import ReferenceNode
+    from quad_sensors.sensors_node import SensorsNode
+    from quadsim.recorder import Recorder
+
+    ctx = _init_context(["--ros-args", "--params-file", str(params_file)])
+    nodes: list[Any] = []
+    executor = None
+    try:
+        recorder = Recorder(
+            writer, namespace=NAMESPACE, decimations=decimations, step_ns=step_ns, context=ctx
+        )
+        nodes.append(recorder)
+        try:
+            for cls in (SensorsNode, ReferenceNode, PositionCtrlNode, AttitudeCtrlNode, DynamicsNode):
+                nodes.append(cls(context=ctx))
+        except ValueError as exc:
+            raise LaunchError(f"a node refused its parameters: {exc}") from None
+        dyn = nodes[-1]
+        executor = make_executor(context=ctx)
+        for node in nodes:
+            executor.add_node(node)
+        wall0: float | None = None
+        last_progress = 0.0
+        while not dyn.done and ctx.ok():
+            if stop.event.is_set():
+                run.status, run.exit_code = "interrupted", 130
+                run.reason = f"stopped by signal {signal.Signals(stop.signal).name}"
+                break
+            executor.spin_once(timeout_sec=0.05)
+            if wall0 is None and recorder.clock_ns >= 0:
+                wall0 = time.monotonic()
+            now = time.monotonic()
+            if progress is not None and wall0 is not None and now - last_progress >= 0.5:
+                last_progress = now
+                progress(_progress_info(recorder, wall0))
+        run.wall_time = time.monotonic() - wall0 if wall0 is not None else 0.0
+        final_ns = recorder.clock_ns
+        if dyn.done:
+            run.status = "completed" if dyn.exit_code == 0 else "left the envelope"
+            if dyn.exit_code:
+                run.reason = f"{dyn.status.value} at t = {dyn.core.k * dyn.dt:.3f} s"
+            deadline = time.monotonic() + drain_timeout
+            while not recorder.complete(final_ns) and time.monotonic() < deadline and not stop.event.is_set():
+                executor.spin_once(timeout_sec=0.02)
+        run.timeouts = sum(getattr(n, "timeouts", 0) for n in nodes)
+        _finish_recording(run, recorder, final_ns)
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        if executor is not None and hasattr(executor, "shutdown"):
+            executor.shutdown()
+        ctx.try_shutdown()
+    if run.exit_code == 0 and run.status == "completed" and run.final_ns != final_expected:
+        run.status, run.exit_code = "failed", 1
+        run.reason = f"the run ended at {run.final_ns * 1e-9:.3f} s, not at {final_expected * 1e-9:.3f} s"
+    if run.exit_code == 0 and run.missing:
+        run.status, run.exit_code = "failed", 1
+        run.reason = f"messages missing from the bag: {run.missing}"

@@ -1,0 +1,273 @@
+"""The recorder node: every contract topic into a rosbag2 MCAP bag, and a count of what is lost.
+
+It subscribes each topic *raw* (the CDR bytes as they arrive: nothing is deserialised) with the
+contract QoS (reliable, transient local: a recorder that matches late still gets what was
+published) and writes through the same :class:`quadsim.bag.BagWriter` as the direct loop.
+
+- **Log time** = the message's own stamp (header stamp; ``/clock``'s time), simulation time: a
+  bag replays with the run's timing, and two runs give the same bag content.
+- **Nothing after the end**: a message stamped later than the newest ``/clock`` is held until the
+  clock reaches it. A node may compute a step before the plant has reached it (lockstep lets the
+  attitude loop run ahead while its inputs are held); if the run ends first, such messages are
+  not part of the flight and are dropped when the bag is closed (counted in ``beyond_end``).
+- **Loss accounting**: given each topic's decimation, the stamps (each must follow the previous
+  by exactly one period, starting at 0): :meth:`Recorder.missing` says, for the run's final
+  step, how many messages each topic lacks. (The publishers' sequence numbers would also do, but
+  rclpy's EventsExecutor cannot deliver message info with a message; in lockstep the stamp grid
+  is the stronger check: it also catches a message never sent.) The bag's own per-channel
+  sequence numbers are written by the bag writer.
+"""
+
+from __future__ import annotations
+
+import struct
+import sys
+import threading
+from collections.abc import Mapping
+from typing import Any
+
+from rclpy.node import Node
+
+from quad_common import msgs
+from quad_common.rosnode import CONTRACT_QOS
+from quad_common.topics import CONTRACT, resolve
+from quadsim.bag import BagWriter
+from quadsim.record import CONTRACT_QOS_PROFILE
+
+__all__ = ["Recorder", "TopicStats", "cdr_stamp_ns"]
+
+
+_STAMP = struct.Struct("<iI")
+_NS = 1_000_000_000
+
+
+def cdr_stamp_ns(data: bytes) -> int:
+    """The stamp of a contract message from its CDR bytes, ns.
+
+    Every contract type begins with a ``builtin_interfaces/Time`` (``std_msgs/Header.stamp``, or
+    ``/clock``'s ``clock``): int32 sec and uint32 nanosec after the 4-byte encapsulation header.
+
+    Raises:
+        ValueError: not little-endian plain CDR, or too short.
+    """
+    if len(data) < 12 or data[0] != 0 or data[1] not in (1, 3):
+        raise ValueError("not a little-endian CDR message with a leading stamp")
+    sec, nsec = _STAMP.unpack_from(data, 4)
+    return sec * _NS + nsec
+
+
+class TopicStats:
+    """What arrived on one topic."""
+
+    __slots__ = ("count", "gaps", "last_stamp", "name", "period", "stamp_errors")
+
+    def __init__(self, name: str, period_ns: int) -> None:
+        self.name = name
+        self.period = period_ns
+        """Expected stamp interval (0: unknown, not checked)."""
+        self.count = 0
+        """Messages written to the bag."""
+        self.last_stamp = -1
+        self.gaps = 0
+        """Stamps skipped (expected periods with no message)."""
+        self.stamp_errors = 0
+        """Stamps out of order, repeated or off the period grid."""
+
+
+class Recorder(Node):
+    """Records every contract topic under ``namespace`` into ``writer``.
+
+    Args:
+        writer: an open bag writer (the recorder adds the topics; the caller closes it).
+        namespace: vehicle namespace of the contract topics.
+        decimations: contract key -> decimation of its producer (steps), for the stamp check;
+            keys not given, or 0 (producer off), are not stamp-checked. Every contract topic is
+            recorded either way (an empty topic says the producer was off).
+        step_ns: base step, ns (with ``decimations``).
+    """
+
+    def __init__(
+        self,
+        writer: BagWriter,
+        *,
+        namespace: str = "/quad",
+        decimations: Mapping[str, int] | None = None,
+        step_ns: int = 1_000_000,
+        **kwargs: Any,
+    ) -> None:
+        super().__init__("recorder", namespace=namespace, **kwargs)
+        self.writer = writer
+        self._lock = threading.Lock()
+        self.clock_ns = -1
+        """Newest /clock, ns (-1 before the first)."""
+        self._pending: list[tuple[int, str, bytes]] = []
+        self.beyond_end = 0
+        """Messages dropped at close because they were stamped after the last /clock."""
+        self.errors = 0
+        """Messages that could not be written (not CDR...), each logged."""
+        self.stats: dict[str, TopicStats] = {}
+        self._latest: dict[str, bytes] = {}
+        self._gt_name = resolve("ground_truth/odom", namespace)
+        self._ref_name = resolve("reference", namespace)
+        self.max_error = 0.0
+        """Largest position tracking error seen by :meth:`tracking_error`, m."""
+        self.keys: dict[str, str] = {}
+        decimations = decimations or {}
+        for topic in CONTRACT:
+            n = decimations.get(topic.key, 0)
+            name = resolve(topic.name, namespace)
+            writer.add_topic(name, topic.type_name, CONTRACT_QOS_PROFILE)
+            self.stats[name] = TopicStats(name, n * step_ns)
+            self.keys[name] = topic.key
+            self.create_subscription(
+                msgs.message_class(topic.key), name, self._handler(name), CONTRACT_QOS, raw=True
+            )
+
+    def _handler(self, name: str):
+        stats = self.stats[name]
+        is_clock = name == "/clock"
+        keep = name in (self._gt_name, self._ref_name)
+        latest = self._latest
+
+        def on_message(data: bytes) -> None:
+            try:
+                stamp = cdr_stamp_ns(data)
+            except ValueError as exc:
+                self.errors += 1
+                self.get_logger().error(f"{name}: {exc}; message not recorded")
+                return
+            if keep:
+                latest[name] = data
+            with self._lock:
+                if is_clock:
+                    self._write(stats, name, stamp, data)
+                    if stamp > self.clock_ns:
+                        self.clock_ns = stamp
+                        self._release()
+                elif stamp <= self.clock_ns:
+                    self._write(stats, name, stamp, data)
+                else:
+                    self._pending.append((stamp, name, data))
+
+        return on_message
+
+    def _release(self) -> None:
+        clock = self.clock_ns
+        keep = []
+        for item in self._pending:
+            if item[0] <= clock:
+                self._write(self.stats[item[1]], item[1], item[0], item[2])
+            else:
+                keep.append(item)
+        self._pending = keep
+
+    def _write(self, stats: TopicStats, name: str, stamp: int, data: bytes) -> None:
+        period = stats.period
+        last = stats.last_stamp
+        if period:
+            expected = last + period if last >= 0 else 0
+            if stamp > expected and (stamp - expected) % period == 0:
+                stats.gaps += (stamp - expected) // period
+            elif stamp != expected:
+                stats.stamp_errors += 1
+        try:
+            self.writer.write(name, stamp, data)
+        except ValueError as exc:
+            self.errors += 1
+            self.get_logger().error(f"{name}: {exc}; message not recorded")
+            return
+        stats.count += 1
+        stats.last_stamp = stamp
+
+    def finish(self) -> None:
+        """Drop what is stamped after the last /clock (not part of the flight); call before
+        closing the writer, after spinning has stopped."""
+        with self._lock:
+            self._release()
+            self.beyond_end = len(self._pending)
+            self._pending = []
+
+    def missing(self, final_ns: int | None = None) -> dict[str, int]:
+        """Topic -> messages lacking up to ``final_ns`` (default: the last /clock) by the stamp
+        grid. Topics without a known period are not checked."""
+        final = self.clock_ns if final_ns is None else final_ns
+        out: dict[str, int] = {}
+        with self._lock:
+            for name, st in self.stats.items():
+                lost = st.gaps + st.stamp_errors
+                if st.period and final >= 0:
+                    expected = final // st.period + 1
+                    lost = max(lost, expected - st.count)
+                if lost:
+                    out[name] = lost
+        return out
+
+    def complete(self, final_ns: int) -> bool:
+        """True when every stamp-checked topic holds all its messages up to ``final_ns``."""
+        with self._lock:
+            if self.clock_ns < final_ns:
+                return False
+            return all(st.count >= final_ns // st.period + 1 for st in self.stats.values() if st.period)
+
+    def tracking_error(self) -> float | None:
+        """|reference - true position| from the newest of each, m (None before both arrived);
+        also updates :attr:`max_error`. For the progress line: sampled, not exact."""
+        from rclpy.serialization import deserialize_message
+
+        gt, ref = self._latest.get(self._gt_name), self._latest.get(self._ref_name)
+        if gt is None or ref is None:
+            return None
+        p = deserialize_message(gt, msgs.message_class("gt_odom")).pose.pose.position
+        r = deserialize_message(ref, msgs.message_class("reference")).points[0].transforms[0].translation
+        err = ((p.x - r.x) ** 2 + (p.y - r.y) ** 2 + (p.z - r.z) ** 2) ** 0.5
+        self.max_error = max(self.max_error, err)
+        return err
+
+    def counts(self) -> dict[str, int]:
+        """Topic -> messages written."""
+        return {name: st.count for name, st in self.stats.items()}
+
+
+def main(args: list[str] | None = None) -> int:
+    """``ros2 run quadsim recorder --ros-args -p bag:=PATH [-p overwrite:=true] [-r __ns:=/quad]``:
+    record the contract topics until Ctrl-C, then close the bag (no stamp check: the schedule is
+    not known here)."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    from quad_common.rosnode import make_executor
+
+    rclpy.init(args=args)
+    probe = rclpy.create_node("recorder_args", namespace="quad")
+    bag = probe.declare_parameter("bag", "").value
+    overwrite = probe.declare_parameter("overwrite", False).value
+    ns = probe.get_namespace()
+    probe.destroy_node()
+    if not bag:
+        print("error: bag: give the bag directory with -p bag:=PATH", flush=True)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        writer = BagWriter(bag, overwrite=overwrite, custom_data={"quadsim.mode": "recorder"})
+    except (OSError, ValueError) as exc:
+        print(f"error: bag: {exc}", flush=True)
+        rclpy.try_shutdown()
+        return 2
+    node = Recorder(writer, namespace=ns)
+    executor = make_executor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.finish()
+        writer.close()
+        node.destroy_node()
+        rclpy.try_shutdown()
+        print(f"bag: {writer.path} ({sum(node.counts().values())} messages)", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
