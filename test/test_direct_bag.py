@@ -44,13 +44,13 @@ def test_each_scenario_writes_a_bag_rosbags_reads(tmp_path, name):
 
 def test_bag_keeps_the_scenario_and_refuses_to_overwrite(tmp_path, capsys):
     bag = tmp_path / "hover"
-    assert main(["run", "hover", "--duration", "0.5", "--bag", str(bag), "--quiet"]) == 0
+    assert main(["run", "hover", "--mode", "direct", "--duration", "0.5", "--bag", str(bag), "--quiet"]) == 0
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     stored = yaml.safe_load(meta["custom_data"]["quadsim.scenario"])
     assert stored["name"] == "hover"
     assert stored["duration"] == 0.5
     before = (bag / "metadata.yaml").read_bytes()
-    assert main(["run", "hover", "--duration", "0.5", "--bag", str(bag), "--quiet"]) == 2
+    assert main(["run", "hover", "--mode", "direct", "--duration", "0.5", "--bag", str(bag), "--quiet"]) == 2
     assert "exists" in capsys.readouterr().err
     assert (bag / "metadata.yaml").read_bytes() == before
 

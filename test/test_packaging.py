@@ -96,10 +96,11 @@ def test_package_xml(pkg: str) -> None:
 
 def test_dependency_structure() -> None:
     deps = {pkg: set(_deps(_package_xml(pkg), "exec_depend")) for pkg in PKGS}
-    # The shared code needs no node runtime; its only ROS dependencies are the message
-    # packages of quad_common.msgs.
+    # The shared code's ROS dependencies: the message packages of quad_common.msgs, and the node
+    # runtime of its node support (rosnode, rosparams).
     assert {"python3-numpy", "python3-scipy", "python3-yaml"} <= deps["quad_common"]
-    assert deps["quad_common"] - {"python3-numpy", "python3-scipy", "python3-yaml"} <= MSG_PKGS
+    node_runtime = {"rclpy", "rcl_interfaces"}
+    assert deps["quad_common"] - {"python3-numpy", "python3-scipy", "python3-yaml"} <= MSG_PKGS | node_runtime
     for pkg in NODE_PKGS:
         assert {"quad_common", "rclpy"} <= deps[pkg], pkg
         assert deps[pkg] & MSG_PKGS, f"{pkg} depends on no message package"
@@ -147,7 +148,7 @@ def test_setup_py(pkg: str, monkeypatch: pytest.MonkeyPatch) -> None:
         assert sorted(data["share/quadsim/scenarios"]) == scenarios
     assert set(data) == expected_dests
     scripts = kw["entry_points"]["console_scripts"]
-    assert scripts == (["quadsim = quadsim.cli:main"] if pkg == "quadsim" else [])
+    assert scripts == [f"{exe} = {target}" for exe, target in EXECUTABLES[pkg].items()]
 
 
 @pytest.mark.parametrize("pkg", PKGS)
@@ -156,6 +157,18 @@ def test_setup_cfg(pkg: str) -> None:
     assert cfg.read(SRC / pkg / "setup.cfg")
     assert cfg["develop"]["script_dir"] == f"$base/lib/{pkg}"
     assert cfg["install"]["install_scripts"] == f"$base/lib/{pkg}"
+
+
+# Package -> console script -> entry point: what `ros2 run <pkg> <exe>` starts.
+EXECUTABLES = {
+    "quad_common": {},
+    "quad_dynamics": {"dynamics_node": "quad_dynamics.dynamics_node:main"},
+    "quad_sensors": {"sensors_node": "quad_sensors.sensors_node:main"},
+    "quad_reference": {"reference_node": "quad_reference.reference_node:main"},
+    "quad_position_ctrl": {"position_ctrl_node": "quad_position_ctrl.position_ctrl_node:main"},
+    "quad_attitude_ctrl": {"attitude_ctrl_node": "quad_attitude_ctrl.attitude_ctrl_node:main"},
+    "quadsim": {"quadsim": "quadsim.cli:main", "recorder": "quadsim.recorder:main"},
+}
 
 
 # Import name -> package.xml key, for the third-party imports the packages are known to make.
@@ -167,8 +180,13 @@ IMPORT_KEYS = {
     "mcap": "mcap",
 }
 # docs/conventions.md: pure cores never import rclpy or a message package; node modules
-# (``*_node.py``), quadsim and the one conversion module quad_common.msgs do.
-ROS_MODULES_ALLOWED = {"quad_common/quad_common/msgs.py"}
+# (``*_node.py``), quadsim, the one conversion module quad_common.msgs and the node support
+# of quad_common (rosnode: the lockstep node base; rosparams: ROS parameters of a dataclass) do.
+ROS_MODULES_ALLOWED = {
+    "quad_common/quad_common/msgs.py",
+    "quad_common/quad_common/rosnode.py",
+    "quad_common/quad_common/rosparams.py",
+}
 
 
 def _imports(path: Path) -> set[str]:
@@ -322,7 +340,7 @@ def _colcon() -> str:
     return found
 
 
-def test_colcon_build(tmp_path: Path) -> None:
+def test_colcon_build(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     colcon = _colcon()
     build, install, log = tmp_path / "build", tmp_path / "install", tmp_path / "log"
     env = {**os.environ, "COLCON_HOME": str(tmp_path / "colcon_home"), "PYTHONDONTWRITEBYTECODE": "1"}
@@ -345,14 +363,18 @@ def test_colcon_build(tmp_path: Path) -> None:
         assert (prefix / "share/ament_index/resource_index/packages" / pkg).is_file(), pkg
         assert ET.parse(prefix / "share" / pkg / "package.xml").getroot().findtext("name") == pkg
         assert (prefix / site / pkg / "__init__.py").is_file(), pkg
-    # The executable goes where `ros2 run quadsim quadsim` looks, and runs quadsim.cli:main.
-    script = install / "quadsim/lib/quadsim/quadsim"
-    assert script.is_file() and os.access(script, os.X_OK)
-    assert script.read_text().startswith("#!")
-    (entry_points,) = (install / "quadsim" / site).glob("quadsim-0.1.0*-info/entry_points.txt")
-    cfg = configparser.ConfigParser()
-    cfg.read_string(entry_points.read_text())
-    assert dict(cfg["console_scripts"]) == {"quadsim": "quadsim.cli:main"}
+    # Each executable goes where `ros2 run <pkg> <exe>` looks, and runs its entry point.
+    for pkg, scripts in EXECUTABLES.items():
+        for exe in scripts:
+            script = install / pkg / "lib" / pkg / exe
+            assert script.is_file() and os.access(script, os.X_OK), script
+            assert script.read_text().startswith("#!")
+        if scripts:
+            (entry_points,) = (install / pkg / site).glob(f"{pkg}-0.1.0*-info/entry_points.txt")
+            cfg = configparser.ConfigParser()
+            cfg.read_string(entry_points.read_text())
+            assert dict(cfg["console_scripts"]) == scripts
+    _installed_nodes_start_and_stop(install, site, monkeypatch)
     installed = sorted(p.name for p in (install / "quadsim/share/quadsim/scenarios").glob("*"))
     assert installed == sorted(p.name for p in (SRC / "quadsim/quadsim/scenarios").glob("*.yaml"))
 
@@ -368,3 +390,57 @@ def test_colcon_build(tmp_path: Path) -> None:
                 rel = f.relative_to(share).as_posix()
                 if f.is_file() and not COLCON_GENERATED.search(rel) and not rel.startswith("colcon-core/"):
                     assert (venv_share / rel).is_file(), f"{pkg}: {rel} missing from .venv/share"
+
+
+def _installed_nodes_start_and_stop(install: Path, site: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Each installed node executable starts (it shows up in the ROS graph) and ends cleanly on
+    SIGINT (exit code 0, no traceback), run from the colcon install as `ros2 run` would."""
+    import signal
+
+    import rclpy
+    import rclpy.executors
+
+    from quadsim.launch import DomainLease
+
+    paths = os.pathsep.join(str(install / pkg / site) for pkg in PKGS)
+    with DomainLease() as lease:
+        env = {
+            **os.environ,
+            "PYTHONPATH": paths,
+            "ROS_DOMAIN_ID": str(lease.domain_id),
+            "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+        }
+        # Multi-process: this probe must discover the nodes (on its own domain, localhost only).
+        monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        ctx = rclpy.Context()
+        rclpy.init(context=ctx, domain_id=lease.domain_id)
+        probe = rclpy.create_node("packaging_probe", context=ctx)
+        executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
+        executor.add_node(probe)
+        try:
+            for pkg, scripts in EXECUTABLES.items():
+                for exe in scripts:
+                    if not exe.endswith("_node"):
+                        continue
+                    args = [str(install / pkg / "lib" / pkg / exe), "--ros-args", "-p", "duration:=1.0"]
+                    proc = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+                    try:
+                        deadline = time.monotonic() + 30.0
+                        while ("/quad", exe) not in {
+                            (ns, n) for n, ns in probe.get_node_names_and_namespaces()
+                        }:
+                            assert proc.poll() is None, (exe, proc.stdout.read().decode())
+                            assert time.monotonic() < deadline, f"{exe} never joined the graph"
+                            executor.spin_once(timeout_sec=0.1)
+                        proc.send_signal(signal.SIGINT)
+                        out, _ = proc.communicate(timeout=20)
+                    finally:
+                        if proc.poll() is None:
+                            proc.kill()
+                            proc.wait()
+                    text = out.decode(errors="replace")
+                    assert proc.returncode == 0, (exe, text)
+                    assert "Traceback" not in text, (exe, text)
+        finally:
+            probe.destroy_node()
+            ctx.try_shutdown()

@@ -24,6 +24,7 @@ setup(
     entry_points={
         "console_scripts": [
             "quadsim = quadsim.cli:main",
+            "recorder = quadsim.recorder:main",
         ],
     },
 )

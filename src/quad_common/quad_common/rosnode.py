@@ -124,6 +124,16 @@ class GraphNode(Node):
         """A read-only decimation parameter (integer >= 0; 0 = the producer is off)."""
         return int(self._ro(name, default, description, int_range=(0, 1_000_000)))
 
+    def reject_unknown_parameters(self) -> None:
+        """Raise ValueError naming every parameter given to this node (params file, ``-p``) that it
+        does not declare: a misspelt key must not be silently ignored."""
+        unknown = sorted(set(self._parameter_overrides) - set(self._parameters))
+        if unknown:
+            raise ValueError(
+                f"{self.get_fully_qualified_name()}: unknown parameter(s) {', '.join(unknown)} "
+                "(not declared by this node)"
+            )
+
     # -- topics --------------------------------------------------------------------------------
 
     def publisher(self, key: str) -> None:
@@ -308,6 +318,7 @@ def main_for(factory: Callable[[], GraphNode], args: Sequence[str] | None = None
     try:
         try:
             node = factory()
+            node.reject_unknown_parameters()
         except ValueError as exc:  # ParameterError and friends: a clear line, no traceback
             print(f"error: {exc}", flush=True)
             return 2

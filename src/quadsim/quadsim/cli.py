@@ -221,6 +221,7 @@ def _run_graph(args: argparse.Namespace, scenario) -> int:
                 realtime_factor=args.rtf or 1.0,
                 progress=progress,
                 log_dir=Path(args.log_dir) if args.log_dir else None,
+                on_start=_say_started,
             )
         except LaunchError as exc:
             print(f"quadsim: {exc}", file=sys.stderr)
@@ -245,6 +246,11 @@ def _run_graph(args: argparse.Namespace, scenario) -> int:
     finally:
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _say_started(run) -> None:
+    where = f"; node logs in {run.log_dir}" if run.log_dir is not None else ""
+    print(f"time started ({run.mode}{where})", flush=True)
 
 
 def _status_of(reason: str):

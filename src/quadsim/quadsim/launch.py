@@ -12,7 +12,8 @@ Both modes:
   ``domain_id`` given, that domain and the caller's discovery range are used, so another program
   can join the graph.
 - **Parameters** come from the scenario through :func:`quadsim.graph.graph_config`, written as
-  one params file with a section per node (kept next to the node logs).
+  one params file with a section per node, kept with the node logs (``<name>.log``) and
+  ``pids.json`` (process ids) in the log directory.
 - **Lockstep** by default: the dynamics node starts time when the other nodes and the recorder
   are up; it ends the run. Then the launcher waits until the recorder holds every message due up
   to the final step, stops the other nodes (SIGINT, then SIGKILL after a grace period), and
@@ -29,6 +30,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import fcntl
+import json
 import math
 import os
 import shutil
@@ -224,9 +226,11 @@ def run_graph(
     progress: Callable[[dict[str, Any]], None] | None = None,
     log_dir: Path | None = None,
     drain_timeout: float = 10.0,
+    on_start: Callable[[GraphRun], None] | None = None,
 ) -> GraphRun:
     """Fly ``scenario`` through the node graph, recording into ``writer`` (an open BagWriter;
-    the caller closes it). See the module docstring."""
+    the caller closes it). ``on_start`` is called once when simulated time has started (the
+    recorder saw the first /clock). See the module docstring."""
     if mode not in ("processes", "single"):
         raise ValueError(f"mode must be processes or single, got {mode!r}")
     params = node_parameters(scenario, lockstep=lockstep, timeout=timeout, realtime_factor=realtime_factor)
@@ -245,30 +249,11 @@ def run_graph(
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     try:
         with _Stop() as stop:
-            if mode == "processes":
-                _run_processes(
-                    run,
-                    writer,
-                    params_file,
-                    decimations,
-                    step_ns,
-                    final_expected,
-                    stop,
-                    progress,
-                    drain_timeout,
-                )
-            else:
-                _run_single(
-                    run,
-                    writer,
-                    params_file,
-                    decimations,
-                    step_ns,
-                    final_expected,
-                    stop,
-                    progress,
-                    drain_timeout,
-                )
+            body = _run_processes if mode == "processes" else _run_single
+            body(
+                run, writer, params_file, decimations, step_ns, final_expected,
+                stop, progress, drain_timeout, on_start,
+            )  # fmt: skip
     finally:
         for key, value in saved_env.items():
             if value is None:
@@ -316,6 +301,7 @@ def _run_processes(
     stop: _Stop,
     progress: Callable[[dict[str, Any]], None] | None,
     drain_timeout: float,
+    on_start: Callable[[GraphRun], None] | None = None,
 ) -> None:
     from quad_common.rosnode import make_executor
     from quadsim.recorder import Recorder
@@ -360,6 +346,9 @@ def _run_processes(
                 start_new_session=True,
                 preexec_fn=_pdeathsig,
             )
+        (run.log_dir / "pids.json").write_text(
+            json.dumps({"launcher": os.getpid(), **{n: p.pid for n, p in children.items()}})
+        )
         wall0: float | None = None
         last_progress = 0.0
         dyn = children["dynamics_node"]
@@ -394,6 +383,8 @@ def _run_processes(
                 break
             if wall0 is None and recorder.clock_ns >= 0:
                 wall0 = time.monotonic()
+                if on_start is not None:
+                    on_start(run)
             now = time.monotonic()
             if progress is not None and wall0 is not None and now - last_progress >= 0.5:
                 last_progress = now
@@ -469,6 +460,7 @@ def _run_single(
     stop: _Stop,
     progress: Callable[[dict[str, Any]], None] | None,
     drain_timeout: float,
+    on_start: Callable[[GraphRun], None] | None = None,
 ) -> None:
     from quad_attitude_ctrl.attitude_ctrl_node import AttitudeCtrlNode
     from quad_common.rosnode import make_executor
@@ -489,6 +481,7 @@ def _run_single(
         try:
             for cls in (SensorsNode, ReferenceNode, PositionCtrlNode, AttitudeCtrlNode, DynamicsNode):
                 nodes.append(cls(context=ctx))
+                nodes[-1].reject_unknown_parameters()
         except ValueError as exc:
             raise LaunchError(f"a node refused its parameters: {exc}") from None
         dyn = nodes[-1]
@@ -505,6 +498,8 @@ def _run_single(
             executor.spin_once(timeout_sec=0.05)
             if wall0 is None and recorder.clock_ns >= 0:
                 wall0 = time.monotonic()
+                if on_start is not None:
+                    on_start(run)
             now = time.monotonic()
             if progress is not None and wall0 is not None and now - last_progress >= 0.5:
                 last_progress = now

@@ -1,0 +1,200 @@
+"""The node graph through the launcher: processes and single mode against the direct loop.
+
+Multi-process: every run gets its own ROS domain from the launcher (localhost discovery), so
+two runs at once never see each other's traffic.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import pytest
+
+from quad_common.topics import CONTRACT, resolve
+from quadsim.bag import BagReader
+from quadsim.graph import topic_decimations
+from quadsim.scenario import load_scenario
+
+DURATION = 4.0
+QUADSIM = [sys.executable, "-m", "quadsim.cli"]
+
+
+def _run(*args: str, timeout: float = 240.0) -> subprocess.CompletedProcess:
+    return subprocess.run([*QUADSIM, *args], capture_output=True, text=True, timeout=timeout, check=False)
+
+
+def _payloads(bag: Path) -> dict[str, list[tuple[int, bytes]]]:
+    out: dict[str, list[tuple[int, bytes]]] = defaultdict(list)
+    with BagReader(bag) as reader:
+        for topic, _type, stamp, data in reader.messages():
+            out[topic].append((stamp, bytes(data)))
+    return {t: sorted(v) for t, v in out.items()}
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """hover for 4 s: two processes-mode runs at the same time (they load each other: the
+    schedule must not depend on timing), then single mode, then the direct loop."""
+    root = tmp_path_factory.mktemp("graph")
+    bags = {name: root / name for name in ("processes_a", "processes_b", "single", "direct")}
+    common = ["hover", "--duration", str(DURATION), "--quiet"]
+    procs = [
+        subprocess.Popen(
+            [*QUADSIM, "run", *common, "--mode", "processes", "--bag", str(bags[n])],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        for n in ("processes_a", "processes_b")
+    ]
+    outs = [p.communicate(timeout=300)[0] for p in procs]
+    for p, out in zip(procs, outs, strict=True):
+        assert p.returncode == 0, out
+        assert "mode processes: completed" in out
+    single = _run("run", *common, "--mode", "single", "--bag", str(bags["single"]))
+    assert single.returncode == 0, single.stdout + single.stderr
+    direct = _run("run", *common, "--mode", "direct", "--bag", str(bags["direct"]))
+    assert direct.returncode == 0, direct.stdout + direct.stderr
+    return bags
+
+
+def test_every_contract_topic_at_its_rate_read_by_rosbags(runs: dict[str, Path]) -> None:
+    from rosbags.highlevel import AnyReader
+
+    scenario = load_scenario("hover", duration=DURATION)
+    steps = scenario.steps
+    dec = topic_decimations(scenario)
+    for mode in ("processes_a", "single"):
+        with AnyReader([runs[mode]]) as reader:
+            counts = {c.topic: c.msgcount for c in reader.connections}
+            assert set(counts) == {resolve(t.name) for t in CONTRACT}
+            for topic in CONTRACT:
+                n = dec[topic.key]
+                expected = -(-steps // n) if n else 0
+                assert counts[resolve(topic.name)] == expected, (mode, topic.name)
+            odom = [c for c in reader.connections if c.topic == "/quad/ground_truth/odom"]
+            last = None
+            for conn, _t, raw in reader.messages(connections=odom):
+                last = reader.deserialize(raw, conn.msgtype)
+            p = last.pose.pose.position
+            assert math.dist((p.x, p.y, p.z), (0.0, 0.0, 1.0)) < 0.02
+
+
+def test_graph_modes_reproduce_the_direct_loop_message_for_message(runs: dict[str, Path]) -> None:
+    direct = _payloads(runs["direct"])
+    for mode in ("processes_a", "processes_b", "single"):
+        assert _payloads(runs[mode]) == direct, mode
+
+
+def test_ground_truth_positions_match_direct_to_1e9(runs: dict[str, Path]) -> None:
+    def positions(bag: Path) -> list[tuple[float, float, float]]:
+        with BagReader(bag) as reader:
+            return [
+                (m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z)
+                for m in (
+                    BagReader.deserialize(ty, d)
+                    for _t, ty, _s, d in reader.messages({"/quad/ground_truth/odom"})
+                )
+            ]
+
+    ref = positions(runs["direct"])
+    assert len(ref) == round(DURATION / 0.001)
+    for mode in ("processes_a", "single"):
+        got = positions(runs[mode])
+        assert len(got) == len(ref)
+        assert (
+            max(max(abs(a - b) for a, b in zip(p, q, strict=True)) for p, q in zip(got, ref, strict=True))
+            < 1e-9
+        )
+
+
+def test_bag_records_the_mode_and_the_scenario(runs: dict[str, Path]) -> None:
+    with BagReader(runs["processes_a"]) as reader:
+        custom = reader.custom_data
+    assert custom["quadsim.mode"] == "processes"
+    assert custom["quadsim.scenario_name"] == "hover"
+
+
+def _wait_until_started(proc: subprocess.Popen) -> list[str]:
+    """Read the launcher's output until it says simulated time has started (blocking reads: the
+    event itself, no polling); returns the lines read."""
+    lines = []
+    for line in proc.stdout:  # type: ignore[union-attr]
+        lines.append(line)
+        if line.startswith("time started"):
+            return lines
+    raise AssertionError("the launcher ended before time started:\n" + "".join(lines))
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def test_a_node_killed_mid_run_fails_the_run_and_leaves_a_readable_bag(tmp_path: Path) -> None:
+    bag, logs = tmp_path / "bag", tmp_path / "logs"
+    proc = subprocess.Popen(
+        [*QUADSIM, "run", "hover", "--duration", "60", "--quiet", "--bag", str(bag), "--log-dir", str(logs)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    try:
+        _wait_until_started(proc)
+        pids = json.loads((logs / "pids.json").read_text())
+        t_kill = time.monotonic()
+        os.kill(pids["attitude_ctrl_node"], signal.SIGKILL)
+        out, _ = proc.communicate(timeout=60)
+        elapsed = time.monotonic() - t_kill
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 1, out
+    assert "attitude_ctrl_node exited with code -9" in out
+    assert elapsed < 15.0
+    for name, pid in pids.items():
+        if name != "launcher":
+            assert not _alive(pid), f"{name} (pid {pid}) survived the launcher"
+    with BagReader(bag) as reader:
+        assert not reader.recovered  # closed properly, with its summary
+        n = sum(1 for _ in reader.messages({"/clock"}))
+    assert n > 0
+
+
+def test_sigint_to_the_launcher_stops_everything_and_closes_the_bag(tmp_path: Path) -> None:
+    bag, logs = tmp_path / "bag", tmp_path / "logs"
+    proc = subprocess.Popen(
+        [*QUADSIM, "run", "hover", "--duration", "60", "--quiet", "--bag", str(bag), "--log-dir", str(logs)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    try:
+        _wait_until_started(proc)
+        pids = json.loads((logs / "pids.json").read_text())
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130, out
+    assert "interrupted" in out
+    for name, pid in pids.items():
+        if name != "launcher":
+            assert not _alive(pid), name
+    with BagReader(bag) as reader:
+        assert not reader.recovered
+        assert reader.message_count > 0
