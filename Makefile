@@ -49,10 +49,11 @@ test: setup
 	if [[ $$rc -eq 5 ]]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; \
 	exit $$rc
 
-# The main job: the paper's study as printed, then its flyable variant, each written as a bag.
+# The main job: the paper's study as printed, then its flyable variant, each flown through the
+# full node graph (five node processes, lockstep) and written as a bag.
 main: setup
-	$(VENV)/bin/quadsim run paper-sim --mode direct --bag out/paper-sim --overwrite
-	$(VENV)/bin/quadsim run paper-sim-feasible --mode direct --bag out/paper-sim-feasible --overwrite
+	$(VENV)/bin/quadsim run paper-sim --mode processes --bag out/paper-sim --overwrite
+	$(VENV)/bin/quadsim run paper-sim-feasible --mode processes --bag out/paper-sim-feasible --overwrite
 
 clean:
 	rm -rf $(VENV) out build install log .pytest_cache .ruff_cache .hypothesis
