@@ -485,6 +485,13 @@ class BagWriter:
         self._end = 0
         self._monotonic = True
         self._write(_MAGIC + _record(_OP_HEADER, _string("ros2") + _string(_LIBRARY)))
+        # The custom data known at open (e.g. the scenario) also goes first, in its own metadata
+        # record "quadsim": a bag whose writer never closed it still says where it came from.
+        self._early_metadata: tuple[int, int] | None = None
+        if self._custom:
+            record = _record(_OP_METADATA, _string("quadsim") + _string_map(self._custom))
+            self._early_metadata = (self._pos, len(record))
+            self._write(record)
 
     # -- set-up ------------------------------------------------------------------------------
 
@@ -830,7 +837,7 @@ class BagWriter:
                 _u16(len(self._schemas)),
                 _u32(len(self._topics)),
                 _u32(0),
-                _u32(1),
+                _u32(1 if self._early_metadata is None else 2),
                 _u32(len(self._chunk_indexes)),
                 _u64(self._start if total else 0),
                 _u64(self._end if total else 0),
@@ -842,10 +849,14 @@ class BagWriter:
         group(_OP_CHANNEL, self._channel_records)
         group(_OP_STATISTICS, [_record(_OP_STATISTICS, stats)])
         group(_OP_CHUNK_INDEX, self._chunk_indexes)
-        group(
-            _OP_METADATA_INDEX,
-            [_record(_OP_METADATA_INDEX, _u64(metadata_offset) + _u64(metadata_length) + _string("rosbag2"))],
+        indexes = []
+        if self._early_metadata is not None:
+            offset, length = self._early_metadata
+            indexes.append(_record(_OP_METADATA_INDEX, _u64(offset) + _u64(length) + _string("quadsim")))
+        indexes.append(
+            _record(_OP_METADATA_INDEX, _u64(metadata_offset) + _u64(metadata_length) + _string("rosbag2"))
         )
+        group(_OP_METADATA_INDEX, indexes)
         summary_offset_start = summary_start + len(summary)
         for opcode, begin, length in groups:
             summary.extend(_record(_OP_SUMMARY_OFFSET, bytes((opcode,)) + _u64(begin) + _u64(length)))
@@ -1052,8 +1063,15 @@ class BagReader:
 
     @property
     def custom_data(self) -> dict[str, str]:
-        """``custom_data`` of the bag metadata (empty when none)."""
+        """``custom_data`` of the bag metadata (empty when none); for a bag that was never closed,
+        what the writer stored at open (the ``quadsim`` metadata record)."""
         data = (self.metadata or {}).get("custom_data") or {}
+        if not data:
+            for f in self._files:
+                early = f.custom_metadata.get("quadsim")
+                if early:
+                    data = early
+                    break
         return {str(k): str(v) for k, v in data.items()}
 
     @property

@@ -5,6 +5,7 @@
                          [--duration S] [--seed N] [--controller adaptive|pd]
                          [--set KEY=VALUE ...] [--domain-id N] [--rtf R] [--timeout S] [--quiet]
     quadsim params SCENARIO [--out FILE] [...the same scenario options]
+    quadsim info BAG
 
 Exit codes: 0 the simulation ran (a vehicle that left the envelope is a result, reported in the
 summary's status line, not an error); 1 the node graph failed (a node died, a message is
@@ -56,6 +57,8 @@ def _parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--log-dir", metavar="DIR", help="keep the params file and node logs here")
     r.add_argument("--quiet", action="store_true", help="no progress line")
+    i = sub.add_parser("info", help="what a bag holds: topics, counts, rates, gaps, scenario, recovery")
+    i.add_argument("bag", help="bag directory or .mcap file")
     q = sub.add_parser("params", help="write the ROS 2 params file of every node for a scenario")
     _scenario_args(q)
     q.add_argument("--out", metavar="FILE", help="file to write (default: standard output)")
@@ -93,6 +96,19 @@ def _load(args: argparse.Namespace):
     return load_scenario(
         args.scenario, args.set, duration=args.duration, seed=args.seed, controller=args.controller
     )
+
+
+def _cmd_info(args: argparse.Namespace) -> int:
+    from quadsim.bag import BagError
+    from quadsim.info import bag_info, format_info
+
+    try:
+        info = bag_info(args.bag)
+    except BagError as exc:
+        print(f"quadsim: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    print(format_info(info))
+    return EXIT_OK
 
 
 def _cmd_params(args: argparse.Namespace) -> int:
@@ -269,6 +285,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _cmd_scenarios()
     if args.command == "params":
         return _cmd_params(args)
+    if args.command == "info":
+        return _cmd_info(args)
     return _cmd_run(args)
 
 

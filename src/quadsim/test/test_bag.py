@@ -299,7 +299,9 @@ def test_mcap_reader_reads_every_message(contract_bag: tuple[Path, list]) -> Non
     assert stats.schema_count == stats.channel_count == len(CONTRACT)
     assert stats.chunk_count == len(summary.chunk_indexes) >= 1
     assert all(ci.compression == "zstd" for ci in summary.chunk_indexes)
-    assert stats.metadata_count == 1
+    # "quadsim" (the custom data known at open, first in the file) and "rosbag2".
+    assert stats.metadata_count == 2
+    assert [m.name for m in summary.metadata_indexes] == ["quadsim", "rosbag2"]
     # A linear read checks the data-section CRC and each chunk's CRC as well.
     with open(path / "contract_0.mcap", "rb") as f:
         records = list(StreamReader(f, validate_crcs=True).records)
@@ -410,9 +412,10 @@ def test_rosbag2_metadata_record_matches_metadata_yaml(contract_bag: tuple[Path,
     path, _ = contract_bag
     with open(path / "contract_0.mcap", "rb") as f:
         records = [(m.name, m.metadata) for m in make_reader(f).iter_metadata()]
-    assert [name for name, _ in records] == ["rosbag2"]
-    assert list(records[0][1]) == ["serialized_metadata"]
-    serialized = records[0][1]["serialized_metadata"]
+    assert [name for name, _ in records] == ["quadsim", "rosbag2"]
+    assert records[0][1] == {"scenario": "name: hover\nduration: 2.0  # s\n", "seed": "7"}
+    assert list(records[1][1]) == ["serialized_metadata"]
+    serialized = records[1][1]["serialized_metadata"]
     from_file = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert yaml.safe_load(serialized) == from_file
     assert serialized.startswith("version: 9\nstorage_identifier: mcap\n")
@@ -910,3 +913,13 @@ def test_throughput_of_the_simulation_mix(tmp_path: Path, capsys: pytest.Capture
             f"serialize+write {results[False]:.0f}/s, with zeroed padding {results[True]:.0f}/s"
         )
     assert results[True] > 0
+
+
+def test_a_bag_never_closed_still_holds_the_custom_data_of_its_opening(tmp_path: Path) -> None:
+    writer = BagWriter(tmp_path / "crashed", custom_data={"quadsim.scenario_name": "hover"})
+    writer.add_topic("/clock", "rosgraph_msgs/msg/Clock")
+    writer._finish_chunk()  # what a crash leaves: chunks on disk, no summary, no metadata.yaml
+    writer._file.close()
+    with BagReader(tmp_path / "crashed") as reader:
+        assert reader.recovered
+        assert reader.custom_data == {"quadsim.scenario_name": "hover"}
