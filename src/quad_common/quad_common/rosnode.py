@@ -301,9 +301,22 @@ def make_executor(context: Any = None) -> Any:
         from rclpy.executors import SingleThreadedExecutor
 
         return SingleThreadedExecutor(context=context)
+    import io
+    import sys
+
     from rclpy.experimental import EventsExecutor
 
-    return EventsExecutor(context=context)
+    # EventsExecutor calls faulthandler.enable(), which needs a real stderr file descriptor;
+    # under a capturing harness (pytest's capsys) stderr has none: use the process's own.
+    saved = sys.stderr
+    try:
+        saved.fileno()
+    except (AttributeError, OSError, io.UnsupportedOperation):
+        sys.stderr = sys.__stderr__
+    try:
+        return EventsExecutor(context=context)
+    finally:
+        sys.stderr = saved
 
 
 def main_for(factory: Callable[[], GraphNode], args: Sequence[str] | None = None) -> int:

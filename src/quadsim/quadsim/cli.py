@@ -6,6 +6,7 @@
                          [--set KEY=VALUE ...] [--domain-id N] [--rtf R] [--timeout S] [--quiet]
     quadsim params SCENARIO [--out FILE] [...the same scenario options]
     quadsim info BAG
+    quadsim replay-check BAG [--nodes position,attitude] [--set KEY=VALUE ...] [--tolerance X]
 
 Exit codes: 0 the simulation ran (a vehicle that left the envelope is a result, reported in the
 summary's status line, not an error); 1 the node graph failed (a node died, a message is
@@ -26,6 +27,7 @@ __all__ = ["main"]
 
 EXIT_OK = 0
 EXIT_USAGE = 2
+EXIT_FAIL = 1
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -59,6 +61,13 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--quiet", action="store_true", help="no progress line")
     i = sub.add_parser("info", help="what a bag holds: topics, counts, rates, gaps, scenario, recovery")
     i.add_argument("bag", help="bag directory or .mcap file")
+    rc = sub.add_parser(
+        "replay-check", help="feed a bag's recorded controller inputs to fresh controller nodes and compare"
+    )
+    rc.add_argument("bag", help="bag directory or .mcap file (recorded by quadsim: it holds the scenario)")
+    rc.add_argument("--nodes", default="position,attitude", help="comma-separated: position, attitude")
+    rc.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="change the scenario")
+    rc.add_argument("--tolerance", type=float, default=0.0, help="largest accepted |difference| (default 0)")
     q = sub.add_parser("params", help="write the ROS 2 params file of every node for a scenario")
     _scenario_args(q)
     q.add_argument("--out", metavar="FILE", help="file to write (default: standard output)")
@@ -109,6 +118,22 @@ def _cmd_info(args: argparse.Namespace) -> int:
         return EXIT_USAGE
     print(format_info(info))
     return EXIT_OK
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from quadsim.bag import BagError
+    from quadsim.replay import ReplayError, format_result, replay_check
+
+    if not (args.tolerance >= 0.0):
+        print(f"quadsim: --tolerance: must be >= 0, got {args.tolerance}", file=sys.stderr)
+        return EXIT_USAGE
+    try:
+        result = replay_check(args.bag, [n.strip() for n in args.nodes.split(",") if n.strip()], args.set)
+    except (BagError, ReplayError, ScenarioError) as exc:
+        print(f"quadsim: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    print(format_result(result, args.tolerance))
+    return EXIT_OK if result.passed(args.tolerance) else EXIT_FAIL
 
 
 def _cmd_params(args: argparse.Namespace) -> int:
@@ -287,6 +312,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _cmd_params(args)
     if args.command == "info":
         return _cmd_info(args)
+    if args.command == "replay-check":
+        return _cmd_replay(args)
     return _cmd_run(args)
 
 

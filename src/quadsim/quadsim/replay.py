@@ -1,0 +1,291 @@
+"""``quadsim replay-check BAG [--nodes position,attitude]``: the regression check of controller
+changes.
+
+The recorded inputs of each chosen controller (position: ``odom``, ``reference``; attitude:
+``odom``, ``attitude_setpoint``, ``thrust_setpoint``) are fed, in stamp order, to a fresh node of
+that controller built from the scenario stored in the bag (with ``--set`` overrides applied, to try
+a change), in lockstep: the inputs of a step are published, then the node's outputs for it are
+awaited. What the fresh node publishes is compared with what the bag recorded, message by message:
+the largest absolute difference per topic and field is printed, and the check passes when every one
+is within the tolerance (default 0: a bag made by the same code must be reproduced exactly).
+
+Each node under test runs in its own namespace (``/replay/position``, ``/replay/attitude``), all in
+this process, on a free ROS domain with discovery off, so each sees only its recorded inputs.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from quad_common import msgs
+from quad_common.topics import by_key
+from quadsim.bag import BagReader
+from quadsim.scenario import Scenario, ScenarioError, apply_overrides, scenario_from_mapping
+
+__all__ = ["ReplayResult", "replay_check"]
+
+_INPUTS = {"position": ("odom", "reference"), "attitude": ("odom", "attitude_sp", "thrust_sp")}
+_OUTPUTS = {
+    "position": ("attitude_sp", "thrust_sp", "pos_adapt"),
+    "attitude": ("motor_cmd", "wrench_cmd", "att_adapt"),
+}
+_NODE_NAME = {"position": "position_ctrl_node", "attitude": "attitude_ctrl_node"}
+
+
+class ReplayError(ValueError):
+    """The bag cannot be replayed (no scenario stored, a needed topic missing...)."""
+
+
+@dataclass
+class ReplayResult:
+    """Differences between the fresh nodes' outputs and the recording."""
+
+    max_diff: dict[str, dict[str, float]] = field(default_factory=dict)
+    """Topic -> field -> largest |fresh - recorded|."""
+    compared: dict[str, int] = field(default_factory=dict)
+    """Topic -> messages compared."""
+    missing: dict[str, int] = field(default_factory=dict)
+    """Topic -> recorded messages the fresh node did not reproduce (or extra ones it sent)."""
+
+    def passed(self, tolerance: float) -> bool:
+        return not self.missing and all(v <= tolerance for f in self.max_diff.values() for v in f.values())
+
+
+def _fields(key: str, msg: Any) -> dict[str, float]:
+    """The numeric content of an output message, by field name."""
+    if key in ("attitude_sp", "pos_adapt", "att_adapt"):
+        v = msg.vector
+        return {"x": v.x, "y": v.y, "z": v.z}
+    if key in ("thrust_sp", "wrench_cmd"):
+        f, t = msg.wrench.force, msg.wrench.torque
+        return {
+            "force.x": f.x,
+            "force.y": f.y,
+            "force.z": f.z,
+            "torque.x": t.x,
+            "torque.y": t.y,
+            "torque.z": t.z,
+        }
+    if key == "motor_cmd":
+        return {f"velocity[{i}]": v for i, v in enumerate(msg.velocity)}
+    raise KeyError(key)
+
+
+def _find(topics: Iterable[str], rel: str) -> str | None:
+    for t in topics:
+        if t == "/" + rel or t.endswith("/" + rel):
+            return t
+    return None
+
+
+def replay_check(
+    bag: str | Path,
+    nodes: Iterable[str] = ("position", "attitude"),
+    overrides: Iterable[str] = (),
+    *,
+    step_timeout: float = 10.0,
+    progress: Callable[[str, int, int], None] | None = None,
+) -> ReplayResult:
+    """Replay ``bag``'s controller inputs into fresh controller nodes; see the module docstring.
+
+    Raises:
+        quadsim.bag.BagError: the bag is missing or unreadable.
+        ReplayError: no scenario in the bag, an unknown node name, a needed topic missing, or a
+            fresh node that stops answering.
+        ScenarioError: an override is invalid.
+    """
+    nodes = list(dict.fromkeys(nodes))
+    for n in nodes:
+        if n not in _INPUTS:
+            raise ReplayError(f"--nodes: unknown node {n!r} (choose from position, attitude)")
+    with BagReader(bag) as reader:
+        custom = reader.custom_data
+        if "quadsim.scenario" not in custom:
+            raise ReplayError(f"{bag}: no scenario stored in the bag (not recorded by quadsim)")
+        data = yaml.safe_load(custom["quadsim.scenario"])
+        scenario = scenario_from_mapping(apply_overrides(data, overrides), f"{bag} (stored scenario)")
+        names = [t.name for t in reader.topics()]
+        wanted: dict[str, str] = {}
+        for n in nodes:
+            for key in (*_INPUTS[n], *_OUTPUTS[n]):
+                topic = _find(names, by_key(key).name)
+                if topic is None:
+                    raise ReplayError(f"{bag}: topic {by_key(key).name} is not in the bag")
+                wanted[key] = topic
+        by_topic: dict[str, list[tuple[int, bytes]]] = {t: [] for t in wanted.values()}
+        for topic, _type, stamp, raw in reader.messages(set(wanted.values())):
+            by_topic[topic].append((stamp, bytes(raw)))
+    recorded = {key: by_topic[topic] for key, topic in wanted.items()}
+    result = ReplayResult()
+    for n in nodes:
+        _replay_one(n, scenario, recorded, result, step_timeout, progress)
+    return result
+
+
+def _replay_one(
+    which: str,
+    scenario: Scenario,
+    recorded: dict[str, list[tuple[int, bytes]]],
+    result: ReplayResult,
+    step_timeout: float,
+    progress: Callable[[str, int, int], None] | None,
+) -> None:
+    import rclpy
+    from rclpy.serialization import deserialize_message
+    from rclpy.signals import SignalHandlerOptions
+
+    from quad_common.rosnode import CONTRACT_QOS, make_executor
+    from quadsim.launch import DomainLease, node_parameters, write_params_file
+
+    params = node_parameters(scenario)
+    ns = f"/replay/{which}"
+    node_name = _NODE_NAME[which]
+    with DomainLease() as lease:
+        import tempfile
+
+        with tempfile.TemporaryDirectory(prefix="quadsim-replay-") as tmp:
+            pfile = write_params_file(Path(tmp) / "params.yaml", {node_name: params[node_name]}, ns)
+            saved = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
+            os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "OFF"
+            ctx = rclpy.Context()
+            try:
+                rclpy.init(
+                    args=["--ros-args", "--params-file", str(pfile)],
+                    context=ctx,
+                    domain_id=lease.domain_id,
+                    signal_handler_options=SignalHandlerOptions.NO,
+                )
+            finally:
+                if saved is None:
+                    os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
+                else:
+                    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = saved
+            try:
+                if which == "position":
+                    from quad_position_ctrl.position_ctrl_node import PositionCtrlNode as Cls
+                else:
+                    from quad_attitude_ctrl.attitude_ctrl_node import AttitudeCtrlNode as Cls
+                node = Cls(context=ctx, namespace=ns.lstrip("/"))
+                node.reject_unknown_parameters()
+                driver = rclpy.create_node("replay_driver", namespace=ns.lstrip("/"), context=ctx)
+                pubs = {
+                    key: driver.create_publisher(msgs.message_class(key), by_key(key).name, CONTRACT_QOS)
+                    for key in _INPUTS[which]
+                }
+                got: dict[str, dict[int, bytes]] = {key: {} for key in _OUTPUTS[which]}
+                for key in _OUTPUTS[which]:
+                    driver.create_subscription(
+                        msgs.message_class(key),
+                        by_key(key).name,
+                        _collector(got[key]),
+                        CONTRACT_QOS,
+                        raw=True,
+                    )
+                executor = make_executor(context=ctx)
+                executor.add_node(node)
+                executor.add_node(driver)
+                _drive(which, node, pubs, recorded, got, executor, step_timeout, progress)
+            finally:
+                for n in (locals().get("node"), locals().get("driver")):
+                    if n is not None:
+                        n.destroy_node()
+                ctx.try_shutdown()
+    for key in _OUTPUTS[which]:
+        name = by_key(key).name
+        cls = msgs.message_class(key)
+        fresh = got[key]
+        rec = dict(recorded[key])
+        diffs: dict[str, float] = {}
+        n = 0
+        for stamp, raw in rec.items():
+            if stamp not in fresh:
+                continue
+            a = _fields(key, deserialize_message(fresh[stamp], cls))
+            b = _fields(key, deserialize_message(raw, cls))
+            for f in set(a) | set(b):
+                d = abs(a.get(f, math.nan) - b.get(f, math.nan))
+                d = math.inf if math.isnan(d) else d
+                diffs[f] = max(diffs.get(f, 0.0), d)
+            n += 1
+        lacking = len(set(rec) ^ set(fresh))
+        result.max_diff[name] = diffs
+        result.compared[name] = n
+        if lacking:
+            result.missing[name] = lacking
+
+
+def _collector(store: dict[int, bytes]) -> Callable[[bytes], None]:
+    from quadsim.recorder import cdr_stamp_ns
+
+    def on(raw: bytes) -> None:
+        store[cdr_stamp_ns(raw)] = raw
+
+    return on
+
+
+def _drive(
+    which: str,
+    node: Any,
+    pubs: dict[str, Any],
+    recorded: dict[str, list[tuple[int, bytes]]],
+    got: dict[str, dict[int, bytes]],
+    executor: Any,
+    step_timeout: float,
+    progress: Callable[[str, int, int], None] | None,
+) -> None:
+    """Publish each due step's inputs, then wait for the node's answer to that step."""
+    trigger = _OUTPUTS[which][0]
+    out_stamps = sorted(s for s, _ in recorded[trigger])
+    queues = {key: list(recorded[key]) for key in pubs}
+    heads = dict.fromkeys(pubs, 0)
+    answers = got[trigger]
+    for i, stamp in enumerate(out_stamps):
+        for key, pub in pubs.items():
+            q = queues[key]
+            while heads[key] < len(q) and q[heads[key]][0] <= stamp:
+                pub.publish(q[heads[key]][1])
+                heads[key] += 1
+        deadline = time.monotonic() + step_timeout
+        while stamp not in answers:
+            if time.monotonic() > deadline:
+                raise ReplayError(
+                    f"the fresh {which} controller gave no output for t = {stamp * 1e-9:.3f} s "
+                    f"within {step_timeout:g} s (waiting for {node.gate.waiting_for() if node.gate else '?'})"
+                )
+            executor.spin_once(timeout_sec=0.05)
+        if progress is not None and i % 1000 == 0:
+            progress(which, i, len(out_stamps))
+    # Let the last step's other outputs arrive.
+    deadline = time.monotonic() + step_timeout
+    last = out_stamps[-1] if out_stamps else -1
+    while any(last not in got[k] for k in got if any(s == last for s, _ in recorded[k])):
+        if time.monotonic() > deadline:
+            break
+        executor.spin_once(timeout_sec=0.05)
+
+
+def format_result(result: ReplayResult, tolerance: float) -> str:
+    """The per-topic, per-field table."""
+    lines = [f"{'topic':36} {'field':12} {'max |diff|':>12}   messages"]
+    for topic, fields in result.max_diff.items():
+        for f in sorted(fields):
+            lines.append(f"{topic:36} {f:12} {fields[f]:12.3e}   {result.compared[topic]}")
+        if not fields:
+            lines.append(f"{topic:36} {'-':12} {'-':>12}   {result.compared[topic]}")
+    for topic, n in result.missing.items():
+        lines.append(f"{topic}: {n} messages recorded but not reproduced, or reproduced but not recorded")
+    verdict = "PASS" if result.passed(tolerance) else "FAIL"
+    lines.append(f"{verdict} (tolerance {tolerance:g})")
+    return "\n".join(lines)
+
+
+__all__ += ["ReplayError", "format_result"]
+_ = ScenarioError  # re-exported for the CLI's error handling
