@@ -167,7 +167,11 @@ EXECUTABLES = {
     "quad_reference": {"reference_node": "quad_reference.reference_node:main"},
     "quad_position_ctrl": {"position_ctrl_node": "quad_position_ctrl.position_ctrl_node:main"},
     "quad_attitude_ctrl": {"attitude_ctrl_node": "quad_attitude_ctrl.attitude_ctrl_node:main"},
-    "quadsim": {"quadsim": "quadsim.cli:main", "recorder": "quadsim.recorder:main"},
+    "quadsim": {
+        "quadsim": "quadsim.cli:main",
+        "recorder": "quadsim.recorder:main",
+        "player": "quadsim.player:main",
+    },
 }
 
 

@@ -25,6 +25,7 @@ setup(
         "console_scripts": [
             "quadsim = quadsim.cli:main",
             "recorder = quadsim.recorder:main",
+            "player = quadsim.player:main",
         ],
     },
 )

@@ -6,6 +6,8 @@
                          [--set KEY=VALUE ...] [--domain-id N] [--rtf R] [--timeout S] [--quiet]
     quadsim params SCENARIO [--out FILE] [...the same scenario options]
     quadsim info BAG
+    quadsim play BAG [--rate R] [--topics T ...] [--start S] [--duration D] [--loop] [--clock]
+                     [--domain-id N] [--remap FROM:=TO ...]
     quadsim replay-check BAG [--nodes position,attitude] [--set KEY=VALUE ...] [--tolerance X]
 
 Exit codes: 0 the simulation ran (a vehicle that left the envelope is a result, reported in the
@@ -61,6 +63,23 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--quiet", action="store_true", help="no progress line")
     i = sub.add_parser("info", help="what a bag holds: topics, counts, rates, gaps, scenario, recovery")
     i.add_argument("bag", help="bag directory or .mcap file")
+    pl = sub.add_parser("play", help="publish a bag's messages again with their timing and QoS")
+    pl.add_argument("bag", help="bag directory or .mcap file")
+    pl.add_argument("--rate", type=float, default=1.0, help="speed factor (default 1)")
+    pl.add_argument("--topics", nargs="+", default=[], metavar="T", help="only these topics")
+    pl.add_argument("--start", type=float, default=0.0, metavar="S", help="skip the first S seconds")
+    pl.add_argument("--duration", type=float, metavar="D", help="play at most D seconds")
+    pl.add_argument("--loop", action="store_true", help="repeat")
+    pl.add_argument("--clock", action="store_true", help="publish /clock from the bag's times")
+    pl.add_argument("--domain-id", type=int, metavar="N", help="ROS domain to publish on")
+    pl.add_argument("--remap", nargs="+", default=[], metavar="FROM:=TO", help="publish FROM on TO")
+    pl.add_argument(
+        "--wait-for-subscribers",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="wait up to S seconds until every topic has a subscriber before playing",
+    )
     rc = sub.add_parser(
         "replay-check", help="feed a bag's recorded controller inputs to fresh controller nodes and compare"
     )
@@ -117,6 +136,55 @@ def _cmd_info(args: argparse.Namespace) -> int:
         print(f"quadsim: {exc}", file=sys.stderr)
         return EXIT_USAGE
     print(format_info(info))
+    return EXIT_OK
+
+
+def _cmd_play(args: argparse.Namespace) -> int:
+    import signal
+
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    from quadsim.bag import BagError, BagReader
+    from quadsim.player import PlayOptions, parse_remaps, play
+
+    try:
+        options = PlayOptions(
+            rate=args.rate,
+            topics=tuple(args.topics),
+            start=args.start,
+            duration=args.duration,
+            loop=args.loop,
+            clock=args.clock,
+            remaps=parse_remaps(args.remap),
+            wait_for_subscribers=args.wait_for_subscribers,
+        )
+        BagReader(args.bag).close()
+    except (ValueError, BagError) as exc:
+        print(f"quadsim: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    if args.domain_id is not None and not 0 <= args.domain_id <= 232:
+        print(f"quadsim: --domain-id: must lie in 0..232, got {args.domain_id}", file=sys.stderr)
+        return EXIT_USAGE
+    stop = []
+    old = {s: signal.signal(s, lambda *_: stop.append(1)) for s in (signal.SIGINT, signal.SIGTERM)}
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=args.domain_id, signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node("player", context=ctx)
+    try:
+        stats = play(args.bag, options, node, should_stop=lambda: bool(stop))
+    except (ValueError, BagError) as exc:
+        print(f"quadsim: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    finally:
+        node.destroy_node()
+        ctx.try_shutdown()
+        for s, h in old.items():
+            signal.signal(s, h)
+    state = "stopped" if stats.interrupted else "done"
+    print(
+        f"{state}: {sum(stats.counts.values())} messages on {len(stats.counts)} topics, {stats.clock} /clock"
+    )
     return EXIT_OK
 
 
@@ -314,6 +382,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _cmd_info(args)
     if args.command == "replay-check":
         return _cmd_replay(args)
+    if args.command == "play":
+        return _cmd_play(args)
     return _cmd_run(args)
 
 
