@@ -346,6 +346,8 @@ def _run_graph(args: argparse.Namespace, scenario) -> int:
         for name, count in run.counts.items():
             print(f"{name:42} {count:9d}")
         extra = f", {run.timeouts} lockstep timeouts" if run.timeouts else ""
+        if args.rtf is not None and run.missing:
+            extra += f", {sum(run.missing.values())} due messages skipped (free-running)"
         print(f"mode {run.mode}: {run.status}{extra}" + (f" -- {run.reason}" if run.reason else ""))
         if run.exit_code != 0 and run.log_dir is not None:
             print(f"node logs: {run.log_dir}")

@@ -252,7 +252,7 @@ def run_graph(
             body = _run_processes if mode == "processes" else _run_single
             body(
                 run, writer, params_file, decimations, step_ns, final_expected,
-                stop, progress, drain_timeout, on_start,
+                stop, progress, drain_timeout, on_start, lockstep,
             )  # fmt: skip
     finally:
         for key, value in saved_env.items():
@@ -302,6 +302,7 @@ def _run_processes(
     progress: Callable[[dict[str, Any]], None] | None,
     drain_timeout: float,
     on_start: Callable[[GraphRun], None] | None = None,
+    lockstep: bool = True,
 ) -> None:
     from quad_common.rosnode import make_executor
     from quadsim.recorder import Recorder
@@ -395,8 +396,9 @@ def _run_processes(
         if run.status in ("completed", "left the envelope"):
             # The dynamics node acknowledged its messages before exiting; wait for the rest.
             deadline = time.monotonic() + drain_timeout
-            while not recorder.complete(final_ns) and time.monotonic() < deadline and not stop.event.is_set():
-                stop.event.wait(0.02)
+            while not _drained(recorder, final_ns, lockstep) and time.monotonic() < deadline:
+                if stop.event.wait(0.02):
+                    break
     finally:
         _stop_children(children)
         spinning.clear()
@@ -414,9 +416,17 @@ def _run_processes(
     if run.exit_code == 0 and run.status == "completed" and final_ns != final_expected:
         run.status, run.exit_code = "failed", 1
         run.reason = f"the run ended at {final_ns * 1e-9:.3f} s, not at {final_expected * 1e-9:.3f} s"
-    if run.exit_code == 0 and run.missing:
+    if run.exit_code == 0 and run.missing and lockstep:
         run.status, run.exit_code = "failed", 1
         run.reason = f"messages missing from the bag: {run.missing}"
+
+
+def _drained(recorder: Any, final_ns: int, lockstep: bool) -> bool:
+    """Lockstep: every message due up to the last step is in. Free-running (where steps may be
+    skipped by design): nothing has arrived for 0.5 s."""
+    if lockstep:
+        return recorder.complete(final_ns)
+    return time.monotonic() - recorder.last_arrival > 0.5
 
 
 def _stop_children(children: dict[str, subprocess.Popen], grace: float = 5.0) -> None:
@@ -461,6 +471,7 @@ def _run_single(
     progress: Callable[[dict[str, Any]], None] | None,
     drain_timeout: float,
     on_start: Callable[[GraphRun], None] | None = None,
+    lockstep: bool = True,
 ) -> None:
     from quad_attitude_ctrl.attitude_ctrl_node import AttitudeCtrlNode
     from quad_common.rosnode import make_executor
@@ -511,7 +522,9 @@ def _run_single(
             if dyn.exit_code:
                 run.reason = f"{dyn.status.value} at t = {dyn.core.k * dyn.dt:.3f} s"
             deadline = time.monotonic() + drain_timeout
-            while not recorder.complete(final_ns) and time.monotonic() < deadline and not stop.event.is_set():
+            while not _drained(recorder, final_ns, lockstep) and time.monotonic() < deadline:
+                if stop.event.is_set():
+                    break
                 executor.spin_once(timeout_sec=0.02)
         run.timeouts = sum(getattr(n, "timeouts", 0) for n in nodes)
         _finish_recording(run, recorder, final_ns)
@@ -524,6 +537,6 @@ def _run_single(
     if run.exit_code == 0 and run.status == "completed" and run.final_ns != final_expected:
         run.status, run.exit_code = "failed", 1
         run.reason = f"the run ended at {run.final_ns * 1e-9:.3f} s, not at {final_expected * 1e-9:.3f} s"
-    if run.exit_code == 0 and run.missing:
+    if run.exit_code == 0 and run.missing and lockstep:
         run.status, run.exit_code = "failed", 1
         run.reason = f"messages missing from the bag: {run.missing}"

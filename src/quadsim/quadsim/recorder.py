@@ -23,6 +23,7 @@ from __future__ import annotations
 import struct
 import sys
 import threading
+from time import monotonic
 from collections.abc import Mapping
 from typing import Any
 
@@ -103,6 +104,8 @@ class Recorder(Node):
         self._pending: list[tuple[int, str, bytes]] = []
         self.beyond_end = 0
         """Messages dropped at close because they were stamped after the last /clock."""
+        self.last_arrival = 0.0
+        """time.monotonic() of the newest message received."""
         self.errors = 0
         """Messages that could not be written (not CDR...), each logged."""
         self.stats: dict[str, TopicStats] = {}
@@ -130,6 +133,7 @@ class Recorder(Node):
         latest = self._latest
 
         def on_message(data: bytes) -> None:
+            self.last_arrival = monotonic()
             try:
                 stamp = cdr_stamp_ns(data)
             except ValueError as exc:

@@ -1,0 +1,374 @@
+"""The figures of ``quadsim analyze``, in the paper's style, as PNG files.
+
+Matplotlib's object API only (:class:`matplotlib.figure.Figure` drawn by the Agg canvas): no
+``pyplot``, no global state touched, safe in threads and in a process that has a GUI backend.
+
+- ``track_x`` ... ``track_psi``: desired (red, solid) against actual (black, dashed) for x, y, z
+  (m) and phi, theta, psi (rad), one figure each, as the paper's figs. 3, 4, 5, 6, 7 and 2;
+  ``overview``: the six in a 3 x 2 grid.
+- ``path_top``, ``path_3d``, ``path_yxt``: the path seen from above, in 3-D, and in the paper's
+  fig. 14 axes (y, x, t); actual blue, desired black as in fig. 14.
+- ``error``: tracking error per axis with the settling band and the start transient shaded.
+- ``rotors``: commanded and actual rotor speeds with the limits drawn.
+- ``adaptation``: both loops' adaptive bound estimates (with the projection bounds when known).
+- ``disturbance``: the applied force (world) and torque (body).
+- ``wrench``: U1 and U2..U4 of the attitude loop.
+
+Long series are thinned for drawing by keeping each bucket's minimum and maximum (chattering
+stays visible); the metrics use every sample.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+if TYPE_CHECKING:
+    from quadsim.analysis import Flight
+
+__all__ = ["DPI", "comparison_figure", "flight_figures", "thin"]
+
+DPI = 100
+"""Resolution of every PNG, dots per inch."""
+MAX_POINTS = 4000
+"""Most points drawn per line."""
+_DESIRED = {"color": "red", "linestyle": "-", "linewidth": 1.2}
+_ACTUAL = {"color": "black", "linestyle": "--", "linewidth": 1.2}
+_PATH_ACTUAL = {"color": "tab:blue", "linestyle": "-", "linewidth": 1.2}
+_PATH_DESIRED = {"color": "black", "linestyle": "-", "linewidth": 1.0}
+
+# name, symbol, unit, paper figure
+_TRACKS = (
+    ("x", "x", "m", 3),
+    ("y", "y", "m", 4),
+    ("z", "z", "m", 5),
+    ("phi", "φ", "rad", 6),
+    ("theta", "θ", "rad", 7),
+    ("psi", "ψ", "rad", 2),
+)
+
+
+def thin(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS) -> tuple[np.ndarray, np.ndarray]:
+    """At most about ``max_points`` samples of a 1-D series: every bucket's min and max (in time
+    order), the first and the last sample."""
+    n = t.size
+    if n <= max_points:
+        return t, y
+    k = math.ceil(n / (max_points // 2))
+    m = (n // k) * k
+    block = y[:m].reshape(-1, k)
+    base = np.arange(0, m, k)
+    idx = np.concatenate(
+        (base + np.argmin(block, axis=1), base + np.argmax(block, axis=1), np.arange(m, n), [0, n - 1])
+    )
+    idx = np.unique(idx)
+    return t[idx], y[idx]
+
+
+def _save(fig: Figure, path: Path) -> Path:
+    FigureCanvasAgg(fig)
+    fig.savefig(path, dpi=DPI, format="png")
+    return path
+
+
+def _plot(ax: Any, t: np.ndarray, y: np.ndarray, **style: Any) -> None:
+    tt, yy = thin(t, y)
+    ax.plot(tt, yy, **style)
+
+
+def _track_data(flight: Flight, name: str) -> tuple[Any, Any]:
+    """(desired (t, y), actual (t, y)) of one axis, each None when the topic lacks."""
+    f = flight
+    desired = actual = None
+    i = "xyz".find(name)
+    if i >= 0:
+        if f.ref_position is not None:
+            desired = (f.ref_position.t, f.ref_position.values[:, i])
+        if f.position is not None:
+            actual = (f.position.t, f.position.values[:, i])
+        return desired, actual
+    j = ("phi", "theta", "psi").index(name)
+    if f.setpoint is not None:
+        desired = (f.setpoint.t, f.setpoint.values[:, j])
+    elif j == 2 and f.ref_yaw is not None:
+        desired = (f.ref_yaw.t, f.ref_yaw.values[:, 0])
+    if f.attitude is not None:
+        actual = (f.attitude.t, f.attitude.values[:, j])
+    return desired, actual
+
+
+def _track_axes(ax: Any, flight: Flight, name: str, symbol: str, unit: str, number: int) -> bool:
+    desired, actual = _track_data(flight, name)
+    if desired is None and actual is None:
+        return False
+    if desired is not None:
+        _plot(ax, *desired, label=f"desired {symbol}_d", **_DESIRED)
+    if actual is not None:
+        _plot(ax, *actual, label=f"actual {symbol}", **_ACTUAL)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(f"{symbol} ({unit})")
+    ax.set_title(f"{symbol}: desired (red, solid), actual (black, dashed) - cf. fig. {number}", fontsize=9)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    return True
+
+
+def _tracking(flight: Flight, out: Path, files: dict[str, Path]) -> None:
+    for name, symbol, unit, number in _TRACKS:
+        fig = Figure(figsize=(7.0, 3.6), layout="constrained")
+        if _track_axes(fig.add_subplot(), flight, name, symbol, unit, number):
+            files[f"track_{name}"] = _save(fig, out / f"track_{name}.png")
+    fig = Figure(figsize=(12.0, 9.0), layout="constrained")
+    axes = fig.subplots(3, 2)
+    drawn = False
+    for k, (name, symbol, unit, number) in enumerate(_TRACKS):
+        ax = axes[k % 3, k // 3]
+        if not _track_axes(ax, flight, name, symbol, unit, number):
+            ax.set_axis_off()
+            ax.text(0.5, 0.5, f"{symbol}: not recorded", ha="center", va="center", transform=ax.transAxes)
+        else:
+            drawn = True
+    if drawn:
+        fig.suptitle(f"{flight.scenario_name or flight.name}: desired (red, solid) and actual (black, dashed)")
+        files["overview"] = _save(fig, out / "overview.png")
+
+
+def _paths(flight: Flight, out: Path, files: dict[str, Path]) -> None:
+    act, des = flight.position, flight.ref_position
+    if act is None and des is None:
+        return
+    fig = Figure(figsize=(6.0, 6.0), layout="constrained")
+    ax = fig.add_subplot()
+    if des is not None:
+        ax.plot(des.values[:, 0], des.values[:, 1], label="desired", **_PATH_DESIRED)
+    if act is not None:
+        ax.plot(act.values[::10, 0], act.values[::10, 1], label="actual", **_PATH_ACTUAL)
+        ax.plot(act.values[0, 0], act.values[0, 1], "o", color="tab:green", label="start")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_title("path seen from above: actual (blue), desired (black)", fontsize=9)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    files["path_top"] = _save(fig, out / "path_top.png")
+
+    fig = Figure(figsize=(7.0, 6.0), layout="constrained")
+    ax = fig.add_subplot(projection="3d")
+    if des is not None:
+        ax.plot(des.values[:, 0], des.values[:, 1], des.values[:, 2], label="desired", **_PATH_DESIRED)
+    if act is not None:
+        a = act.values[::10]
+        ax.plot(a[:, 0], a[:, 1], a[:, 2], label="actual", **_PATH_ACTUAL)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_zlabel("z (m)")
+    ax.set_title("3-D path: actual (blue), desired (black)", fontsize=9)
+    ax.legend(fontsize=8)
+    files["path_3d"] = _save(fig, out / "path_3d.png")
+
+    fig = Figure(figsize=(7.0, 6.0), layout="constrained")
+    ax = fig.add_subplot(projection="3d")
+    if des is not None:
+        ax.plot(des.values[:, 1], des.values[:, 0], des.t, label="desired", **_PATH_DESIRED)
+    if act is not None:
+        ax.plot(act.values[::10, 1], act.values[::10, 0], act.t[::10], label="actual", **_PATH_ACTUAL)
+    ax.set_xlabel("y (m)")
+    ax.set_ylabel("x (m)")
+    ax.set_zlabel("time (s)")
+    ax.set_title("(y, x, t) as fig. 14: actual (blue), desired (black)", fontsize=9)
+    ax.legend(fontsize=8)
+    files["path_yxt"] = _save(fig, out / "path_yxt.png")
+
+
+def _errors(flight: Flight, m: dict[str, Any], out: Path, files: dict[str, Path]) -> None:
+    from quadsim.analysis import ATTITUDE_AXES, POSITION_AXES, tracking_errors
+
+    err = tracking_errors(flight)
+    if err.t_pos is None and err.t_att is None:
+        return
+    fig = Figure(figsize=(12.0, 8.0), layout="constrained")
+    axes = fig.subplots(3, 2, sharex=True)
+    t0 = m["start_s"]
+    t1 = t0 + m["transient_s"]
+    for col, (t, e, names, band, unit) in enumerate(
+        (
+            (err.t_pos, err.position, POSITION_AXES, m["bands"]["position_m"], "m"),
+            (err.t_att, err.attitude, ATTITUDE_AXES, m["bands"]["attitude_rad"], "rad"),
+        )
+    ):
+        for row, name in enumerate(names):
+            ax = axes[row, col]
+            if t is None or e is None:
+                ax.text(0.5, 0.5, f"{name}: not recorded", ha="center", va="center", transform=ax.transAxes)
+                continue
+            _plot(ax, t, e[:, row], color="black", linewidth=1.0, label="desired - actual")
+            ax.axhspan(-band, band, color="tab:green", alpha=0.15, label=f"band ±{band:.3g} {unit}")
+            ax.axvspan(t0, t1, color="0.85", alpha=0.6, label="start transient")
+            ax.set_ylabel(f"e_{name} ({unit})")
+            ax.grid(True, alpha=0.3)
+            if row == 0:
+                ax.legend(fontsize=7, loc="upper right")
+            if row == 2:
+                ax.set_xlabel("time (s)")
+    fig.suptitle("tracking error (desired - actual) at the position-loop stamps")
+    files["error"] = _save(fig, out / "error.png")
+
+
+def _rotors(flight: Flight, out: Path, files: dict[str, Path]) -> None:
+    cmd, act = flight.motor_cmd, flight.rotor_speeds
+    if cmd is None and act is None:
+        return
+    limits: list[tuple[str, float, float, str, str]] = []
+    sc = flight.scenario
+    if sc is not None:
+        from quadsim.graph import graph_config
+
+        nom = graph_config(sc).attitude.nominal
+        limits.append(("controller limits", nom.min_rotor_speed, nom.max_rotor_speed, "red", ":"))
+        if sc.plant.motor.limits_enabled:
+            v = sc.plant.vehicle
+            if (v.min_rotor_speed, v.max_rotor_speed) != (nom.min_rotor_speed, nom.max_rotor_speed):
+                limits.append(("plant limits", v.min_rotor_speed, v.max_rotor_speed, "tab:purple", "-."))
+    fig = Figure(figsize=(12.0, 7.0), layout="constrained")
+    axes = fig.subplots(2, 2, sharex=True)
+    for i in range(4):
+        ax = axes[i // 2, i % 2]
+        if cmd is not None:
+            _plot(ax, cmd.t, cmd.values[:, i], color="tab:blue", linewidth=0.9, label="commanded")
+        if act is not None:
+            _plot(ax, act.t, act.values[:, i], label="actual", **_ACTUAL)
+        for label, lo, hi, color, style in limits:
+            ax.axhline(lo, color=color, linestyle=style, linewidth=1.0, label=label)
+            ax.axhline(hi, color=color, linestyle=style, linewidth=1.0)
+        ax.set_title(f"rotor {i + 1}", fontsize=9)
+        ax.set_ylabel("speed (rad/s)")
+        ax.grid(True, alpha=0.3)
+        if i >= 2:
+            ax.set_xlabel("time (s)")
+        if i == 0:
+            ax.legend(fontsize=7, loc="best")
+    fig.suptitle("rotor speeds" + ("" if limits else " (limits unknown: no scenario in the bag)"))
+    files["rotors"] = _save(fig, out / "rotors.png")
+
+
+def _adaptation(flight: Flight, m: dict[str, Any], out: Path, files: dict[str, Path]) -> None:
+    from quadsim.analysis import ATTITUDE_AXES, POSITION_AXES
+
+    loops = (
+        ("position", flight.pos_estimate, POSITION_AXES, "m/s²"),
+        ("attitude", flight.att_estimate, ATTITUDE_AXES, "rad/s²"),
+    )
+    if all(s is None for _, s, _, _ in loops):
+        return
+    fig = Figure(figsize=(12.0, 4.5), layout="constrained")
+    axes = fig.subplots(1, 2)
+    for ax, (loop, s, names, unit) in zip(axes, loops, strict=True):
+        if s is None:
+            ax.text(0.5, 0.5, f"{loop} loop: not recorded", ha="center", va="center", transform=ax.transAxes)
+            continue
+        entry = (m.get("adaptation") or {}).get(loop) or {}
+        for i, (name, color) in enumerate(zip(names, ("tab:red", "tab:green", "tab:blue"), strict=True)):
+            _plot(ax, s.t, s.values[:, i], color=color, linewidth=1.0, label=f"θ̂ {name}")
+            if entry.get("bounds"):
+                ax.axhline(entry["bounds"][1][i], color=color, linestyle=":", linewidth=0.9)
+        ax.set_title(f"{loop} loop estimates" + (" (dotted: projection bounds)" if entry.get("bounds") else ""))
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel(f"estimate ({unit})")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+    files["adaptation"] = _save(fig, out / "adaptation.png")
+
+
+def _vector_panels(
+    out: Path, name: str, title: str, panels: Sequence[tuple[Any, str, Sequence[str]]]
+) -> Path | None:
+    if all(s is None for s, _, _ in panels):
+        return None
+    fig = Figure(figsize=(12.0, 4.5), layout="constrained")
+    axes = fig.subplots(1, len(panels))
+    for ax, (s, ylabel, labels) in zip(axes, panels, strict=True):
+        if s is None:
+            ax.text(0.5, 0.5, "not recorded", ha="center", va="center", transform=ax.transAxes)
+            continue
+        for i, label in enumerate(labels):
+            _plot(ax, s.t, s.values[:, i], linewidth=1.0, label=label)
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel(ylabel)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(title)
+    return _save(fig, out / f"{name}.png")
+
+
+def flight_figures(flight: Flight, m: dict[str, Any], out: Path) -> dict[str, Path]:
+    """Draw every figure the flight has data for into ``out``; name -> PNG path, in report order.
+
+    ``m`` is the flight's :func:`quadsim.analysis.metrics` (transient, bands, bounds).
+    """
+    out = Path(out)
+    files: dict[str, Path] = {}
+    _tracking(flight, out, files)
+    _paths(flight, out, files)
+    _errors(flight, m, out, files)
+    _rotors(flight, out, files)
+    _adaptation(flight, m, out, files)
+    f = flight
+    p = _vector_panels(
+        out,
+        "disturbance",
+        "disturbance applied to the plant",
+        ((f.dist_force, "force, world (N)", ("F_x", "F_y", "F_z")), (f.dist_torque, "torque, body (N m)", ("τ_x", "τ_y", "τ_z"))),
+    )
+    if p is not None:
+        files["disturbance"] = p
+    thrust = None
+    torque = None
+    if f.wrench is not None:
+        from quadsim.analysis import Series
+
+        thrust = Series(f.wrench.t, f.wrench.values[:, :1], f.wrench.topic)
+        torque = Series(f.wrench.t, f.wrench.values[:, 1:], f.wrench.topic)
+    elif f.thrust is not None:
+        thrust = f.thrust
+    p = _vector_panels(
+        out,
+        "wrench",
+        "attitude-loop output (before saturation)",
+        ((thrust, "thrust U1 (N)", ("U1",)), (torque, "torque (N m)", ("U2 roll", "U3 pitch", "U4 yaw"))),
+    )
+    if p is not None:
+        files["wrench"] = p
+    return files
+
+
+def comparison_figure(flights: Sequence[Flight], names: Sequence[str], path: Path) -> Path | None:
+    """Tracking errors of several flights overlaid (3 x 2: x, y, z in m; roll, pitch, yaw in rad)."""
+    from quadsim.analysis import ATTITUDE_AXES, POSITION_AXES, tracking_errors
+
+    errs = [tracking_errors(f) for f in flights]
+    if all(e.t_pos is None and e.t_att is None for e in errs):
+        return None
+    fig = Figure(figsize=(12.0, 8.0), layout="constrained")
+    axes = fig.subplots(3, 2, sharex=True)
+    for err, name in zip(errs, names, strict=True):
+        for col, (t, e, unit) in enumerate(((err.t_pos, err.position, "m"), (err.t_att, err.attitude, "rad"))):
+            if t is None or e is None:
+                continue
+            for row in range(3):
+                _plot(axes[row, col], t, e[:, row], linewidth=1.0, label=name)
+    for col, (names_, unit) in enumerate(((POSITION_AXES, "m"), (ATTITUDE_AXES, "rad"))):
+        for row, axis in enumerate(names_):
+            ax = axes[row, col]
+            ax.set_ylabel(f"e_{axis} ({unit})")
+            ax.grid(True, alpha=0.3)
+            if row == 2:
+                ax.set_xlabel("time (s)")
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle("tracking error (desired - actual) of each bag")
+    return _save(fig, Path(path))
