@@ -33,7 +33,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from quad_common import msgs
+from quad_common import cdr, msgs
 from quad_common.lockstep import Gate, InputSpec, Step
 from quad_common.topics import by_key
 
@@ -101,7 +101,9 @@ class GraphNode(Node):
             raise ValueError(f"dt: must be a positive whole number of nanoseconds, got {self.dt!r}")
         self.end_k: int | None = round(self.duration / self.dt) - 1 if self.duration > 0.0 else None
         self._pubs: dict[str, Any] = {}
-        self._msg: dict[str, Any] = {}
+        self._encode: dict[str, Callable[[Any], bytes]] = {}
+        self.rejected: dict[str, int] = {}
+        """Topic -> messages dropped because they did not decode."""
         self.gate: Gate | None = None
         self._free_inputs: dict[str, Any] = {}
         self._started = False
@@ -140,23 +142,33 @@ class GraphNode(Node):
         """Create the publisher of contract topic ``key`` (relative name, contract QoS)."""
         topic = by_key(key)
         self._pubs[key] = self.create_publisher(msgs.message_class(key), topic.name, CONTRACT_QOS)
-        self._msg[key] = msgs.new_message(key)
+        self._encode[key] = cdr.ENCODE[key]
 
     def publish(self, key: str, value: Any) -> None:
-        """Fill the reused message of ``key`` from its wire value and publish it."""
-        msg = self._msg[key]
-        if key == "clock":
-            msgs.fill_clock(msg, value)
-        else:
-            msgs.FILL[key](msg, value)
-        self._pubs[key].publish(msg)
+        """Publish the wire value of ``key``, encoded straight to CDR (quad_common.cdr: the bytes
+        rclpy would serialise, without building a message object)."""
+        self._pubs[key].publish(self._encode[key](value))
 
     def subscribe(self, key: str, handler: Callable[[Any], None]) -> None:
-        """Subscribe contract topic ``key``; ``handler`` receives its wire value."""
-        convert = msgs.FROM_MSG[key]
-        self.create_subscription(
-            msgs.message_class(key), by_key(key).name, lambda m: handler(convert(m)), CONTRACT_QOS
-        )
+        """Subscribe contract topic ``key`` raw; ``handler`` receives its decoded wire value.
+
+        A message that does not decode (truncated, not CDR, a sequence too short) is dropped,
+        counted in :attr:`rejected` by topic and logged once per topic."""
+        decode = cdr.DECODE[key]
+        rejected = self.rejected
+        name = by_key(key).name
+
+        def on_raw(data: bytes) -> None:
+            try:
+                value = decode(data)
+            except cdr.CdrDecodeError as exc:
+                rejected[name] = rejected.get(name, 0) + 1
+                if rejected[name] == 1:
+                    self.get_logger().error(f"{name}: dropped a message that does not decode: {exc}")
+                return
+            handler(value)
+
+        self.create_subscription(msgs.message_class(key), name, on_raw, CONTRACT_QOS, raw=True)
 
     # -- the gate --------------------------------------------------------------------------------
 

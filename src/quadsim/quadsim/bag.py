@@ -613,11 +613,13 @@ class BagWriter:
 
     # -- writing -----------------------------------------------------------------------------
 
-    def write(self, topic: str, stamp_ns: int, message: Any) -> None:
+    def write(self, topic: str, stamp_ns: int, message: Any, *, exact: bool = False) -> None:
         """Append ``message`` on ``topic`` with log and publish time ``stamp_ns`` (ns, >= 0).
 
         ``message`` is an instance of the topic's rclpy message class (serialised here) or
-        CDR bytes of that type (encapsulation header included).
+        CDR bytes of that type (encapsulation header included). ``exact``: the bytes are known to
+        be exactly the payload with zeroed padding (quad_common.cdr's encoder writes them so), so
+        they are not cut and re-padded.
 
         Raises:
             TopicError: ``topic`` was not added.
@@ -641,7 +643,7 @@ class BagWriter:
                 f"got {type(message).__module__}.{type(message).__name__}"
             )
         fix = entry.fix
-        if fix is not None:
+        if fix is not None and not exact:
             data = fix(data)
         if type(stamp_ns) is not int:
             stamp_ns = operator.index(stamp_ns)

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import yaml
 
-from quad_common import msgs
+from quad_common import cdr
 from quad_common.params import to_mapping
 from quad_common.topics import CONTRACT, resolve
 from quadsim.bag import BagWriter, QosProfile
@@ -54,25 +54,18 @@ class BagSink:
         self.writer = open_bag(path, scenario, mode=mode, overwrite=overwrite)
         self.path = Path(path)
         self._names: dict[str, str] = {}
-        self._msgs: dict[str, object] = {}
-        self._fill = dict(msgs.FILL)
+        self._encode = dict(cdr.ENCODE)
         self.counts: dict[str, int] = {}
         for topic in CONTRACT:
             name = resolve(topic.name, namespace)
             self.writer.add_topic(name, topic.type_name, CONTRACT_QOS_PROFILE)
             self._names[topic.key] = name
-            self._msgs[topic.key] = msgs.new_message(topic.key)
             self.counts[name] = 0
 
     def write(self, key: str, stamp_ns: int, value: object) -> None:
-        """Convert and write one published value."""
-        msg = self._msgs[key]
-        if key == "clock":
-            msgs.fill_clock(msg, value)  # type: ignore[arg-type]
-        else:
-            self._fill[key](msg, value)
+        """Encode (quad_common.cdr, the bytes a node publishes) and write one published value."""
         name = self._names[key]
-        self.writer.write(name, stamp_ns, msg)
+        self.writer.write(name, stamp_ns, self._encode[key](value), exact=True)
         self.counts[name] += 1
 
     def close(self) -> None:
