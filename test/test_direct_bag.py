@@ -34,7 +34,7 @@ def test_each_scenario_writes_a_bag_rosbags_reads(tmp_path, name):
                 odom.append((p.x, p.y, p.z))
     steps = result.steps
     assert topics["/quad/ground_truth/odom"].msgcount == steps
-    assert topics["/clock"].msgcount == steps
+    assert topics["/clock"].msgcount == -(-steps // sc.rates().position)  # /clock at the position rate
     rates = sc.rates()
     assert topics["/quad/motor_cmd"].msgcount == -(-steps // rates.attitude)
     assert topics["/quad/reference"].msgcount == -(-steps // rates.position)

@@ -32,6 +32,7 @@ from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
 
 from quad_common import cdr, msgs
 from quad_common.lockstep import Gate, InputSpec, Step
@@ -50,6 +51,8 @@ of the fastest topic buffered for a slow reader such as the recorder), transient
 that matches late still gets what was published: nobody misses the take-off)."""
 
 DEFAULT_NAMESPACE = "quad"
+STARTUP_TIMEOUT = 30.0
+"""Wall time a node waits for the inputs of its first step before going on without them, s."""
 
 
 def _descriptor(
@@ -115,6 +118,15 @@ class GraphNode(Node):
         self.done = False
         """True when the node has computed its last step (or the run ended)."""
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        # use_sim_time in lockstep: the node's ROS clock is set to the time of the step it is
+        # computing (exactly the simulation time of its inputs and outputs), instead of following
+        # /clock asynchronously through rclpy's TimeSource subscription, which would cost a
+        # Python callback per step for nothing the node uses (~70 us per step per node here).
+        # Free-running, the TimeSource follows /clock as usual.
+        self._sim_clock = False
+        if self.lockstep and self.get_parameter("use_sim_time").value:
+            self._time_source.detach_node()
+            self._sim_clock = True
 
     # -- parameters ----------------------------------------------------------------------------
 
@@ -173,13 +185,21 @@ class GraphNode(Node):
     # -- the gate --------------------------------------------------------------------------------
 
     def setup_inputs(
-        self, decimation: int, inputs: Sequence[InputSpec], *, start_k: int = 0, always_lockstep: bool = False
+        self,
+        decimation: int,
+        inputs: Sequence[InputSpec],
+        *,
+        start_k: int = 0,
+        always_lockstep: bool = False,
+        free_trigger: str = "odom",
     ) -> None:
         """Declare the node's own decimation and its inputs, and subscribe them.
 
         In lockstep (or with ``always_lockstep``) the inputs feed the gate. Free-running, they
-        are only held, and the node computes at each of its due steps seen on ``/clock``, with
-        the latest value of each input (a backlog of missed steps is skipped, not replayed).
+        are only held, and the node computes when a message of ``free_trigger`` arrives whose
+        stamp reaches one of its due steps, with the latest value of each input (a backlog of
+        missed steps is skipped, not replayed), as a controller on a real vehicle runs on each
+        new state estimate.
         """
         self._decimation = decimation
         if self.lockstep or always_lockstep:
@@ -188,10 +208,9 @@ class GraphNode(Node):
                 self.subscribe(spec.name, self._make_gate_handler(spec.name))
         else:
             self._free_next = start_k
+            self._free_trigger = free_trigger
             for spec in inputs:
-                if spec.name != "clock":
-                    self.subscribe(spec.name, self._make_free_handler(spec.name))
-            self.subscribe("clock", self._on_free_clock)
+                self.subscribe(spec.name, self._make_free_handler(spec.name))
         self._timer = self.create_timer(
             max(0.005, self.lockstep_timeout / 4.0), self._check_timeout, clock=self._steady
         )
@@ -203,29 +222,34 @@ class GraphNode(Node):
 
         def handler(value: Any) -> None:
             gate.offer(name, stamp_of(value), value)
-            self._started = True
+            if not self._started:  # the wait for the first step counts from the first input
+                self._started = True
+                self._last_progress = time.monotonic()
             self.pump()
 
         return handler
 
     def _make_free_handler(self, name: str) -> Callable[[Any], None]:
         held = self._free_inputs
+        trigger = name == self._free_trigger
 
         def handler(value: Any) -> None:
             held[name] = value
+            if trigger:
+                self._free_step(_stamp_of(value))
 
         return handler
 
-    def _on_free_clock(self, ns: int) -> None:
+    def _free_step(self, ns: int) -> None:
         k = ns // self.step_ns
         k -= k % self._decimation
         if k < self._free_next or (self.end_k is not None and k > self.end_k):
             return
         self._free_next = k + self._decimation
-        values = dict(self._free_inputs)
-        values["clock"] = ns
         self.steps += 1
-        self.compute(Step(k, k * self.step_ns, values, ()))
+        self.compute(Step(k, k * self.step_ns, dict(self._free_inputs), ()))
+        if self.end_k is not None and self._free_next > self.end_k:
+            self.done = True
 
     def pump(self) -> None:
         """Compute every step that is ready."""
@@ -235,7 +259,12 @@ class GraphNode(Node):
         progressed = False
         while gate.ready():
             self.steps += 1
-            self.compute(gate.take())
+            step = gate.take()
+            if self._sim_clock:
+                self._clock.set_ros_time_override(
+                    Time(nanoseconds=step.stamp_ns, clock_type=ClockType.ROS_TIME)
+                )
+            self.compute(step)
             progressed = True
         if progressed:
             self._last_progress = time.monotonic()
@@ -246,7 +275,11 @@ class GraphNode(Node):
         gate = self.gate
         if gate is None or not self._started or self.done or gate.finished:
             return
-        if time.monotonic() - self._last_progress < self.lockstep_timeout:
+        # Before its first step a node may be waiting for discovery to match a publisher (under
+        # load a participant announcement can take seconds; transient local delivers what was
+        # sent before the match): wait longer then.
+        limit = self.lockstep_timeout if self.steps else max(self.lockstep_timeout, STARTUP_TIMEOUT)
+        if time.monotonic() - self._last_progress < limit:
             return
         if gate.ready():
             self.pump()
@@ -255,7 +288,7 @@ class GraphNode(Node):
         self.timeouts += 1
         self.get_logger().warning(
             f"lockstep timeout at step {step.k} (t = {step.stamp_ns * 1e-9:.3f} s): went on without "
-            f"{', '.join(step.missing)} after {self.lockstep_timeout:g} s (timeouts so far: {self.timeouts})"
+            f"{', '.join(step.missing)} after {limit:g} s (timeouts so far: {self.timeouts})"
         )
         self.steps += 1
         self.compute(step)
@@ -283,7 +316,8 @@ class GraphNode(Node):
         """One line for the log at exit."""
         gate = self.gate
         lost = {k: v for k, v in gate.missed.items() if v} if gate else {}
-        return f"{self.steps} steps computed, {self.timeouts} lockstep timeouts" + (
+        cpu = time.process_time()
+        return f"{self.steps} steps computed, {self.timeouts} lockstep timeouts, {cpu:.2f} s CPU" + (
             f", inputs missed: {lost}" if lost else ""
         )
 

@@ -31,8 +31,12 @@ class DynamicsConfig(Params):
     """Decimation of the motor command's producer (the attitude loop), steps."""
     accel_decimation: int = 3
     """Steps between ground-truth accelerations (the IMU decimation); 0: not published."""
+    clock_decimation: int = 1
+    """Steps between /clock messages (the launcher and the direct loop use the position-loop
+    decimation: in lockstep nothing needs the clock faster, see docs/topics.md)."""
 
     def validate(self) -> None:
         check_range(self, "seed", 0, 2**63 - 1)
         check_range(self, "motor_cmd_decimation", 1, 1_000_000)
         check_range(self, "accel_decimation", 0, 1_000_000)
+        check_range(self, "clock_decimation", 1, 1_000_000)

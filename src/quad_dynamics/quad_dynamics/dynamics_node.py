@@ -1,7 +1,8 @@
 """dynamics_node: integrates the plant, and is the graph's only clock.
 
-Publishes ``/clock`` and ``ground_truth/{odom, rotor_speeds, disturbance, accel}`` for every
-step k (accel at the IMU decimation), then integrates k -> k+1 with the motor command due at k
+Publishes ``ground_truth/{odom, rotor_speeds, disturbance, accel}`` for every step k (accel at
+the IMU decimation) and ``/clock`` every ``clock_decimation`` steps (every step when
+free-running), then integrates k -> k+1 with the motor command due at k
 (``motor_cmd``, the attitude loop's decimation; zero-order hold between commands).
 
 Lockstep (default): step k is integrated only once the motor command stamped at the latest
@@ -72,6 +73,7 @@ class DynamicsNode(GraphNode):
             self.duration,
         )
         self.accel_n = cfg.accel_decimation
+        self.clock_n = cfg.clock_decimation if self.lockstep else 1
         for key in ("clock", "gt_odom", "gt_rotors", "gt_disturbance"):
             self.publisher(key)
         if self.accel_n:
@@ -141,7 +143,8 @@ class DynamicsNode(GraphNode):
         core = self.core
         k = core.k
         stamp = k * self.step_ns
-        self.publish("clock", stamp)
+        if k % self.clock_n == 0:
+            self.publish("clock", stamp)
         self.publish("gt_odom", core.truth())
         if self.accel_n and k % self.accel_n == 0:
             self.publish("gt_accel", Accel(stamp, core.acceleration()))

@@ -1,9 +1,9 @@
 """reference_node: the desired trajectory, one point per position-loop step.
 
-Subscribes ``/clock``; at each step k that is due at its decimation (the position loop's) it
-publishes ``reference`` (trajectory_msgs/MultiDOFJointTrajectory, one point) sampled at k dt
-from :func:`quad_reference.trajectories.make_reference`.
-"""
+Subscribes ``/clock`` (published every ``clock_decimation`` steps); at each step k that is due
+at its decimation (the position loop's) it publishes ``reference``
+(trajectory_msgs/MultiDOFJointTrajectory, one point) sampled at k dt from
+:func:`quad_reference.trajectories.make_reference`."""
 
 from __future__ import annotations
 
@@ -27,7 +27,7 @@ class ReferenceNode(GraphNode):
         cfg = self.binding.value
         self.trajectory = make_reference(cfg.reference)
         self.publisher("reference")
-        self.setup_inputs(cfg.decimation, [InputSpec("clock", 1)], always_lockstep=True)
+        self.setup_inputs(cfg.decimation, [InputSpec("clock", cfg.clock_decimation)], always_lockstep=True)
 
     def compute(self, step: Step) -> None:
         self.publish("reference", to_wire(self.trajectory.sample(step.k * self.dt), step.stamp_ns))

@@ -322,8 +322,13 @@ def smootherstep(tau: float) -> _Derivs:
     dq = 1.0 - 2.0 * tau
     q2 = q * q
     s0 = tau**5 * (126.0 + tau * (-420.0 + tau * (540.0 + tau * (-315.0 + 70.0 * tau))))
-    return (s0, 630.0 * q2 * q2, 2520.0 * q2 * q * dq, 2520.0 * q2 * (3.0 - 14.0 * q),
-            15120.0 * q * dq * (1.0 - 7.0 * q))
+    return (
+        s0,
+        630.0 * q2 * q2,
+        2520.0 * q2 * q * dq,
+        2520.0 * q2 * (3.0 - 14.0 * q),
+        15120.0 * q * dq * (1.0 - 7.0 * q),
+    )
 
 
 def _smooth_move(t: float, t0: float, duration: float, a: float, b: float) -> _Derivs:
@@ -413,8 +418,13 @@ def _spin_phase(t: float, omega: float, t_ramp: float, phase0: float) -> _Derivs
     s = smootherstep(tau)
     big_s = tau**6 * (21.0 + tau * (-60.0 + tau * (67.5 + tau * (-35.0 + 7.0 * tau))))
     k = omega / t_ramp
-    return (phase0 + omega * t_ramp * big_s, omega * s[0], k * s[1], k / t_ramp * s[2],
-            k / (t_ramp * t_ramp) * s[3])
+    return (
+        phase0 + omega * t_ramp * big_s,
+        omega * s[0],
+        k * s[1],
+        k / t_ramp * s[2],
+        k / (t_ramp * t_ramp) * s[3],
+    )
 
 
 def _yaw_step(t: float, final: float, tau: float) -> tuple[float, float, float]:
@@ -585,8 +595,16 @@ class HoverReference(Reference):
 
 
 def _planar_sample(
-    cx: float, cy: float, dx: _Derivs, dy: _Derivs, height: float, c: float, t: float,
-    yaw: float, yaw_rate: float, yaw_acc: float,
+    cx: float,
+    cy: float,
+    dx: _Derivs,
+    dy: _Derivs,
+    height: float,
+    c: float,
+    t: float,
+    yaw: float,
+    yaw_rate: float,
+    yaw_acc: float,
 ) -> RefSample:
     """(cx, cy, 0) + E(t) (dx, dy, height), with E = 1 when c = 0."""
     if c > 0.0:
@@ -627,8 +645,9 @@ class CircleReference(Reference):
             yaw, yaw_rate, yaw_acc = wrap_angle(ph[0] + self._heading_offset), ph[1], ph[2]
         else:
             yaw, yaw_rate, yaw_acc = self._yaw, 0.0, 0.0
-        return _planar_sample(p.center[0], p.center[1], dx, dy, p.height, p.envelope_rate, t,
-                              yaw, yaw_rate, yaw_acc)
+        return _planar_sample(
+            p.center[0], p.center[1], dx, dy, p.height, p.envelope_rate, t, yaw, yaw_rate, yaw_acc
+        )
 
 
 class Figure8Reference(Reference):
@@ -645,8 +664,9 @@ class Figure8Reference(Reference):
         ph = _spin_phase(t, p.omega, p.t_ramp, 0.0)
         dx = _sin_chain(p.amplitude, 1.0, ph)
         dy = _sin_chain(0.5 * p.amplitude, 2.0, ph)
-        return _planar_sample(p.center[0], p.center[1], dx, dy, p.height, p.envelope_rate, t,
-                              self._yaw, 0.0, 0.0)
+        return _planar_sample(
+            p.center[0], p.center[1], dx, dy, p.height, p.envelope_rate, t, self._yaw, 0.0, 0.0
+        )
 
 
 _REFERENCE_CLASSES: dict[type, type] = {

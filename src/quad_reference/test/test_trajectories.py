@@ -83,8 +83,17 @@ CASES = {
     "paper": (PaperParams(), 20.0, ()),
     "paper_feasible": (PaperParams(omega=1.0, yaw_final=-2.0, yaw_tau=0.5), 20.0, ()),
     "takeoff_land": (
-        TakeoffLandParams(x0=0.3, y0=-0.2, t_wait=1.0, height=1.5, t_climb=3.0, t_hover=2.0,
-                          t_descend=2.5, land_below=0.05, yaw=0.4),
+        TakeoffLandParams(
+            x0=0.3,
+            y0=-0.2,
+            t_wait=1.0,
+            height=1.5,
+            t_climb=3.0,
+            t_hover=2.0,
+            t_descend=2.5,
+            land_below=0.05,
+            yaw=0.4,
+        ),
         10.0,
         (1.0, 4.0, 6.0, 8.5),
     ),
@@ -93,19 +102,33 @@ CASES = {
         2.0,
         (0.5, 1.2),
     ),
-    "hover_ramp": (HoverParams(position=(1.0, -2.0, 1.2), yaw=-0.7, start=(0.5, 0.0, 0.1), t_ramp=1.5),
-                   3.0, (1.5,)),
+    "hover_ramp": (
+        HoverParams(position=(1.0, -2.0, 1.2), yaw=-0.7, start=(0.5, 0.0, 0.1), t_ramp=1.5),
+        3.0,
+        (1.5,),
+    ),
     "hover_step": (HoverParams(position=(1.0, 2.0, 1.0), t_ramp=0.0), 2.0, ()),
-    "circle_plain": (CircleParams(center=(1.0, 2.0), radius=1.5, omega=2.0, phase0=0.3, height=1.2,
-                                  yaw_follows_velocity=True), 10.0, ()),
+    "circle_plain": (
+        CircleParams(
+            center=(1.0, 2.0), radius=1.5, omega=2.0, phase0=0.3, height=1.2, yaw_follows_velocity=True
+        ),
+        10.0,
+        (),
+    ),
     "circle_spinup": (
-        CircleParams(radius=0.8, omega=-3.0, t_ramp=2.0, yaw_follows_velocity=True), 8.0, (2.0,)
+        CircleParams(radius=0.8, omega=-3.0, t_ramp=2.0, yaw_follows_velocity=True),
+        8.0,
+        (2.0,),
     ),
     "circle_envelope": (
-        CircleParams(radius=1.0, omega=4.0, t_ramp=1.0, envelope_rate=2.0, yaw=1.0), 6.0, (1.0,)
+        CircleParams(radius=1.0, omega=4.0, t_ramp=1.0, envelope_rate=2.0, yaw=1.0),
+        6.0,
+        (1.0,),
     ),
     "figure8_plain": (
-        Figure8Params(center=(-1.0, 0.5), amplitude=2.0, omega=1.5, height=2.0, yaw=3.0), 10.0, ()
+        Figure8Params(center=(-1.0, 0.5), amplitude=2.0, omega=1.5, height=2.0, yaw=3.0),
+        10.0,
+        (),
     ),
     "figure8_spin_env": (Figure8Params(amplitude=1.0, omega=2.0, t_ramp=1.5, envelope_rate=3.0), 8.0, (1.5,)),
 }
@@ -149,8 +172,17 @@ def test_checker_detects_a_derivative_off_by_one_part_in_ten_thousand(name: str,
     assert worst > 10 * RTOL
 
 
-@pytest.mark.parametrize("name", ["takeoff_land", "takeoff_land_fast", "hover_ramp", "circle_spinup",
-                                  "circle_envelope", "figure8_spin_env"])
+@pytest.mark.parametrize(
+    "name",
+    [
+        "takeoff_land",
+        "takeoff_land_fast",
+        "hover_ramp",
+        "circle_spinup",
+        "circle_envelope",
+        "figure8_spin_env",
+    ],
+)
 def test_all_derivatives_are_continuous_across_segment_boundaries(name: str) -> None:
     params, t_max, boundaries = CASES[name]
     ref = make_reference(params)
@@ -242,8 +274,9 @@ def test_paper_yaw_small_times_and_limit() -> None:
 
 def test_paper_equals_circle_with_phase_quarter_turn_clockwise_and_envelope() -> None:
     paper = make_reference(PaperParams(amplitude=1.3, omega=7.0, rate=2.0, height=0.9))
-    circ = make_reference(CircleParams(radius=1.3, omega=-7.0, phase0=math.pi / 2, height=0.9,
-                                       envelope_rate=2.0))
+    circ = make_reference(
+        CircleParams(radius=1.3, omega=-7.0, phase0=math.pi / 2, height=0.9, envelope_rate=2.0)
+    )
     for t in np.linspace(0.0, 6.0, 121):
         a, b = paper.sample(float(t)), circ.sample(float(t))
         for name in _POS_CHAIN:
@@ -283,8 +316,9 @@ def test_demands_of_a_constant_speed_circle_are_closed_form() -> None:
 
 
 def test_takeoff_land_profile() -> None:
-    p = TakeoffLandParams(x0=0.5, y0=-1.0, t_wait=1.0, height=1.5, t_climb=3.0, t_hover=4.0, t_descend=2.0,
-                          yaw=0.25)
+    p = TakeoffLandParams(
+        x0=0.5, y0=-1.0, t_wait=1.0, height=1.5, t_climb=3.0, t_hover=4.0, t_descend=2.0, yaw=0.25
+    )
     ref = make_reference(p)
     assert ref.t_end == pytest.approx(10.0)
     zero = (0.0, 0.0, 0.0)
@@ -330,13 +364,15 @@ def test_hover_step_and_ramp() -> None:
 
 def test_circle_geometry_and_heading() -> None:
     r, w, cx, cy = 1.5, -2.0, 1.0, 2.0
-    ref = make_reference(CircleParams(center=(cx, cy), radius=r, omega=w, phase0=0.3, height=1.2,
-                                      yaw_follows_velocity=True))
+    ref = make_reference(
+        CircleParams(center=(cx, cy), radius=r, omega=w, phase0=0.3, height=1.2, yaw_follows_velocity=True)
+    )
     for t in np.linspace(0.0, 10.0, 101):
         s = ref.sample(float(t))
         x, y, z = s.position
-        assert (x, y) == pytest.approx((cx + r * math.cos(0.3 + w * t), cy + r * math.sin(0.3 + w * t)),
-                                       abs=1e-12)
+        assert (x, y) == pytest.approx(
+            (cx + r * math.cos(0.3 + w * t), cy + r * math.sin(0.3 + w * t)), abs=1e-12
+        )
         assert z == 1.2
         assert math.hypot(*s.velocity) == pytest.approx(abs(w) * r, rel=1e-12)
         assert math.hypot(*s.acceleration) == pytest.approx(w * w * r, rel=1e-12)
@@ -360,8 +396,10 @@ def test_circle_spin_up() -> None:
 
 
 def test_envelope_starts_on_the_ground_under_the_centre() -> None:
-    for params in (CircleParams(center=(2.0, -1.0), envelope_rate=1.0),
-                   Figure8Params(center=(2.0, -1.0), envelope_rate=1.0)):
+    for params in (
+        CircleParams(center=(2.0, -1.0), envelope_rate=1.0),
+        Figure8Params(center=(2.0, -1.0), envelope_rate=1.0),
+    ):
         s = make_reference(params).sample(0.0)
         assert s.position == pytest.approx((2.0, -1.0, 0.0), abs=1e-15)
         assert s.velocity == (0.0, 0.0, 0.0)
@@ -374,9 +412,11 @@ def test_figure8_closed_form() -> None:
         t = float(t)
         s = ref.sample(t)
         assert s.position == pytest.approx(
-            (-1.0 + a * math.sin(w * t), 0.5 + a / 2 * math.sin(2 * w * t), 2.0), abs=1e-12)
-        assert s.velocity == pytest.approx((a * w * math.cos(w * t), a * w * math.cos(2 * w * t), 0.0),
-                                           abs=1e-12)
+            (-1.0 + a * math.sin(w * t), 0.5 + a / 2 * math.sin(2 * w * t), 2.0), abs=1e-12
+        )
+        assert s.velocity == pytest.approx(
+            (a * w * math.cos(w * t), a * w * math.cos(2 * w * t), 0.0), abs=1e-12
+        )
         assert s.yaw == 3.0 and s.yaw_rate == 0.0
 
 

@@ -45,7 +45,7 @@ import yaml
 
 from quad_common.frames import euler_from_quat
 from quad_common.topics import CONTRACT
-from quadsim.bag import BagError, BagReader, TopicInfo
+from quadsim.bag import BagError, BagFormatError, BagReader, TopicInfo
 from quadsim.scenario import Scenario, ScenarioError, scenario_from_mapping
 from quadsim.schemas import CdrError, UnknownMessageTypeError
 
@@ -59,6 +59,7 @@ __all__ = [
     "Series",
     "analyze",
     "comparison_rows",
+    "decode",
     "default_out",
     "format_comparison",
     "format_metrics",
@@ -253,10 +254,12 @@ def _find_namespace(topics: Sequence[TopicInfo], namespace: str | None) -> tuple
     relative = [t for t in CONTRACT if not t.name.startswith("/")]
     votes: dict[str, dict[str, str]] = {}
     for info in topics:
-        for t in relative:
-            suffix = "/" + t.name
-            if info.name.endswith(suffix) and info.type == t.type_name:
-                votes.setdefault(info.name[: -len(suffix)], {})[t.key] = info.name
+        # The longest contract name that ends the topic's name claims it: /a/ground_truth/odom is
+        # ground_truth/odom under /a, not odom under /a/ground_truth.
+        matches = [t for t in relative if info.name.endswith("/" + t.name) and info.type == t.type_name]
+        if matches:
+            t = max(matches, key=lambda t: len(t.name))
+            votes.setdefault(info.name[: -len(t.name) - 1], {})[t.key] = info.name
     notes = []
     if namespace is not None:
         ns = namespace.rstrip("/")
@@ -308,7 +311,12 @@ def load_flight(bag: str | os.PathLike[str], *, namespace: str | None = None) ->
             if key is None:
                 stamps[topic].append(_stamp_of(data, log_time))
                 continue
-            stamp, values = decode(key, type_name, data)
+            try:
+                stamp, values = decode(key, type_name, data)
+            except Exception as exc:  # rclpy raises assorted errors on bytes that are not the type
+                raise BagFormatError(
+                    f"{path}: cannot decode a {type_name} message on {topic} ({exc})"
+                ) from None
             stamps[topic].append(stamp)
             rows[key].append((stamp, values))
         recovered = reader.recovered
@@ -331,7 +339,7 @@ def load_flight(bag: str | os.PathLike[str], *, namespace: str | None = None) ->
             if not isinstance(data, dict):
                 raise ScenarioError(f"{path}:quadsim.scenario", "", "not a YAML mapping")
             scenario = scenario_from_mapping(data, f"{path}:quadsim.scenario")
-        except (yaml.YAMLError, ScenarioError) as exc:
+        except (yaml.YAMLError, ValueError, TypeError) as exc:
             notes.append(f"the scenario stored in the bag cannot be loaded ({exc}); analysed without it")
     return Flight(
         path=path,
@@ -558,7 +566,7 @@ def metrics(flight: Flight, *, transient: float | None = None) -> dict[str, Any]
             for stat in ("rmse", "max_error", "final_error"):
                 for suffix in ("", "_after_transient"):
                     out[f"{group}_{stat}{suffix}_{unit}"] = None
-                    na[f"{group}_{stat}{suffix}_{unit}"] = f"needs the topics {needs}"
+            na[f"{group}_errors"] = f"{group}_*_{unit} need the topics {needs}"
             continue
         for i, axis in enumerate(names):
             axes[axis] = {
@@ -591,14 +599,14 @@ def metrics(flight: Flight, *, transient: float | None = None) -> dict[str, Any]
         effort = {}
         u1 = flight.wrench if flight.wrench is not None else flight.thrust
         assert u1 is not None
-        effort["thrust_integral_Ns"] = float(np.sum(_hold_weights(u1.t) * u1.values[:, 0]))
+        effort["thrust_integral_Ns"] = _f(np.sum(_hold_weights(u1.t) * u1.values[:, 0]))
         effort["thrust_topic"] = u1.topic
         if flight.wrench is not None:
             w = _hold_weights(flight.wrench.t)
             tau = flight.wrench.values[:, 1:4]
-            effort["torque_norm_integral_Nms"] = float(np.sum(w * np.linalg.norm(tau, axis=1)))
+            effort["torque_norm_integral_Nms"] = _f(np.sum(w * np.linalg.norm(tau, axis=1)))
             effort["torque_abs_integral_Nms"] = {
-                a: float(np.sum(w * np.abs(tau[:, i]))) for i, a in enumerate(ATTITUDE_AXES)
+                a: _f(np.sum(w * np.abs(tau[:, i]))) for i, a in enumerate(ATTITUDE_AXES)
             }
         else:
             effort["torque_norm_integral_Nms"] = None
@@ -755,13 +763,12 @@ def format_metrics(m: dict[str, Any]) -> str:
         vals = [axes[a][part][key] if a in axes else None for a in names]
         lines.append(f"{label:26}" + " ".join(_num(v) for v in vals))
     lines.append(f"{'':26}(x, y, z in m; roll, pitch, yaw in rad; n/a: never settled or no data)")
-    e = m["effort"]
-    if e:
-        torque = e.get("torque_norm_integral_Nms")
-        lines.append(
-            f"effort: integral U1 dt {e['thrust_integral_Ns']:.2f} N s   integral |tau| dt "
-            f"{'n/a' if torque is None else f'{torque:.3f}'} N m s"
-        )
+    e = m["effort"] or {}
+    u1, torque = e.get("thrust_integral_Ns"), e.get("torque_norm_integral_Nms")
+    lines.append(
+        f"effort: integral U1 dt {'n/a' if u1 is None else f'{u1:.2f}'} N s   integral |tau| dt "
+        f"{'n/a' if torque is None else f'{torque:.3f}'} N m s"
+    )
     pk = m["peak_thrust_N"]
     pt = m["peak_tilt_rad"]
     lines.append(
@@ -840,9 +847,11 @@ def comparison_rows(ms: Sequence[dict[str, Any]]) -> list[tuple[str, list[float 
 
 def format_comparison(names: Sequence[str], ms: Sequence[dict[str, Any]]) -> str:
     """The comparison table across bags as text."""
-    width = max(12, *(len(n) for n in names))
+    rows = comparison_rows(ms)
+    texts = [len(v) for _, vals in rows for v in vals if isinstance(v, str)]
+    width = max(12, *(len(n) for n in names), *texts)
     lines = [f"{'':32}" + " ".join(f"{n:>{width}}" for n in names)]
-    for label, vals in comparison_rows(ms):
+    for label, vals in rows:
         cells = []
         for v in vals:
             if v is None:

@@ -71,6 +71,31 @@ def thin(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS) -> tuple[np
     return t[idx], y[idx]
 
 
+def _new(
+    width: float,
+    height: float,
+    *,
+    left: float = 0.75,
+    right: float = 0.2,
+    bottom: float = 0.55,
+    top: float = 0.4,
+    wspace: float = 0.22,
+    hspace: float = 0.45,
+) -> Figure:
+    """A figure of ``width`` x ``height`` inches with fixed margins (inches; constrained layout
+    costs a second drawing pass per figure)."""
+    fig = Figure(figsize=(width, height))
+    fig.subplots_adjust(
+        left=left / width,
+        right=1.0 - right / width,
+        bottom=bottom / height,
+        top=1.0 - top / height,
+        wspace=wspace,
+        hspace=hspace,
+    )
+    return fig
+
+
 def _save(fig: Figure, path: Path) -> Path:
     FigureCanvasAgg(fig)
     fig.savefig(path, dpi=DPI, format="png")
@@ -121,10 +146,10 @@ def _track_axes(ax: Any, flight: Flight, name: str, symbol: str, unit: str, numb
 
 def _tracking(flight: Flight, out: Path, files: dict[str, Path]) -> None:
     for name, symbol, unit, number in _TRACKS:
-        fig = Figure(figsize=(7.0, 3.6), layout="constrained")
+        fig = _new(7.0, 3.6, top=0.3)
         if _track_axes(fig.add_subplot(), flight, name, symbol, unit, number):
             files[f"track_{name}"] = _save(fig, out / f"track_{name}.png")
-    fig = Figure(figsize=(12.0, 9.0), layout="constrained")
+    fig = _new(12.0, 9.0, top=0.6)
     axes = fig.subplots(3, 2)
     drawn = False
     for k, (name, symbol, unit, number) in enumerate(_TRACKS):
@@ -135,7 +160,9 @@ def _tracking(flight: Flight, out: Path, files: dict[str, Path]) -> None:
         else:
             drawn = True
     if drawn:
-        fig.suptitle(f"{flight.scenario_name or flight.name}: desired (red, solid) and actual (black, dashed)")
+        fig.suptitle(
+            f"{flight.scenario_name or flight.name}: desired (red, solid) and actual (black, dashed)"
+        )
         files["overview"] = _save(fig, out / "overview.png")
 
 
@@ -143,7 +170,7 @@ def _paths(flight: Flight, out: Path, files: dict[str, Path]) -> None:
     act, des = flight.position, flight.ref_position
     if act is None and des is None:
         return
-    fig = Figure(figsize=(6.0, 6.0), layout="constrained")
+    fig = _new(6.0, 6.0, top=0.3)
     ax = fig.add_subplot()
     if des is not None:
         ax.plot(des.values[:, 0], des.values[:, 1], label="desired", **_PATH_DESIRED)
@@ -158,7 +185,7 @@ def _paths(flight: Flight, out: Path, files: dict[str, Path]) -> None:
     ax.legend(fontsize=8)
     files["path_top"] = _save(fig, out / "path_top.png")
 
-    fig = Figure(figsize=(7.0, 6.0), layout="constrained")
+    fig = _new(7.0, 6.0, left=0.1, right=0.1, bottom=0.1, top=0.3)
     ax = fig.add_subplot(projection="3d")
     if des is not None:
         ax.plot(des.values[:, 0], des.values[:, 1], des.values[:, 2], label="desired", **_PATH_DESIRED)
@@ -172,7 +199,7 @@ def _paths(flight: Flight, out: Path, files: dict[str, Path]) -> None:
     ax.legend(fontsize=8)
     files["path_3d"] = _save(fig, out / "path_3d.png")
 
-    fig = Figure(figsize=(7.0, 6.0), layout="constrained")
+    fig = _new(7.0, 6.0, left=0.1, right=0.1, bottom=0.1, top=0.3)
     ax = fig.add_subplot(projection="3d")
     if des is not None:
         ax.plot(des.values[:, 1], des.values[:, 0], des.t, label="desired", **_PATH_DESIRED)
@@ -192,7 +219,7 @@ def _errors(flight: Flight, m: dict[str, Any], out: Path, files: dict[str, Path]
     err = tracking_errors(flight)
     if err.t_pos is None and err.t_att is None:
         return
-    fig = Figure(figsize=(12.0, 8.0), layout="constrained")
+    fig = _new(12.0, 8.0, top=0.5, hspace=0.12)
     axes = fig.subplots(3, 2, sharex=True)
     t0 = m["start_s"]
     t1 = t0 + m["transient_s"]
@@ -230,12 +257,14 @@ def _rotors(flight: Flight, out: Path, files: dict[str, Path]) -> None:
         from quadsim.graph import graph_config
 
         nom = graph_config(sc).attitude.nominal
-        limits.append(("controller limits", nom.min_rotor_speed, nom.max_rotor_speed, "red", ":"))
-        if sc.plant.motor.limits_enabled:
-            v = sc.plant.vehicle
-            if (v.min_rotor_speed, v.max_rotor_speed) != (nom.min_rotor_speed, nom.max_rotor_speed):
-                limits.append(("plant limits", v.min_rotor_speed, v.max_rotor_speed, "tab:purple", "-."))
-    fig = Figure(figsize=(12.0, 7.0), layout="constrained")
+        v = sc.plant.vehicle
+        same = (v.min_rotor_speed, v.max_rotor_speed) == (nom.min_rotor_speed, nom.max_rotor_speed)
+        clips = sc.plant.motor.limits_enabled
+        label = "limits (controller = plant)" if clips and same else "controller limits"
+        limits.append((label, nom.min_rotor_speed, nom.max_rotor_speed, "red", ":"))
+        if clips and not same:
+            limits.append(("plant limits", v.min_rotor_speed, v.max_rotor_speed, "tab:purple", "-."))
+    fig = _new(12.0, 7.0, top=0.5, hspace=0.2)
     axes = fig.subplots(2, 2, sharex=True)
     for i in range(4):
         ax = axes[i // 2, i % 2]
@@ -266,7 +295,7 @@ def _adaptation(flight: Flight, m: dict[str, Any], out: Path, files: dict[str, P
     )
     if all(s is None for _, s, _, _ in loops):
         return
-    fig = Figure(figsize=(12.0, 4.5), layout="constrained")
+    fig = _new(12.0, 4.5, top=0.5)
     axes = fig.subplots(1, 2)
     for ax, (loop, s, names, unit) in zip(axes, loops, strict=True):
         if s is None:
@@ -277,7 +306,9 @@ def _adaptation(flight: Flight, m: dict[str, Any], out: Path, files: dict[str, P
             _plot(ax, s.t, s.values[:, i], color=color, linewidth=1.0, label=f"θ̂ {name}")
             if entry.get("bounds"):
                 ax.axhline(entry["bounds"][1][i], color=color, linestyle=":", linewidth=0.9)
-        ax.set_title(f"{loop} loop estimates" + (" (dotted: projection bounds)" if entry.get("bounds") else ""))
+        ax.set_title(
+            f"{loop} loop estimates" + (" (dotted: projection bounds)" if entry.get("bounds") else "")
+        )
         ax.set_xlabel("time (s)")
         ax.set_ylabel(f"estimate ({unit})")
         ax.grid(True, alpha=0.3)
@@ -290,7 +321,7 @@ def _vector_panels(
 ) -> Path | None:
     if all(s is None for s, _, _ in panels):
         return None
-    fig = Figure(figsize=(12.0, 4.5), layout="constrained")
+    fig = _new(12.0, 4.5, top=0.5)
     axes = fig.subplots(1, len(panels))
     for ax, (s, ylabel, labels) in zip(axes, panels, strict=True):
         if s is None:
@@ -323,7 +354,10 @@ def flight_figures(flight: Flight, m: dict[str, Any], out: Path) -> dict[str, Pa
         out,
         "disturbance",
         "disturbance applied to the plant",
-        ((f.dist_force, "force, world (N)", ("F_x", "F_y", "F_z")), (f.dist_torque, "torque, body (N m)", ("τ_x", "τ_y", "τ_z"))),
+        (
+            (f.dist_force, "force, world (N)", ("F_x", "F_y", "F_z")),
+            (f.dist_torque, "torque, body (N m)", ("τ_x", "τ_y", "τ_z")),
+        ),
     )
     if p is not None:
         files["disturbance"] = p
@@ -354,10 +388,10 @@ def comparison_figure(flights: Sequence[Flight], names: Sequence[str], path: Pat
     errs = [tracking_errors(f) for f in flights]
     if all(e.t_pos is None and e.t_att is None for e in errs):
         return None
-    fig = Figure(figsize=(12.0, 8.0), layout="constrained")
+    fig = _new(12.0, 8.0, top=0.5, hspace=0.12)
     axes = fig.subplots(3, 2, sharex=True)
     for err, name in zip(errs, names, strict=True):
-        for col, (t, e, unit) in enumerate(((err.t_pos, err.position, "m"), (err.t_att, err.attitude, "rad"))):
+        for col, (t, e) in enumerate(((err.t_pos, err.position), (err.t_att, err.attitude))):
             if t is None or e is None:
                 continue
             for row in range(3):

@@ -2,8 +2,8 @@
 
 At each step k (t = k dt), exactly as the lockstep node graph does (quad_common.schedule):
 
-1. dynamics publishes the ground truth of step k (and /clock = k dt; the kinematic acceleration
-   when the IMU is due);
+1. dynamics publishes the ground truth of step k (the kinematic acceleration when the IMU is due;
+   /clock = k dt at the clock decimation);
 2. sensors sample it (each sensor when due) -> imu, baro, gps, mocap/pose, odom;
 3. reference and position controller, when due at the position rate, from the latest odom;
 4. attitude controller, when due, from the latest odom and setpoints -> motor command;
@@ -120,6 +120,7 @@ def fly(
     st = Stages(scenario)
     rates = scenario.rates()
     n_pos, n_att = rates.position, rates.attitude
+    n_clock = st.config.dynamics.clock_decimation
     dyn, sens, refr, pos, att = st.dynamics, st.sensors, st.reference, st.position, st.attitude
     step_ns = dyn.step_ns
     dt = scenario.dt
@@ -141,7 +142,8 @@ def fly(
         if out.measured is not None:
             odom = out.measured
         if write is not None:
-            write("clock", stamp, stamp)
+            if k % n_clock == 0:
+                write("clock", stamp, stamp)
             write("gt_odom", stamp, truth)
             write("gt_rotors", stamp, dyn.rotor_speeds())
             write("gt_disturbance", stamp, dyn.disturbance())

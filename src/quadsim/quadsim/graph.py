@@ -62,11 +62,14 @@ def graph_config(scenario: Scenario) -> GraphConfig:
             seed=sc.seed,
             motor_cmd_decimation=rates.attitude,
             accel_decimation=rates.imu,
+            clock_decimation=rates.position,
         ),
         sensors=SensorsConfig(
             sensors=sc.sensors, seed=sc.seed, gravity=sc.plant.vehicle.gravity, accel_decimation=rates.imu
         ),
-        reference=ReferenceConfig(reference=sc.reference, decimation=rates.position),
+        reference=ReferenceConfig(
+            reference=sc.reference, decimation=rates.position, clock_decimation=rates.position
+        ),
         position=PositionCtrlConfig(
             controller=ctrl.position, nominal=ctrl.nominal, odom_decimation=max(rates.measured, 1)
         ),
@@ -89,7 +92,7 @@ def topic_decimations(scenario: Scenario) -> dict[str, int]:
         p = getattr(s, name)
         return decimation(p.rate_hz, sc.dt, f"sensors.{name}.rate_hz") if p.enabled else 0
 
-    out = {"clock": 1, "gt_odom": 1, "gt_rotors": 1, "gt_disturbance": 1, "gt_accel": r.imu}
+    out = {"clock": r.position, "gt_odom": 1, "gt_rotors": 1, "gt_disturbance": 1, "gt_accel": r.imu}
     out.update(imu=r.imu, baro=sensor("baro"), gps=sensor("gps"), mocap=sensor("mocap"), odom=r.measured)
     for key in ("reference", "attitude_sp", "thrust_sp", "pos_adapt"):
         out[key] = r.position

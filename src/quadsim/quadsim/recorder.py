@@ -6,25 +6,25 @@ published) and writes through the same :class:`quadsim.bag.BagWriter` as the dir
 
 - **Log time** = the message's own stamp (header stamp; ``/clock``'s time), simulation time: a
   bag replays with the run's timing, and two runs give the same bag content.
-- **Nothing after the end**: a message stamped later than the newest ``/clock`` is held until the
-  clock reaches it. A node may compute a step before the plant has reached it (lockstep lets the
-  attitude loop run ahead while its inputs are held); if the run ends first, such messages are
-  not part of the flight and are dropped when the bag is closed (counted in ``beyond_end``).
+- **Nothing after the end**: a message stamped later than the newest ``ground_truth/odom`` (the
+  plant publishes it at every step it reaches) is held until the plant reaches it. A node may
+  compute a step before the plant has reached it (lockstep lets the attitude loop run ahead
+  while its inputs are held); if the run ends first, such messages are not part of the flight
+  and are dropped when the bag is closed (counted in ``beyond_end``).
 - **Loss accounting**: given each topic's decimation, the stamps (each must follow the previous
   by exactly one period, starting at 0): :meth:`Recorder.missing` says, for the run's final
   step, how many messages each topic lacks. (The publishers' sequence numbers would also do, but
   rclpy's EventsExecutor cannot deliver message info with a message; in lockstep the stamp grid
   is the stronger check: it also catches a message never sent.) The bag's own per-channel
-  sequence numbers are written by the bag writer.
-"""
+  sequence numbers are written by the bag writer."""
 
 from __future__ import annotations
 
 import struct
 import sys
 import threading
-from time import monotonic
 from collections.abc import Mapping
+from time import monotonic
 from typing import Any
 
 from rclpy.node import Node
@@ -100,10 +100,10 @@ class Recorder(Node):
         self.writer = writer
         self._lock = threading.Lock()
         self.clock_ns = -1
-        """Newest /clock, ns (-1 before the first)."""
+        """Newest step the plant reached (its ``ground_truth/odom``), ns (-1 before the first)."""
         self._pending: list[tuple[int, str, bytes]] = []
         self.beyond_end = 0
-        """Messages dropped at close because they were stamped after the last /clock."""
+        """Messages dropped at close because they were stamped after the plant's last step."""
         self.last_arrival = 0.0
         """time.monotonic() of the newest message received."""
         self.errors = 0
@@ -128,7 +128,7 @@ class Recorder(Node):
 
     def _handler(self, name: str):
         stats = self.stats[name]
-        is_clock = name == "/clock"
+        is_truth = name == self._gt_name
         keep = name in (self._gt_name, self._ref_name)
         latest = self._latest
 
@@ -143,7 +143,7 @@ class Recorder(Node):
             if keep:
                 latest[name] = data
             with self._lock:
-                if is_clock:
+                if is_truth:
                     self._write(stats, name, stamp, data)
                     if stamp > self.clock_ns:
                         self.clock_ns = stamp
@@ -184,7 +184,7 @@ class Recorder(Node):
         stats.last_stamp = stamp
 
     def finish(self) -> None:
-        """Drop what is stamped after the last /clock (not part of the flight); call before
+        """Drop what is stamped after the plant's last step (not part of the flight); call before
         closing the writer, after spinning has stopped."""
         with self._lock:
             self._release()
@@ -192,7 +192,7 @@ class Recorder(Node):
             self._pending = []
 
     def missing(self, final_ns: int | None = None) -> dict[str, int]:
-        """Topic -> messages lacking up to ``final_ns`` (default: the last /clock) by the stamp
+        """Topic -> messages lacking up to ``final_ns`` (default: the plant's last step) by the stamp
         grid. Topics without a known period are not checked."""
         final = self.clock_ns if final_ns is None else final_ns
         out: dict[str, int] = {}
