@@ -50,10 +50,13 @@ test: setup
 	exit $$rc
 
 # The main job: the paper's study as printed, then its flyable variant, each flown through the
-# full node graph (five node processes, lockstep) and written as a bag.
+# full node graph (five node processes, lockstep) and written as a bag; then the metrics, the
+# paper's figures and one HTML report per bag plus a comparison (out/analysis/report.html).
 main: setup
 	$(VENV)/bin/quadsim run paper-sim --mode processes --bag out/paper-sim --overwrite
 	$(VENV)/bin/quadsim run paper-sim-feasible --mode processes --bag out/paper-sim-feasible --overwrite
+	rm -rf out/analysis
+	$(VENV)/bin/quadsim analyze out/paper-sim out/paper-sim-feasible --out out/analysis
 
 clean:
 	rm -rf $(VENV) out build install log .pytest_cache .ruff_cache .hypothesis

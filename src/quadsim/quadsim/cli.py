@@ -6,6 +6,7 @@
                          [--set KEY=VALUE ...] [--domain-id N] [--rtf R] [--timeout S] [--quiet]
     quadsim params SCENARIO [--out FILE] [...the same scenario options]
     quadsim info BAG
+    quadsim analyze BAG [BAG ...] [--out DIR] [--json] [--transient S]
     quadsim play BAG [--rate R] [--topics T ...] [--start S] [--duration D] [--loop] [--clock]
                      [--domain-id N] [--remap FROM:=TO ...]
     quadsim replay-check BAG [--nodes position,attitude] [--set KEY=VALUE ...] [--tolerance X]
@@ -63,6 +64,13 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--quiet", action="store_true", help="no progress line")
     i = sub.add_parser("info", help="what a bag holds: topics, counts, rates, gaps, scenario, recovery")
     i.add_argument("bag", help="bag directory or .mcap file")
+    an = sub.add_parser("analyze", help="metrics, the paper's figures and an HTML report of one or more bags")
+    an.add_argument("bags", nargs="+", metavar="BAG", help="bag directories or .mcap files")
+    an.add_argument("--out", metavar="DIR", help="output directory (default: next to the bag)")
+    an.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    an.add_argument(
+        "--transient", type=float, metavar="S", help="start transient excluded from windowed metrics"
+    )
     pl = sub.add_parser("play", help="publish a bag's messages again with their timing and QoS")
     pl.add_argument("bag", help="bag directory or .mcap file")
     pl.add_argument("--rate", type=float, default=1.0, help="speed factor (default 1)")
@@ -386,6 +394,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _cmd_replay(args)
     if args.command == "play":
         return _cmd_play(args)
+    if args.command == "analyze":
+        from quadsim.analysis import analyze
+
+        if args.transient is not None and not args.transient >= 0.0:
+            print(f"quadsim: --transient: must be >= 0 s, got {args.transient}", file=sys.stderr)
+            return EXIT_USAGE
+        return analyze([Path(b) for b in args.bags], Path(args.out) if args.out else None, args.json,
+                       args.transient)  # fmt: skip
     return _cmd_run(args)
 
 
