@@ -20,10 +20,11 @@ from __future__ import annotations
 import sys
 import time
 
+from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
 from quad_common.lockstep import InputSpec, Step
-from quad_common.rosnode import GraphNode, all_fields, main_for
+from quad_common.rosnode import CONTRACT_QOS, GraphNode, all_fields, main_for
 from quad_common.rosparams import ParamBinding
 from quad_common.seeds import STREAM_DYNAMICS, stream
 from quad_common.wire import Accel
@@ -61,6 +62,19 @@ class DynamicsNode(GraphNode):
                 "wait_for_nodes", _DEFAULT_WAIT, "Nodes that must be up before time starts (start: graph)"
             )
         )
+        self.recorder_window: int = int(
+            self._ro(
+                "recorder_window",
+                0,
+                "Steps the plant may run ahead of what the recorder acknowledged on recorder/progress "
+                "(0: no recorder is waited for)",
+                int_range=(0, 1_000_000),
+            )
+        )
+        self._acked_k = -1
+        self._blocked_since: float | None = None
+        self.window_waits = 0
+        """Times the plant waited for the recorder."""
         self.realtime_factor: float = self._ro(
             "realtime_factor", 1.0, "Free-running pace, simulated s per wall s", float_range=(1e-3, 1e3)
         )
@@ -87,6 +101,8 @@ class DynamicsNode(GraphNode):
         else:
             self.subscribe("motor_cmd", self._hold_cmd)
             self._running = False
+        if self.recorder_window:
+            self.create_subscription(Clock, "recorder/progress", self._on_progress, CONTRACT_QOS)
         self._start_srv = self.create_service(Trigger, "~/start", self._on_start)
         self._graph_timer = self.create_timer(0.02, self._check_graph, clock=self._steady)
 
@@ -151,9 +167,43 @@ class DynamicsNode(GraphNode):
         self.publish("gt_rotors", core.rotor_speeds())
         self.publish("gt_disturbance", core.disturbance())
 
+    def _on_progress(self, msg: Clock) -> None:
+        self._acked_k = (msg.clock.sec * 1_000_000_000 + msg.clock.nanosec) // self.step_ns
+        self.pump()
+
+    def _window_open(self) -> bool:
+        """Flow control: the plant stays within ``recorder_window`` steps of the recorder, so that
+        the recorder, which is not in the loop, never falls so far behind that a publisher's
+        history (depth 1000) overwrites a message it has not received. A recorder that stops
+        acknowledging for ``lockstep_timeout`` s is no longer waited for (logged)."""
+        if not self.recorder_window or self.core.k - self._acked_k <= self.recorder_window:
+            self._blocked_since = None
+            return True
+        now = time.monotonic()
+        if self._blocked_since is None:
+            self._blocked_since = now
+            self.window_waits += 1
+        elif now - self._blocked_since > max(self.lockstep_timeout, 5.0):
+            self.get_logger().warning(
+                f"the recorder acknowledged nothing for {now - self._blocked_since:.1f} s: "
+                "no longer waiting for it (messages may be lost from the bag)"
+            )
+            self.recorder_window = 0
+            return True
+        return False
+
     def pump(self) -> None:
-        if self._running:
-            super().pump()
+        if not self._running:
+            return
+        gate = self.gate
+        if gate is None:
+            return
+        while self._window_open() and gate.ready():
+            self.steps += 1
+            self.compute(gate.take())
+            self._last_progress = time.monotonic()
+        if gate.finished:
+            self.done = True
 
     def compute(self, step: Step) -> None:
         cmd = step.values["motor_cmd"]

@@ -61,6 +61,10 @@ MODULES = {
 """Node name -> the module whose ``main`` runs it (the console_scripts of each package)."""
 
 NAMESPACE = "/quad"
+RECORDER_WINDOW = 300
+"""Steps the plant may run ahead of the recorder's acknowledgement (flow control, < depth 1000)."""
+RECORDER_ACK_EVERY = 50
+"""Steps between the recorder's acknowledgements."""
 EXIT_DIVERGED = 3
 """Exit code of the dynamics node when the plant left its envelope."""
 
@@ -138,6 +142,7 @@ def node_parameters(
     out["dynamics_node"].update(
         start="graph",
         wait_for_nodes=[n for n in NODE_NAMES if n != "dynamics_node"] + ["recorder"],
+        recorder_window=RECORDER_WINDOW,
         realtime_factor=float(realtime_factor),
     )
     # The dynamics node is the clock: it must not wait for a /clock of its own.
@@ -227,10 +232,15 @@ def run_graph(
     log_dir: Path | None = None,
     drain_timeout: float = 10.0,
     on_start: Callable[[GraphRun], None] | None = None,
+    modules: dict[str, list[str]] | None = None,
+    classes: dict[str, Any] | None = None,
 ) -> GraphRun:
     """Fly ``scenario`` through the node graph, recording into ``writer`` (an open BagWriter;
     the caller closes it). ``on_start`` is called once when simulated time has started (the
-    recorder saw the first /clock). See the module docstring."""
+    recorder saw the first /clock). ``modules`` (processes: node name -> ``python -m`` arguments)
+    and ``classes`` (single: node name -> node class) replace the nodes, e.g. by the bare twins of
+    benchmarks/bare_graph.py. See the module docstring."""
+    argv = {n: [MODULES[n]] for n in NODE_NAMES} | (modules or {})
     if mode not in ("processes", "single"):
         raise ValueError(f"mode must be processes or single, got {mode!r}")
     params = node_parameters(scenario, lockstep=lockstep, timeout=timeout, realtime_factor=realtime_factor)
@@ -249,11 +259,16 @@ def run_graph(
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     try:
         with _Stop() as stop:
-            body = _run_processes if mode == "processes" else _run_single
-            body(
-                run, writer, params_file, decimations, step_ns, final_expected,
-                stop, progress, drain_timeout, on_start, lockstep,
-            )  # fmt: skip
+            if mode == "processes":
+                _run_processes(
+                    run, writer, params_file, decimations, step_ns, final_expected,
+                    stop, progress, drain_timeout, on_start, lockstep, argv,
+                )  # fmt: skip
+            else:
+                _run_single(
+                    run, writer, params_file, decimations, step_ns, final_expected,
+                    stop, progress, drain_timeout, on_start, lockstep, classes,
+                )  # fmt: skip
     finally:
         for key, value in saved_env.items():
             if value is None:
@@ -303,12 +318,20 @@ def _run_processes(
     drain_timeout: float,
     on_start: Callable[[GraphRun], None] | None = None,
     lockstep: bool = True,
+    argv: dict[str, list[str]] | None = None,
 ) -> None:
     from quad_common.rosnode import make_executor
     from quadsim.recorder import Recorder
 
     ctx = _init_context()
-    recorder = Recorder(writer, namespace=NAMESPACE, decimations=decimations, step_ns=step_ns, context=ctx)
+    recorder = Recorder(
+        writer,
+        namespace=NAMESPACE,
+        decimations=decimations,
+        step_ns=step_ns,
+        ack_every=RECORDER_ACK_EVERY,
+        context=ctx,
+    )
     executor = make_executor(context=ctx)
     executor.add_node(recorder)
     spinning = threading.Event()
@@ -334,7 +357,7 @@ def _run_processes(
                 [
                     sys.executable,
                     "-m",
-                    MODULES[name],
+                    *(argv[name] if argv else [MODULES[name]]),
                     "--ros-args",
                     "--params-file",
                     str(params_file),
@@ -472,6 +495,7 @@ def _run_single(
     drain_timeout: float,
     on_start: Callable[[GraphRun], None] | None = None,
     lockstep: bool = True,
+    classes: dict[str, Any] | None = None,
 ) -> None:
     from quad_attitude_ctrl.attitude_ctrl_node import AttitudeCtrlNode
     from quad_common.rosnode import make_executor
@@ -486,11 +510,19 @@ def _run_single(
     executor = None
     try:
         recorder = Recorder(
-            writer, namespace=NAMESPACE, decimations=decimations, step_ns=step_ns, context=ctx
+            writer,
+            namespace=NAMESPACE,
+            decimations=decimations,
+            step_ns=step_ns,
+            ack_every=RECORDER_ACK_EVERY,
+            context=ctx,
         )
         nodes.append(recorder)
+        order = (SensorsNode, ReferenceNode, PositionCtrlNode, AttitudeCtrlNode, DynamicsNode)
+        if classes is not None:
+            order = tuple(classes[n] for n in NODE_NAMES[1:] + NODE_NAMES[:1])
         try:
-            for cls in (SensorsNode, ReferenceNode, PositionCtrlNode, AttitudeCtrlNode, DynamicsNode):
+            for cls in order:
                 nodes.append(cls(context=ctx))
                 nodes[-1].reject_unknown_parameters()
         except ValueError as exc:

@@ -85,6 +85,9 @@ class Recorder(Node):
             keys not given, or 0 (producer off), are not stamp-checked. Every contract topic is
             recorded either way (an empty topic says the producer was off).
         step_ns: base step, ns (with ``decimations``).
+        ack_every: every this many steps of ``ground_truth/odom`` received, publish that time on
+            ``recorder/progress`` (rosgraph_msgs/Clock) so that the dynamics node can keep within
+            its ``recorder_window`` of the recorder (flow control); 0: never.
     """
 
     def __init__(
@@ -94,6 +97,7 @@ class Recorder(Node):
         namespace: str = "/quad",
         decimations: Mapping[str, int] | None = None,
         step_ns: int = 1_000_000,
+        ack_every: int = 0,
         **kwargs: Any,
     ) -> None:
         super().__init__("recorder", namespace=namespace, **kwargs)
@@ -115,6 +119,15 @@ class Recorder(Node):
         self.max_error = 0.0
         """Largest position tracking error seen by :meth:`tracking_error`, m."""
         self.keys: dict[str, str] = {}
+        self._step_ns = step_ns
+        self._ack_every = ack_every * step_ns
+        self._next_ack = 0
+        self._progress = None
+        if ack_every:
+            from rosgraph_msgs.msg import Clock
+
+            self._progress = self.create_publisher(Clock, "recorder/progress", CONTRACT_QOS)
+            self._ack_msg = Clock()
         decimations = decimations or {}
         for topic in CONTRACT:
             n = decimations.get(topic.key, 0)
@@ -148,6 +161,10 @@ class Recorder(Node):
                     if stamp > self.clock_ns:
                         self.clock_ns = stamp
                         self._release()
+                        if self._progress is not None and stamp >= self._next_ack:
+                            self._next_ack = stamp + self._ack_every
+                            self._ack_msg.clock.sec, self._ack_msg.clock.nanosec = divmod(stamp, _NS)
+                            self._progress.publish(self._ack_msg)
                 elif stamp <= self.clock_ns:
                     self._write(stats, name, stamp, data)
                 else:
