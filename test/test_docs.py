@@ -20,7 +20,8 @@ def _table_rows(text: str) -> dict[str, list[str]]:
 
 
 def test_topic_table_matches_the_contract() -> None:
-    rows = _table_rows((REPO / "docs/topics.md").read_text())
+    contract_section = (REPO / "docs/topics.md").read_text().split("\n## ", 1)[0]
+    rows = _table_rows(contract_section)
     assert set(rows) == {t.name for t in CONTRACT}
     for t in CONTRACT:
         row = rows[t.name]
