@@ -221,7 +221,10 @@ def _cmd_params(args: argparse.Namespace) -> int:
         print(f"quadsim: {exc}", file=sys.stderr)
         return EXIT_USAGE
     params = node_parameters(scenario)
+    # By hand there may be no recorder: do not wait for one (`-p recorder_window:=300` with
+    # `ros2 run quadsim recorder` restores the flow control).
     params["dynamics_node"]["wait_for_nodes"] = [n for n in params if n != "dynamics_node"]
+    params["dynamics_node"]["recorder_window"] = 0
     if args.out:
         write_params_file(Path(args.out), params)
     else:

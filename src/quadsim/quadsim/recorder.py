@@ -274,11 +274,13 @@ def main(args: list[str] | None = None) -> int:
         print(f"error: bag: {exc}", flush=True)
         rclpy.try_shutdown()
         return 2
-    node = Recorder(writer, namespace=ns)
+    node = Recorder(writer, namespace=ns, ack_every=50)
     executor = make_executor()
     executor.add_node(node)
     try:
-        executor.spin()
+        # spin_once in a loop: EventsExecutor.spin() busy-waits here without serving the node.
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
