@@ -91,3 +91,56 @@ def test_cli_names_a_missing_bag_or_topic(bag: Path, tmp_path: Path, capsys) -> 
     assert str(tmp_path / "none") in capsys.readouterr().err
     assert main(["play", str(bag), "--topics", "/nope", "--domain-id", "0"]) == 2
     assert "/nope" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("rate", [1.0, 4.0])
+def test_play_timing_follows_the_bag_scaled_by_the_rate(bag: Path, monkeypatch, rate: float) -> None:
+    """Arrival times against recorded stamps: a line of slope 1/rate (within 5 %), residuals
+    under 50 ms, order kept; /clock carries the bag's times."""
+    import numpy as np
+
+    topic = "/quad/reference"  # 100 Hz: a Python listener keeps up at rate 4 (an odom at 4 kHz would not)
+    with BagReader(bag) as reader:
+        stamps = [s for _t, _ty, s, _d in reader.messages({topic})]
+    with DomainLease() as lease:
+        monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        ctx = Context()
+        rclpy.init(context=ctx, domain_id=lease.domain_id)
+        node = rclpy.create_node("timing_listener", context=ctx)
+        arrivals: list[tuple[float, int]] = []
+        clocks: list[int] = []
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)  # fmt: skip
+        node.create_subscription(
+            msgs.message_class("reference"),
+            topic,
+            lambda m: arrivals.append((time.monotonic(), msgs.stamp_ns(m.header.stamp))),
+            qos,
+        )
+        node.create_subscription(
+            msgs.message_class("clock"), "/clock", lambda m: clocks.append(msgs.stamp_ns(m.clock)), 10
+        )
+        executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
+        executor.add_node(node)
+        env = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "quadsim.cli", "play", str(bag), "--rate", str(rate), "--clock",
+             "--domain-id", str(lease.domain_id), "--topics", topic, "--wait-for-subscribers", "30"],
+            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        )  # fmt: skip
+        deadline = time.monotonic() + 60
+        while len(arrivals) < len(stamps) or proc.poll() is None:
+            assert time.monotonic() < deadline, len(arrivals)
+            executor.spin_once(timeout_sec=0.01)
+        out = proc.stdout.read()
+        node.destroy_node()
+        ctx.try_shutdown()
+    assert proc.returncode == 0, out
+    got = [s for _t, s in arrivals]
+    assert got == stamps  # every message, in order
+    t = np.array([a for a, _s in arrivals])
+    x = np.array(got) * 1e-9
+    slope, icept = np.polyfit(x, t, 1)
+    assert abs(slope * rate - 1.0) < 0.05, slope
+    assert np.max(np.abs(t - (slope * x + icept))) < 0.05
+    assert clocks == sorted(clocks) and clocks[-1] == stamps[-1]
