@@ -60,8 +60,9 @@ FREQ_HZ = 0.2  # Hz, RotorPy's default circle frequency
 def _check_version() -> str:
     version = metadata.version("rotorpy")
     if version != EXPECTED_VERSION:
-        raise SystemExit(f"rotorpy {EXPECTED_VERSION} required, found {version}: "
-                         "run benchmarks/setup_rotorpy.sh")
+        raise SystemExit(
+            f"rotorpy {EXPECTED_VERSION} required, found {version}: run benchmarks/setup_rotorpy.sh"
+        )
     return version
 
 
@@ -99,13 +100,19 @@ def _one_run(sim_seconds: float, seed: int) -> dict:
         radius=np.array([RADIUS_M, RADIUS_M, 0.0]),
         freq=np.array([FREQ_HZ, FREQ_HZ, 0.0]),
     )
-    env = Environment(vehicle=vehicle, controller=controller, trajectory=trajectory,
-                      wind_profile=NoWind(), sim_rate=SIM_RATE_HZ)
+    env = Environment(
+        vehicle=vehicle,
+        controller=controller,
+        trajectory=trajectory,
+        wind_profile=NoWind(),
+        sim_rate=SIM_RATE_HZ,
+    )
 
     c0 = time.process_time()
     t0 = time.perf_counter()
-    result = env.run(t_final=sim_seconds, use_mocap=False, terminate=False, plot=False,
-                     animate_bool=False, verbose=False)
+    result = env.run(
+        t_final=sim_seconds, use_mocap=False, terminate=False, plot=False, animate_bool=False, verbose=False
+    )
     wall = time.perf_counter() - t0
     cpu = time.process_time() - c0
 
@@ -133,10 +140,15 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3, help="number of timed runs (default 3)")
     parser.add_argument("--seed", type=int, default=0, help="numpy global seed of run 0 (run i uses seed+i)")
-    parser.add_argument("--sim-seconds", type=float, default=20.0,
-                        help="simulated time per run, s (default 20)")
-    parser.add_argument("--max-err", type=float, default=0.1,
-                        help="sanity bound on the tracking error over the last period, m (default 0.1)")
+    parser.add_argument(
+        "--sim-seconds", type=float, default=20.0, help="simulated time per run, s (default 20)"
+    )
+    parser.add_argument(
+        "--max-err",
+        type=float,
+        default=0.1,
+        help="sanity bound on the tracking error over the last period, m (default 0.1)",
+    )
     args = parser.parse_args(argv)
     if args.repeat < 1:
         parser.error("--repeat must be >= 1")
@@ -170,9 +182,15 @@ def main(argv: list[str] | None = None) -> int:
         "final_radial_err_m": round(median_run["final_radial_err_m"], 6),
         "exit": median_run["exit"],
         "sane": sane,
-        "setup": {"vehicle": "Multirotor(crazyflie_params)", "controller": "SE3Control",
-                  "trajectory": "ThreeDCircularTraj", "radius_m": RADIUS_M, "freq_hz": FREQ_HZ,
-                  "wind": "NoWind", "integrator": "solve_ivp RK45 (Multirotor default)"},
+        "setup": {
+            "vehicle": "Multirotor(crazyflie_params)",
+            "controller": "SE3Control",
+            "trajectory": "ThreeDCircularTraj",
+            "radius_m": RADIUS_M,
+            "freq_hz": FREQ_HZ,
+            "wind": "NoWind",
+            "integrator": "solve_ivp RK45 (Multirotor default)",
+        },
         "python": platform.python_version(),
         "numpy": np.__version__,
         "scipy": metadata.version("scipy"),

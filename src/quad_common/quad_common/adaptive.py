@@ -136,10 +136,15 @@ class AdaptiveBound:
         if not self.on:
             return
         g = self._gamma * dt
+        s0, s1, s2 = s
+        # |S| without calls to abs (x + 0.0 turns -0.0 into 0.0, as abs does)
+        a0 = -s0 if s0 < 0.0 else s0 + 0.0
+        a1 = -s1 if s1 < 0.0 else s1 + 0.0
+        a2 = -s2 if s2 < 0.0 else s2 + 0.0
         if self._scalar:
-            i0 = i1 = i2 = g * (abs(s[0]) + abs(s[1]) + abs(s[2]))
+            i0 = i1 = i2 = g * (a0 + a1 + a2)
         else:
-            i0, i1, i2 = g * abs(s[0]), g * abs(s[1]), g * abs(s[2])
+            i0, i1, i2 = g * a0, g * a1, g * a2
         lo0, lo1, lo2 = self._lo
         hi0, hi1, hi2 = self._hi
         th0, th1, th2 = self.estimate

@@ -64,8 +64,8 @@ class MixResult(NamedTuple):
         return self.thrust_saturated or self.roll_pitch_saturated or self.yaw_saturated
 
 
-def _signed_sqrt(s: float) -> float:
-    return math.sqrt(s) if s >= 0.0 else -math.sqrt(-s)
+_new_tuple = tuple.__new__
+"""Builds a NamedTuple from a tuple of its fields without the Python-level ``__new__``."""
 
 
 class Mixer:
@@ -97,28 +97,37 @@ class Mixer:
         a = u2 * self._kr
         b = u3 * self._kr
         c = u4 * self._ky
+        sqrt = math.sqrt
         if not self._limits:
-            return MixResult(
+            s1, s2, s3, s4 = t - b + c, t - a - c, t + b + c, t + a - c
+            return _new_tuple(
+                MixResult,
                 (
-                    _signed_sqrt(t - b + c),
-                    _signed_sqrt(t - a - c),
-                    _signed_sqrt(t + b + c),
-                    _signed_sqrt(t + a - c),
+                    (
+                        sqrt(s1) if s1 >= 0.0 else -sqrt(-s1),
+                        sqrt(s2) if s2 >= 0.0 else -sqrt(-s2),
+                        sqrt(s3) if s3 >= 0.0 else -sqrt(-s3),
+                        sqrt(s4) if s4 >= 0.0 else -sqrt(-s4),
+                    ),
+                    False,
+                    False,
+                    False,
                 ),
-                False,
-                False,
-                False,
             )
         smin, smax = self._smin, self._smax
+        room = smax - smin
         # 1. roll/pitch: rotors 2, 4 get t -+ a, rotors 1, 3 get t -+ b.
-        m = max(abs(a), abs(b))
+        m = -a if a < 0.0 else a + 0.0  # |a| (x + 0.0 turns -0.0 into 0.0, as abs does)
+        mb = -b if b < 0.0 else b + 0.0
+        if mb > m:  # max(|a|, |b|)
+            m = mb
         rp_sat = False
         thrust_sat = False
-        if 2.0 * m > smax - smin:
-            scale = (smax - smin) / (2.0 * m)
+        if 2.0 * m > room:
+            scale = room / (2.0 * m)
             a *= scale
             b *= scale
-            m = 0.5 * (smax - smin)
+            m = 0.5 * room
             rp_sat = True
         # 2. collective thrust inside the room roll/pitch leave.
         lo, hi = smin + m, smax - m
@@ -128,10 +137,29 @@ class Mixer:
         elif t > hi:
             t = hi
             thrust_sat = True
-        s1, s2, s3, s4 = t - b, t - a, t + b, t + a
-        # 3. yaw: +c on rotors 1, 3 and -c on 2, 4, cut to the common feasible interval.
-        c_hi = min(smax - s1, smax - s3, s2 - smin, s4 - smin)
-        c_lo = max(smin - s1, smin - s3, s2 - smax, s4 - smax)
+        s1 = t - b
+        s2 = t - a
+        s3 = t + b
+        s4 = t + a
+        # 3. yaw: +c on rotors 1, 3 and -c on 2, 4, cut to the common feasible interval
+        # [max(smin - s1, smin - s3, s2 - smax, s4 - smax), min(smax - s1, smax - s3, s2 - smin, s4 - smin)],
+        # taken through the larger and smaller of each pair (the subtractions are monotonic: same floats).
+        if s1 >= s3:
+            hi13, lo13 = s1, s3
+        else:
+            hi13, lo13 = s3, s1
+        if s2 >= s4:
+            hi24, lo24 = s2, s4
+        else:
+            hi24, lo24 = s4, s2
+        c_hi = smax - hi13
+        v = lo24 - smin
+        if v < c_hi:
+            c_hi = v
+        c_lo = smin - lo13
+        v = hi24 - smax
+        if v > c_lo:
+            c_lo = v
         yaw_sat = False
         if c > c_hi:
             c = c_hi
@@ -139,14 +167,21 @@ class Mixer:
         elif c < c_lo:
             c = c_lo
             yaw_sat = True
-        return MixResult(
+        s1 += c
+        s2 -= c
+        s3 += c
+        s4 -= c
+        return _new_tuple(
+            MixResult,
             (
-                math.sqrt(max(s1 + c, 0.0)),
-                math.sqrt(max(s2 - c, 0.0)),
-                math.sqrt(max(s3 + c, 0.0)),
-                math.sqrt(max(s4 - c, 0.0)),
+                (
+                    sqrt(0.0 if s1 < 0.0 else s1),
+                    sqrt(0.0 if s2 < 0.0 else s2),
+                    sqrt(0.0 if s3 < 0.0 else s3),
+                    sqrt(0.0 if s4 < 0.0 else s4),
+                ),
+                thrust_sat,
+                rp_sat,
+                yaw_sat,
             ),
-            thrust_sat,
-            rp_sat,
-            yaw_sat,
         )

@@ -4,6 +4,8 @@ the scalar shape and the PD-only mode."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -187,3 +189,47 @@ def test_parameters_are_validated() -> None:
     with pytest.raises(ParameterError) as exc:
         AdaptiveParams(gamma=-1.0)
     assert exc.value.key == "gamma"
+
+
+# --------------------------------------------------------------------------------------------
+# The written-out robust term and update against the per-axis loop form, float for float
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("shape", ["per_axis", "scalar"])
+@pytest.mark.parametrize("eps", [0.0, 0.02])
+@pytest.mark.parametrize("sign", ["stabilising", "printed"])
+def test_robust_and_update_are_the_loop_form(shape: str, eps: float, sign: str) -> None:
+    rng = np.random.default_rng(SEED)
+    prm = AdaptiveParams(
+        gamma=100.0,
+        shape=shape,
+        boundary_layer=eps,
+        robust_sign=sign,
+        minimum=(0.0, 0.1, 0.0),
+        initial=(0.5, 0.2, 0.0),
+        maximum=(2.0, 3.0, 0.75),
+    )
+    b = AdaptiveBound(prm, KP, KD)
+    th = list(prm.initial)
+    sgn = 1.0 if sign == "stabilising" else -1.0
+    for i in range(2000):
+        s = tuple(float(v) for v in rng.normal(size=3) * 10.0 ** rng.uniform(-4, 0))
+        if i % 97 == 0:
+            s = (0.0, -0.0, eps)
+        want_rob = []
+        for j in range(3):
+            if eps > 0.0:
+                z = s[j] / eps
+                sw = 1.0 if z > 1.0 else (-1.0 if z < -1.0 else z)
+            else:
+                sw = 1.0 if s[j] > 0.0 else (-1.0 if s[j] < 0.0 else 0.0)
+            want_rob.append(sgn * th[j] * sw)
+        assert b.robust(s) == tuple(want_rob)
+        g = prm.gamma * 1e-3
+        incs = [g * (abs(s[0]) + abs(s[1]) + abs(s[2]))] * 3 if shape == "scalar" else [g * abs(x) for x in s]
+        th = [min(max(th[j] + incs[j], prm.minimum[j]), prm.maximum[j]) for j in range(3)]
+        b.update(s, 1e-3)
+        assert b.estimate == tuple(th)
+        assert [math.copysign(1.0, x) for x in b.estimate] == [math.copysign(1.0, x) for x in th]
+    assert b.estimate[2] == prm.maximum[2]  # the projection was reached

@@ -230,3 +230,70 @@ def test_alpha_d_blow_up_of_naive_clipping_is_avoided() -> None:
     res = Mixer(veh, limits=True).mix(*u)
     assert abs(wrench(res.speeds, veh)[3]) < 1e-9
     assert not res.yaw_saturated
+
+
+# --------------------------------------------------------------------------------------------
+# The written-out mix against the textbook form (builtin abs/min/max), float for float
+# --------------------------------------------------------------------------------------------
+
+
+def textbook_mix(v: VehicleParams, limits: bool, u1: float, u2: float, u3: float, u4: float):
+    """The mixer as the docstring states it, with abs, min and max (the form Mixer.mix unrolls)."""
+
+    def ssqrt(s: float) -> float:
+        return math.sqrt(s) if s >= 0.0 else -math.sqrt(-s)
+
+    t = u1 * (1.0 / (4.0 * v.lift_coefficient))
+    kr = 1.0 / (2.0 * v.arm_length * v.lift_coefficient)
+    a, b = u2 * kr, u3 * kr
+    c = u4 * (1.0 / (4.0 * v.drag_torque_coefficient))
+    if not limits:
+        return (ssqrt(t - b + c), ssqrt(t - a - c), ssqrt(t + b + c), ssqrt(t + a - c)), False, False, False
+    smin, smax = v.min_rotor_speed**2, v.max_rotor_speed**2
+    m = max(abs(a), abs(b))
+    rp = ts = ys = False
+    if 2.0 * m > smax - smin:
+        scale = (smax - smin) / (2.0 * m)
+        a, b, m, rp = a * scale, b * scale, 0.5 * (smax - smin), True
+    lo, hi = smin + m, smax - m
+    if t < lo:
+        t, ts = lo, True
+    elif t > hi:
+        t, ts = hi, True
+    s1, s2, s3, s4 = t - b, t - a, t + b, t + a
+    c_hi = min(smax - s1, smax - s3, s2 - smin, s4 - smin)
+    c_lo = max(smin - s1, smin - s3, s2 - smax, s4 - smax)
+    if c > c_hi:
+        c, ys = c_hi, True
+    elif c < c_lo:
+        c, ys = c_lo, True
+    w = tuple(math.sqrt(max(s, 0.0)) for s in (s1 + c, s2 - c, s3 + c, s4 - c))
+    return w, ts, rp, ys
+
+
+@pytest.mark.parametrize("limits", [False, True])
+def test_mix_is_the_textbook_form_float_for_float(limits: bool) -> None:
+    rng = np.random.default_rng(SEED + limits)
+    v = VehicleParams(
+        inertia=(0.2, 0.3, 0.5), drag_torque_coefficient=5.6e-7, min_rotor_speed=100.0, max_rotor_speed=950.0
+    )
+    mixer = Mixer(v, limits)
+    hover = v.weight
+    flags = set()
+    for i in range(3000):
+        # from inside the envelope to far outside it, some exactly zero or signed-zero inputs
+        k = 10.0 ** rng.uniform(-3, 1.5)
+        u = [hover * rng.uniform(-0.5, 3.0), *(rng.normal(size=3) * k * (1.0, 1.0, 0.05))]
+        if i % 50 == 0:
+            u = [0.0, -0.0, 0.0, -0.0] if i % 100 == 0 else [hover, 0.0, -0.0, 0.0]
+        elif i % 50 == 25:  # roll torque beyond the rotors' reach, no yaw asked
+            u = [hover, 100.0 * rng.uniform(0.5, 1.0), 0.0, 0.0]
+        got = mixer.mix(*u)
+        want = textbook_mix(v, limits, *u)
+        assert got.speeds == want[0]
+        assert [math.copysign(1.0, w) for w in got.speeds] == [math.copysign(1.0, w) for w in want[0]]
+        assert (got.thrust_saturated, got.roll_pitch_saturated, got.yaw_saturated) == want[1:]
+        flags.add(want[1:])
+    if limits:  # every priority level was exercised (roll/pitch saturated always clamps thrust too)
+        levels = {(False, False, False), (True, False, False), (False, False, True), (True, True, False)}
+        assert levels | {(True, True, True)} <= flags

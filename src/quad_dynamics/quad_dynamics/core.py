@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import enum
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -22,6 +23,9 @@ from quad_dynamics.schedules import ScheduleParams, make_schedule, schedule_from
 from quad_dynamics.wind import WindParams, make_wind, wind_from_mapping
 
 __all__ = ["DynamicsCore", "EnvelopeParams", "EnvironmentParams", "Status"]
+
+_new_tuple = tuple.__new__
+"""Builds a NamedTuple from a tuple of its fields without the Python-level ``__new__``."""
 
 
 @dataclass(frozen=True)
@@ -82,20 +86,53 @@ class DynamicsCore:
         self.force = make_schedule(environment.force, rng, duration)
         self.torque = make_schedule(environment.torque, rng, duration)
         self.envelope = envelope
+        # The per-step sampling of the exogenous inputs, with what does not change hoisted.
+        self._wind_step = self.wind.step
+        self._force_const = self.force.constant
+        self._force_at = self.force.evaluator
+        self._torque_const = self.torque.constant
+        self._torque_at = self.torque.evaluator
+        self._mass_const, self._mass_at = _mass_model(plant)
+        self._inertia_const, self._inertia_at = _inertia_model(plant)
+        self._max_distance2 = envelope.max_distance**2
+        self._max_speed2 = envelope.max_speed**2
+        self._max_rate2 = envelope.max_body_rate**2
         self._exo = Exogenous(
             (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), plant.vehicle.mass, plant.vehicle.inertia
         )
+        self._static = False
         self._cmd: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
         self.k = 0
         self._prepare(0)
+        # Nothing exogenous depends on time: step k's inputs are those of step 0 (the wind is still
+        # stepped, so that its step counter follows).
+        self._static = self.wind.constant is not None and None not in (
+            self._force_const,
+            self._torque_const,
+            self._mass_const,
+            self._inertia_const,
+        )
 
     def _prepare(self, k: int) -> None:
         """Sample the exogenous inputs of step k (held over the step)."""
+        if self._static:
+            self._wind_step()
+            return
         t = k * self.dt
-        p = self.params
-        self._exo = Exogenous(
-            self.wind.step(), self.force.value(t), self.torque.value(t), p.mass_at(t), p.inertia_at(t)
-        )
+        wind = self._wind_step()
+        force = self._force_const
+        if force is None:
+            force = self._force_at(t)
+        torque = self._torque_const
+        if torque is None:
+            torque = self._torque_at(t)
+        mass = self._mass_const
+        if mass is None:
+            mass = self._mass_at(t)
+        inertia = self._inertia_const
+        if inertia is None:
+            inertia = self._inertia_at(t)
+        self._exo = _new_tuple(Exogenous, (wind, force, torque, mass, inertia))
 
     @property
     def exogenous(self) -> Exogenous:
@@ -104,31 +141,14 @@ class DynamicsCore:
 
     def truth(self) -> Odom:
         """Ground truth at the current step: twist in base_link (REP 105)."""
-        x = self.plant.x
-        qw, qx, qy, qz = x[6], x[7], x[8], x[9]
-        vx, vy, vz = x[3], x[4], x[5]
-        # v_body = R^T v_world.
-        bvx = (
-            (1.0 - 2.0 * (qy * qy + qz * qz)) * vx
-            + 2.0 * (qx * qy + qw * qz) * vy
-            + 2.0 * (qx * qz - qw * qy) * vz
-        )
-        bvy = (
-            2.0 * (qx * qy - qw * qz) * vx
-            + (1.0 - 2.0 * (qx * qx + qz * qz)) * vy
-            + 2.0 * (qy * qz + qw * qx) * vz
-        )
-        bvz = (
-            2.0 * (qx * qz + qw * qy) * vx
-            + 2.0 * (qy * qz - qw * qx) * vy
-            + (1.0 - 2.0 * (qx * qx + qy * qy)) * vz
-        )
-        return Odom(
-            self.k * self.step_ns,
-            (x[0], x[1], x[2]),
-            (qw, qx, qy, qz),
-            (bvx, bvy, bvz),
-            (x[10], x[11], x[12]),
+        px, py, pz, vx, vy, vz, qw, qx, qy, qz, wp, wq, wr, _, _, _, _ = self.plant.x
+        # v_body = R^T v_world; (2 a) v is written a (2 v) (scaling by 2 is exact: same floats).
+        vx2, vy2, vz2 = 2.0 * vx, 2.0 * vy, 2.0 * vz
+        bvx = (1.0 - 2.0 * (qy * qy + qz * qz)) * vx + (qx * qy + qw * qz) * vy2 + (qx * qz - qw * qy) * vz2
+        bvy = (qx * qy - qw * qz) * vx2 + (1.0 - 2.0 * (qx * qx + qz * qz)) * vy + (qy * qz + qw * qx) * vz2
+        bvz = (qx * qz + qw * qy) * vx2 + (qy * qz - qw * qx) * vy2 + (1.0 - 2.0 * (qx * qx + qy * qy)) * vz
+        return _new_tuple(
+            Odom, (self.k * self.step_ns, (px, py, pz), (qw, qx, qy, qz), (bvx, bvy, bvz), (wp, wq, wr))
         )
 
     def rotor_speeds(self) -> RotorSpeeds:
@@ -147,24 +167,105 @@ class DynamicsCore:
     def step(self, cmd: tuple[float, float, float, float]) -> Status:
         """Integrate from step k to k+1 with rotor command ``cmd`` (rad/s); the new status."""
         self._cmd = cmd
-        self.plant.step(cmd, self._exo)
-        self.k += 1
-        self._prepare(self.k)
-        return self.check()
+        plant = self.plant
+        plant.step(cmd, self._exo)
+        k = self.k = self.k + 1
+        # self._prepare(k), written out (one call less per step).
+        if self._static:
+            self._wind_step()
+        else:
+            t = k * self.dt
+            wind = self._wind_step()
+            force = self._force_const
+            if force is None:
+                force = self._force_at(t)
+            torque = self._torque_const
+            if torque is None:
+                torque = self._torque_at(t)
+            mass = self._mass_const
+            if mass is None:
+                mass = self._mass_at(t)
+            inertia = self._inertia_const
+            if inertia is None:
+                inertia = self._inertia_at(t)
+            self._exo = _new_tuple(Exogenous, (wind, force, torque, mass, inertia))
+        # self.check(), written out (one call less per step).
+        px, py, pz, vx, vy, vz, qw, _, _, _, wp, wq, wr, w1, w2, w3, w4 = plant.x
+        if not math.isfinite(px + py + pz + vx + vy + vz + wp + wq + wr + qw + w1 + w2 + w3 + w4):
+            return Status.NONFINITE
+        if px * px + py * py + pz * pz > self._max_distance2:
+            return Status.FLYAWAY
+        if vx * vx + vy * vy + vz * vz > self._max_speed2:
+            return Status.OVERSPEED
+        if wp * wp + wq * wq + wr * wr > self._max_rate2:
+            return Status.OVERSPIN
+        return Status.RUNNING
 
     def check(self) -> Status:
         """Whether the current state is inside the envelope."""
-        x = self.plant.x
-        px, py, pz, vx, vy, vz = x[0], x[1], x[2], x[3], x[4], x[5]
-        wp, wq, wr = x[10], x[11], x[12]
-        total = px + py + pz + vx + vy + vz + wp + wq + wr + x[6] + x[13] + x[14] + x[15] + x[16]
+        px, py, pz, vx, vy, vz, qw, _, _, _, wp, wq, wr, w1, w2, w3, w4 = self.plant.x
+        total = px + py + pz + vx + vy + vz + wp + wq + wr + qw + w1 + w2 + w3 + w4
         if not math.isfinite(total):
             return Status.NONFINITE
-        env = self.envelope
-        if px * px + py * py + pz * pz > env.max_distance**2:
+        if px * px + py * py + pz * pz > self._max_distance2:
             return Status.FLYAWAY
-        if vx * vx + vy * vy + vz * vz > env.max_speed**2:
+        if vx * vx + vy * vy + vz * vz > self._max_speed2:
             return Status.OVERSPEED
-        if wp * wp + wq * wq + wr * wr > env.max_body_rate**2:
+        if wp * wp + wq * wq + wr * wr > self._max_rate2:
             return Status.OVERSPIN
         return Status.RUNNING
+
+
+def _mass_model(p: PlantParams) -> tuple[float | None, Callable[[float], float]]:
+    """(the mass if constant else None, t (s) -> :meth:`PlantParams.mass_at`), kg (same floats)."""
+    m0 = p.vehicle.mass
+    pay = p.payload
+    if not pay.enabled:
+        return m0, p.mass_at
+    t_pay, m1 = pay.time, m0 + pay.mass
+
+    def mass_at(t: float) -> float:
+        return m1 if t >= t_pay else m0
+
+    return None, mass_at
+
+
+def _inertia_model(p: PlantParams) -> tuple[Vec3 | None, Callable[[float], Vec3]]:
+    """(the inertia if constant else None, t (s) -> :meth:`PlantParams.inertia_at`), kg m^2.
+
+    The function gives the floats of ``inertia_at``: the drift ``I0 + s (I_end - I0)`` with
+    ``s = min((t - t_start) / (t_end - t_start), 1)`` (s = 1 exactly from t_end on), then the
+    payload added from its time on; the values after the ramp and the payload are precomputed.
+    """
+    bx, by, bz = p.vehicle.inertia
+    d, pay = p.inertia_drift, p.payload
+    if not d.enabled and not pay.enabled:
+        return (bx, by, bz), p.inertia_at
+    drift = d.enabled
+    t0, t1 = d.t_start, d.t_end
+    span = t1 - t0
+    ex, ey, ez = d.inertia_end
+    dx, dy, dz = ex - bx, ey - by, ez - bz
+    fx, fy, fz = bx + 1.0 * dx, by + 1.0 * dy, bz + 1.0 * dz
+    payload = pay.enabled
+    t_pay = pay.time
+    ax, ay, az = pay.inertia
+
+    def inertia_at(t: float) -> Vec3:
+        if drift and t > t0:
+            if t >= t1:
+                ix, iy, iz = fx, fy, fz
+            else:
+                s = (t - t0) / span
+                if s > 1.0:
+                    s = 1.0
+                ix, iy, iz = bx + s * dx, by + s * dy, bz + s * dz
+        else:
+            ix, iy, iz = bx, by, bz
+        if payload and t >= t_pay:
+            ix += ax
+            iy += ay
+            iz += az
+        return (ix, iy, iz)
+
+    return None, inertia_at

@@ -204,6 +204,7 @@ class Plant:
         self._alpha = v.lift_coefficient
         self._alpha_d = v.drag_torque_coefficient
         self._arm = v.arm_length
+        self._arm_alpha = v.arm_length * v.lift_coefficient
         self._g = v.gravity
         self._ld = params.linear_drag
         self._md = params.angular_drag
@@ -216,6 +217,17 @@ class Plant:
         self._wmin = v.min_rotor_speed
         self._wmax = v.max_rotor_speed
         self._ground = params.ground
+        self._step_constants = (
+            self._ld,
+            self._md,
+            self._wair,
+            self._g,
+            self._alpha,
+            self._arm_alpha,
+            self._alpha_d,
+            self._ir,
+            self._inv_tau,
+        )
         init = params.initial
         q = quat_from_euler(0.0, 0.0, init.yaw)
         self.x: list[float] = [*init.position, 0.0, 0.0, 0.0, *q, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
@@ -290,36 +302,248 @@ class Plant:
         ]
 
     def step(self, cmd: tuple[float, float, float, float], exo: Exogenous) -> None:
-        """Advance one step of ``dt`` s with rotor command ``cmd`` (rad/s) and inputs ``exo``."""
-        clip = self.clip
-        wc = (clip(cmd[0]), clip(cmd[1]), clip(cmd[2]), clip(cmd[3]))
+        """Advance one step of ``dt`` s with rotor command ``cmd`` (rad/s) and inputs ``exo``.
+
+        Classical RK4 on :meth:`derivative`, written out with plain local floats (no per-stage
+        lists, tuples or calls). It gives the floats of ``k1 = f(x), k2 = f(x + h/2 k1),
+        k3 = f(x + h/2 k2), k4 = f(x + h k3), x + h/6 (k1 + 2 (k2 + k3) + k4)`` bit for bit
+        (``test_plant`` checks it): the same operations in the same order, except that the
+        factors 2 and 1/2 of the thrust direction and of dq/dt are moved onto a neighbouring
+        factor (scaling by a power of two is exact, so the rounding is the same), ``-w1 + w2``
+        is written ``w2 - w1`` and ``w |w|`` is a comparison instead of a call to ``abs``.
+        The position does not enter f, so its stage values are not formed; with the motor lag
+        off the rotor speeds are the held command and their terms are computed once.
+        """
+        c1, c2, c3, c4 = cmd
+        if self._limits:
+            lo, hi = self._wmin, self._wmax
+            c1 = lo if c1 < lo else (hi if c1 > hi else c1)
+            c2 = lo if c2 < lo else (hi if c2 > hi else c2)
+            c3 = lo if c3 < lo else (hi if c3 > hi else c3)
+            c4 = lo if c4 < lo else (hi if c4 > hi else c4)
         x = self.x
-        if not self._lag:
-            x[13], x[14], x[15], x[16] = wc
-        h = self.dt
-        f = self.derivative
-        k1 = f(x, wc, exo)
-        k2 = f([a + 0.5 * h * b for a, b in zip(x, k1, strict=False)], wc, exo)
-        k3 = f([a + 0.5 * h * b for a, b in zip(x, k2, strict=False)], wc, exo)
-        k4 = f([a + h * b for a, b in zip(x, k3, strict=False)], wc, exo)
-        h6 = h / 6.0
-        xn = [a + h6 * (b + 2.0 * (c + d) + e) for a, b, c, d, e in zip(x, k1, k2, k3, k4, strict=False)]
-        qw, qx, qy, qz = xn[6], xn[7], xn[8], xn[9]
-        n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-        if qw < 0.0:
-            n = -n
-        xn[6], xn[7], xn[8], xn[9] = qw / n, qx / n, qy / n, qz / n
-        w1, w2, w3, w4 = (x[13], x[14], x[15], x[16])
-        s1, s2, s3, s4 = w1 * abs(w1), w2 * abs(w2), w3 * abs(w3), w4 * abs(w4)
-        a = self._alpha
-        self.thrust = a * (s1 + s2 + s3 + s4)
-        self.torque = (
-            self._arm * a * (s4 - s2),
-            self._arm * a * (s3 - s1),
-            self._alpha_d * (s1 - s2 + s3 - s4),
+        lag = self._lag
+        if lag:
+            w1 = x[13]
+            w2 = x[14]
+            w3 = x[15]
+            w4 = x[16]
+        else:  # the rotors take the (clipped) command at once
+            w1 = x[13] = c1
+            w2 = x[14] = c2
+            w3 = x[15] = c3
+            w4 = x[16] = c4
+        _, _, _, vx, vy, vz, qw, qx, qy, qz, p, q, r, _, _, _, _ = x
+        (wx, wy, wz), (fx, fy, fz), (tx, ty, tz), m, (ix, iy, iz) = exo
+        (ld0, ld1, ld2), (md0, md1, md2), (wa0, wa1, wa2), g, alpha, arm_alpha, alpha_d, ir, inv_tau = (
+            self._step_constants
         )
+        h = self.dt
+        hh = 0.5 * h  # stages 2 and 3
+        hq = 0.5 * hh  # the same for 2 dq/dt
+        hq4 = 0.5 * h  # stage 4, for 2 dq/dt
+        h6 = h / 6.0
+        h12 = 0.5 * h6  # h/6 for 2 dq/dt
+
+        # ---- stage 1 at x (with the lag off the rotor terms stay those of the command)
+        s1 = w1 * w1 if w1 > 0.0 else (w1 * -w1 if w1 < 0.0 else w1)
+        s2 = w2 * w2 if w2 > 0.0 else (w2 * -w2 if w2 < 0.0 else w2)
+        s3 = w3 * w3 if w3 > 0.0 else (w3 * -w3 if w3 < 0.0 else w3)
+        s4 = w4 * w4 if w4 > 0.0 else (w4 * -w4 if w4 < 0.0 else w4)
+        u1 = alpha * (s1 + s2 + s3 + s4)
+        u1x2 = 2.0 * u1
+        u2 = arm_alpha * (s4 - s2)
+        u3 = arm_alpha * (s3 - s1)
+        u4 = alpha_d * (s1 - s2 + s3 - s4)
+        hz = ir * (w2 - w1 - w3 + w4)
+        self.thrust = u1
+        self.torque = (u2, u3, u4)
+        # a = (u1 R e3 - L (v - v_wind) + F_a) / m - g e3 with R e3 = (2 (qx qz + qw qy),
+        # 2 (qy qz - qw qx), 1 - 2 (qx^2 + qy^2)) (the 2 on u1); g* = 2 dq/dt (the 1/2 in hq, hq4, h12).
+        ax1 = (u1x2 * (qx * qz + qw * qy) - ld0 * (vx - wx) + fx) / m
+        ay1 = (u1x2 * (qy * qz - qw * qx) - ld1 * (vy - wy) + fy) / m
+        az1 = (u1 * (1.0 - 2.0 * (qx * qx + qy * qy)) - ld2 * (vz - wz) + fz) / m - g
+        gw1 = -qx * p - qy * q - qz * r
+        gx1 = qw * p + qy * r - qz * q
+        gy1 = qw * q - qx * r + qz * p
+        gz1 = qw * r + qx * q - qy * p
+        izr = iz * r + hz
+        dp1 = (u2 - (q * izr - r * iy * q) - md0 * (p - wa0) + tx) / ix
+        dq1 = (u3 - (r * ix * p - p * izr) - md1 * (q - wa1) + ty) / iy
+        dr1 = (u4 - (p * iy * q - q * ix * p) - md2 * (r - wa2) + tz) / iz
+
+        # ---- stage 2 at x + h/2 k1
+        vx2 = vx + hh * ax1
+        vy2 = vy + hh * ay1
+        vz2 = vz + hh * az1
+        qw2 = qw + hq * gw1
+        qx2 = qx + hq * gx1
+        qy2 = qy + hq * gy1
+        qz2 = qz + hq * gz1
+        p2 = p + hh * dp1
+        q2 = q + hh * dq1
+        r2 = r + hh * dr1
+        if lag:
+            dw1_1 = (c1 - w1) * inv_tau
+            dw2_1 = (c2 - w2) * inv_tau
+            dw3_1 = (c3 - w3) * inv_tau
+            dw4_1 = (c4 - w4) * inv_tau
+            w1_2 = w1 + hh * dw1_1
+            w2_2 = w2 + hh * dw2_1
+            w3_2 = w3 + hh * dw3_1
+            w4_2 = w4 + hh * dw4_1
+            s1 = w1_2 * w1_2 if w1_2 > 0.0 else (w1_2 * -w1_2 if w1_2 < 0.0 else w1_2)
+            s2 = w2_2 * w2_2 if w2_2 > 0.0 else (w2_2 * -w2_2 if w2_2 < 0.0 else w2_2)
+            s3 = w3_2 * w3_2 if w3_2 > 0.0 else (w3_2 * -w3_2 if w3_2 < 0.0 else w3_2)
+            s4 = w4_2 * w4_2 if w4_2 > 0.0 else (w4_2 * -w4_2 if w4_2 < 0.0 else w4_2)
+            u1 = alpha * (s1 + s2 + s3 + s4)
+            u1x2 = 2.0 * u1
+            u2 = arm_alpha * (s4 - s2)
+            u3 = arm_alpha * (s3 - s1)
+            u4 = alpha_d * (s1 - s2 + s3 - s4)
+            hz = ir * (w2_2 - w1_2 - w3_2 + w4_2)
+        ax2 = (u1x2 * (qx2 * qz2 + qw2 * qy2) - ld0 * (vx2 - wx) + fx) / m
+        ay2 = (u1x2 * (qy2 * qz2 - qw2 * qx2) - ld1 * (vy2 - wy) + fy) / m
+        az2 = (u1 * (1.0 - 2.0 * (qx2 * qx2 + qy2 * qy2)) - ld2 * (vz2 - wz) + fz) / m - g
+        gw2 = -qx2 * p2 - qy2 * q2 - qz2 * r2
+        gx2 = qw2 * p2 + qy2 * r2 - qz2 * q2
+        gy2 = qw2 * q2 - qx2 * r2 + qz2 * p2
+        gz2 = qw2 * r2 + qx2 * q2 - qy2 * p2
+        izr = iz * r2 + hz
+        dp2 = (u2 - (q2 * izr - r2 * iy * q2) - md0 * (p2 - wa0) + tx) / ix
+        dq2 = (u3 - (r2 * ix * p2 - p2 * izr) - md1 * (q2 - wa1) + ty) / iy
+        dr2 = (u4 - (p2 * iy * q2 - q2 * ix * p2) - md2 * (r2 - wa2) + tz) / iz
+
+        # ---- stage 3 at x + h/2 k2
+        vx3 = vx + hh * ax2
+        vy3 = vy + hh * ay2
+        vz3 = vz + hh * az2
+        qw3 = qw + hq * gw2
+        qx3 = qx + hq * gx2
+        qy3 = qy + hq * gy2
+        qz3 = qz + hq * gz2
+        p3 = p + hh * dp2
+        q3 = q + hh * dq2
+        r3 = r + hh * dr2
+        if lag:
+            dw1_2 = (c1 - w1_2) * inv_tau
+            dw2_2 = (c2 - w2_2) * inv_tau
+            dw3_2 = (c3 - w3_2) * inv_tau
+            dw4_2 = (c4 - w4_2) * inv_tau
+            w1_3 = w1 + hh * dw1_2
+            w2_3 = w2 + hh * dw2_2
+            w3_3 = w3 + hh * dw3_2
+            w4_3 = w4 + hh * dw4_2
+            s1 = w1_3 * w1_3 if w1_3 > 0.0 else (w1_3 * -w1_3 if w1_3 < 0.0 else w1_3)
+            s2 = w2_3 * w2_3 if w2_3 > 0.0 else (w2_3 * -w2_3 if w2_3 < 0.0 else w2_3)
+            s3 = w3_3 * w3_3 if w3_3 > 0.0 else (w3_3 * -w3_3 if w3_3 < 0.0 else w3_3)
+            s4 = w4_3 * w4_3 if w4_3 > 0.0 else (w4_3 * -w4_3 if w4_3 < 0.0 else w4_3)
+            u1 = alpha * (s1 + s2 + s3 + s4)
+            u1x2 = 2.0 * u1
+            u2 = arm_alpha * (s4 - s2)
+            u3 = arm_alpha * (s3 - s1)
+            u4 = alpha_d * (s1 - s2 + s3 - s4)
+            hz = ir * (w2_3 - w1_3 - w3_3 + w4_3)
+        ax3 = (u1x2 * (qx3 * qz3 + qw3 * qy3) - ld0 * (vx3 - wx) + fx) / m
+        ay3 = (u1x2 * (qy3 * qz3 - qw3 * qx3) - ld1 * (vy3 - wy) + fy) / m
+        az3 = (u1 * (1.0 - 2.0 * (qx3 * qx3 + qy3 * qy3)) - ld2 * (vz3 - wz) + fz) / m - g
+        gw3 = -qx3 * p3 - qy3 * q3 - qz3 * r3
+        gx3 = qw3 * p3 + qy3 * r3 - qz3 * q3
+        gy3 = qw3 * q3 - qx3 * r3 + qz3 * p3
+        gz3 = qw3 * r3 + qx3 * q3 - qy3 * p3
+        izr = iz * r3 + hz
+        dp3 = (u2 - (q3 * izr - r3 * iy * q3) - md0 * (p3 - wa0) + tx) / ix
+        dq3 = (u3 - (r3 * ix * p3 - p3 * izr) - md1 * (q3 - wa1) + ty) / iy
+        dr3 = (u4 - (p3 * iy * q3 - q3 * ix * p3) - md2 * (r3 - wa2) + tz) / iz
+
+        # ---- stage 4 at x + h k3
+        vx4 = vx + h * ax3
+        vy4 = vy + h * ay3
+        vz4 = vz + h * az3
+        qw4 = qw + hq4 * gw3
+        qx4 = qx + hq4 * gx3
+        qy4 = qy + hq4 * gy3
+        qz4 = qz + hq4 * gz3
+        p4 = p + h * dp3
+        q4 = q + h * dq3
+        r4 = r + h * dr3
+        if lag:
+            dw1_3 = (c1 - w1_3) * inv_tau
+            dw2_3 = (c2 - w2_3) * inv_tau
+            dw3_3 = (c3 - w3_3) * inv_tau
+            dw4_3 = (c4 - w4_3) * inv_tau
+            w1_4 = w1 + h * dw1_3
+            w2_4 = w2 + h * dw2_3
+            w3_4 = w3 + h * dw3_3
+            w4_4 = w4 + h * dw4_3
+            s1 = w1_4 * w1_4 if w1_4 > 0.0 else (w1_4 * -w1_4 if w1_4 < 0.0 else w1_4)
+            s2 = w2_4 * w2_4 if w2_4 > 0.0 else (w2_4 * -w2_4 if w2_4 < 0.0 else w2_4)
+            s3 = w3_4 * w3_4 if w3_4 > 0.0 else (w3_4 * -w3_4 if w3_4 < 0.0 else w3_4)
+            s4 = w4_4 * w4_4 if w4_4 > 0.0 else (w4_4 * -w4_4 if w4_4 < 0.0 else w4_4)
+            u1 = alpha * (s1 + s2 + s3 + s4)
+            u1x2 = 2.0 * u1
+            u2 = arm_alpha * (s4 - s2)
+            u3 = arm_alpha * (s3 - s1)
+            u4 = alpha_d * (s1 - s2 + s3 - s4)
+            hz = ir * (w2_4 - w1_4 - w3_4 + w4_4)
+        ax4 = (u1x2 * (qx4 * qz4 + qw4 * qy4) - ld0 * (vx4 - wx) + fx) / m
+        ay4 = (u1x2 * (qy4 * qz4 - qw4 * qx4) - ld1 * (vy4 - wy) + fy) / m
+        az4 = (u1 * (1.0 - 2.0 * (qx4 * qx4 + qy4 * qy4)) - ld2 * (vz4 - wz) + fz) / m - g
+        gw4 = -qx4 * p4 - qy4 * q4 - qz4 * r4
+        gx4 = qw4 * p4 + qy4 * r4 - qz4 * q4
+        gy4 = qw4 * q4 - qx4 * r4 + qz4 * p4
+        gz4 = qw4 * r4 + qx4 * q4 - qy4 * p4
+        izr = iz * r4 + hz
+        dp4 = (u2 - (q4 * izr - r4 * iy * q4) - md0 * (p4 - wa0) + tx) / ix
+        dq4 = (u3 - (r4 * ix * p4 - p4 * izr) - md1 * (q4 - wa1) + ty) / iy
+        dr4 = (u4 - (p4 * iy * q4 - q4 * ix * p4) - md2 * (r4 - wa2) + tz) / iz
+
+        # ---- x + h/6 (k1 + 2 (k2 + k3) + k4), quaternion renormalised (w >= 0)
+        nw = qw + h12 * (gw1 + 2.0 * (gw2 + gw3) + gw4)
+        nx = qx + h12 * (gx1 + 2.0 * (gx2 + gx3) + gx4)
+        ny = qy + h12 * (gy1 + 2.0 * (gy2 + gy3) + gy4)
+        nz = qz + h12 * (gz1 + 2.0 * (gz2 + gz3) + gz4)
+        n = math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+        if nw < 0.0:
+            n = -n
+        if lag:
+            dw1_4 = (c1 - w1_4) * inv_tau
+            dw2_4 = (c2 - w2_4) * inv_tau
+            dw3_4 = (c3 - w3_4) * inv_tau
+            dw4_4 = (c4 - w4_4) * inv_tau
+            w1 = w1 + h6 * (dw1_1 + 2.0 * (dw1_2 + dw1_3) + dw1_4)
+            w2 = w2 + h6 * (dw2_1 + 2.0 * (dw2_2 + dw2_3) + dw2_4)
+            w3 = w3 + h6 * (dw3_1 + 2.0 * (dw3_2 + dw3_3) + dw3_4)
+            w4 = w4 + h6 * (dw4_1 + 2.0 * (dw4_2 + dw4_3) + dw4_4)
+        else:  # zero derivatives: w + h/6 * 0
+            w1 = w1 + 0.0
+            w2 = w2 + 0.0
+            w3 = w3 + 0.0
+            w4 = w4 + 0.0
+        xn = [
+            x[0] + h6 * (vx + 2.0 * (vx2 + vx3) + vx4),
+            x[1] + h6 * (vy + 2.0 * (vy2 + vy3) + vy4),
+            x[2] + h6 * (vz + 2.0 * (vz2 + vz3) + vz4),
+            vx + h6 * (ax1 + 2.0 * (ax2 + ax3) + ax4),
+            vy + h6 * (ay1 + 2.0 * (ay2 + ay3) + ay4),
+            vz + h6 * (az1 + 2.0 * (az2 + az3) + az4),
+            nw / n,
+            nx / n,
+            ny / n,
+            nz / n,
+            p + h6 * (dp1 + 2.0 * (dp2 + dp3) + dp4),
+            q + h6 * (dq1 + 2.0 * (dq2 + dq3) + dq4),
+            r + h6 * (dr1 + 2.0 * (dr2 + dr3) + dr4),
+            w1,
+            w2,
+            w3,
+            w4,
+        ]
         if self._ground:
-            self._contact(xn, x, exo)
+            if xn[2] > 0.0:
+                self.on_ground = False
+            else:
+                self._contact(xn, x, exo)
         self.x = xn
 
     def _contact(self, x: list[float], before: list[float], exo: Exogenous) -> None:
@@ -345,9 +569,31 @@ class Plant:
             self.on_ground = False
 
     def acceleration(self, cmd: tuple[float, float, float, float], exo: Exogenous) -> Vec3:
-        """World-frame kinematic acceleration dv/dt at the current state, m/s^2 (0 at rest)."""
+        """World-frame kinematic acceleration dv/dt at the current state, m/s^2 (0 at rest).
+
+        The linear part of :meth:`derivative` alone (same operations)."""
         if self.on_ground:
             return (0.0, 0.0, 0.0)
-        clip = self.clip
-        d = self.derivative(self.x, (clip(cmd[0]), clip(cmd[1]), clip(cmd[2]), clip(cmd[3])), exo)
-        return (d[3], d[4], d[5])
+        x = self.x
+        if self._lag:
+            w1, w2, w3, w4 = x[13], x[14], x[15], x[16]
+        else:
+            clip = self.clip
+            w1, w2, w3, w4 = clip(cmd[0]), clip(cmd[1]), clip(cmd[2]), clip(cmd[3])
+        # w |w| as in step (no abs call; signed zeros kept)
+        s1 = w1 * w1 if w1 > 0.0 else (w1 * -w1 if w1 < 0.0 else w1)
+        s2 = w2 * w2 if w2 > 0.0 else (w2 * -w2 if w2 < 0.0 else w2)
+        s3 = w3 * w3 if w3 > 0.0 else (w3 * -w3 if w3 < 0.0 else w3)
+        s4 = w4 * w4 if w4 > 0.0 else (w4 * -w4 if w4 < 0.0 else w4)
+        u1 = self._alpha * (s1 + s2 + s3 + s4)
+        _, _, _, vx, vy, vz, qw, qx, qy, qz, _, _, _, _, _, _, _ = x
+        (wx, wy, wz), (fx, fy, fz), _, m, _ = exo
+        ld0, ld1, ld2 = self._ld
+        bx = 2.0 * (qx * qz + qw * qy)
+        by = 2.0 * (qy * qz - qw * qx)
+        bz = 1.0 - 2.0 * (qx * qx + qy * qy)
+        return (
+            (u1 * bx - ld0 * (vx - wx) + fx) / m,
+            (u1 * by - ld1 * (vy - wy) + fy) / m,
+            (u1 * bz - ld2 * (vz - wz) + fz) / m - self._g,
+        )

@@ -38,8 +38,10 @@ y(t) = u_j + (y_j - u_j) exp(-(t - j period) / tau) inside segment j): value(t) 
 function of t, and every value is a convex combination of draws, so it stays in [low, high]
 (clamped against rounding).
 
-``Schedule.value(t)`` is cheap (plain floats, one closure call per term): it is called every
-simulation step. ``Schedule.bound()`` gives the bound (lo, hi) of the signal per axis over
+``Schedule.value(t)`` is cheap (plain floats, one closure call per term); ``Schedule.evaluator``
+is the same function specialised to the terms (fewer calls, identical floats) and
+``Schedule.constant`` the value of a time-independent schedule, for the per-step path.
+``Schedule.bound()`` gives the bound (lo, hi) of the signal per axis over
 t in [0, duration]: the sum of the term bounds, each exact for its term (sine and random:
 see :meth:`SineTerm.bound`, :meth:`RandomTerm.bound`). A sum of terms can stay strictly
 inside the sum of bounds.
@@ -95,6 +97,10 @@ def axis_index(axis: AxisSpec) -> int:
 
 
 ScalarFn = Callable[[float], float]
+
+
+def _zero(t: float) -> float:
+    return 0.0
 
 
 @dataclass(frozen=True)
@@ -246,9 +252,12 @@ class SineTerm(_TermBase):
         super().validate()
         check_nonneg(self, "frequency_hz")
 
+    def coefficients(self) -> tuple[float, float, float, float]:
+        """(offset, amplitude, angular frequency rad/s, phase rad): value = off + a sin(w t + ph)."""
+        return (float(self.offset), float(self.amplitude), _TWO_PI * self.frequency_hz, float(self.phase))
+
     def compile(self, rng: np.random.Generator | None, duration: float) -> ScalarFn:
-        a, w = float(self.amplitude), _TWO_PI * self.frequency_hz
-        ph, off = float(self.phase), float(self.offset)
+        off, a, w, ph = self.coefficients()
         return lambda t: off + a * math.sin(w * t + ph)
 
     def bound(self, duration: float) -> tuple[float, float]:
@@ -381,9 +390,15 @@ class ScheduleParams(Params):
 
 
 class Schedule:
-    """A compiled schedule: ``value(t)`` (Vec3, unit of the signal) and ``bound()``."""
+    """A compiled schedule: ``value(t)`` (Vec3, unit of the signal) and ``bound()``.
 
-    __slots__ = ("_bound", "_terms", "duration", "params")
+    For the per-step path, :attr:`evaluator` is ``value`` as one plain function, specialised
+    to the terms (one sine per axis, one term per axis, ...), and :attr:`constant` the value of
+    a schedule that does not depend on time. Both give exactly the floats of ``value``: each
+    axis is still ``0.0`` plus its terms in term order.
+    """
+
+    __slots__ = ("_bound", "_terms", "constant", "duration", "evaluator", "params")
 
     def __init__(self, params: ScheduleParams, rng: np.random.Generator | None, duration: float) -> None:
         if not (math.isfinite(duration) and duration >= 0.0):
@@ -400,6 +415,54 @@ class Schedule:
                 lo[i] += b_lo
                 hi[i] += b_hi
         self._bound = ((lo[0], lo[1], lo[2]), (hi[0], hi[1], hi[2]))
+        self.constant: Vec3 | None = (
+            self.value(0.0) if all(isinstance(t, ConstantTerm) for t in params.terms) else None
+        )
+        """The value at every t when no term depends on time (no terms or constants only), else None."""
+        self.evaluator: Callable[[float], Vec3] = self._specialise()
+        """t (s) -> value(t), as one plain function."""
+
+    def _specialise(self) -> Callable[[float], Vec3]:
+        const = self.constant
+        if const is not None:
+            return lambda t: const
+        terms = self.params.terms
+        axes = [axis_index(t.axis) for t in terms]
+        if len(terms) == 1 and axes[0] == _ALL:
+            fn = self._terms[0][0]
+
+            def one_for_all(t: float) -> Vec3:
+                v = 0.0 + fn(t)
+                return (v, v, v)
+
+            return one_for_all
+        if _ALL in axes or len(set(axes)) != len(axes):
+            return self.value
+        # At most one term per axis: axis i is 0.0 + term_i(t).
+        if sorted(axes) == [0, 1, 2] and all(isinstance(t, SineTerm) for t in terms):
+            by_axis = sorted(zip(axes, terms, strict=True), key=lambda p: p[0])
+            (o0, a0, w0, p0), (o1, a1, w1, p1), (o2, a2, w2, p2) = (t.coefficients() for _, t in by_axis)
+            # off + a sin(.) is -0.0 only when off is -0.0: otherwise 0.0 + it is the same float.
+            if not any(o == 0.0 and math.copysign(1.0, o) < 0.0 for o in (o0, o1, o2)):
+                sin = math.sin
+
+                def sines(t: float) -> Vec3:
+                    return (
+                        o0 + a0 * sin(w0 * t + p0),
+                        o1 + a1 * sin(w1 * t + p1),
+                        o2 + a2 * sin(w2 * t + p2),
+                    )
+
+                return sines
+        fns: list[ScalarFn] = [_zero, _zero, _zero]
+        for fn, ax in self._terms:
+            fns[ax] = fn
+        fx, fy, fz = fns
+
+        def per_axis(t: float) -> Vec3:
+            return (0.0 + fx(t), 0.0 + fy(t), 0.0 + fz(t))
+
+        return per_axis
 
     def value(self, t: float) -> Vec3:
         """The signal at time ``t`` (s), unit of the signal; a pure function of t."""

@@ -282,7 +282,7 @@ class Wind:
         if params.gusts.has_random and duration is None:
             raise ParameterError("duration", "random gust terms need the run duration (s)")
         self.gusts: Schedule = make_schedule(params.gusts, gust_rng, 0.0 if duration is None else duration)
-        self._gust_value = self.gusts.value
+        self._gust_value = self.gusts.evaluator
         self._has_gusts = bool(params.gusts.terms)
         self._mean = tuple(float(m) for m in params.mean)
 
@@ -297,13 +297,26 @@ class Wind:
         self.airspeed = float(turb.airspeed) if turb.airspeed is not None else max(speed, turb.airspeed_min)
         """V used in the spectra, m/s."""
         self._turbulent = turb.enabled
+        # Mean plus gusts when that does not depend on time (the same sums as in step), else None.
+        self._steady: Vec3 | None = None
+        if not self._has_gusts:
+            self._steady = (mx, my, mz)
+        elif self.gusts.constant is not None:
+            gx, gy, gz = self.gusts.constant
+            self._steady = (mx + gx, my + gy, mz + gz)
+        self.constant: Vec3 | None = None if self._turbulent else self._steady
+        """What :meth:`step` returns at every step when that does not depend on time (no turbulence,
+        no gusts or constant ones), else None; m/s."""
         self.turbulence: Vec3 = (0.0, 0.0, 0.0)
         """(u, v, w) of the last :meth:`step`, m/s, along :attr:`axes` (zero while off)."""
         self.filters: dict[str, _Filter] = {}
         if self._turbulent:
             self._turb_rng = np.random.default_rng([seed, 0])
-            for comp, sigma, length in (("u", turb.sigma_u, turb.L_u), ("v", turb.sigma_v, turb.L_v),
-                                        ("w", turb.sigma_w, turb.L_w)):
+            for comp, sigma, length in (
+                ("u", turb.sigma_u, turb.L_u),
+                ("v", turb.sigma_v, turb.L_v),
+                ("w", turb.sigma_w, turb.L_w),
+            ):
                 if sigma > 0.0:
                     self.filters[comp] = _Filter(comp, sigma, length, self.airspeed, self.dt)
             self._setup_recursion()
@@ -355,13 +368,16 @@ class Wind:
 
     def step(self) -> Vec3:
         """Wind velocity at t_k (world ENU, m/s), held over step k; then k advances by one."""
-        mx, my, mz = self._mean
-        if self._has_gusts:
+        steady = self._steady
+        if steady is None:
+            mx, my, mz = self._mean
             gx, gy, gz = self._gust_value(self.k * self.dt)
             mx, my, mz = mx + gx, my + gy, mz + gz
+        else:
+            mx, my, mz = steady
         self.k += 1
         if not self._turbulent:
-            return (mx, my, mz)
+            return (mx, my, mz) if steady is None else steady
         # Turbulence output y_k = C x_k, then x_{k+1} = Ad x_k + e_k.
         if self._noise_i >= len(self._noise):
             self._draw_block()
@@ -385,9 +401,7 @@ class Wind:
         return (mx + (c * u - s * v), my + (s * u + c * v), mz + w)
 
 
-def make_wind(
-    params: WindParams, rng: np.random.Generator, dt: float, duration: float | None = None
-) -> Wind:
+def make_wind(params: WindParams, rng: np.random.Generator, dt: float, duration: float | None = None) -> Wind:
     """A :class:`Wind` for steps of ``dt`` s; ``duration`` (s) is needed for random gust terms."""
     return Wind(params, rng, dt, duration)
 

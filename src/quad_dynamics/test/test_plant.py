@@ -438,3 +438,114 @@ def test_parameter_validation() -> None:
     VehicleParams(inertia=(1.0, 1.0, 2.0))  # the flat-plate limit is a rigid body
     with pytest.raises(ParameterError):
         Plant(PlantParams(), 0.0)
+
+
+# --------------------------------------------------------------------------------------------
+# The written-out RK4 of Plant.step against the textbook form built on Plant.derivative
+# --------------------------------------------------------------------------------------------
+
+
+def textbook_step(plant: Plant, cmd, e: Exogenous) -> list[float]:
+    """One RK4 step from plant.x on plant.derivative with lists (the form Plant.step unrolls),
+    quaternion renormalised with w >= 0; ground contact not applied."""
+    wc = tuple(plant.clip(c) for c in cmd)
+    x = list(plant.x)
+    if not plant.params.motor.lag_enabled:
+        x[13:17] = wc
+    h = plant.dt
+    f = plant.derivative
+    k1 = f(x, wc, e)
+    k2 = f([a + 0.5 * h * b for a, b in zip(x, k1, strict=True)], wc, e)
+    k3 = f([a + 0.5 * h * b for a, b in zip(x, k2, strict=True)], wc, e)
+    k4 = f([a + h * b for a, b in zip(x, k3, strict=True)], wc, e)
+    h6 = h / 6.0
+    xn = [a + h6 * (b + 2.0 * (c + d) + g) for a, b, c, d, g in zip(x, k1, k2, k3, k4, strict=True)]
+    qw, qx, qy, qz = xn[6:10]
+    n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    if qw < 0.0:
+        n = -n
+    xn[6:10] = [qw / n, qx / n, qy / n, qz / n]
+    return xn
+
+
+def random_case(rng: np.random.Generator, signed: bool):
+    q = rng.normal(size=4)
+    q /= np.linalg.norm(q)
+    lo = -900.0 if signed else 0.0
+    x = [
+        *rng.normal(size=3),
+        *rng.normal(size=3) * 3.0,
+        *q,
+        *rng.normal(size=3) * 2.0,
+        *rng.uniform(lo, 900.0, 4),
+    ]
+    cmd = tuple(float(v) for v in rng.uniform(lo - 200.0, 1200.0, 4))
+    e = Exogenous(
+        tuple(float(v) for v in rng.normal(size=3)),
+        tuple(float(v) for v in rng.normal(size=3)),
+        tuple(float(v) for v in rng.normal(size=3)),
+        float(rng.uniform(1.0, 6.0)),
+        tuple(float(v) for v in rng.uniform(0.1, 0.2, 3) * (1.0, 1.5, 2.5)),
+    )
+    return [float(v) for v in x], cmd, e
+
+
+@pytest.mark.parametrize("lag", [False, True])
+@pytest.mark.parametrize("limits", [False, True])
+def test_step_is_the_textbook_rk4_bit_for_bit(lag: bool, limits: bool) -> None:
+    rng = np.random.default_rng(SEED + 2 * lag + limits)
+    veh = VehicleParams(
+        inertia=(0.2, 0.3, 0.5), drag_torque_coefficient=5.6e-7, min_rotor_speed=100.0, max_rotor_speed=950.0
+    )
+    prm = PlantParams(
+        vehicle=veh,
+        ground=False,
+        air_angular_velocity=(0.3, -0.2, 0.1),
+        rotor_inertia=3e-4,
+        motor=MotorParams(lag_enabled=lag, time_constant=0.02, limits_enabled=limits),
+    )
+    for dt in (1e-3, 4e-3):
+        plant = Plant(prm, dt)
+        for i in range(200):
+            x, cmd, e = random_case(rng, signed=not limits and i % 2 == 0)
+            if i % 7 == 0:  # rotors at rest and a zero command: w |w| of signed zeros
+                x[13:17] = [0.0, -0.0, 0.0, -0.0]
+                cmd = (0.0, -0.0, -0.0, 0.0)
+            plant.x = list(x)
+            want = textbook_step(plant, cmd, e)
+            plant.step(cmd, e)
+            assert plant.x == want  # exact float equality, every component
+            assert [math.copysign(1.0, v) for v in plant.x] == [math.copysign(1.0, v) for v in want]
+            # the wrench reported is the one of the rotor speeds at the start of the step
+            w = (plant.clip(c) for c in cmd) if not lag else x[13:17]
+            s = [v * abs(v) for v in w]
+            a, d, ad = veh.lift_coefficient, veh.arm_length, veh.drag_torque_coefficient
+            assert plant.thrust == a * (s[0] + s[1] + s[2] + s[3])
+            assert plant.torque == (
+                d * a * (s[3] - s[1]),
+                d * a * (s[2] - s[0]),
+                ad * (s[0] - s[1] + s[2] - s[3]),
+            )
+            # and the acceleration is the linear part of the derivative at the new state
+            wc = tuple(plant.clip(c) for c in cmd)
+            assert plant.acceleration(cmd, e) == tuple(plant.derivative(plant.x, wc, e)[3:6])
+
+
+def test_step_keeps_rk4_order_four() -> None:
+    # Halving dt over a fixed 20 ms divides the error against a fine reference by ~2^4.
+    prm = PlantParams(ground=False, motor=MotorParams(lag_enabled=True, time_constant=0.05))
+    rng = np.random.default_rng(SEED)
+    x, _, e = random_case(rng, signed=False)
+    cmd = (900.0, 700.0, 800.0, 750.0)
+
+    def advance(dt: float, n: int) -> np.ndarray:
+        plant = Plant(prm, dt)
+        plant.x = list(x)
+        for _ in range(n):
+            plant.step(cmd, e)
+        return np.array(plant.x)
+
+    ref = advance(0.02 / 64, 64)
+    e1 = np.abs(advance(0.02, 1) - ref).max()
+    e2 = np.abs(advance(0.01, 2) - ref).max()
+    assert 12.0 < e1 / e2 < 24.0  # 16 for order 4 (8 for order 3, 32 for order 5)

@@ -288,8 +288,15 @@ def test_loader_builds_the_terms():
             {"kind": "impulse", "axis": "z", "t0": 9.0, "width": 0.1, "value": 20.0},
             {"kind": "ramp", "t0": 0, "t1": 2, "v0": 0, "v1": 1},
             {"kind": "sine", "amplitude": 1.0, "frequency_hz": 0.5, "phase": 0.1, "offset": 0.2},
-            {"kind": "random", "axis": "all", "low": -3, "high": 4, "period": 0.5, "seed_offset": 2,
-             "tau": 0.1},
+            {
+                "kind": "random",
+                "axis": "all",
+                "low": -3,
+                "high": 4,
+                "period": 0.5,
+                "seed_offset": 2,
+                "tau": 0.1,
+            },
         ]
     }
     p = schedule_from_mapping(data)
@@ -359,3 +366,55 @@ def test_direct_construction_validates():
     with pytest.raises(ParameterError) as e:
         ScheduleParams(terms=(ConstantTerm(), "step"))
     assert e.value.key == "terms[1]"
+
+
+# ------------------------------------------------------------------ per-step evaluator
+
+
+EVALUATOR_CASES = {
+    "empty": (),
+    "constants": (
+        ConstantTerm(value=0.1),
+        ConstantTerm(axis="y", value=0.2),
+        ConstantTerm(axis="y", value=-0.7),
+    ),
+    "sine per axis": (
+        SineTerm(axis="z", offset=0.5, amplitude=3.5, frequency_hz=0.7),
+        SineTerm(axis="x", offset=-0.5, amplitude=-3.5, frequency_hz=0.5, phase=1.0),
+        SineTerm(axis="y", offset=0.0, amplitude=0.3, frequency_hz=0.0, phase=0.4),
+    ),
+    "sine per axis, a -0.0 offset": (
+        SineTerm(axis="x", offset=-0.0, amplitude=-0.0, frequency_hz=0.0, phase=1.0),
+        SineTerm(axis="y", offset=1.0, amplitude=0.1),
+        SineTerm(axis="z", offset=-0.0, amplitude=0.1, frequency_hz=2.0),
+    ),
+    "one term per axis": (
+        StepTerm(axis="x", t0=0.25, value=-0.0),
+        RampTerm(axis="z", t0=0.1, t1=0.6, v0=-1.0, v1=1.0),
+    ),
+    "one term for all axes": (RandomTerm(axis="all", low=-1.0, high=2.0, period=0.05, tau=0.02),),
+    "general": (
+        ConstantTerm(value=1e-17),
+        SineTerm(axis="x", amplitude=1.0, frequency_hz=3.0),
+        ImpulseTerm(axis="x", t0=0.3, width=0.1, value=2.5),
+        RandomTerm(axis="y", low=0.0, high=1.0, period=0.1),
+    ),
+}
+
+
+@pytest.mark.parametrize("case", list(EVALUATOR_CASES))
+def test_evaluator_and_constant_are_value_float_for_float(case):
+    terms = EVALUATOR_CASES[case]
+    s = sched(*terms, seed=11, duration=1.0)
+    ts = [k * 1e-3 for k in range(1200)] + [0.25, below(0.25), 0.6, 1e9]
+    for t in ts:
+        want = s.value(t)
+        got = s.evaluator(t)
+        assert got == want
+        assert [math.copysign(1.0, v) for v in got] == [math.copysign(1.0, v) for v in want]
+        if s.constant is not None:
+            assert s.constant == want
+    time_independent = case in ("empty", "constants")
+    assert (s.constant is not None) == time_independent
+    if time_independent:
+        assert s.constant == ((0.0, 0.0, 0.0) if case == "empty" else (0.1, 0.1 + 0.2 - 0.7, 0.1))

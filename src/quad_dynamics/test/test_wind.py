@@ -77,8 +77,9 @@ def test_exact_discretisation_variance_and_autocovariance(component, length, air
     for lag_over_t in (0.5, 1.0, 2.0, 3.0):
         k = round(lag_over_t * t / dt)
         cov = (c @ np.linalg.matrix_power(ad, k) @ p @ c.T)[0, 0]
-        assert cov == pytest.approx(dryden_autocovariance(component, sigma, length, airspeed, k * dt),
-                                    rel=1e-7, abs=1e-9 * sigma**2)
+        assert cov == pytest.approx(
+            dryden_autocovariance(component, sigma, length, airspeed, k * dt), rel=1e-7, abs=1e-9 * sigma**2
+        )
 
 
 def test_closed_form_autocovariances():
@@ -113,8 +114,14 @@ def test_long_run_statistics():
     length = {"u": 0.4, "v": 0.2, "w": 0.3}
     p = WindParams(
         mean=mean,
-        turbulence=DrydenParams(sigma_u=sig["u"], sigma_v=sig["v"], sigma_w=sig["w"],
-                                L_u=length["u"], L_v=length["v"], L_w=length["w"]),
+        turbulence=DrydenParams(
+            sigma_u=sig["u"],
+            sigma_v=sig["v"],
+            sigma_w=sig["w"],
+            L_u=length["u"],
+            L_v=length["v"],
+            L_w=length["w"],
+        ),
     )
     wind = make_wind(p, np.random.default_rng(20240601), dt)
     airspeed = math.sqrt(sum(m * m for m in mean))
@@ -147,8 +154,11 @@ def test_long_run_statistics():
 def test_coarse_step_has_the_same_statistics():
     # exact discretisation: the variance does not depend on dt even at dt comparable to L/V
     dt, n = 0.02, 100_000
-    p = WindParams(turbulence=DrydenParams(sigma_u=2.0, sigma_v=1.0, sigma_w=1.0, L_u=1.0, L_v=1.0, L_w=1.0,
-                                           airspeed=20.0))  # L / V = 0.05 s
+    p = WindParams(
+        turbulence=DrydenParams(
+            sigma_u=2.0, sigma_v=1.0, sigma_w=1.0, L_u=1.0, L_v=1.0, L_w=1.0, airspeed=20.0
+        )
+    )  # L / V = 0.05 s
     x = run(make_wind(p, np.random.default_rng(5), dt), n)
     for i, (c, s) in enumerate((("u", 2.0), ("v", 1.0), ("w", 1.0))):
         se = std_standard_error(c, 1.0, 20.0, dt, n)
@@ -207,11 +217,13 @@ def test_mean_only_is_exactly_the_mean():
 
 
 def test_sigmas_zero_gives_exactly_mean_plus_gusts():
-    gusts = ScheduleParams(terms=(
-        StepTerm(axis="x", t0=0.5, value=3.0),
-        SineTerm(axis="all", amplitude=1.0, frequency_hz=2.0),
-        RandomTerm(axis="z", low=-1.0, high=1.0, period=0.1, tau=0.05),
-    ))
+    gusts = ScheduleParams(
+        terms=(
+            StepTerm(axis="x", t0=0.5, value=3.0),
+            SineTerm(axis="all", amplitude=1.0, frequency_hz=2.0),
+            RandomTerm(axis="z", low=-1.0, high=1.0, period=0.1, tau=0.05),
+        )
+    )
     mean = (1.0, -2.0, 0.25)
     dt = 1e-3
     w = make_wind(WindParams(mean=mean, gusts=gusts), np.random.default_rng(1), dt, duration=2.0)
@@ -224,8 +236,11 @@ def test_sigmas_zero_gives_exactly_mean_plus_gusts():
         assert got[0] == mean[0] + r[0] and got[1] == mean[1] + r[1]
         assert -1.0 - 1.0 + 0.25 <= got[2] <= 0.25 + 1.0 + 1.0
     # the step at 0.5 s appears at step 500 exactly
-    w2 = make_wind(WindParams(gusts=ScheduleParams(terms=(StepTerm(axis="x", t0=0.5, value=3.0),))),
-                   np.random.default_rng(1), dt)
+    w2 = make_wind(
+        WindParams(gusts=ScheduleParams(terms=(StepTerm(axis="x", t0=0.5, value=3.0),))),
+        np.random.default_rng(1),
+        dt,
+    )
     xs = [w2.step()[0] for _ in range(1000)]
     assert xs[499] == 0.0 and xs[500] == 3.0
 
@@ -250,8 +265,11 @@ def test_random_gusts_need_duration():
 
 
 def test_determinism_and_rng_consumption():
-    p = WindParams(mean=(1.0, 0.0, 0.0), turbulence=DrydenParams(sigma_u=1.0, sigma_v=0.5, sigma_w=0.2),
-                   gusts=ScheduleParams(terms=(RandomTerm(low=-1.0, high=1.0, period=0.2),)))
+    p = WindParams(
+        mean=(1.0, 0.0, 0.0),
+        turbulence=DrydenParams(sigma_u=1.0, sigma_v=0.5, sigma_w=0.2),
+        gusts=ScheduleParams(terms=(RandomTerm(low=-1.0, high=1.0, period=0.2),)),
+    )
     a = run(make_wind(p, np.random.default_rng(99), 1e-3, duration=10.0), 10_000)  # > 2 noise blocks
     b = run(make_wind(p, np.random.default_rng(99), 1e-3, duration=10.0), 10_000)
     c = run(make_wind(p, np.random.default_rng(100), 1e-3, duration=10.0), 10_000)
@@ -336,3 +354,24 @@ def test_validation_and_loading():
         with pytest.raises(ParameterError) as e:
             wind_from_mapping(d)
         assert e.value.key == key
+
+
+def test_constant_wind_is_flagged_and_returned():
+    dt = 1e-3
+    cases = [
+        (WindParams(mean=(2.0, -1.0, 0.5)), (2.0, -1.0, 0.5)),
+        (
+            WindParams(
+                mean=(2.0, -1.0, 0.5), gusts=ScheduleParams(terms=(ConstantTerm(axis="y", value=0.3),))
+            ),
+            (2.0, -1.0 + 0.3, 0.5),
+        ),
+        (WindParams(gusts=ScheduleParams(terms=(StepTerm(axis="x", t0=0.5, value=3.0),))), None),
+        (WindParams(turbulence=DrydenParams(sigma_w=0.5)), None),
+    ]
+    for params, constant in cases:
+        w = make_wind(params, np.random.default_rng(3), dt)
+        assert w.constant == constant
+        if constant is not None:
+            assert all(w.step() == constant for _ in range(100))
+            assert w.k == 100

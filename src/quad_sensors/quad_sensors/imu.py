@@ -41,6 +41,9 @@ from quad_sensors.noise import RowSource, normal_block, random_walk_block, rotat
 
 __all__ = ["Imu", "ImuParams"]
 
+_new_tuple = tuple.__new__
+"""Builds a NamedTuple from a tuple of its fields without the Python-level ``__new__``."""
+
 
 @dataclass(frozen=True)
 class ImuParams(Params):
@@ -133,9 +136,8 @@ class Imu:
         q = truth.orientation
         w, x, y, z = q
         # R^T (a + g e3), R = matrix_from_quat(q) written out (same expressions, same rounding).
-        ax = accel_world[0]
-        ay = accel_world[1]
-        az = accel_world[2] + self._g
+        ax, ay, az = accel_world
+        az = az + self._g
         r00 = 1.0 - 2.0 * (y * y + z * z)
         r01 = 2.0 * (x * y - w * z)
         r02 = 2.0 * (x * z + w * y)
@@ -145,21 +147,24 @@ class Imu:
         r20 = 2.0 * (x * z - w * y)
         r21 = 2.0 * (y * z + w * x)
         r22 = 1.0 - 2.0 * (x * x + y * y)
-        f = (r00 * ax + r10 * ay + r20 * az, r01 * ax + r11 * ay + r21 * az, r02 * ax + r12 * ay + r22 * az)
+        fx = r00 * ax + r10 * ay + r20 * az
+        fy = r01 * ax + r11 * ay + r21 * az
+        fz = r02 * ax + r12 * ay + r22 * az
         om = truth.angular_velocity
         if self._rows is not None:
-            e = self._rows.next()
+            g0, g1, g2, a0, a1, a2, bw, bx, by, bz = self._rows.next()
             if self._gyro_err:
-                om = (om[0] + e[0], om[1] + e[1], om[2] + e[2])
+                om = (om[0] + g0, om[1] + g1, om[2] + g2)
             if self._accel_err:
-                f = (f[0] + e[3], f[1] + e[4], f[2] + e[5])
+                fx += a0
+                fy += a1
+                fz += a2
             if self._att_err:
                 # q * dq (Hamilton), renormalised; keeps the sign of q.
-                bw, bx, by, bz = e[6], e[7], e[8], e[9]
                 qw = w * bw - x * bx - y * by - z * bz
                 qx = w * bx + x * bw + y * bz - z * by
                 qy = w * by - x * bz + y * bw + z * bx
                 qz = w * bz + x * by - y * bx + z * bw
                 s = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
                 q = (qw * s, qx * s, qy * s, qz * s)
-        return ImuSample(stamp_ns, q, om, f)
+        return _new_tuple(ImuSample, (stamp_ns, q, om, (fx, fy, fz)))

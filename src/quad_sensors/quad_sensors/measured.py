@@ -269,6 +269,8 @@ class MeasuredState:
             q = self._q_imu
             vb = quat_rotate_inverse(q, (self._vxy[0], self._vxy[1], self._vz))  # type: ignore[arg-type]
             return Odom(stamp_ns, (self._xy[0], self._xy[1], self._z), q, vb, self._gyro)  # type: ignore[arg-type]
+        if truth.stamp_ns == stamp_ns:
+            return truth
         return Odom(
             stamp_ns, truth.position, truth.orientation, truth.linear_velocity, truth.angular_velocity
         )

@@ -79,6 +79,10 @@ class SensorSuiteParams(Params):
                 )
 
 
+_new_tuple = tuple.__new__
+"""Builds a NamedTuple from a tuple of its fields without the Python-level ``__new__``."""
+
+
 class SensorOutputs(NamedTuple):
     """What the sensors produce at one step: a sample where a sensor is due, else None."""
 
@@ -123,6 +127,7 @@ class SensorSuite:
         self._n_mocap = self.mocap.n if self.mocap else 0
         self._n_meas = self.measured.n if self.measured else 0
         self._push = self.mocap.push if self.mocap is not None and self.mocap.latency_steps else None
+        self._truth_odom = self.measured is not None and p.measured.source == "truth"
 
     @property
     def decimations(self) -> dict[str, int]:
@@ -166,5 +171,7 @@ class SensorSuite:
                 meas.on_mocap(mocap, mc.captured)  # type: ignore[union-attr, arg-type]
         n = self._n_meas
         if n and k % n == 0:
-            odom = meas.output(stamp, truth)  # type: ignore[union-attr]
-        return SensorOutputs(stamp, imu, baro, gps, mocap, odom)
+            # (for the truth source, what MeasuredState.output returns, without the call)
+            truth_odom = self._truth_odom and truth.stamp_ns == stamp
+            odom = truth if truth_odom else meas.output(stamp, truth)  # type: ignore[union-attr]
+        return _new_tuple(SensorOutputs, (stamp, imu, baro, gps, mocap, odom))

@@ -264,3 +264,11 @@ def test_differentiator_handles_repeated_stamps():
     assert d.update(0, (0.0, 0.0)) == (0.0, 0.0)
     assert d.update(10_000_000, (0.1, -0.2)) == pytest.approx((10.0, -20.0))
     assert d.update(10_000_000, (0.5, 0.5)) == pytest.approx((10.0, -20.0))  # same time: no difference
+
+
+def test_truth_source_restamps_the_truth():
+    ms = MeasuredState(MeasuredParams(source="truth"), np.random.default_rng(0), DT, 100.0)
+    t = wobbly(7)
+    assert ms.output(7 * STEP_NS, t) == t  # same stamp: the truth itself
+    o = ms.output(8 * STEP_NS, t)
+    assert o == Odom(8 * STEP_NS, t.position, t.orientation, t.linear_velocity, t.angular_velocity)
