@@ -87,12 +87,10 @@ def main() -> int:
                     "overhead_s": statistics.median(f[2] - f[1] for f in figs),
                 }
             )
-    print(
-        f"{scenario.name}, {scenario.duration:g} s at {1 / scenario.dt:g} Hz, recorded, {args.repeat} runs each"
-    )
-    print(
-        f"{'figure':26} {'RTF median':>10} {'min':>6} {'max':>6} {'target':>7} {'of ceiling':>10} {'start+stop s':>12}"
-    )
+    rate = 1 / scenario.dt
+    print(f"{scenario.name}, {scenario.duration:g} s at {rate:g} Hz, recorded, {args.repeat} runs each")
+    head = f"{'figure':26} {'RTF median':>10} {'min':>6} {'max':>6} {'target':>7} {'of ceiling':>10}"
+    print(f"{head} {'start+stop s':>12}")
     for mode in ("processes", "single"):
         real = next(r for r in rows if r["figure"] == mode)
         bare = next(r for r in rows if r["figure"] == f"{mode} bare ceiling")
@@ -100,10 +98,8 @@ def main() -> int:
         for r in (real, bare):
             target = f"{TARGETS[mode]:.1f}" if r is real else "-"
             ratio = f"{r['ratio_to_ceiling']:.2f}" if r is real else "-"
-            print(
-                f"{r['figure']:26} {r['rtf_median']:10.2f} {r['rtf_min']:6.2f} {r['rtf_max']:6.2f} {target:>7} "
-                f"{ratio:>10} {r['overhead_s']:12.1f}"
-            )
+            figs = f"{r['rtf_median']:10.2f} {r['rtf_min']:6.2f} {r['rtf_max']:6.2f}"
+            print(f"{r['figure']:26} {figs} {target:>7} {ratio:>10} {r['overhead_s']:12.1f}")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(rows, indent=2))
