@@ -346,6 +346,7 @@ def _run_processes(
     env = dict(os.environ)
     env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
     env["PYTHONUNBUFFERED"] = "1"
+    env.setdefault("OPENBLAS_NUM_THREADS", "1")
     children: dict[str, subprocess.Popen] = {}
     log_files = []
     assert run.log_dir is not None
