@@ -35,7 +35,7 @@ import json
 import math
 import os
 import sys
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -43,9 +43,11 @@ from typing import Any
 import numpy as np
 import yaml
 
+from quad_common.cdr import DECODE, CdrDecodeError
 from quad_common.frames import euler_from_quat
-from quad_common.topics import CONTRACT
+from quad_common.topics import CONTRACT, by_key
 from quadsim.bag import BagError, BagFormatError, BagReader, TopicInfo
+from quadsim.info import LoadProgress
 from quadsim.scenario import Scenario, ScenarioError, scenario_from_mapping
 from quadsim.schemas import CdrError, UnknownMessageTypeError
 
@@ -214,13 +216,9 @@ _FIELDS: dict[str, tuple[tuple[str, int], ...]] = {
 }
 
 
-def decode(key: str, type_name: str, data: bytes | memoryview) -> tuple[int, tuple[float, ...]]:
-    """The one decoder of the analysis: ``(header stamp ns, values)`` of one message of contract
-    topic ``key``, the values in the column order of :data:`_FIELDS` (see :class:`Flight`).
-
-    Raises:
-        UnknownMessageTypeError, CdrError: the type is not installed / the bytes are not its CDR.
-    """
+def _rclpy_decode(key: str, type_name: str, data: bytes | memoryview) -> tuple[int, tuple[float, ...]]:
+    """:func:`decode` through the rclpy message (``BagReader.deserialize``): every type, any CDR
+    that rclpy reads."""
     msg = BagReader.deserialize(type_name, data)
     st = msg.header.stamp
     stamp = st.sec * 1_000_000_000 + st.nanosec
@@ -246,6 +244,80 @@ def decode(key: str, type_name: str, data: bytes | memoryview) -> tuple[int, tup
         f, t = msg.wrench.force, msg.wrench.torque
         return stamp, (f.x, f.y, f.z, t.x, t.y, t.z)
     raise KeyError(key)
+
+
+_Decoder = Callable[[Any], tuple[int, tuple[float, ...]]]
+
+
+def _odom_values(w: Any) -> tuple[int, tuple[float, ...]]:
+    return w[0], (*w[1], *euler_from_quat(w[2]))
+
+
+def _reference_values(w: Any) -> tuple[int, tuple[float, ...]]:
+    return w[0], (*w[1], euler_from_quat(w[2])[2])
+
+
+def _thrust_values(w: Any) -> tuple[int, tuple[float, ...]]:
+    return w[0], (w[1],)
+
+
+def _vector_values(w: Any) -> tuple[int, tuple[float, ...]]:
+    return w[0], w[1]
+
+
+# Contract key -> (the cdr.DECODE key of the same message type, wire tuple -> (stamp, values)).
+# The rotor speeds and the adaptive estimates have no DECODE entry of their own; the decoder of
+# motor_cmd / attitude_sp reads their type (same names and frame: its one-unpack fast path; another
+# frame: its general reader). WrenchStamped with torques (wrench_cmd, gt_disturbance) has none.
+_FAST: dict[str, tuple[str, Callable[[Any], tuple[int, tuple[float, ...]]]]] = {
+    "gt_odom": ("gt_odom", _odom_values),
+    "reference": ("reference", _reference_values),
+    "attitude_sp": ("attitude_sp", _vector_values),
+    "pos_adapt": ("attitude_sp", _vector_values),
+    "att_adapt": ("attitude_sp", _vector_values),
+    "thrust_sp": ("thrust_sp", _thrust_values),
+    "motor_cmd": ("motor_cmd", _vector_values),
+    "gt_rotors": ("motor_cmd", _vector_values),
+}
+
+
+def _decoder(key: str, type_name: str, fast: bool = True) -> _Decoder:
+    """The decoder of one topic: bytes -> ``(stamp ns, values)`` (see :func:`decode`)."""
+
+    def slow(data: Any) -> tuple[int, tuple[float, ...]]:
+        return _rclpy_decode(key, type_name, data)
+
+    entry = _FAST.get(key) if fast else None
+    if entry is None or type_name != by_key(entry[0]).type_name:
+        return slow
+    cdr_decode, values = DECODE[entry[0]], entry[1]
+
+    def quick(data: Any) -> tuple[int, tuple[float, ...]]:
+        try:
+            w = cdr_decode(data)
+        except CdrDecodeError:  # not what cdr reads (XCDR2, fewer than 4 rotor speeds...): rclpy
+            return slow(data)
+        return values(w)
+
+    return quick
+
+
+def decode(
+    key: str, type_name: str, data: bytes | memoryview, *, fast: bool = True
+) -> tuple[int, tuple[float, ...]]:
+    """The one decoder of the analysis: ``(header stamp ns, values)`` of one message of contract
+    topic ``key``, the values in the column order of :data:`_FIELDS` (see :class:`Flight`).
+
+    ``fast``: decode with :data:`quad_common.cdr.DECODE` (struct unpacking, no message object)
+    where it reads the type -- odometry, reference, attitude setpoint and adaptive estimates
+    (Vector3Stamped), thrust setpoint, motor command and rotor speeds (JointState) -- and through
+    the rclpy message (``BagReader.deserialize``) for the rest, and for bytes ``DECODE`` refuses.
+    Both give the same numbers bit for bit; ``fast=False`` takes the rclpy path for every type.
+
+    Raises:
+        UnknownMessageTypeError, CdrError: the type is not installed / the bytes are not its CDR.
+    """
+    return _decoder(key, type_name, fast)(data)
 
 
 def _find_namespace(topics: Sequence[TopicInfo], namespace: str | None) -> tuple[str | None, dict, list]:
@@ -286,12 +358,15 @@ def _stamp_of(data: bytes | memoryview, log_time: int) -> int:
     return log_time
 
 
-def load_flight(bag: str | os.PathLike[str], *, namespace: str | None = None) -> Flight:
+def load_flight(bag: str | os.PathLike[str], *, namespace: str | None = None, fast: bool = True) -> Flight:
     """Read a bag (directory or ``.mcap`` file) into a :class:`Flight`.
 
     The contract topics are found under any namespace (``namespace`` forces one). The scenario
     is rebuilt from the bag's custom data ``quadsim.scenario`` (YAML); a bag without it, or with
-    one this version cannot load (noted), gives ``scenario=None``.
+    one this version cannot load (noted), gives ``scenario=None``. ``fast``: see :func:`decode`
+    (``False``: every message through rclpy, the reference the fast path is tested against).
+    While reading, a progress bar is drawn on stderr when it is a terminal
+    (:class:`quadsim.info.LoadProgress`).
 
     Raises:
         BagError: missing or unreadable bag (:class:`quadsim.bag.BagPathError`,
@@ -306,19 +381,40 @@ def load_flight(bag: str | os.PathLike[str], *, namespace: str | None = None) ->
         key_of = {name: key for key, name in names.items() if key in _FIELDS}
         rows: dict[str, list[tuple[int, tuple[float, ...]]]] = {key: [] for key in key_of.values()}
         stamps: dict[str, list[int]] = {info.name: [] for info in infos}
-        for topic, type_name, log_time, data in reader.messages():
-            key = key_of.get(topic)
+        # topic -> (its stamp list, its decoder and row list, or None: stamp only).
+        topic_types = {info.name: info.type for info in infos}
+        plan: dict[str, tuple[list[int], _Decoder | None, list | None]] = {}
+        for info in infos:
+            key = key_of.get(info.name)
             if key is None:
-                stamps[topic].append(_stamp_of(data, log_time))
-                continue
-            try:
-                stamp, values = decode(key, type_name, data)
-            except Exception as exc:  # rclpy raises assorted errors on bytes that are not the type
-                raise BagFormatError(
-                    f"{path}: cannot decode a {type_name} message on {topic} ({exc})"
-                ) from None
-            stamps[topic].append(stamp)
-            rows[key].append((stamp, values))
+                plan[info.name] = (stamps[info.name], None, None)
+            else:
+                plan[info.name] = (stamps[info.name], _decoder(key, info.type, fast), rows[key])
+        label = path.stem if path.suffix == ".mcap" else path.name
+        with LoadProgress(label, reader.message_count) as progress:
+            at = progress.next_at
+            count = 0
+            for count, (topic, type_name, log_time, data) in enumerate(reader.messages(), 1):
+                if count == at:
+                    at = progress.update(count)
+                entry = plan.get(topic)
+                if entry is None:  # a topic the summary does not list (cannot happen in a closed bag)
+                    stamps[topic] = []
+                    topic_types.setdefault(topic, type_name)
+                    entry = plan[topic] = (stamps[topic], None, None)
+                st, dec, out = entry
+                if dec is None:
+                    st.append(_stamp_of(data, log_time))
+                    continue
+                try:
+                    row = dec(data)
+                except Exception as exc:  # rclpy raises assorted errors on bytes that are not the type
+                    raise BagFormatError(
+                        f"{path}: cannot decode a {type_name} message on {topic} ({exc})"
+                    ) from None
+                st.append(row[0])
+                out.append(row)  # type: ignore[union-attr]
+            progress.close(count)
         recovered = reader.recovered
     series: dict[str, Series] = {}
     for key, items in rows.items():
@@ -351,7 +447,7 @@ def load_flight(bag: str | os.PathLike[str], *, namespace: str | None = None) ->
         controller=custom.get("quadsim.controller") or (scenario.controller.type if scenario else None),
         mode=custom.get("quadsim.mode"),
         stamps={k: np.array(v, dtype=np.int64) for k, v in stamps.items()},
-        topic_types={info.name: info.type for info in infos},
+        topic_types=topic_types,
         notes=tuple(notes),
         **series,
     )
@@ -492,6 +588,23 @@ def _default_transient(duration: float) -> float:
     return min(TRANSIENT_MAX_S, TRANSIENT_FRACTION * duration)
 
 
+def _warnings(flight: Flight, complete: bool | None, duration: float) -> list[str]:
+    """What makes the metrics cover less than the run: a truncated (recovered) bag, an early end."""
+    sc = flight.scenario
+    asked = f" of the scenario's {sc.duration:g} s" if sc is not None else ""
+    if flight.recovered:
+        head = (
+            "the bag is truncated (recovered): its writer did not close it (killed, or the file cut "
+            f"short) and it was read up to its last complete chunk, t = {flight.end_s:.3f} s"
+        )
+        if complete is True:
+            return [head + f"; that covers the whole run{asked}"]
+        return [head + f". The bag ends early: the metrics cover only the recovered {duration:.3f} s{asked}"]
+    if complete is False:
+        return [f"the run ended early, at {duration:.3f} s{asked}: the metrics cover that part only"]
+    return []
+
+
 def metrics(flight: Flight, *, transient: float | None = None) -> dict[str, Any]:
     """The metrics of one flight as a JSON-ready dict (see the module docstring for the rules).
 
@@ -502,7 +615,9 @@ def metrics(flight: Flight, *, transient: float | None = None) -> dict[str, Any]
     pitch, yaw}, rad), the same after the transient (``*_after_transient``), ``axes`` (every
     statistic per axis, ``whole`` and ``after_transient``), ``peak_thrust_N``, ``peak_tilt_rad``,
     ``effort``, ``rotor_saturation``, ``tilt_clamps``, ``adaptation``, ``messages``,
-    ``not_available`` (metric -> reason), ``notes``, ``rules``.
+    ``not_available`` (metric -> reason), ``warnings`` (the bag is truncated / the run ended
+    before the scenario's duration: the metrics cover less than the run), ``notes`` (what the
+    reader noticed), ``rules``.
 
     Args:
         transient: start transient, s (>= 0); default ``min(5 s, 25 % of the run)``.
@@ -708,15 +823,8 @@ def metrics(flight: Flight, *, transient: float | None = None) -> dict[str, Any]
         "per_topic": per_topic,
     }
     out["not_available"] = na
-    notes = list(flight.notes)
-    if flight.recovered:
-        notes.insert(
-            0, f"the bag is truncated (recovered): analysed up to its end at t = {flight.end_s:.3f} s"
-        )
-    if out["complete"] is False:
-        assert sc is not None
-        notes.append(f"the run ended at {duration:.3f} s of the scenario's {sc.duration:g} s")
-    out["notes"] = notes
+    out["warnings"] = _warnings(flight, out["complete"], duration)
+    out["notes"] = list(flight.notes)
     out["rules"] = dict(_RULES)
     return out
 
@@ -746,6 +854,8 @@ def format_metrics(m: dict[str, Any]) -> str:
         f"duration {m['duration_s']:.3f} s{end}   transient window {m['transient_s']:.3f} s"
         f"   settling band {m['bands']['position_m'] * 100:g} cm / {m['bands']['attitude_deg']:g} deg"
     )
+    for warning in m.get("warnings", ()):
+        lines.append(f"WARNING: {warning}")
     for note in m["notes"]:
         lines.append(f"NOTE: {note}")
     axes = m.get("axes", {})
@@ -910,10 +1020,12 @@ def analyze(
 
     One bag: ``metrics.json``, the figures (PNG) and ``report.html`` in ``out`` (default
     ``<bag>/../<bagname>-analysis``). Several bags: the same in ``out/<bagname>/`` for each, plus
-    ``out/comparison.json``, ``out/comparison.png`` and ``out/report.html`` with the comparison
-    table (default ``out``: ``<first bag>/../comparison-analysis``). Prints the metrics table per
-    bag (and the comparison) to stdout, or with ``as_json`` only JSON: the metrics dict (one bag)
-    or a list of them (several), each with ``outputs`` (the files written).
+    in ``out`` (default ``<first bag>/../comparison-analysis``): the bags overlaid on shared axes
+    (``overlay_*.png``, :func:`quadsim.figures.overlay_figures`), ``comparison.png`` (errors per
+    axis), ``comparison.json`` (``bags``, ``figures``: name -> PNG path, ``metrics``) and
+    ``report.html`` with the comparison table and those figures. Prints the metrics table per bag
+    (and the comparison) to stdout, or with ``as_json`` only JSON: the metrics dict (one bag) or a
+    list of them (several), each with ``outputs`` (the files written).
 
     Every bag is read before anything is written. Returns 0, or 2 after one line on stderr
     naming the path when a bag is missing or unreadable, or ``transient`` is invalid.
@@ -960,10 +1072,14 @@ def analyze(
         if root is not None:
             root.mkdir(parents=True, exist_ok=True)
             comp_png = figures.comparison_figure(flights, names, root / "comparison.png")
-            _write_json(root / "comparison.json", {"bags": names, "metrics": ms})
+            overlays = figures.overlay_figures(flights, names, root)
+            comp_figs = {k: str(v) for k, v in overlays.items()}
+            if comp_png is not None:
+                comp_figs["comparison"] = str(comp_png)
+            _write_json(root / "comparison.json", {"bags": names, "figures": comp_figs, "metrics": ms})
             links = [os.path.relpath(d / "report.html", root) for d in dirs]
             overview = [Path(m["outputs"]["figures"].get("overview", "")) for m in ms]
-            html = report.comparison_report(names, ms, links, overview, comp_png)
+            html = report.comparison_report(names, ms, links, overview, comp_png, overlays)
             (root / "report.html").write_text(html, encoding="utf-8")
     except OSError as exc:
         print(f"quadsim analyze: error: {_error_line(Path(exc.filename or '?'), exc)}", file=sys.stderr)

@@ -14,6 +14,12 @@ Matplotlib's object API only (:class:`matplotlib.figure.Figure` drawn by the Agg
 - ``disturbance``: the applied force (world) and torque (body).
 - ``wrench``: U1 and U2..U4 of the attitude loop.
 
+Several bags (:func:`overlay_figures`, the comparison of ``quadsim analyze A B ...``), each
+quantity of every bag on one shared axis: ``overlay_x`` ... ``overlay_psi`` (the first bag's
+desired trajectory red, solid; each bag's actual in its own colour and dash pattern, the legend
+naming bag and controller), ``overlay_error_norm`` (|p_d - p| in m and the attitude error norm
+in rad, per bag), ``overlay_path_top`` and ``overlay_path_3d`` (the paths, desired red).
+
 Long series are thinned for drawing by keeping each bucket's minimum and maximum (chattering
 stays visible); the metrics use every sample.
 """
@@ -32,7 +38,17 @@ from matplotlib.figure import Figure
 if TYPE_CHECKING:
     from quadsim.analysis import Flight
 
-__all__ = ["DPI", "comparison_figure", "flight_figures", "thin"]
+__all__ = [
+    "DPI",
+    "OVERLAYS",
+    "OVERLAY_STYLES",
+    "bag_label",
+    "comparison_figure",
+    "flight_figures",
+    "overlay_figure",
+    "overlay_figures",
+    "thin",
+]
 
 DPI = 100
 """Resolution of every PNG, dots per inch."""
@@ -42,6 +58,17 @@ _DESIRED = {"color": "red", "linestyle": "-", "linewidth": 1.2}
 _ACTUAL = {"color": "black", "linestyle": "--", "linewidth": 1.2}
 _PATH_ACTUAL = {"color": "tab:blue", "linestyle": "-", "linewidth": 1.2}
 _PATH_DESIRED = {"color": "black", "linestyle": "-", "linewidth": 1.0}
+OVERLAY_STYLES: tuple[tuple[str, Any], ...] = (
+    ("black", "--"),
+    ("tab:blue", "-."),
+    ("tab:green", ":"),
+    ("tab:orange", (0, (6, 2))),
+    ("tab:purple", (0, (3, 1, 1, 1, 1, 1))),
+    ("tab:brown", (0, (1, 2))),
+    ("tab:cyan", (0, (8, 2, 2, 2))),
+    ("tab:olive", (0, (4, 4))),
+)
+"""(colour, dash pattern) of the n-th bag in the overlays (cycled; red is the desired's)."""
 
 # name, symbol, unit, paper figure
 _TRACKS = (
@@ -406,3 +433,162 @@ def comparison_figure(flights: Sequence[Flight], names: Sequence[str], path: Pat
     axes[0, 0].legend(fontsize=8)
     fig.suptitle("tracking error (desired - actual) of each bag")
     return _save(fig, Path(path))
+
+
+# --------------------------------------------------------------------------------------------
+# Several bags on shared axes
+# --------------------------------------------------------------------------------------------
+
+
+def bag_label(flight: Flight, name: str) -> str:
+    """Legend entry of a bag: its name and controller (``name (adaptive)``)."""
+    return f"{name} ({flight.controller or 'controller n/a'})"
+
+
+def _style(k: int) -> dict[str, Any]:
+    color, dash = OVERLAY_STYLES[k % len(OVERLAY_STYLES)]
+    return {"color": color, "linestyle": dash, "linewidth": 1.2}
+
+
+def _stride(n: int) -> int:
+    """Every how many samples a path keeps (about MAX_POINTS of them)."""
+    return max(1, math.ceil(n / MAX_POINTS))
+
+
+def _first_desired(flights: Sequence[Flight], names: Sequence[str], get: Any) -> tuple[Any, str | None]:
+    """(the desired data of the first bag that has it, that bag's name); ``get(flight)`` -> data or None."""
+    for flight, name in zip(flights, names, strict=True):
+        d = get(flight)
+        if d is not None:
+            return d, name
+    return None, None
+
+
+def _overlay_track(
+    flights: Sequence[Flight], names: Sequence[str], track: tuple[str, str, str, int]
+) -> Figure | None:
+    name, symbol, unit, number = track
+    data = [_track_data(f, name) for f in flights]
+    desired, source = _first_desired(flights, names, lambda f: _track_data(f, name)[0])
+    if desired is None and all(a is None for _, a in data):
+        return None
+    fig = _new(9.0, 4.2, top=0.3, right=0.2)
+    ax = fig.add_subplot()
+    if desired is not None:
+        _plot(ax, *desired, label=f"desired {symbol}_d ({source})", **_DESIRED)
+    for k, (flight, bag, (_, actual)) in enumerate(zip(flights, names, data, strict=True)):
+        if actual is not None:
+            _plot(ax, *actual, label=f"{symbol}: {bag_label(flight, bag)}", **_style(k))
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(f"{symbol} ({unit})")
+    ax.set_title(
+        f"{symbol} of every bag: desired (red, solid) and each bag's actual - cf. fig. {number}", fontsize=9
+    )
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    return fig
+
+
+def _overlay_error_norm(flights: Sequence[Flight], names: Sequence[str]) -> Figure | None:
+    from quadsim.analysis import tracking_errors
+
+    errs = [tracking_errors(f) for f in flights]
+    if all(e.t_pos is None and e.t_att is None for e in errs):
+        return None
+    fig = _new(9.0, 6.5, top=0.5, hspace=0.15)
+    axes = fig.subplots(2, 1, sharex=True)
+    for k, (flight, bag, err) in enumerate(zip(flights, names, errs, strict=True)):
+        label = bag_label(flight, bag)
+        if err.t_pos is not None and err.position is not None:
+            _plot(axes[0], err.t_pos, np.linalg.norm(err.position, axis=1), label=label, **_style(k))
+        if err.t_att is not None and err.attitude is not None:
+            _plot(axes[1], err.t_att, np.linalg.norm(err.attitude, axis=1), label=label, **_style(k))
+    axes[0].set_ylabel("|p_d - p| (m)")
+    axes[1].set_ylabel("|Θ_d - Θ| (rad)")
+    axes[1].set_xlabel("time (s)")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        if ax.lines:
+            ax.legend(fontsize=8, loc="best")
+        else:
+            ax.text(0.5, 0.5, "not recorded", ha="center", va="center", transform=ax.transAxes)
+    fig.suptitle("tracking-error norm of every bag: position (top), attitude (bottom, yaw wrapped)")
+    return fig
+
+
+def _overlay_path(flights: Sequence[Flight], names: Sequence[str], three_d: bool) -> Figure | None:
+    desired, source = _first_desired(flights, names, lambda f: f.ref_position)
+    actual = [
+        (k, f, n) for k, (f, n) in enumerate(zip(flights, names, strict=True)) if f.position is not None
+    ]
+    if desired is None and not actual:
+        return None
+    if three_d:
+        fig = _new(7.5, 6.5, left=0.1, right=0.1, bottom=0.1, top=0.3)
+        ax = fig.add_subplot(projection="3d")
+    else:
+        fig = _new(7.0, 6.5, top=0.3)
+        ax = fig.add_subplot()
+    cols = 3 if three_d else 2
+    if desired is not None:
+        d = desired.values[:: _stride(len(desired))]
+        ax.plot(*(d[:, i] for i in range(cols)), label=f"desired ({source})", **_DESIRED)
+    for k, f, n in actual:
+        assert f.position is not None
+        a = f.position.values[:: _stride(len(f.position))]
+        ax.plot(*(a[:, i] for i in range(cols)), label=bag_label(f, n), **_style(k))
+        if not three_d:
+            ax.plot(a[0, 0], a[0, 1], "o", color=_style(k)["color"], markersize=4)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    if three_d:
+        ax.set_zlabel("z (m)")
+        ax.set_title("3-D paths: desired (red, solid), each bag's actual", fontsize=9)
+    else:
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_title(
+            "paths seen from above: desired (red, solid), each bag's actual (dot: start)", fontsize=9
+        )
+        ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    return fig
+
+
+OVERLAYS = (
+    *(f"overlay_{t[0]}" for t in _TRACKS),
+    "overlay_error_norm",
+    "overlay_path_top",
+    "overlay_path_3d",
+)
+"""The overlay figures, in report order."""
+
+
+def overlay_figure(flights: Sequence[Flight], names: Sequence[str], name: str) -> Figure | None:
+    """One overlay figure (``name`` one of :data:`OVERLAYS`) of several bags, not saved; ``None``
+    when no bag has its data. The desired trajectory is the first bag's (the first that has one
+    when the first lacks it; the legend names the bag); ``names`` label the bags, with their
+    controllers (:func:`bag_label`); the n-th bag is drawn in :data:`OVERLAY_STYLES` [n].
+
+    Raises:
+        KeyError: ``name`` is not an overlay.
+    """
+    for track in _TRACKS:
+        if name == f"overlay_{track[0]}":
+            return _overlay_track(flights, names, track)
+    if name == "overlay_error_norm":
+        return _overlay_error_norm(flights, names)
+    if name in ("overlay_path_top", "overlay_path_3d"):
+        return _overlay_path(flights, names, name == "overlay_path_3d")
+    raise KeyError(name)
+
+
+def overlay_figures(flights: Sequence[Flight], names: Sequence[str], out: Path) -> dict[str, Path]:
+    """Every overlay figure (:data:`OVERLAYS`, see :func:`overlay_figure`) some bag has data for,
+    saved as ``out/<name>.png``; name -> PNG path, in report order."""
+    out = Path(out)
+    files: dict[str, Path] = {}
+    for name in OVERLAYS:
+        fig = overlay_figure(flights, names, name)
+        if fig is not None:
+            files[name] = _save(fig, out / f"{name}.png")
+    return files

@@ -8,20 +8,126 @@ interval between consecutive stamps); a stamp that goes back or repeats is count
 A bag whose writer did not finish (killed, disk full, file cut short) is read up to its last
 complete chunk; the output then says how many messages and seconds were recovered and that the
 end is missing.
+
+While a bag is read, :class:`LoadProgress` draws a one-line progress bar on stderr when stderr
+is a terminal (nothing otherwise: pipes, files and tests stay clean); ``quadsim analyze`` uses it
+too.
 """
 
 from __future__ import annotations
 
 import itertools
+import shutil
 import statistics
+import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TextIO
 
 import yaml
 
 from quadsim.bag import BagReader
 
-__all__ = ["BagInfo", "TopicInfo", "bag_info", "format_info"]
+__all__ = ["BagInfo", "LoadProgress", "TopicInfo", "bag_info", "format_info"]
+
+PROGRESS_STEPS = 200
+"""Redraws of the progress bar over a whole bag at most (every 0.5 %)."""
+PROGRESS_MIN_MESSAGES = 20_000
+"""Bags with fewer messages are read too fast for a bar to be worth drawing."""
+
+
+class LoadProgress:
+    """A one-line progress bar of a bag being read, on ``stream`` (default: ``sys.stderr`` at the
+    time of the call), drawn only when the stream is a terminal and the bag holds at least
+    :data:`PROGRESS_MIN_MESSAGES` messages::
+
+        loading run [###################.................]  52%   86601/166534 messages    0.7 s
+
+    The line is rewritten in place (``\\r``) every ``total / PROGRESS_STEPS`` messages; :meth:`close`
+    draws the final count and ends the line, as does leaving the context (also on an error, so that
+    its message starts a line).
+    The reading loop calls :meth:`update` only when its count reaches :attr:`next_at` (-1 when
+    nothing is drawn): one integer comparison per message::
+
+        with LoadProgress("run", reader.message_count) as progress:
+            at = progress.next_at
+            for n, message in enumerate(reader.messages(), 1):
+                if n == at:
+                    at = progress.update(n)
+                ...
+            progress.close(n)
+
+    Args:
+        label: what is read (the bag's name).
+        total: messages in the bag (from its summary, or counted by the recovery scan).
+    """
+
+    def __init__(self, label: str, total: int, stream: TextIO | None = None) -> None:
+        self.label = label
+        self.total = int(total)
+        self.stream = sys.stderr if stream is None else stream
+        try:
+            tty = bool(self.stream.isatty())
+        except (AttributeError, ValueError, OSError):  # no isatty, or a closed stream
+            tty = False
+        self.enabled = tty and self.total >= PROGRESS_MIN_MESSAGES
+        self.every = max(1, self.total // PROGRESS_STEPS)
+        self.next_at = self.every if self.enabled else -1
+        """Message count at which :meth:`update` is to be called next (-1: never)."""
+        self.drawn = False
+        self._t0 = time.monotonic()
+
+    def line(self, done: int, width: int = 80) -> str:
+        """The bar after ``done`` messages, at most ``width - 1`` characters (no ``\\r``)."""
+        done = min(max(done, 0), self.total)
+        total = max(self.total, 1)
+        percent = 100 * done // total  # integers: 1450 of 5000 is 29 %, not int(100 * 0.29) = 28
+        digits = len(str(self.total))
+        tail = (
+            f" {percent:3d}%  {done:>{digits}d}/{self.total} messages  {time.monotonic() - self._t0:5.1f} s"
+        )
+        head = f"loading {self.label} "
+        room = width - 1 - len(head) - len(tail) - 2
+        bar = ""
+        if room >= 10:
+            n = min(40, room)
+            filled = n * done // total
+            bar = "[" + "#" * filled + "." * (n - filled) + "]"
+        return (head + bar + tail)[: width - 1]
+
+    def update(self, done: int) -> int:
+        """Redraw the bar after ``done`` messages; returns the next count to call at."""
+        if not self.enabled:
+            return -1
+        width = shutil.get_terminal_size((80, 24)).columns
+        self.stream.write("\r" + self.line(done, width))
+        self.stream.flush()
+        self.drawn = True
+        self.next_at = done + self.every if done < self.total else -1
+        return self.next_at
+
+    def close(self, done: int | None = None) -> None:
+        """Draw the final state (``done`` messages, default all) and end the line."""
+        if not self.enabled:
+            return
+        self.update(self.total if done is None else done)
+        self.stream.write("\n")
+        self.stream.flush()
+        self.enabled = False
+        self.next_at = -1
+
+    def __enter__(self) -> LoadProgress:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if exc[0] is not None and self.enabled:  # an error: end the line where it stopped
+            if self.drawn:
+                self.stream.write("\n")
+                self.stream.flush()
+            self.enabled = False
+            return
+        self.close()
 
 
 @dataclass(frozen=True)
@@ -66,7 +172,12 @@ class BagInfo:
         return self.end_s - self.start_s
 
 
-def _stamp(data: bytes, fallback: int) -> int:
+def _label(path: Path) -> str:
+    """A bag's name for the progress bar: the directory's name, or a file's stem."""
+    return path.stem if path.suffix == ".mcap" else path.name
+
+
+def _stamp(data: bytes | memoryview, fallback: int) -> int:
     if len(data) >= 12 and data[0] == 0 and data[1] in (1, 3):
         sec = int.from_bytes(data[4:8], "little", signed=True)
         nsec = int.from_bytes(data[8:12], "little")
@@ -82,13 +193,20 @@ def bag_info(path: str | Path) -> BagInfo:
         quadsim.bag.BagError: the path is missing or not a bag.
     """
     with BagReader(path) as reader:
-        stamps: dict[str, list[int]] = {}
         types: dict[str, str] = {t.name: t.type for t in reader.topics()}
+        stamps: dict[str, list[int]] = {name: [] for name in types}
         count = 0
-        for topic, type_name, log_time, data in reader.messages():
-            stamps.setdefault(topic, []).append(_stamp(bytes(data[:12]), log_time))
-            types.setdefault(topic, type_name)
-            count += 1
+        with LoadProgress(_label(reader.path), reader.message_count) as progress:
+            at = progress.next_at
+            for count, (topic, type_name, log_time, data) in enumerate(reader.messages(), 1):
+                if count == at:
+                    at = progress.update(count)
+                s = stamps.get(topic)
+                if s is None:
+                    s = stamps[topic] = []
+                    types.setdefault(topic, type_name)
+                s.append(_stamp(data[:12], log_time))
+            progress.close(count)
         custom = reader.custom_data
         recovered = reader.recovered
         start, end = reader.start_ns, reader.end_ns

@@ -3,6 +3,9 @@ bags): figures embedded as base64 PNG ``data:`` URIs, CSS inline, no external UR
 
 Sections: the scenario (name, controller, mode, bag, namespace; the stored YAML in a
 ``<details>``), warnings (a truncated bag, an early end), the metrics tables and the figures.
+The comparison page: the warnings of every bag, the comparison table and next to it the bags
+overlaid on shared axes (:func:`quadsim.figures.overlay_figures`), the tracking errors per axis,
+then each bag's overview.
 """
 
 from __future__ import annotations
@@ -49,6 +52,15 @@ _CAPTIONS = {
     "adaptation": "adaptive bound estimates of the position (m/s²) and attitude (rad/s²) loops",
     "disturbance": "disturbance applied: force (N, world) and torque (N m, body)",
     "wrench": "attitude-loop output U1 (N) and U2..U4 (N m), before saturation",
+    "overlay_x": "x of every bag, m: the first bag's desired x_d (red, solid), each bag's actual x",
+    "overlay_y": "y of every bag, m: desired y_d (red, solid), each bag's actual y",
+    "overlay_z": "z of every bag, m: desired z_d (red, solid), each bag's actual z",
+    "overlay_phi": "roll φ of every bag, rad: desired φ_d (red, solid), each bag's actual φ",
+    "overlay_theta": "pitch θ of every bag, rad: desired θ_d (red, solid), each bag's actual θ",
+    "overlay_psi": "yaw ψ of every bag, rad: desired ψ_d (red, solid), each bag's actual ψ",
+    "overlay_error_norm": "tracking-error norm of every bag: |p_d - p| (m) and the attitude error norm (rad)",
+    "overlay_path_top": "paths of every bag seen from above (x, y), m: desired red",
+    "overlay_path_3d": "3-D paths of every bag (x, y, z), m: desired red",
 }
 
 
@@ -182,6 +194,8 @@ def flight_report(flight: Flight, m: dict[str, Any], figures: dict[str, Path]) -
     """The report page of one bag (``m``: its metrics; ``figures``: name -> PNG path)."""
     title = f"quadsim analysis: {flight.scenario_name or flight.name}"
     parts = [f"<h1>{_e(title)}</h1>\n"]
+    for warning in m.get("warnings", ()):
+        parts.append(f'<p class="warn"><b>Warning:</b> {_e(warning)}</p>\n')
     for note in m["notes"]:
         parts.append(f'<p class="warn">{_e(note)}</p>\n')
     parts.append("<h2>Scenario</h2>\n<dl>\n")
@@ -239,20 +253,35 @@ def comparison_report(
     links: Sequence[str],
     overviews: Sequence[Path],
     comparison_png: Path | None,
+    overlays: dict[str, Path] | None = None,
 ) -> str:
-    """The page comparing several bags: the table, the overlaid errors and each bag's overview,
-    with a relative link to each bag's own report."""
+    """The page comparing several bags: the warnings, the table, next to it the bags overlaid on
+    shared axes (``overlays``: name -> PNG path, from :func:`quadsim.figures.overlay_figures`),
+    the overlaid errors per axis and each bag's overview, with a relative link to each bag's own
+    report."""
     from quadsim.analysis import comparison_rows
 
     parts = ["<h1>quadsim analysis: comparison</h1>\n"]
     for name, m in zip(names, ms, strict=True):
+        for warning in m.get("warnings", ()):
+            parts.append(f'<p class="warn"><b>Warning:</b> {_e(name)}: {_e(warning)}</p>\n')
         for note in m["notes"]:
             parts.append(f'<p class="warn">{_e(name)}: {_e(note)}</p>\n')
+    scenarios = list(dict.fromkeys(m["scenario"] for m in ms))
+    if overlays and len(scenarios) > 1:
+        parts.append(
+            f'<p class="warn">The bags fly different scenarios ({_e(", ".join(str(s) for s in scenarios))}): '
+            f"the desired trajectory drawn is the first bag's ({_e(names[0])}).</p>\n"
+        )
     head = "".join(f'<th><a href="{_e(link)}">{_e(n)}</a></th>' for n, link in zip(names, links, strict=True))
     rows = [f'<tr><th class="l">metric</th>{head}</tr>']
     for label, vals in comparison_rows(ms):
         rows.append(f'<tr><th class="l">{_e(label)}</th>' + "".join(_cell(v) for v in vals) + "</tr>")
     parts.append("<table>\n" + "\n".join(rows) + "\n</table>\n")
+    if overlays:
+        parts.append("<h2>The bags overlaid</h2>\n")
+        for name, path in overlays.items():
+            parts.append(_figure(name, path))
     if comparison_png is not None:
         parts.append(
             f'<figure id="fig-comparison"><img src="{png_data_uri(comparison_png)}" '

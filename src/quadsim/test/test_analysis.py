@@ -5,11 +5,13 @@ from __future__ import annotations
 
 import base64
 import dataclasses
+import io
 import json
 import math
 import re
 import shutil
 import struct
+import sys
 import zlib
 from html.parser import HTMLParser
 from pathlib import Path
@@ -31,6 +33,7 @@ from quad_common.wire import (
 from quadsim.analysis import (
     ATTITUDE_BAND_RAD,
     AnalysisError,
+    Series,
     analyze,
     load_flight,
     lost_messages,
@@ -292,7 +295,9 @@ def test_saturation_tilt_clamp_and_adaptation_with_the_scenario(tmp_path: Path) 
     assert pos["at_bound"] == {"x": False, "y": True, "z": True}  # bounds [0, 3] / [0, 35]; y beyond
     assert att["at_bound"] == {"roll": False, "pitch": True, "yaw": False}  # bounds [0, 2]
     assert m["complete"] is False  # 5 s of the scenario's 20 s
-    assert any("5.000 s of the scenario's 20 s" in n for n in m["notes"])
+    assert m["warnings"] == [
+        "the run ended early, at 5.000 s of the scenario's 20 s: the metrics cover that part only"
+    ]
 
 
 # --------------------------------------------------------------------------------------------
@@ -369,7 +374,10 @@ def test_recovered_bag_is_analysed_up_to_its_end(tmp_path: Path) -> None:
     m = metrics(f)
     assert m["recovered"] is True
     assert m["position_rmse_m"]["z"] == pytest.approx(0.1)
-    assert m["notes"][0].startswith("the bag is truncated (recovered)")
+    assert m["warnings"][0].startswith("the bag is truncated (recovered)")
+    assert m["warnings"][0].endswith(
+        f"the metrics cover only the recovered {f.duration_s:.3f} s"
+    )  # no scenario
     assert m["duration_s"] == pytest.approx(f.end_s + DT)
 
 
@@ -570,3 +578,358 @@ def test_json_output_of_a_bare_mcap_file(tmp_path: Path, capsys: pytest.CaptureF
     assert m["outputs"]["report"] == str(tmp_path / "alone-analysis" / "report.html")
     assert set(m["outputs"]["figures"]) >= {"track_x", "overview", "path_top", "error"}
     assert not {"rotors", "adaptation", "wrench"} & set(m["outputs"]["figures"])  # topics not recorded
+
+
+# --------------------------------------------------------------------------------------------
+# Several bags overlaid
+# --------------------------------------------------------------------------------------------
+
+
+def _overlay_bags(tmp_path: Path) -> tuple[list, list[str]]:
+    """Two bags of the same reference with constant errors: position (0.1, 0.2, 0.2) m (norm
+    0.3) and (0.3, 0.4, 0) m (norm 0.5); attitude (0.02, 0, 0) and (0, 0.03, 0.04) rad (0.02, 0.05)."""
+    sc = load_scenario("paper-sim-feasible")
+    keys = ("gt_odom", "reference", "attitude_sp")
+    a = write_bag(
+        tmp_path / "ad",
+        scenario=sc,
+        keys=keys,
+        n=300,
+        pos_err=lambda t: (0.1, 0.2, 0.2),
+        att_err=lambda t: (0.02, 0.0, 0.0),
+    )
+    b = write_bag(
+        tmp_path / "pd",
+        scenario=load_scenario("paper-sim-feasible", controller="pd"),
+        keys=keys,
+        n=300,
+        pos_err=lambda t: (0.3, 0.4, 0.0),
+        att_err=lambda t: (0.0, 0.03, 0.04),
+    )
+    return [load_flight(a), load_flight(b)], ["ad", "pd"]
+
+
+def test_overlay_figures_draw_every_bag_on_shared_axes(tmp_path: Path) -> None:
+    from matplotlib.colors import to_rgba
+
+    from quadsim import figures
+
+    flights, names = _overlay_bags(tmp_path)
+    # x: the first bag's desired (red, solid), then each bag's actual in its own style.
+    fig = figures.overlay_figure(flights, names, "overlay_x")
+    (ax,) = fig.axes
+    desired, act_a, act_b = ax.lines
+    assert desired.get_label() == "desired x_d (ad)"
+    assert to_rgba(desired.get_color()) == to_rgba("red") and desired.get_linestyle() == "-"
+    assert act_a.get_label() == "x: ad (adaptive)" and act_b.get_label() == "x: pd (pd)"
+    assert to_rgba(act_a.get_color()) != to_rgba(act_b.get_color())
+    assert act_a.get_linestyle() != act_b.get_linestyle() and "-" not in (act_a.get_linestyle(),)
+    t = np.arange(300) * DT
+    np.testing.assert_allclose(desired.get_xydata(), np.column_stack((t, np.sin(t))), atol=1e-12)
+    np.testing.assert_allclose(act_a.get_ydata(), np.sin(t) - 0.1, atol=1e-12)
+    np.testing.assert_allclose(act_b.get_ydata(), np.sin(t) - 0.3, atol=1e-12)
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == [
+        "desired x_d (ad)",
+        "x: ad (adaptive)",
+        "x: pd (pd)",
+    ]
+    # psi: desired from the first bag's attitude setpoint (yaw 0), actual yaw = 0 - 0 / - 0.04.
+    (ax,) = figures.overlay_figure(flights, names, "overlay_psi").axes
+    np.testing.assert_allclose(ax.lines[2].get_ydata(), -0.04, atol=1e-12)
+    # The error norms: one axis per loop, one line per bag, the closed forms.
+    top, bottom = figures.overlay_figure(flights, names, "overlay_error_norm").axes
+    assert [ln.get_label() for ln in top.lines] == ["ad (adaptive)", "pd (pd)"]
+    np.testing.assert_allclose(top.lines[0].get_ydata(), 0.3, rtol=1e-12)
+    np.testing.assert_allclose(top.lines[1].get_ydata(), 0.5, rtol=1e-12)
+    np.testing.assert_allclose(bottom.lines[0].get_ydata(), 0.02, rtol=1e-9)
+    np.testing.assert_allclose(bottom.lines[1].get_ydata(), 0.05, rtol=1e-9)
+    # The top view: desired (sin t, cos t), each bag's path (and its start marker).
+    (ax,) = figures.overlay_figure(flights, names, "overlay_path_top").axes
+    lines = [ln for ln in ax.lines if ln.get_label()[0] != "_"]
+    assert [ln.get_label() for ln in lines] == ["desired (ad)", "ad (adaptive)", "pd (pd)"]
+    np.testing.assert_allclose(lines[2].get_xydata(), np.column_stack((np.sin(t) - 0.3, np.cos(t) - 0.4)))
+    (ax,) = figures.overlay_figure(flights, names, "overlay_path_3d").axes
+    x, y, z = ax.lines[1].get_data_3d()
+    np.testing.assert_allclose(
+        np.column_stack((x, y, z)),
+        np.column_stack((np.sin(t) - 0.1, np.cos(t) - 0.2, t * 0 + 0.8)),
+        atol=1e-12,
+    )
+    # Saved: every overlay, in report order.
+    files = figures.overlay_figures(flights, names, tmp_path)
+    assert list(files) == list(figures.OVERLAYS)
+    assert all(_png_size(p.read_bytes())[0] > 100 for p in files.values())
+    # A bag without any of the topics an overlay needs draws nothing.
+    with pytest.raises(KeyError):
+        figures.overlay_figure(flights, names, "overlay_w")
+
+
+@pytest.fixture(scope="module")
+def feasible_runs(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """paper-sim-feasible for 4 s with the adaptive and the PD controller, in the direct loop."""
+    from quadsim.flight import fly
+
+    base = tmp_path_factory.mktemp("feasible")
+    bags = []
+    for controller in ("adaptive", "pd"):
+        sc = load_scenario("paper-sim-feasible", duration=4.0, controller=controller)
+        with BagSink(base / controller, sc) as sink:
+            fly(sc, sink)
+        bags.append(base / controller)
+    return bags[0], bags[1]
+
+
+def test_pd_against_adaptive_report_embeds_the_overlays(
+    feasible_runs, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    from quadsim import figures
+
+    adaptive, pd = feasible_runs
+    out = tmp_path / "cmp"
+    assert analyze([adaptive, pd], out, False) == 0
+    printed = capsys.readouterr().out
+    comp = json.loads((out / "comparison.json").read_text())
+    assert comp["bags"] == ["adaptive", "pd"]
+    assert [m["controller"] for m in comp["metrics"]] == ["adaptive", "pd"]
+    overlays = {k: Path(v) for k, v in comp["figures"].items() if k != "comparison"}
+    assert list(overlays) == list(figures.OVERLAYS)  # every overlay: both bags have every topic
+    html = (out / "report.html").read_text(encoding="utf-8")
+    parser = _Parser()
+    parser.feed(html)
+    parser.close()
+    assert not parser.errors, parser.errors
+    embedded = [base64.b64decode(src.split(",", 1)[1]) for src in parser.images]
+    for name, path in overlays.items():
+        assert path.parent == out and path.name == f"{name}.png"
+        data = path.read_bytes()
+        w, h = _png_size(data)
+        assert w > 100 and h > 100
+        assert data in embedded, f"{name} not embedded"
+    # Next to the comparison table: the overlays right after it, before the per-axis errors.
+    table_end = html.index("</table>")
+    first = min(html.index(f'id="fig-{n}"') for n in overlays)
+    assert table_end < first < html.index('id="fig-comparison"')
+    assert "different scenarios" not in html  # both fly paper-sim-feasible
+    # The per-bag outputs are still there.
+    for bag in ("adaptive", "pd"):
+        m = json.loads((out / bag / "metrics.json").read_text())
+        assert {"track_x", "overview", "path_3d", "error"} <= set(m["outputs"]["figures"])
+    assert "comparison report" in printed
+
+
+# --------------------------------------------------------------------------------------------
+# Loading: the fast decoders, the progress bar, a cut bag
+# --------------------------------------------------------------------------------------------
+
+
+def _assert_same_flight(a, b) -> None:
+    for f in dataclasses.fields(a):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if f.name == "stamps":
+            assert x.keys() == y.keys()
+            for k in x:
+                assert x[k].dtype == y[k].dtype and np.array_equal(x[k], y[k]), k
+        elif isinstance(x, Series) or isinstance(y, Series):
+            assert (x is None) == (y is None), f.name
+            if x is not None:
+                assert x.topic == y.topic, f.name
+                assert np.array_equal(x.t, y.t), f.name
+                assert x.values.shape == y.values.shape, f.name
+                # bit for bit (NaN where both have NaN)
+                assert np.array_equal(x.values.view(np.int64), y.values.view(np.int64)), f.name
+        elif f.name not in ("scenario",):
+            assert x == y, f.name
+
+
+def test_fast_and_rclpy_decoding_give_identical_flights(hover_run, monkeypatch: pytest.MonkeyPatch) -> None:
+    import quadsim.analysis as analysis
+
+    bag, _, _ = hover_run
+    calls: dict[str, int] = {}
+    rclpy_decode = analysis._rclpy_decode
+
+    def counting(key, type_name, data):
+        calls[key] = calls.get(key, 0) + 1
+        return rclpy_decode(key, type_name, data)
+
+    monkeypatch.setattr(analysis, "_rclpy_decode", counting)
+    fast = load_flight(bag)
+    # Only the two WrenchStamped topics with torques (1 kHz, 2 s each) went through rclpy.
+    assert calls == {"wrench_cmd": 2000, "gt_disturbance": 2000}
+    calls.clear()
+    slow = load_flight(bag, fast=False)
+    per_s = {
+        "gt_odom": 1000,
+        "gt_rotors": 1000,
+        "gt_disturbance": 1000,
+        "motor_cmd": 1000,
+        "wrench_cmd": 1000,
+    }
+    per_s |= {"att_adapt": 1000, "reference": 100, "attitude_sp": 100, "thrust_sp": 100, "pos_adapt": 100}
+    assert calls == {k: 2 * r for k, r in per_s.items()}  # every message of the analysed topics
+    _assert_same_flight(fast, slow)
+    assert fast.motor_cmd is not None and len(fast.motor_cmd) == 2000
+
+
+def test_bytes_the_cdr_decoders_do_not_take_fall_back_to_rclpy(tmp_path: Path) -> None:
+    """Other frames, other joint names, 3 rotor speeds, two trajectory points: the general reader
+    of quad_common.cdr or, where it refuses (fewer than 4 speeds), rclpy; both paths agree."""
+    path = tmp_path / "odd"
+    names = {k: resolve(by_key(k).name) for k in ("gt_odom", "reference", "motor_cmd", "att_adapt")}
+    with BagWriter(path) as w:
+        for k, name in names.items():
+            w.add_topic(name, by_key(k).type_name, CONTRACT_QOS_PROFILE)
+        for i in range(20):
+            ns = i * STEP_NS
+            odom = msgs.fill_odom(
+                msgs.new_message("gt_odom"),
+                Odom(ns, (1.0, 2.0, 3.0), _quat_zyx(0.1, 0.2, 0.3), (0.0,) * 3, (0.0,) * 3),
+            )
+            odom.header.frame_id = "map"
+            w.write(names["gt_odom"], ns, odom)
+            ref = msgs.fill_reference(
+                msgs.new_message("reference"),
+                ReferencePoint(ns, (1.5, 2.5, 3.5), _quat_yaw(0.7), (0.0,) * 3, (0.0,) * 3, 0.0, 0.0),
+            )
+            ref.points = [ref.points[0], ref.points[0]]
+            w.write(names["reference"], ns, ref)
+            cmd = msgs.new_message("motor_cmd")
+            msgs.set_stamp(cmd.header.stamp, ns)
+            cmd.name = ["a", "b", "c"]
+            cmd.velocity = [100.0 + i, 200.0, 300.0]
+            w.write(names["motor_cmd"], ns, cmd)
+            est = msgs.fill_adaptation(msgs.new_message("att_adapt"), Adaptation(ns, (0.5, i * 0.25, -1.0)))
+            est.header.frame_id = "somewhere_else"
+            w.write(names["att_adapt"], ns, est)
+    fast, slow = load_flight(path), load_flight(path, fast=False)
+    _assert_same_flight(fast, slow)
+    assert fast.position.values[0] == pytest.approx([1.0, 2.0, 3.0])
+    assert fast.attitude.values[7] == pytest.approx([0.1, 0.2, 0.3], abs=1e-12)
+    assert fast.ref_position.values[3] == pytest.approx([1.5, 2.5, 3.5])
+    assert fast.ref_yaw.values[3, 0] == pytest.approx(0.7, abs=1e-12)
+    assert fast.motor_cmd.values[5, :3] == pytest.approx([105.0, 200.0, 300.0]) and np.isnan(
+        fast.motor_cmd.values[5, 3]
+    )
+    assert fast.att_estimate.values[4] == pytest.approx([0.5, 1.0, -1.0])
+
+
+class _Terminal(io.StringIO):
+    """A stderr that says it is a terminal."""
+
+    def isatty(self) -> bool:
+        return True
+
+
+_BAR = re.compile(r"loading (\S+) \[([#.]+)\]\s+(\d+)%\s+(\d+)/(\d+) messages\s+[\d.]+ s")
+
+
+def check_progress(text: str, label: str, total: int) -> None:
+    """The bar's output: \\r-rewritten lines, counts rising by total // 200 to the total, the
+    percent and the bar's fill matching each count, a newline at the end."""
+    assert text.startswith("\r") and text.endswith("\n") and text.count("\n") == 1
+    lines = text[1:-1].split("\r")
+    every = max(1, total // 200)
+    assert len(lines) == total // every + 1
+    done = []
+    for line in lines:
+        m = _BAR.fullmatch(line)
+        assert m is not None, line
+        assert m[1] == label and int(m[5]) == total
+        n = int(m[4])
+        assert int(m[3]) == 100 * n // total
+        bar = m[2]
+        assert bar.count("#") == len(bar) * n // total
+        done.append(n)
+    assert done[:-1] == [every * (k + 1) for k in range(len(lines) - 1)]
+    assert done[-1] == total
+
+
+def test_progress_bar_only_when_stderr_is_a_terminal(
+    hover_run, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
+) -> None:
+    import quadsim.info
+
+    bag, _, _ = hover_run
+    from quadsim.bag import BagReader
+
+    with BagReader(bag) as r:
+        total = r.message_count
+    assert total < quadsim.info.PROGRESS_MIN_MESSAGES  # too short for a bar by default ...
+    load_flight(bag)
+    assert capsys.readouterr().err == ""
+    monkeypatch.setattr(quadsim.info, "PROGRESS_MIN_MESSAGES", 1000)  # ... drawn when long enough
+    load_flight(bag)
+    assert capsys.readouterr().err == ""  # captured stderr is not a terminal: nothing
+    monkeypatch.setenv("COLUMNS", "100")
+    term = _Terminal()
+    monkeypatch.setattr(sys, "stderr", term)
+    quiet = load_flight(bag)
+    check_progress(term.getvalue(), "hover", total)
+    assert max(len(line) for line in term.getvalue().split("\r")) <= 100
+    assert sum(len(s) for s in quiet.stamps.values()) == total
+
+
+def test_a_bag_cut_at_60_percent_is_analysed_with_a_warning(
+    feasible_runs, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    from quadsim.cli import main
+    from quadsim.info import bag_info
+
+    full_bag = feasible_runs[0]
+    cut = tmp_path / "cut"
+    shutil.copytree(full_bag, cut)
+    (cut / "metadata.yaml").unlink()
+    mcap = next(cut.glob("*.mcap"))
+    data = mcap.read_bytes()
+    mcap.write_bytes(data[: int(len(data) * 0.6)])
+
+    full, part = load_flight(full_bag), load_flight(cut)
+    info = bag_info(cut)
+    n_full = sum(len(s) for s in full.stamps.values())
+    n_cut = sum(len(s) for s in part.stamps.values())
+    assert info.recovered and part.recovered and info.messages == n_cut
+    assert 0.5 < n_cut / n_full < 0.7  # about 60 % of the bytes hold about 60 % of the messages
+    # What was recovered is the start of every topic, exactly.
+    for topic, st in part.stamps.items():
+        assert np.array_equal(st, full.stamps[topic][: len(st)]), topic
+    assert main(["info", str(cut)]) == 0
+    out = capsys.readouterr().out
+    assert f"{n_cut} messages, {info.duration_s:.3f} s. The end is missing." in out
+    assert info.duration_s == pytest.approx(part.end_s - part.start_s, abs=1e-9)
+    assert "the scenario asked for 4 s" in out
+
+    assert analyze([cut], tmp_path / "an", False) == 0
+    printed = capsys.readouterr().out
+    m = json.loads((tmp_path / "an" / "metrics.json").read_text())
+    assert m["recovered"] is True and m["complete"] is False
+    assert m["duration_s"] == pytest.approx(part.end_s + DT / 10)  # 1 kHz: one step after the last stamp
+    (warning,) = m["warnings"]
+    assert warning.startswith("the bag is truncated (recovered)")
+    covered = f"the metrics cover only the recovered {m['duration_s']:.3f} s of the scenario's 4 s"
+    assert warning.endswith(f"The bag ends early: {covered}")
+    assert f"WARNING: {warning}" in printed and "ENDED EARLY" in printed
+    parser = _check_report(tmp_path / "an" / "report.html", m)
+    assert f"Warning: {warning}" in "".join(parser.text)
+    # The metrics are those of the recovered part: of the full run's first messages, not the run's.
+    prefix = dataclasses.replace(
+        full,
+        stamps={k: v[: len(part.stamps[k])] for k, v in full.stamps.items()},
+        **{
+            f.name: dataclasses.replace(
+                getattr(full, f.name),
+                t=getattr(full, f.name).t[: len(getattr(part, f.name))],
+                values=getattr(full, f.name).values[: len(getattr(part, f.name))],
+            )
+            for f in dataclasses.fields(full)
+            if isinstance(getattr(full, f.name), Series)
+        },
+    )
+    expected = json.loads(json.dumps(metrics(prefix), allow_nan=False))
+    assert expected["recovered"] is False and expected["warnings"][0].startswith("the run ended early")
+    differ = {k for k in m if m[k] != expected.get(k)}
+    assert differ == {"bag", "recovered", "warnings", "outputs"}
+    whole = metrics(full)
+    for a in "xyz":
+        assert m["position_rmse_m"][a] != pytest.approx(whole["position_rmse_m"][a], rel=1e-3)
+    assert m["messages"]["total"] == n_cut
+    assert m["axes"]["x"]["whole"]["samples"] == len(part.ref_position)
