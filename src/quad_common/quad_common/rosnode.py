@@ -93,9 +93,14 @@ class GraphNode(Node):
         self.lockstep: bool = self._ro(
             "lockstep", True, "Deterministic lockstep (true) or free-running on /clock (false)"
         )
+        self.exit_when_done: bool = self._ro(
+            "exit_when_done",
+            True,
+            "Exit after the last step (false: stay until stopped; the launcher's choice)",
+        )
         self.lockstep_timeout: float = self._ro(
             "lockstep_timeout",
-            2.0,
+            10.0,
             "Wall time to wait for a missing input before going on, s",
             float_range=(0.01, 3600.0),
         )
@@ -301,16 +306,22 @@ class GraphNode(Node):
 
     # -- shutdown --------------------------------------------------------------------------------
 
-    def flush(self, timeout: float = 5.0) -> bool:
-        """Wait until every subscriber acknowledged what this node published (reliable QoS):
-        called before exiting so that nothing in flight is lost. True when all were."""
-        ok = True
-        for pub in self._pubs.values():
+    def flush(self, timeout: float = 10.0) -> bool:
+        """Wait (at most ``timeout`` s in all) until every subscriber acknowledged what this node
+        published (reliable QoS): called before exiting so that nothing in flight is lost. True
+        when all were; False (logged) when a subscriber did not answer in time."""
+        deadline = time.monotonic() + timeout
+        for key, pub in self._pubs.items():
+            left = deadline - time.monotonic()
             try:
-                ok = pub.wait_for_all_acked(Duration(seconds=timeout)) and ok
+                if left <= 0 or not pub.wait_for_all_acked(Duration(seconds=left)):
+                    self.get_logger().warning(
+                        f"{key}: not every subscriber acknowledged within {timeout:g} s"
+                    )
+                    return False
             except Exception:  # the context is already shut down: nothing more to do
                 return False
-        return ok
+        return True
 
     def report(self) -> str:
         """One line for the log at exit."""
@@ -383,14 +394,17 @@ def main_for(factory: Callable[[], GraphNode], args: Sequence[str] | None = None
             return 2
         executor = make_executor()
         executor.add_node(node)
-        spin_nodes([node], executor, lambda: node.done)
+        spin_nodes([node], executor, lambda: node.done and node.exit_when_done)
         code = getattr(node, "exit_code", 0)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         if node is not None:
-            if rclpy.ok():
-                node.flush()
+            try:
+                if rclpy.ok():
+                    node.flush()
+            except KeyboardInterrupt:  # stopped while flushing: exit quietly all the same
+                pass
             node.get_logger().info(node.report())
             node.destroy_node()
         rclpy.try_shutdown()

@@ -183,7 +183,7 @@ class DynamicsNode(GraphNode):
         if self._blocked_since is None:
             self._blocked_since = now
             self.window_waits += 1
-        elif now - self._blocked_since > max(self.lockstep_timeout, 5.0):
+        elif now - self._blocked_since > max(self.lockstep_timeout, 30.0):
             self.get_logger().warning(
                 f"the recorder acknowledged nothing for {now - self._blocked_since:.1f} s: "
                 "no longer waiting for it (messages may be lost from the bag)"

@@ -1,4 +1,3 @@
-
 import os as _os
 
 # One BLAS thread: the cores do 3x3 and 4x4 linear algebra at set-up (the command filter's

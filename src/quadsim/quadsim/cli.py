@@ -58,7 +58,7 @@ def _parser() -> argparse.ArgumentParser:
         help="free-running at R times real time instead of lockstep (node graph modes)",
     )
     r.add_argument(
-        "--timeout", type=float, default=2.0, metavar="S", help="lockstep wait for a missing input, s"
+        "--timeout", type=float, default=10.0, metavar="S", help="lockstep wait for a missing input, s"
     )
     r.add_argument("--log-dir", metavar="DIR", help="keep the params file and node logs here")
     r.add_argument("--quiet", action="store_true", help="no progress line")
@@ -225,6 +225,8 @@ def _cmd_params(args: argparse.Namespace) -> int:
     # `ros2 run quadsim recorder` restores the flow control).
     params["dynamics_node"]["wait_for_nodes"] = [n for n in params if n != "dynamics_node"]
     params["dynamics_node"]["recorder_window"] = 0
+    for values in params.values():
+        values["exit_when_done"] = True
     if args.out:
         write_params_file(Path(args.out), params)
     else:

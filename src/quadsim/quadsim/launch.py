@@ -123,7 +123,7 @@ class DomainLease:
 
 
 def node_parameters(
-    scenario: Scenario, *, lockstep: bool = True, timeout: float = 2.0, realtime_factor: float = 1.0
+    scenario: Scenario, *, lockstep: bool = True, timeout: float = 10.0, realtime_factor: float = 1.0
 ) -> dict[str, dict[str, Any]]:
     """Node name -> its ROS parameters (flat name -> value) for ``scenario``."""
     g = graph_config(scenario)
@@ -133,6 +133,9 @@ def node_parameters(
         "duration": g.duration,
         "lockstep": lockstep,
         "lockstep_timeout": float(timeout),
+        # The launcher stops the nodes once the recorder holds everything: a node that exited at
+        # its last step could take unacknowledged messages with it.
+        "exit_when_done": False,
     }
     out: dict[str, dict[str, Any]] = {}
     for name, cfg in g.by_node().items():
@@ -147,6 +150,7 @@ def node_parameters(
     )
     # The dynamics node is the clock: it must not wait for a /clock of its own.
     out["dynamics_node"]["use_sim_time"] = False
+    out["dynamics_node"]["exit_when_done"] = True  # its exit code says how the run ended
     return out
 
 
@@ -226,7 +230,7 @@ def run_graph(
     mode: str = "processes",
     domain_id: int | None = None,
     lockstep: bool = True,
-    timeout: float = 2.0,
+    timeout: float = 10.0,
     realtime_factor: float = 1.0,
     progress: Callable[[dict[str, Any]], None] | None = None,
     log_dir: Path | None = None,

@@ -128,6 +128,15 @@ class Recorder(Node):
 
             self._progress = self.create_publisher(Clock, "recorder/progress", CONTRACT_QOS)
             self._ack_msg = Clock()
+            self._acked = -1
+            # Also on a wall-clock timer: when the plant waits for the recorder no new ground
+            # truth arrives, but the lagging topics still catch up and must be acknowledged.
+            from rclpy.clock import Clock as RclClock
+            from rclpy.clock import ClockType
+
+            self._ack_timer = self.create_timer(
+                0.01, self._acknowledge_locked, clock=RclClock(clock_type=ClockType.STEADY_TIME)
+            )
         decimations = decimations or {}
         for topic in CONTRACT:
             n = decimations.get(topic.key, 0)
@@ -163,14 +172,32 @@ class Recorder(Node):
                         self._release()
                         if self._progress is not None and stamp >= self._next_ack:
                             self._next_ack = stamp + self._ack_every
-                            self._ack_msg.clock.sec, self._ack_msg.clock.nanosec = divmod(stamp, _NS)
-                            self._progress.publish(self._ack_msg)
+                            self._acknowledge()
                 elif stamp <= self.clock_ns:
                     self._write(stats, name, stamp, data)
                 else:
                     self._pending.append((stamp, name, data))
 
         return on_message
+
+    def _acknowledge(self) -> None:
+        """Publish the newest step up to which every stamp-checked topic has arrived (the
+        executor does not serve the subscriptions in arrival order, so one topic can lag another:
+        the slowest one sets the pace)."""
+        upto = self.clock_ns
+        for st in self.stats.values():
+            if st.period:
+                if st.count == 0:
+                    return
+                upto = min(upto, st.last_stamp + st.period - self._step_ns)
+        if upto > self._acked:
+            self._acked = upto
+            self._ack_msg.clock.sec, self._ack_msg.clock.nanosec = divmod(upto, _NS)
+            self._progress.publish(self._ack_msg)
+
+    def _acknowledge_locked(self) -> None:
+        with self._lock:
+            self._acknowledge()
 
     def _release(self) -> None:
         clock = self.clock_ns
