@@ -59,6 +59,16 @@ class BareDynamics(_Bare):
             self.publisher(key)
         self.k = 0
         self.exit_code = 0
+        # The same flow control as the real plant: at most recorder_window steps ahead of the
+        # recorder's acknowledgement (else the recorder, not in the loop, falls behind and loses).
+        self.window = _p(self, "recorder_window", 0)
+        self.acked = -1
+        if self.window:
+            from rosgraph_msgs.msg import Clock
+
+            from quad_common.rosnode import CONTRACT_QOS
+
+            self.create_subscription(Clock, "recorder/progress", self._on_progress, CONTRACT_QOS)
         self.setup_inputs(1, [InputSpec("motor_cmd", _p(self, "motor_cmd_decimation", 1))])
         self._timer0 = self.create_timer(0.02, self._begin, clock=self._steady)
         self._running = False
@@ -75,9 +85,17 @@ class BareDynamics(_Bare):
         self._publish_state()
         self.pump()
 
+    def _on_progress(self, msg: Any) -> None:
+        self.acked = (msg.clock.sec * 1_000_000_000 + msg.clock.nanosec) // self.step_ns
+        self.pump()
+
     def pump(self) -> None:
-        if self._running:
-            super().pump()
+        if not self._running:
+            return
+        gate = self.gate
+        while (not self.window or self.k - self.acked <= self.window) and gate.ready():
+            self.steps += 1
+            self.compute(gate.take())
 
     def _publish_state(self) -> None:
         k, s = self.k, self.k * self.step_ns

@@ -151,6 +151,10 @@ class Flight:
     scenario_name: str | None
     controller: str | None
     mode: str | None
+    lockstep_timeouts: int | None = None
+    """Lockstep timeouts the launcher reported for the run (bag custom data
+    ``quadsim.lockstep_timeouts``); None when not recorded (direct mode has no lockstep; a bag from
+    ``ros2 bag record`` carries no run data)."""
     position: Series | None = None
     attitude: Series | None = None
     ref_position: Series | None = None
@@ -446,6 +450,7 @@ def load_flight(bag: str | os.PathLike[str], *, namespace: str | None = None, fa
         scenario_name=custom.get("quadsim.scenario_name") or (scenario.name if scenario else None),
         controller=custom.get("quadsim.controller") or (scenario.controller.type if scenario else None),
         mode=custom.get("quadsim.mode"),
+        lockstep_timeouts=_int_or_none(custom.get("quadsim.lockstep_timeouts")),
         stamps={k: np.array(v, dtype=np.int64) for k, v in stamps.items()},
         topic_types=topic_types,
         notes=tuple(notes),
@@ -462,6 +467,13 @@ def _period_ns(stamps: np.ndarray) -> float:
     """Median interval of the distinct stamps, ns (0 with fewer than two)."""
     s = np.unique(stamps)
     return float(np.median(np.diff(s))) if s.size >= 2 else 0.0
+
+
+def _int_or_none(text: str | None) -> int | None:
+    try:
+        return int(text) if text is not None else None
+    except ValueError:
+        return None
 
 
 def lost_messages(stamps_ns: np.ndarray) -> dict[str, Any]:
@@ -822,6 +834,9 @@ def metrics(flight: Flight, *, transient: float | None = None) -> dict[str, Any]
         "lost_total": int(sum(v["lost"] for v in per_topic.values())),
         "per_topic": per_topic,
     }
+    out["lockstep_timeouts"] = flight.lockstep_timeouts
+    if flight.lockstep_timeouts is None:
+        na["lockstep_timeouts"] = "not in the bag (direct mode has no lockstep; not a quadsim graph run)"
     out["not_available"] = na
     out["warnings"] = _warnings(flight, out["complete"], duration)
     out["notes"] = list(flight.notes)

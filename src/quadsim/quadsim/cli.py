@@ -347,9 +347,14 @@ def _run_graph(args: argparse.Namespace, scenario) -> int:
             )
         except LaunchError as exc:
             print(f"quadsim: {exc}", file=sys.stderr)
-            return EXIT_USAGE
-        finally:
             writer.close()
+            return EXIT_USAGE
+        except BaseException:
+            writer.close()  # whatever happened, the bag is finished and readable
+            raise
+        writer.set_custom_data("quadsim.lockstep_timeouts", str(run.timeouts))
+        writer.set_custom_data("quadsim.messages_missing", str(sum(run.missing.values())))
+        writer.close()
         if progress is not None:
             print(file=sys.stderr)
         status = Status.COMPLETED if run.status == "completed" else _status_of(run.reason)
