@@ -392,7 +392,7 @@ def _run_processes(
                     run.status = "completed"
                 elif code == EXIT_DIVERGED:
                     run.status = "left the envelope"
-                    run.reason = _last_line(run.log_dir / "dynamics_node.log")
+                    run.reason = _last_line(run.log_dir / "dynamics_node.log", "left the envelope")
                 else:
                     run.status, run.exit_code = "failed", 1
                     last = _last_line(run.log_dir / "dynamics_node.log")
@@ -473,12 +473,19 @@ def _stop_children(children: dict[str, subprocess.Popen], grace: float = 5.0) ->
             p.wait()
 
 
-def _last_line(path: Path) -> str:
+def _last_line(path: Path, containing: str = "") -> str:
+    """The last non-empty line of a log (the last one containing ``containing`` when given and
+    found), without the logger's prefix."""
     try:
         lines = [ln for ln in path.read_text(errors="replace").splitlines() if ln.strip()]
     except OSError:
         return ""
-    return lines[-1].strip() if lines else "(no output)"
+    if containing:
+        lines = [ln for ln in lines if containing in ln] or lines
+    if not lines:
+        return "(no output)"
+    line = lines[-1].strip()
+    return line.split("]: ", 1)[1] if line.startswith("[") and "]: " in line else line
 
 
 def _count_in(path: Path, needle: str) -> int:

@@ -190,5 +190,7 @@ def result_from_bag(path: str | Path, scenario: Scenario, status: Status, wall_t
         if "pos_adapt" in item:
             v = item["pos_adapt"].vector
             log.pos_estimate = (v.x, v.y, v.z)
-    steps = (last_clock // round(scenario.dt * 1e9)) + 1 if last_clock >= 0 else 0
+    # The plant's last step: its ground truth is published every step (/clock only at a decimation).
+    last_step = max(truth) if truth else last_clock
+    steps = (last_step // round(scenario.dt * 1e9)) + 1 if last_step >= 0 else 0
     return FlightResult(scenario, status, steps, steps * scenario.dt, wall_time, log)

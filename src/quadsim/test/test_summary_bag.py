@@ -1,0 +1,23 @@
+"""The summary rebuilt from a bag (what the node-graph modes print) equals the direct loop's."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from quadsim.flight import fly
+from quadsim.record import BagSink
+from quadsim.scenario import load_scenario
+from quadsim.summary import result_from_bag, summarize
+
+
+@pytest.mark.parametrize(("name", "duration"), [("paper-sim", 9.0), ("hover", 2.0)])
+def test_summary_from_the_bag_equals_the_direct_summary(tmp_path: Path, name: str, duration: float) -> None:
+    scenario = load_scenario(name, duration=duration)
+    with BagSink(tmp_path / "bag", scenario) as sink:
+        result = fly(scenario, sink=sink)
+    rebuilt = result_from_bag(tmp_path / "bag", scenario, result.status, result.wall_time)
+    assert rebuilt.steps == result.steps  # paper-sim leaves its envelope at step 8299
+    a, b = summarize(result), summarize(rebuilt)
+    assert a == b
