@@ -198,3 +198,21 @@ def test_sigint_to_the_launcher_stops_everything_and_closes_the_bag(tmp_path: Pa
     with BagReader(bag) as reader:
         assert not reader.recovered
         assert reader.message_count > 0
+
+
+def test_free_running_flies_at_the_asked_pace(tmp_path: Path) -> None:
+    """--rtf: the plant steps on a wall timer, controllers on each new odom; not deterministic,
+    so only the flight is checked (hover reaches and holds 1 m) and that it was paced."""
+    t0 = time.monotonic()
+    out = _run("run", "hover", "--duration", "3", "--mode", "single", "--rtf", "2.0", "--quiet",
+               "--bag", str(tmp_path / "free"))  # fmt: skip
+    wall = time.monotonic() - t0
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "mode single: completed" in out.stdout
+    with BagReader(tmp_path / "free") as reader:
+        last = None
+        for _t, ty, _s, d in reader.messages({"/quad/ground_truth/odom"}):
+            last = BagReader.deserialize(ty, d)
+    p = last.pose.pose.position
+    assert math.dist((p.x, p.y, p.z), (0.0, 0.0, 1.0)) < 0.05
+    assert wall > 3.0 / 2.0  # paced: 3 s of flight at 2x real time take at least 1.5 s
