@@ -169,37 +169,9 @@ class DynamicsCore:
         self._cmd = cmd
         plant = self.plant
         plant.step(cmd, self._exo)
-        k = self.k = self.k + 1
-        # self._prepare(k), written out (one call less per step).
-        if self._static:
-            self._wind_step()
-        else:
-            t = k * self.dt
-            wind = self._wind_step()
-            force = self._force_const
-            if force is None:
-                force = self._force_at(t)
-            torque = self._torque_const
-            if torque is None:
-                torque = self._torque_at(t)
-            mass = self._mass_const
-            if mass is None:
-                mass = self._mass_at(t)
-            inertia = self._inertia_const
-            if inertia is None:
-                inertia = self._inertia_at(t)
-            self._exo = _new_tuple(Exogenous, (wind, force, torque, mass, inertia))
-        # self.check(), written out (one call less per step).
-        px, py, pz, vx, vy, vz, qw, _, _, _, wp, wq, wr, w1, w2, w3, w4 = plant.x
-        if not math.isfinite(px + py + pz + vx + vy + vz + wp + wq + wr + qw + w1 + w2 + w3 + w4):
-            return Status.NONFINITE
-        if px * px + py * py + pz * pz > self._max_distance2:
-            return Status.FLYAWAY
-        if vx * vx + vy * vy + vz * vz > self._max_speed2:
-            return Status.OVERSPEED
-        if wp * wp + wq * wq + wr * wr > self._max_rate2:
-            return Status.OVERSPIN
-        return Status.RUNNING
+        self.k += 1
+        self._prepare(self.k)
+        return self.check()
 
     def check(self) -> Status:
         """Whether the current state is inside the envelope."""
