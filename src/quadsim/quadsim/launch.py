@@ -263,16 +263,14 @@ def run_graph(
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     try:
         with _Stop() as stop:
+            plan = _Plan(
+                writer, params_file, decimations, step_ns, final_expected, stop, progress, drain_timeout,
+                on_start, lockstep,
+            )  # fmt: skip
             if mode == "processes":
-                _run_processes(
-                    run, writer, params_file, decimations, step_ns, final_expected,
-                    stop, progress, drain_timeout, on_start, lockstep, argv,
-                )  # fmt: skip
+                _run_processes(run, plan, argv)
             else:
-                _run_single(
-                    run, writer, params_file, decimations, step_ns, final_expected,
-                    stop, progress, drain_timeout, on_start, lockstep, classes,
-                )  # fmt: skip
+                _run_single(run, plan, classes)
     finally:
         for key, value in saved_env.items():
             if value is None:
@@ -310,32 +308,82 @@ def _finish_recording(run: GraphRun, recorder: Any, final_ns: int) -> None:
     run.beyond_end = recorder.beyond_end
 
 
-def _run_processes(
-    run: GraphRun,
-    writer: Any,
-    params_file: Path,
-    decimations: dict[str, int],
-    step_ns: int,
-    final_expected: int,
-    stop: _Stop,
-    progress: Callable[[dict[str, Any]], None] | None,
-    drain_timeout: float,
-    on_start: Callable[[GraphRun], None] | None = None,
-    lockstep: bool = True,
-    argv: dict[str, list[str]] | None = None,
-) -> None:
+@dataclass
+class _Plan:
+    """What both modes need to run a graph (built once by :func:`run_graph`)."""
+
+    writer: Any
+    params_file: Path
+    decimations: dict[str, int]
+    step_ns: int
+    final_expected: int
+    """Stamp of the last step of a completed run, ns."""
+    stop: _Stop
+    progress: Callable[[dict[str, Any]], None] | None
+    drain_timeout: float
+    on_start: Callable[[GraphRun], None] | None
+    lockstep: bool
+    wall0: float | None = None
+    """time.monotonic() when simulated time started."""
+    last_progress: float = 0.0
+
+    def recorder(self, ctx: Any) -> Any:
+        from quadsim.recorder import Recorder
+
+        return Recorder(
+            self.writer,
+            namespace=NAMESPACE,
+            decimations=self.decimations,
+            step_ns=self.step_ns,
+            ack_every=RECORDER_ACK_EVERY,
+            context=ctx,
+        )
+
+    def tick(self, run: GraphRun, recorder: Any) -> None:
+        """Once per pass of a monitor loop: note when time started, print progress."""
+        if self.wall0 is None and recorder.clock_ns >= 0:
+            self.wall0 = time.monotonic()
+            if self.on_start is not None:
+                self.on_start(run)
+        now = time.monotonic()
+        if self.progress is not None and self.wall0 is not None and now - self.last_progress >= 0.5:
+            self.last_progress = now
+            self.progress(_progress_info(recorder, self.wall0))
+
+    def interrupted(self, run: GraphRun) -> bool:
+        """True (and the run marked) when SIGINT/SIGTERM arrived."""
+        if not self.stop.event.is_set():
+            return False
+        run.status, run.exit_code = "interrupted", 130
+        run.reason = f"stopped by signal {signal.Signals(self.stop.signal).name}"
+        return True
+
+    def drain(self, recorder: Any, final_ns: int, wait: Callable[[], None]) -> None:
+        """Wait (calling ``wait`` between looks) until the recorder holds every message due, at
+        most ``drain_timeout`` s or until a signal."""
+        deadline = time.monotonic() + self.drain_timeout
+        while not _drained(recorder, final_ns, self.lockstep) and time.monotonic() < deadline:
+            if self.stop.event.is_set():
+                break
+            wait()
+
+    def verdict(self, run: GraphRun) -> None:
+        """Fail a run that ended early or whose bag lacks a message (lockstep only)."""
+        if run.exit_code == 0 and run.status == "completed" and run.final_ns != self.final_expected:
+            run.status, run.exit_code = "failed", 1
+            run.reason = (
+                f"the run ended at {run.final_ns * 1e-9:.3f} s, not at {self.final_expected * 1e-9:.3f} s"
+            )
+        if run.exit_code == 0 and run.missing and self.lockstep:
+            run.status, run.exit_code = "failed", 1
+            run.reason = f"messages missing from the bag: {run.missing}"
+
+
+def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> None:
     from quad_common.rosnode import make_executor
-    from quadsim.recorder import Recorder
 
     ctx = _init_context()
-    recorder = Recorder(
-        writer,
-        namespace=NAMESPACE,
-        decimations=decimations,
-        step_ns=step_ns,
-        ack_every=RECORDER_ACK_EVERY,
-        context=ctx,
-    )
+    recorder = plan.recorder(ctx)
     executor = make_executor(context=ctx)
     executor.add_node(recorder)
     spinning = threading.Event()
@@ -362,10 +410,10 @@ def _run_processes(
                 [
                     sys.executable,
                     "-m",
-                    *(argv[name] if argv else [MODULES[name]]),
+                    *argv[name],
                     "--ros-args",
                     "--params-file",
-                    str(params_file),
+                    str(plan.params_file),
                     "-r",
                     f"__ns:={NAMESPACE}",
                 ],
@@ -378,14 +426,8 @@ def _run_processes(
         (run.log_dir / "pids.json").write_text(
             json.dumps({"launcher": os.getpid(), **{n: p.pid for n, p in children.items()}})
         )
-        wall0: float | None = None
-        last_progress = 0.0
         dyn = children["dynamics_node"]
-        while True:
-            if stop.event.is_set():
-                run.status, run.exit_code = "interrupted", 130
-                run.reason = f"stopped by signal {signal.Signals(stop.signal).name}"
-                break
+        while not plan.interrupted(run):
             code = dyn.poll()
             if code is not None:
                 if code == 0:
@@ -410,23 +452,11 @@ def _run_processes(
                     f"{name} exited with code {code} mid-run: {_last_line(run.log_dir / f'{name}.log')}"
                 )
                 break
-            if wall0 is None and recorder.clock_ns >= 0:
-                wall0 = time.monotonic()
-                if on_start is not None:
-                    on_start(run)
-            now = time.monotonic()
-            if progress is not None and wall0 is not None and now - last_progress >= 0.5:
-                last_progress = now
-                progress(_progress_info(recorder, wall0))
-            stop.event.wait(0.05)
-        run.wall_time = time.monotonic() - wall0 if wall0 is not None else 0.0
-        final_ns = recorder.clock_ns
+            plan.tick(run, recorder)
+            plan.stop.event.wait(0.05)
+        run.wall_time = time.monotonic() - plan.wall0 if plan.wall0 is not None else 0.0
         if run.status in ("completed", "left the envelope"):
-            # The dynamics node acknowledged its messages before exiting; wait for the rest.
-            deadline = time.monotonic() + drain_timeout
-            while not _drained(recorder, final_ns, lockstep) and time.monotonic() < deadline:
-                if stop.event.wait(0.02):
-                    break
+            plan.drain(recorder, recorder.clock_ns, lambda: plan.stop.event.wait(0.02))
     finally:
         _stop_children(children)
         spinning.clear()
@@ -441,12 +471,7 @@ def _run_processes(
             executor.shutdown()
         recorder.destroy_node()
         ctx.try_shutdown()
-    if run.exit_code == 0 and run.status == "completed" and final_ns != final_expected:
-        run.status, run.exit_code = "failed", 1
-        run.reason = f"the run ended at {final_ns * 1e-9:.3f} s, not at {final_expected * 1e-9:.3f} s"
-    if run.exit_code == 0 and run.missing and lockstep:
-        run.status, run.exit_code = "failed", 1
-        run.reason = f"messages missing from the bag: {run.missing}"
+    plan.verdict(run)
 
 
 def _drained(recorder: Any, final_ns: int, lockstep: bool) -> bool:
@@ -495,40 +520,19 @@ def _count_in(path: Path, needle: str) -> int:
         return 0
 
 
-def _run_single(
-    run: GraphRun,
-    writer: Any,
-    params_file: Path,
-    decimations: dict[str, int],
-    step_ns: int,
-    final_expected: int,
-    stop: _Stop,
-    progress: Callable[[dict[str, Any]], None] | None,
-    drain_timeout: float,
-    on_start: Callable[[GraphRun], None] | None = None,
-    lockstep: bool = True,
-    classes: dict[str, Any] | None = None,
-) -> None:
+def _run_single(run: GraphRun, plan: _Plan, classes: dict[str, Any] | None) -> None:
     from quad_attitude_ctrl.attitude_ctrl_node import AttitudeCtrlNode
     from quad_common.rosnode import make_executor
     from quad_dynamics.dynamics_node import DynamicsNode
     from quad_position_ctrl.position_ctrl_node import PositionCtrlNode
     from quad_reference.reference_node import ReferenceNode
     from quad_sensors.sensors_node import SensorsNode
-    from quadsim.recorder import Recorder
 
-    ctx = _init_context(["--ros-args", "--params-file", str(params_file)])
+    ctx = _init_context(["--ros-args", "--params-file", str(plan.params_file)])
     nodes: list[Any] = []
     executor = None
     try:
-        recorder = Recorder(
-            writer,
-            namespace=NAMESPACE,
-            decimations=decimations,
-            step_ns=step_ns,
-            ack_every=RECORDER_ACK_EVERY,
-            context=ctx,
-        )
+        recorder = plan.recorder(ctx)
         nodes.append(recorder)
         order = (SensorsNode, ReferenceNode, PositionCtrlNode, AttitudeCtrlNode, DynamicsNode)
         if classes is not None:
@@ -543,33 +547,16 @@ def _run_single(
         executor = make_executor(context=ctx)
         for node in nodes:
             executor.add_node(node)
-        wall0: float | None = None
-        last_progress = 0.0
-        while not dyn.done and ctx.ok():
-            if stop.event.is_set():
-                run.status, run.exit_code = "interrupted", 130
-                run.reason = f"stopped by signal {signal.Signals(stop.signal).name}"
-                break
+        while not dyn.done and ctx.ok() and not plan.interrupted(run):
             executor.spin_once(timeout_sec=0.05)
-            if wall0 is None and recorder.clock_ns >= 0:
-                wall0 = time.monotonic()
-                if on_start is not None:
-                    on_start(run)
-            now = time.monotonic()
-            if progress is not None and wall0 is not None and now - last_progress >= 0.5:
-                last_progress = now
-                progress(_progress_info(recorder, wall0))
-        run.wall_time = time.monotonic() - wall0 if wall0 is not None else 0.0
+            plan.tick(run, recorder)
+        run.wall_time = time.monotonic() - plan.wall0 if plan.wall0 is not None else 0.0
         final_ns = recorder.clock_ns
         if dyn.done:
             run.status = "completed" if dyn.exit_code == 0 else "left the envelope"
             if dyn.exit_code:
                 run.reason = f"{dyn.status.value} at t = {dyn.core.k * dyn.dt:.3f} s"
-            deadline = time.monotonic() + drain_timeout
-            while not _drained(recorder, final_ns, lockstep) and time.monotonic() < deadline:
-                if stop.event.is_set():
-                    break
-                executor.spin_once(timeout_sec=0.02)
+            plan.drain(recorder, final_ns, lambda: executor.spin_once(timeout_sec=0.02))
         run.timeouts = sum(getattr(n, "timeouts", 0) for n in nodes)
         _finish_recording(run, recorder, final_ns)
     finally:
@@ -578,9 +565,4 @@ def _run_single(
         if executor is not None and hasattr(executor, "shutdown"):
             executor.shutdown()
         ctx.try_shutdown()
-    if run.exit_code == 0 and run.status == "completed" and run.final_ns != final_expected:
-        run.status, run.exit_code = "failed", 1
-        run.reason = f"the run ended at {run.final_ns * 1e-9:.3f} s, not at {final_expected * 1e-9:.3f} s"
-    if run.exit_code == 0 and run.missing and lockstep:
-        run.status, run.exit_code = "failed", 1
-        run.reason = f"messages missing from the bag: {run.missing}"
+    plan.verdict(run)
