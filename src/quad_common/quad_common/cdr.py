@@ -74,6 +74,7 @@ __all__ = [
     "CdrDecodeError",
     "CdrEncodeError",
     "decode_with_frame",
+    "leading_stamp_ns",
 ]
 
 HEADER = b"\x00\x01\x00\x00"
@@ -101,6 +102,28 @@ class CdrDecodeError(ValueError):
         self.type_name = type_name
         self.reason = reason
         super().__init__(f"{type_name}: {reason}")
+
+
+_LEADING_STAMP = struct.Struct("<iI")
+
+
+def leading_stamp_ns(data: bytes | bytearray | memoryview) -> int:
+    """The stamp every contract message begins with, ns, read straight from its CDR bytes.
+
+    Each contract type starts with a ``builtin_interfaces/Time`` (``std_msgs/Header.stamp``, or
+    ``/clock``'s ``clock``): int32 sec and uint32 nanosec right after the 4-byte encapsulation
+    header (offset 0 of the payload is 8-aligned, so there is no padding before it).
+
+    Raises:
+        CdrDecodeError: not little-endian plain CDR, too short, or not a valid time (negative
+            seconds, nanoseconds >= 1e9).
+    """
+    if len(data) < 12 or data[0] != 0 or data[1] not in (1, 3):
+        raise CdrDecodeError("contract message", "not little-endian CDR with a leading stamp")
+    sec, nsec = _LEADING_STAMP.unpack_from(data, 4)
+    if sec < 0 or nsec >= _NS:
+        raise CdrDecodeError("contract message", f"leading stamp {sec} s {nsec} ns is not a valid time")
+    return sec * _NS + nsec
 
 
 class CdrEncodeError(ValueError):

@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from quad_common.cdr import DECODE, CdrDecodeError
+from quad_common.cdr import DECODE, CdrDecodeError, leading_stamp_ns
 from quad_common.frames import euler_from_quat
 from quad_common.topics import CONTRACT, by_key
 from quadsim.bag import BagError, BagFormatError, BagReader, TopicInfo
@@ -355,11 +355,10 @@ def _find_namespace(topics: Sequence[TopicInfo], namespace: str | None) -> tuple
 def _stamp_of(data: bytes | memoryview, log_time: int) -> int:
     """Leading builtin_interfaces/Time of a little-endian CDR contract message, ns (log time if
     the bytes are not that)."""
-    if len(data) >= 12 and data[0] == 0 and data[1] in (1, 3):
-        sec = int.from_bytes(data[4:8], "little", signed=True)
-        nsec = int.from_bytes(data[8:12], "little")
-        return sec * 1_000_000_000 + nsec
-    return log_time
+    try:
+        return leading_stamp_ns(data)
+    except CdrDecodeError:
+        return log_time
 
 
 def load_flight(bag: str | os.PathLike[str], *, namespace: str | None = None, fast: bool = True) -> Flight:

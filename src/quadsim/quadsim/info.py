@@ -27,6 +27,7 @@ from typing import TextIO
 
 import yaml
 
+from quad_common.cdr import CdrDecodeError, leading_stamp_ns
 from quadsim.bag import BagReader
 
 __all__ = ["BagInfo", "LoadProgress", "TopicInfo", "bag_info", "format_info"]
@@ -178,12 +179,11 @@ def _label(path: Path) -> str:
 
 
 def _stamp(data: bytes | memoryview, fallback: int) -> int:
-    if len(data) >= 12 and data[0] == 0 and data[1] in (1, 3):
-        sec = int.from_bytes(data[4:8], "little", signed=True)
-        nsec = int.from_bytes(data[8:12], "little")
-        if sec >= 0 and nsec < 1_000_000_000:
-            return sec * 1_000_000_000 + nsec
-    return fallback
+    """The message's leading stamp, ns, or ``fallback`` (its log time) when it has none."""
+    try:
+        return leading_stamp_ns(data)
+    except CdrDecodeError:
+        return fallback
 
 
 def bag_info(path: str | Path) -> BagInfo:

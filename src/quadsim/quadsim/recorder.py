@@ -20,7 +20,6 @@ published) and writes through the same :class:`quadsim.bag.BagWriter` as the dir
 
 from __future__ import annotations
 
-import struct
 import sys
 import threading
 from collections.abc import Mapping
@@ -30,31 +29,16 @@ from typing import Any
 from rclpy.node import Node
 
 from quad_common import msgs
+from quad_common.cdr import leading_stamp_ns
 from quad_common.rosnode import CONTRACT_QOS
 from quad_common.topics import CONTRACT, resolve
 from quadsim.bag import BagWriter
 from quadsim.record import CONTRACT_QOS_PROFILE
 
-__all__ = ["Recorder", "TopicStats", "cdr_stamp_ns"]
+__all__ = ["Recorder", "TopicStats"]
 
 
-_STAMP = struct.Struct("<iI")
 _NS = 1_000_000_000
-
-
-def cdr_stamp_ns(data: bytes) -> int:
-    """The stamp of a contract message from its CDR bytes, ns.
-
-    Every contract type begins with a ``builtin_interfaces/Time`` (``std_msgs/Header.stamp``, or
-    ``/clock``'s ``clock``): int32 sec and uint32 nanosec after the 4-byte encapsulation header.
-
-    Raises:
-        ValueError: not little-endian plain CDR, or too short.
-    """
-    if len(data) < 12 or data[0] != 0 or data[1] not in (1, 3):
-        raise ValueError("not a little-endian CDR message with a leading stamp")
-    sec, nsec = _STAMP.unpack_from(data, 4)
-    return sec * _NS + nsec
 
 
 class TopicStats:
@@ -157,7 +141,7 @@ class Recorder(Node):
         def on_message(data: bytes) -> None:
             self.last_arrival = monotonic()
             try:
-                stamp = cdr_stamp_ns(data)
+                stamp = leading_stamp_ns(data)
             except ValueError as exc:
                 self.errors += 1
                 self.get_logger().error(f"{name}: {exc}; message not recorded")

@@ -223,10 +223,10 @@ def _replay_one(
 
 
 def _collector(store: dict[int, bytes]) -> Callable[[bytes], None]:
-    from quadsim.recorder import cdr_stamp_ns
+    from quad_common.cdr import leading_stamp_ns
 
     def on(raw: bytes) -> None:
-        store[cdr_stamp_ns(raw)] = raw
+        store[leading_stamp_ns(raw)] = raw
 
     return on
 
