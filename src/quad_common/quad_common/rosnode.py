@@ -36,13 +36,13 @@ from rclpy.time import Time
 
 from quad_common import cdr, msgs
 from quad_common.lockstep import Gate, InputSpec, Step
-from quad_common.topics import by_key
+from quad_common.topics import QOS_DEPTH, by_key
 
 __all__ = ["CONTRACT_QOS", "GraphNode", "all_fields", "main_for", "make_executor", "spin_nodes"]
 
 CONTRACT_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
-    depth=1000,
+    depth=QOS_DEPTH,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
@@ -262,19 +262,18 @@ class GraphNode(Node):
         if gate is None:
             return
         progressed = False
-        while gate.ready():
-            self.steps += 1
-            step = gate.take()
-            if self._sim_clock:
-                self._clock.set_ros_time_override(
-                    Time(nanoseconds=step.stamp_ns, clock_type=ClockType.ROS_TIME)
-                )
-            self.compute(step)
+        while self.may_step() and gate.ready():
+            self._run_step(gate.take())
             progressed = True
         if progressed:
             self._last_progress = time.monotonic()
         if gate.finished:
             self.done = True
+
+    def may_step(self) -> bool:
+        """Whether the node may compute now, apart from its inputs (override: the plant waits for
+        the start of time and for the recorder)."""
+        return True
 
     def _check_timeout(self) -> None:
         gate = self.gate
@@ -295,10 +294,16 @@ class GraphNode(Node):
             f"lockstep timeout at step {step.k} (t = {step.stamp_ns * 1e-9:.3f} s): went on without "
             f"{', '.join(step.missing)} after {limit:g} s (timeouts so far: {self.timeouts})"
         )
-        self.steps += 1
-        self.compute(step)
+        self._run_step(step)
         self._last_progress = time.monotonic()
         self.pump()
+
+    def _run_step(self, step: Step) -> None:
+        """Compute one step, with the node's ROS clock at its time (lockstep sim time)."""
+        self.steps += 1
+        if self._sim_clock:
+            self._clock.set_ros_time_override(Time(nanoseconds=step.stamp_ns, clock_type=ClockType.ROS_TIME))
+        self.compute(step)
 
     def compute(self, step: Step) -> None:  # pragma: no cover - abstract
         """Compute one due step (override)."""

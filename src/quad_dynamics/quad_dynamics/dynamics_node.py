@@ -192,18 +192,8 @@ class DynamicsNode(GraphNode):
             return True
         return False
 
-    def pump(self) -> None:
-        if not self._running:
-            return
-        gate = self.gate
-        if gate is None:
-            return
-        while self._window_open() and gate.ready():
-            self.steps += 1
-            self.compute(gate.take())
-            self._last_progress = time.monotonic()
-        if gate.finished:
-            self.done = True
+    def may_step(self) -> bool:
+        return self._running and self._window_open()
 
     def compute(self, step: Step) -> None:
         cmd = step.values["motor_cmd"]
