@@ -8,7 +8,12 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-__all__ = ["CONTRACT", "Topic", "by_key", "resolve"]
+__all__ = ["CONTRACT", "QOS_DEPTH", "Topic", "by_key", "resolve"]
+
+QOS_DEPTH = 1000
+"""History depth of every contract topic (reliable, keep last, transient local): one second of the
+fastest topic buffered for a slow reader. rclpy's profile (quad_common.rosnode.CONTRACT_QOS) and
+the one bags record (quadsim.record.CONTRACT_QOS_PROFILE) both take it from here."""
 
 
 class Topic(NamedTuple):

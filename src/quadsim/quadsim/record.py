@@ -12,13 +12,13 @@ import yaml
 
 from quad_common import cdr
 from quad_common.params import to_mapping
-from quad_common.topics import CONTRACT, resolve
+from quad_common.topics import CONTRACT, QOS_DEPTH, resolve
 from quadsim.bag import BagWriter, QosProfile
 from quadsim.scenario import Scenario
 
 __all__ = ["CONTRACT_QOS_PROFILE", "BagSink", "open_bag"]
 
-CONTRACT_QOS_PROFILE = QosProfile(durability="transient_local", depth=1000)
+CONTRACT_QOS_PROFILE = QosProfile(durability="transient_local", depth=QOS_DEPTH)
 """The QoS every contract publisher offers (quad_common.rosnode.CONTRACT_QOS), as a bag records it."""
 
 
