@@ -14,6 +14,7 @@ import subprocess
 import sys
 import time
 from collections import defaultdict
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -142,7 +143,10 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def test_a_node_killed_mid_run_fails_the_run_and_leaves_a_readable_bag(tmp_path: Path) -> None:
+def _long_run_stopped_by(tmp_path: Path, stop: Callable[[subprocess.Popen, dict], None]):
+    """Start a 60 s hover through the launcher, call ``stop(proc, pids)`` once time has started,
+    and return (exit code, output, s from the stop to the launcher's exit, bag path), after checking
+    that no node outlived the launcher (which is killed if it outlives the test)."""
     bag, logs = tmp_path / "bag", tmp_path / "logs"
     proc = subprocess.Popen(
         [*QUADSIM, "run", "hover", "--duration", "60", "--quiet", "--bag", str(bag), "--log-dir", str(logs)],
@@ -153,20 +157,27 @@ def test_a_node_killed_mid_run_fails_the_run_and_leaves_a_readable_bag(tmp_path:
     try:
         _wait_until_started(proc)
         pids = json.loads((logs / "pids.json").read_text())
-        t_kill = time.monotonic()
-        os.kill(pids["attitude_ctrl_node"], signal.SIGKILL)
+        t_stop = time.monotonic()
+        stop(proc, pids)
         out, _ = proc.communicate(timeout=60)
-        elapsed = time.monotonic() - t_kill
+        elapsed = time.monotonic() - t_stop
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    assert proc.returncode == 1, out
-    assert "attitude_ctrl_node exited with code -9" in out
-    assert elapsed < 15.0
     for name, pid in pids.items():
         if name != "launcher":
             assert not _alive(pid), f"{name} (pid {pid}) survived the launcher"
+    return proc.returncode, out, elapsed, bag
+
+
+def test_a_node_killed_mid_run_fails_the_run_and_leaves_a_readable_bag(tmp_path: Path) -> None:
+    code, out, elapsed, bag = _long_run_stopped_by(
+        tmp_path, lambda _proc, pids: os.kill(pids["attitude_ctrl_node"], signal.SIGKILL)
+    )
+    assert code == 1, out
+    assert "attitude_ctrl_node exited with code -9" in out
+    assert elapsed < 15.0
     with BagReader(bag) as reader:
         assert not reader.recovered  # closed properly, with its summary
         n = sum(1 for _ in reader.messages({"/clock"}))
@@ -174,27 +185,11 @@ def test_a_node_killed_mid_run_fails_the_run_and_leaves_a_readable_bag(tmp_path:
 
 
 def test_sigint_to_the_launcher_stops_everything_and_closes_the_bag(tmp_path: Path) -> None:
-    bag, logs = tmp_path / "bag", tmp_path / "logs"
-    proc = subprocess.Popen(
-        [*QUADSIM, "run", "hover", "--duration", "60", "--quiet", "--bag", str(bag), "--log-dir", str(logs)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
+    code, out, _elapsed, bag = _long_run_stopped_by(
+        tmp_path, lambda proc, _pids: proc.send_signal(signal.SIGINT)
     )
-    try:
-        _wait_until_started(proc)
-        pids = json.loads((logs / "pids.json").read_text())
-        proc.send_signal(signal.SIGINT)
-        out, _ = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    assert proc.returncode == 130, out
+    assert code == 130, out
     assert "interrupted" in out
-    for name, pid in pids.items():
-        if name != "launcher":
-            assert not _alive(pid), name
     with BagReader(bag) as reader:
         assert not reader.recovered
         assert reader.message_count > 0
