@@ -11,8 +11,6 @@ from __future__ import annotations
 import array
 import os
 import re
-import shutil
-import time
 from pathlib import Path
 from typing import Any
 
@@ -875,44 +873,8 @@ def test_qos_profile_validation_and_parsing() -> None:
 
 
 # --------------------------------------------------------------------------------------------
-# Throughput (opt-in: QUADSIM_BENCH=1; prints, asserts nothing about speed)
+# Crash recovery
 # --------------------------------------------------------------------------------------------
-
-PERIOD_STEPS = {
-    "/rotors": 1, "/odom": 1, "/wrench": 1, "/imu": 1, "/clock": 1, "/accel_cmd": 1,
-    "/pose_ref": 10, "/trajectory": 10, "/baro": 20, "/gps": 100, "/diagnostics": 1000,
-}  # fmt: skip
-
-
-@pytest.mark.skipif(not os.environ.get("QUADSIM_BENCH"), reason="benchmark: set QUADSIM_BENCH=1")
-def test_throughput_of_the_simulation_mix(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    rng = np.random.default_rng(0)
-    msgs = {topic: make_message(CONTRACT[topic], rng, 0) for topic in CONTRACT}
-    steps = 10_000
-    schedule = [
-        (topic, k * 1_000_000) for k in range(steps) for topic, p in PERIOD_STEPS.items() if k % p == 0
-    ]
-    t0 = time.perf_counter()
-    for topic, _ in schedule:
-        serialize_message(msgs[topic])
-    serialize_only = len(schedule) / (time.perf_counter() - t0)
-    results = {}
-    for zero in (False, True):
-        shutil.rmtree(tmp_path / "bench", ignore_errors=True)
-        t0 = time.perf_counter()
-        with BagWriter(tmp_path / "bench", zero_padding=zero) as w:
-            for topic in CONTRACT:
-                w.add_topic(topic, CONTRACT[topic])
-            for topic, t in schedule:
-                w.write(topic, t, msgs[topic])
-        results[zero] = len(schedule) / (time.perf_counter() - t0)
-    with capsys.disabled():
-        print(
-            f"\n{len(schedule)} messages ({steps / 1000:.0f} s at 1 kHz): "
-            f"serialize only {serialize_only:.0f}/s, "
-            f"serialize+write {results[False]:.0f}/s, with zeroed padding {results[True]:.0f}/s"
-        )
-    assert results[True] > 0
 
 
 def test_a_bag_never_closed_still_holds_the_custom_data_of_its_opening(tmp_path: Path) -> None:
