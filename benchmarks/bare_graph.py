@@ -89,13 +89,8 @@ class BareDynamics(_Bare):
         self.acked = (msg.clock.sec * 1_000_000_000 + msg.clock.nanosec) // self.step_ns
         self.pump()
 
-    def pump(self) -> None:
-        if not self._running:
-            return
-        gate = self.gate
-        while (not self.window or self.k - self.acked <= self.window) and gate.ready():
-            self.steps += 1
-            self.compute(gate.take())
+    def may_step(self) -> bool:
+        return self._running and (not self.window or self.k - self.acked <= self.window)
 
     def _publish_state(self) -> None:
         k, s = self.k, self.k * self.step_ns
