@@ -117,6 +117,30 @@ def test_ground_truth_positions_match_direct_to_1e9(runs: dict[str, Path]) -> No
         )
 
 
+def test_se3_controller_in_single_mode_reproduces_the_direct_loop(tmp_path: Path) -> None:
+    """--controller se3 reaches both controller nodes (law and gains as ROS parameters): a short
+    hover in single mode equals the direct loop message for message, and its thrust setpoints are
+    those of the SE(3) cores flown in process, not the paper loop's."""
+    from quadsim.flight import fly
+
+    common = ["hover", "--duration", "1.0", "--controller", "se3", "--quiet"]
+    for mode in ("single", "direct"):
+        out = _run("run", *common, "--mode", mode, "--bag", str(tmp_path / mode))
+        assert out.returncode == 0, out.stdout + out.stderr
+    direct = _payloads(tmp_path / "direct")
+    assert _payloads(tmp_path / "single") == direct
+    with BagReader(tmp_path / "single") as reader:
+        assert reader.custom_data["quadsim.controller"] == "se3"
+        thrust = [
+            BagReader.deserialize(ty, d).wrench.force.z
+            for _t, ty, _s, d in reader.messages({"/quad/thrust_setpoint"})
+        ]
+    se3 = fly(load_scenario("hover", duration=1.0, controller="se3")).log.thrust
+    pd = fly(load_scenario("hover", duration=1.0, controller="pd")).log.thrust
+    assert thrust == se3 and len(se3) == 100
+    assert max(abs(a - b) for a, b in zip(se3, pd, strict=True)) > 0.1
+
+
 def test_bag_records_the_mode_and_the_scenario(runs: dict[str, Path]) -> None:
     with BagReader(runs["processes_a"]) as reader:
         custom = reader.custom_data

@@ -1,15 +1,17 @@
-"""attitude_ctrl_node: the inner loop, law (14), the inverse mixer and rotor-speed commands.
+"""attitude_ctrl_node: the inner loop, law (14) or the SE(3) law, the inverse mixer and rotor speeds.
 
 Subscribes ``odom`` (the measured state: orientation and body rates; the paper assumes attitude
 and its first derivative are measured, and ``odom`` is where the sensors node puts them -- the
 gyro rates, the AHRS or motion-capture attitude), ``attitude_setpoint`` and ``thrust_setpoint``;
 at each of its steps publishes ``motor_cmd`` (sensor_msgs/JointState, velocity = commanded rotor
 speeds, rad/s), ``wrench_cmd`` (U1..U4 before saturation) and ``attitude_ctrl/adaptation``,
-through :class:`quad_attitude_ctrl.controller.AttitudeController`.
+through :class:`quad_attitude_ctrl.controller.AttitudeController` or, with parameter
+``law: se3``, :class:`quad_attitude_ctrl.se3.Se3AttitudeController` (Lee et al.'s geometric law;
+its adaptation estimates are published as zeros).
 
 Without a measured state or setpoints (only when an input was lost), it commands the rotors at
-rest. Gains, limits, adaptation, filter and nominal model may change in flight; the rate and
-input decimations are read-only.
+rest. Gains, limits, adaptation, filter and nominal model may change in flight; the law, the rate
+and input decimations are read-only.
 """
 
 from __future__ import annotations
@@ -17,7 +19,6 @@ from __future__ import annotations
 import sys
 
 from quad_attitude_ctrl.config import AttitudeCtrlConfig
-from quad_attitude_ctrl.controller import AttitudeController
 from quad_common.lockstep import InputSpec, Step
 from quad_common.rosnode import GraphNode, main_for
 from quad_common.rosparams import ParamBinding
@@ -26,7 +27,7 @@ from quad_common.wire import RotorSpeeds
 
 __all__ = ["AttitudeCtrlNode", "main"]
 
-_READ_ONLY = ("controller.rate", "odom_decimation", "setpoint_decimation")
+_READ_ONLY = ("law", "controller.rate", "odom_decimation", "setpoint_decimation")
 _REST = (0.0, 0.0, 0.0, 0.0)
 
 
@@ -39,7 +40,7 @@ class AttitudeCtrlNode(GraphNode):
             self, AttitudeCtrlConfig(), read_only=_READ_ONLY, on_change=self._reconfigure
         )
         cfg = self.binding.value
-        self.controller = AttitudeController(cfg.controller, cfg.nominal)
+        self.controller = cfg.make_controller()
         n = decimation(cfg.controller.rate, self.dt, "controller.rate")
         for key in ("motor_cmd", "wrench_cmd", "att_adapt"):
             self.publisher(key)
@@ -54,7 +55,7 @@ class AttitudeCtrlNode(GraphNode):
         )
 
     def _reconfigure(self, cfg: AttitudeCtrlConfig) -> None:
-        self.controller.reconfigure(cfg.controller, cfg.nominal)
+        cfg.reconfigure(self.controller)
         self.get_logger().info("parameters changed: acting from the next step")
 
     def compute(self, step: Step) -> None:

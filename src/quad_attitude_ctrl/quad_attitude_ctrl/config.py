@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Literal
 
-from quad_attitude_ctrl.controller import AttitudeCtrlParams
+from quad_attitude_ctrl.controller import AttitudeController, AttitudeCtrlParams
+from quad_attitude_ctrl.se3 import Se3AttitudeController, Se3AttitudeParams
 from quad_common.params import Params, check_range
 from quad_common.vehicle import VehicleParams
 
@@ -13,10 +15,14 @@ __all__ = ["AttitudeCtrlConfig"]
 
 @dataclass(frozen=True)
 class AttitudeCtrlConfig(Params):
-    """The inner loop's gains, its nominal model and the decimations of its inputs."""
+    """The inner loop's law and gains, its nominal model and the decimations of its inputs."""
 
     controller: AttitudeCtrlParams = field(default_factory=AttitudeCtrlParams)
-    """Law (14): gains, adaptation, command filter, mixer limits."""
+    """Law (14): gains, adaptation, command filter, mixer limits (rate, filter, limits also for ``se3``)."""
+    law: Literal["paper", "se3"] = "paper"
+    """``paper``: law (14); ``se3``: Lee's geometric law on SO(3) (gains in ``se3``)."""
+    se3: Se3AttitudeParams = field(default_factory=Se3AttitudeParams)
+    """Gains of the SE(3) law (used when ``law`` is ``se3``)."""
     nominal: VehicleParams = field(default_factory=VehicleParams)
     """The controller's model of the vehicle (inertia, arm, rotor coefficients)."""
     odom_decimation: int = 3
@@ -27,3 +33,16 @@ class AttitudeCtrlConfig(Params):
     def validate(self) -> None:
         check_range(self, "odom_decimation", 1, 1_000_000)
         check_range(self, "setpoint_decimation", 1, 1_000_000)
+
+    def make_controller(self) -> AttitudeController | Se3AttitudeController:
+        """The core of the configured law (what the node and the direct loop run)."""
+        if self.law == "se3":
+            return Se3AttitudeController(self.se3, self.controller, self.nominal)
+        return AttitudeController(self.controller, self.nominal)
+
+    def reconfigure(self, core: AttitudeController | Se3AttitudeController) -> None:
+        """Hand this configuration to a running ``core`` of the same law (see its ``reconfigure``)."""
+        if isinstance(core, Se3AttitudeController):
+            core.reconfigure(self.se3, self.controller, self.nominal)
+        else:
+            core.reconfigure(self.controller, self.nominal)

@@ -3,20 +3,26 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Literal
 
 from quad_common.params import Params, check_range
 from quad_common.vehicle import VehicleParams
-from quad_position_ctrl.controller import PositionCtrlParams
+from quad_position_ctrl.controller import PositionController, PositionCtrlParams
+from quad_position_ctrl.se3 import Se3PositionController, Se3PositionParams
 
 __all__ = ["PositionCtrlConfig"]
 
 
 @dataclass(frozen=True)
 class PositionCtrlConfig(Params):
-    """The outer loop's gains, its nominal model and the decimation of its measured state."""
+    """The outer loop's law and gains, its nominal model and the decimation of its measured state."""
 
     controller: PositionCtrlParams = field(default_factory=PositionCtrlParams)
-    """Law (13): gains, adaptation, tilt clamp, mapping."""
+    """Law (13): gains, adaptation, tilt clamp, mapping (rate and tilt clamp also for ``se3``)."""
+    law: Literal["paper", "se3"] = "paper"
+    """``paper``: law (13) with the arcsin mapping; ``se3``: Lee's geometric law (gains in ``se3``)."""
+    se3: Se3PositionParams = field(default_factory=Se3PositionParams)
+    """Gains of the SE(3) law (used when ``law`` is ``se3``)."""
     nominal: VehicleParams = field(default_factory=VehicleParams)
     """The controller's model of the vehicle (separate from the plant: model error is explicit)."""
     odom_decimation: int = 3
@@ -24,3 +30,16 @@ class PositionCtrlConfig(Params):
 
     def validate(self) -> None:
         check_range(self, "odom_decimation", 1, 1_000_000)
+
+    def make_controller(self) -> PositionController | Se3PositionController:
+        """The core of the configured law (what the node and the direct loop run)."""
+        if self.law == "se3":
+            return Se3PositionController(self.se3, self.controller, self.nominal)
+        return PositionController(self.controller, self.nominal)
+
+    def reconfigure(self, core: PositionController | Se3PositionController) -> None:
+        """Hand this configuration to a running ``core`` of the same law (see its ``reconfigure``)."""
+        if isinstance(core, Se3PositionController):
+            core.reconfigure(self.se3, self.controller, self.nominal)
+        else:
+            core.reconfigure(self.controller, self.nominal)

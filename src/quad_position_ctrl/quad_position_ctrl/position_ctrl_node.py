@@ -1,14 +1,16 @@
-"""position_ctrl_node: the outer loop, law (13), with the arcsin mapping.
+"""position_ctrl_node: the outer loop, law (13) with the arcsin mapping, or the SE(3) law.
 
 Subscribes ``odom`` (the measured state) and ``reference``; at each of its steps publishes
 ``attitude_setpoint`` (x = phi_d, y = theta_d, z = psi_d, rad), ``thrust_setpoint``
 (force.z = U1, N) and ``position_ctrl/adaptation`` (the bound estimates, m/s^2), all stamped with
-the step's time, through :class:`quad_position_ctrl.controller.PositionController`.
+the step's time, through :class:`quad_position_ctrl.controller.PositionController` or, with
+parameter ``law: se3``, :class:`quad_position_ctrl.se3.Se3PositionController` (Lee et al.'s
+geometric law; its adaptation estimates are published as zeros).
 
 Gains, limits, adaptation and the nominal model are ROS parameters that may change in flight
 (validated as a whole; a rejected value keeps the old one and says why); the new values act
-from the next step, with the adaptive estimate kept. The rate and input decimations are
-read-only.
+from the next step, with the adaptive estimate kept. The law, the rate and input decimations
+are read-only.
 """
 
 from __future__ import annotations
@@ -20,11 +22,10 @@ from quad_common.rosnode import GraphNode, main_for
 from quad_common.rosparams import ParamBinding
 from quad_common.schedule import decimation
 from quad_position_ctrl.config import PositionCtrlConfig
-from quad_position_ctrl.controller import PositionController
 
 __all__ = ["PositionCtrlNode", "main"]
 
-_READ_ONLY = ("controller.rate", "odom_decimation")
+_READ_ONLY = ("law", "controller.rate", "odom_decimation")
 
 
 class PositionCtrlNode(GraphNode):
@@ -36,7 +37,7 @@ class PositionCtrlNode(GraphNode):
             self, PositionCtrlConfig(), read_only=_READ_ONLY, on_change=self._reconfigure
         )
         cfg = self.binding.value
-        self.controller = PositionController(cfg.controller, cfg.nominal)
+        self.controller = cfg.make_controller()
         n = decimation(cfg.controller.rate, self.dt, "controller.rate")
         for key in ("attitude_sp", "thrust_sp", "pos_adapt"):
             self.publisher(key)
@@ -44,7 +45,7 @@ class PositionCtrlNode(GraphNode):
         self.setup_inputs(n, [InputSpec("odom", cfg.odom_decimation), InputSpec("reference", n)])
 
     def _reconfigure(self, cfg: PositionCtrlConfig) -> None:
-        self.controller.reconfigure(cfg.controller, cfg.nominal)
+        cfg.reconfigure(self.controller)
         self.get_logger().info("parameters changed: acting from the next step")
 
     def compute(self, step: Step) -> None:

@@ -24,12 +24,10 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Protocol
 
-from quad_attitude_ctrl.controller import AttitudeController
 from quad_common.frames import euler_from_quat
 from quad_common.seeds import STREAM_DYNAMICS, STREAM_SENSORS, stream
 from quad_common.wire import Accel, RotorSpeeds
 from quad_dynamics.core import DynamicsCore, Status
-from quad_position_ctrl.controller import PositionController
 from quad_reference.trajectories import make_reference, to_wire
 from quad_sensors.sensors import SensorSuite
 from quadsim.graph import graph_config
@@ -58,8 +56,8 @@ class Stages:
         )
         self.sensors = SensorSuite(s.sensors, stream(s.seed, STREAM_SENSORS), g.dt, g=s.gravity)
         self.reference = make_reference(r.reference)
-        self.position = PositionController(p.controller, p.nominal)
-        self.attitude = AttitudeController(a.controller, a.nominal)
+        self.position = p.make_controller()
+        self.attitude = a.make_controller()
 
 
 @dataclass

@@ -48,7 +48,8 @@ class GraphConfig(NamedTuple):
 
 
 def graph_config(scenario: Scenario) -> GraphConfig:
-    """The configuration of every node for ``scenario`` (controller type applied)."""
+    """The configuration of every node for ``scenario`` (controller type applied: the law and,
+    for ``se3``, its gains go to both controller nodes)."""
     sc = scenario
     ctrl = sc.controller.effective()
     rates = sc.rates()
@@ -71,10 +72,16 @@ def graph_config(scenario: Scenario) -> GraphConfig:
             reference=sc.reference, decimation=rates.position, clock_decimation=rates.position
         ),
         position=PositionCtrlConfig(
-            controller=ctrl.position, nominal=ctrl.nominal, odom_decimation=max(rates.measured, 1)
+            controller=ctrl.position,
+            law=ctrl.law,
+            se3=ctrl.se3.position,
+            nominal=ctrl.nominal,
+            odom_decimation=max(rates.measured, 1),
         ),
         attitude=AttitudeCtrlConfig(
             controller=ctrl.attitude,
+            law=ctrl.law,
+            se3=ctrl.se3.attitude,
             nominal=ctrl.nominal,
             odom_decimation=max(rates.measured, 1),
             setpoint_decimation=rates.position,

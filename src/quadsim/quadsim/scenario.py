@@ -8,7 +8,7 @@ Top-level keys (all optional but ``name``; defaults are the paper's values)::
     envelope:     quad_dynamics.core.EnvelopeParams (where a run is stopped as diverged)
     sensors:      quad_sensors.suite.SensorSuiteParams
     reference:    one of quad_reference.trajectories' kinds, selected by ``kind``
-    controller:   ControllerParams (type adaptive | pd, nominal model, position and attitude loops)
+    controller:   ControllerParams (type adaptive | pd | se3, nominal model, loops, se3 gains)
 
 Loading rejects unknown keys, wrong types, NaN and out-of-range values, and rates that are not
 integer decimations of ``dt``, with one :class:`ScenarioError` line naming the file and the
@@ -28,12 +28,14 @@ import numpy as np
 import yaml
 
 from quad_attitude_ctrl.controller import AttitudeCtrlParams
+from quad_attitude_ctrl.se3 import Se3AttitudeParams
 from quad_common.params import ParameterError, Params, check_range, from_mapping, replace_path
 from quad_common.schedule import decimation, dt_ns
 from quad_common.vehicle import VehicleParams
 from quad_dynamics.core import EnvelopeParams, EnvironmentParams
 from quad_dynamics.plant import PlantParams
 from quad_position_ctrl.controller import PositionCtrlParams
+from quad_position_ctrl.se3 import Se3PositionParams
 from quad_reference.trajectories import HoverParams, ReferenceParams, reference_from_mapping
 from quad_sensors.sensors import SensorSuite, SensorSuiteParams
 
@@ -42,6 +44,7 @@ __all__ = [
     "Rates",
     "Scenario",
     "ScenarioError",
+    "Se3Gains",
     "load_scenario",
     "scenario_from_mapping",
     "scenario_path",
@@ -61,19 +64,43 @@ class ScenarioError(ValueError):
 
 
 @dataclass(frozen=True)
+class Se3Gains(Params):
+    """Gains of the SE(3) baseline (Lee, Leok, McClamroch, CDC 2010), both loops.
+
+    Defaults: the paper's PD gains (kx = kv = 25, kR = kOm = 50), so that the linearised
+    error dynamics of each axis have the same poles as the paper's laws (13), (14) with exact
+    drag compensation (see docs/paper-departures.md).
+    """
+
+    position: Se3PositionParams = field(default_factory=Se3PositionParams)
+    """kx (1/s^2), kv (1/s) per world axis, multiplied by the nominal mass."""
+    attitude: Se3AttitudeParams = field(default_factory=Se3AttitudeParams)
+    """kR (1/s^2), kOm (1/s) per body axis, multiplied by the nominal inertia."""
+
+
+@dataclass(frozen=True)
 class ControllerParams(Params):
     """The controller pair and its nominal model (separate from the plant: model error is explicit)."""
 
-    type: Literal["adaptive", "pd"] = "adaptive"
-    """``adaptive``: the paper's laws (13), (14); ``pd``: the PD-like terms alone (adaptation off)."""
+    type: Literal["adaptive", "pd", "se3"] = "adaptive"
+    """``adaptive``: the paper's laws (13), (14); ``pd``: the PD-like terms alone (adaptation off);
+    ``se3``: the geometric tracking controller of Lee et al. (gains in ``se3``; the loops' rates,
+    tilt clamp, command filter and mixer limits are those of ``position`` and ``attitude``)."""
     nominal: VehicleParams = field(default_factory=VehicleParams)
     """What the controllers believe the vehicle is."""
     position: PositionCtrlParams = field(default_factory=PositionCtrlParams)
     attitude: AttitudeCtrlParams = field(default_factory=AttitudeCtrlParams)
+    se3: Se3Gains = field(default_factory=Se3Gains)
+    """Gains of ``type: se3``."""
+
+    @property
+    def law(self) -> Literal["paper", "se3"]:
+        """The control law both nodes run: ``se3`` for ``type: se3``, else ``paper``."""
+        return "se3" if self.type == "se3" else "paper"
 
     def effective(self) -> ControllerParams:
-        """With ``type: pd`` the adaptive terms of both loops switched off."""
-        if self.type != "pd":
+        """With ``type: pd`` (or ``se3``, which has none) the adaptive terms of both loops switched off."""
+        if self.type == "adaptive":
             return self
         pos = dataclasses.replace(
             self.position, adaptive=dataclasses.replace(self.position.adaptive, enabled=False)
