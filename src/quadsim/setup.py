@@ -20,7 +20,8 @@ setup(
     maintainer_email="quadsim@example.org",
     description="The quadsim command: direct loop, launcher, bag recorder and reader, analysis.",
     license="Apache-2.0",
-    extras_require={"test": ["pytest"]},
+    # `quadsim sweep --address` submits to a Dask distributed cluster (optional).
+    extras_require={"test": ["pytest"], "distributed": ["distributed"]},
     entry_points={
         "console_scripts": [
             "quadsim = quadsim.cli:main",

@@ -2,7 +2,7 @@
 
     quadsim scenarios
     quadsim run SCENARIO [--mode processes|single|direct] [--bag PATH] [--overwrite]
-                         [--duration S] [--seed N] [--controller adaptive|pd]
+                         [--duration S] [--seed N] [--controller adaptive|pd|se3]
                          [--set KEY=VALUE ...] [--domain-id N] [--rtf R] [--timeout S] [--quiet]
     quadsim params SCENARIO [--out FILE] [...the same scenario options]
     quadsim info BAG
@@ -10,6 +10,10 @@
     quadsim play BAG [--rate R] [--topics T ...] [--start S] [--duration D] [--loop] [--clock]
                      [--domain-id N] [--remap FROM:=TO ...]
     quadsim replay-check BAG [--nodes position,attitude] [--set KEY=VALUE ...] [--tolerance X]
+    quadsim sweep SCENARIO --runs N [--vary KEY=DIST ...] [--workers W] [--address ADDR]
+                           [--out DIR] [--overwrite] [--transient S] [--fail-distance M]
+                           [...the scenario options]
+    quadsim rerun SWEEP_DIR INDEX [--mode processes|single|direct] [--bag PATH] [--overwrite]
 
 Exit codes: 0 the simulation ran (a vehicle that left the envelope is a result, reported in the
 summary's status line, not an error); 1 the node graph failed (a node died, a message is
@@ -95,6 +99,44 @@ def _parser() -> argparse.ArgumentParser:
     rc.add_argument("--nodes", default="position,attitude", help="comma-separated: position, attitude")
     rc.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="change the scenario")
     rc.add_argument("--tolerance", type=float, default=0.0, help="largest accepted |difference| (default 0)")
+    sw = sub.add_parser("sweep", help="Monte Carlo: fly N samples of a scenario's uncertainty set (ROS-free)")
+    _scenario_args(sw)
+    sw.add_argument("--runs", type=int, required=True, metavar="N", help="number of runs")
+    sw.add_argument(
+        "--vary",
+        action="append",
+        default=[],
+        metavar="KEY=DIST",
+        help="sample KEY (dotted, [i] for list entries) from uniform(lo,hi), normal(mean,std) or "
+        "choice(a,b,...); KEY*=DIST scales and KEY+=DIST offsets the scenario's value",
+    )
+    sw.add_argument("--sample-seed", type=int, default=0, metavar="N", help="seed of the sampler (default 0)")
+    sw.add_argument("--workers", type=int, metavar="W", help="local worker processes (default: the CPUs)")
+    sw.add_argument("--address", metavar="ADDR", help="Dask distributed scheduler, e.g. tcp://host:8786")
+    sw.add_argument("--out", metavar="DIR", help="output directory (default: out/sweep-SCENARIO)")
+    sw.add_argument("--overwrite", action="store_true", help="replace an existing output directory")
+    sw.add_argument(
+        "--transient", type=float, metavar="S", help="start transient excluded from *_after metrics"
+    )
+    sw.add_argument(
+        "--fail-distance",
+        type=float,
+        default=1.0,
+        metavar="M",
+        help="failure: |e| above M m after the transient",
+    )
+    sw.add_argument("--no-figures", action="store_true", help="table and statistics only")
+    sw.add_argument("--quiet", action="store_true", help="no progress line")
+    rr = sub.add_parser("rerun", help="fly one run of a sweep again, by its index, and compare with its row")
+    rr.add_argument("sweep", metavar="SWEEP_DIR", help="directory written by quadsim sweep")
+    rr.add_argument("index", type=int, help="run index (the table's first column)")
+    rr.add_argument("--mode", choices=["processes", "single", "direct"], default="processes")
+    rr.add_argument("--bag", metavar="PATH", help="write the run as a bag")
+    rr.add_argument("--overwrite", action="store_true", help="replace an existing bag at PATH")
+    rr.add_argument("--domain-id", type=int, metavar="N", help="join ROS domain N")
+    rr.add_argument("--timeout", type=float, default=10.0, metavar="S", help="lockstep wait, s")
+    rr.add_argument("--tolerance", type=float, default=1e-9, help="largest accepted metric difference")
+    rr.add_argument("--quiet", action="store_true", help="no progress line")
     q = sub.add_parser("params", help="write the ROS 2 params file of every node for a scenario")
     _scenario_args(q)
     q.add_argument("--out", metavar="FILE", help="file to write (default: standard output)")
@@ -106,7 +148,7 @@ def _scenario_args(r: argparse.ArgumentParser) -> None:
     r.add_argument("--duration", type=float, metavar="S", help="simulated seconds (overrides the scenario)")
     r.add_argument("--seed", type=int, metavar="N", help="random seed (overrides the scenario)")
     r.add_argument(
-        "--controller", choices=["adaptive", "pd"], help="controller type (overrides the scenario)"
+        "--controller", choices=["adaptive", "pd", "se3"], help="controller type (overrides the scenario)"
     )
     r.add_argument(
         "--set",
@@ -275,7 +317,119 @@ def _progress_printer(args: argparse.Namespace):
     return progress
 
 
-def _run_direct(args: argparse.Namespace, scenario) -> int:
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    import dataclasses
+    import shutil
+
+    from quadsim.sweep import SweepError, SweepPlan, cpu_workers, parse_vary, run_sweep, write_sweep
+
+    try:
+        plan = SweepPlan(
+            scenario=args.scenario,
+            runs=args.runs,
+            varies=tuple(parse_vary(v) for v in args.vary),
+            overrides=tuple(args.set),
+            controller=args.controller,
+            duration=args.duration,
+            seed=args.sample_seed,
+            transient=args.transient,
+            fail_distance=args.fail_distance,
+        )
+        if args.seed is not None:
+            plan = dataclasses.replace(plan, overrides=(*plan.overrides, f"seed={args.seed}"))
+        base, _, _ = plan.base()
+        plan.scenarios()  # every sample valid before anything flies or is written
+    except (SweepError, ScenarioError) as exc:
+        print(f"quadsim: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    out = Path(args.out or f"out/sweep-{base.name}")
+    if out.exists() and any(out.iterdir()) and not args.overwrite:
+        print(f"quadsim: {out}: exists (use --overwrite to replace it)", file=sys.stderr)
+        return EXIT_USAGE
+    workers = args.workers if args.workers is not None else cpu_workers()
+    show = not args.quiet and sys.stderr.isatty()
+
+    def progress(done: int, total: int) -> None:
+        if show:
+            print(f"\r {done} of {total} runs", end="", file=sys.stderr, flush=True)
+
+    try:
+        result = run_sweep(plan, workers=workers, address=args.address, progress=progress)
+    except SweepError as exc:
+        print(f"quadsim: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    if show:
+        print(file=sys.stderr)
+    if out.exists():
+        shutil.rmtree(out)
+    files = write_sweep(result, out, figures=not args.no_figures)
+    print(_format_sweep(out / "summary.json"))
+    print("wrote " + ", ".join(str(p) for p in files.values()))
+    return EXIT_OK
+
+
+def _format_sweep(summary_path: Path) -> str:
+    import json
+
+    s = json.loads(summary_path.read_text())
+    fr = s["failure_rate"]
+    lines = [
+        f"sweep of {s['scenario']} (controller {s['controller']}): {s['runs']} runs, "
+        f"{s['wall_time_s']:.2f} s on {s['engine']} ({s['runs_per_second']:.1f} runs/s, "
+        f"{s['vehicle_steps_per_second']:.3g} vehicle-steps/s)",
+        f"varied: {', '.join(s['varies']) or 'nothing'}; seeds: {s['seeds']}",
+        f"failed {s['failed']} of {s['runs']} = {fr['rate']:.1%} (95 % CI {fr['low']:.1%}-{fr['high']:.1%}); "
+        f"{s['failure_criterion']}",
+        f"{'metric':22}{'mean':>10}{'p5':>10}{'p50':>10}{'p95':>10}{'max':>10}",
+    ]
+    for key, st in s["statistics"].items():
+        if st.get("n"):
+            lines.append(f"{key:22}" + "".join(f"{st[k]:10.4g}" for k in ("mean", "p5", "p50", "p95", "max")))
+    for why, n in s["unbatched_runs"].items():
+        lines.append(f"{n} runs flown one by one (not batched): {why}")
+    lines.append(f"worst runs: {', '.join(str(i) for i in s['worst_runs'])}")
+    return "\n".join(lines)
+
+
+def _cmd_rerun(args: argparse.Namespace) -> int:
+    from quadsim.sweep import SweepError, compare_row, load_sweep, run_metrics
+
+    try:
+        plan, samples, table = load_sweep(args.sweep)
+        if not 0 <= args.index < plan.runs:
+            raise SweepError(f"INDEX: must lie in 0..{plan.runs - 1}, got {args.index}")
+        scenario = plan.scenarios(samples)[args.index]
+    except (SweepError, ScenarioError) as exc:
+        print(f"quadsim: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    if not (args.tolerance >= 0.0):
+        print(f"quadsim: --tolerance: must be >= 0, got {args.tolerance}", file=sys.stderr)
+        return EXIT_USAGE
+    sample = ", ".join(f"{k}={v}" for k, v in samples[args.index].items())
+    print(f"run {args.index} of {args.sweep}: {sample}")
+    results: list = []
+    args.rtf = None
+    args.log_dir = None
+    code = (
+        _run_direct(args, scenario, results.append)
+        if args.mode == "direct"
+        else _run_graph(args, scenario, results.append)
+    )
+    if code != EXIT_OK or not results:
+        return code
+    diff = compare_row(run_metrics(results[0], plan.transient, plan.fail_distance), table[args.index])
+    key = max(diff, key=lambda k: diff[k])
+    if diff[key] <= args.tolerance:
+        print(
+            f"matches row {args.index} of the sweep table: largest metric difference {diff[key]:.3g} ({key})"
+        )
+        return EXIT_OK
+    bad = ", ".join(f"{k} {v:.3g}" for k, v in diff.items() if v > args.tolerance)
+    print(f"DIFFERS from row {args.index} of the sweep table: {bad}")
+    return EXIT_FAIL
+
+
+def _run_direct(args: argparse.Namespace, scenario, on_result=None) -> int:
     from quadsim.flight import fly
     from quadsim.summary import format_summary, summarize
 
@@ -303,6 +457,8 @@ def _run_direct(args: argparse.Namespace, scenario) -> int:
             sink.close()
     if progress is not None:
         print(file=sys.stderr)
+    if on_result is not None:
+        on_result(result)
     print(format_summary(summarize(result), scenario.duration))
     if sink is not None:
         total = sum(sink.counts.values())
@@ -310,7 +466,7 @@ def _run_direct(args: argparse.Namespace, scenario) -> int:
     return EXIT_OK
 
 
-def _run_graph(args: argparse.Namespace, scenario) -> int:
+def _run_graph(args: argparse.Namespace, scenario, on_result=None) -> int:
     import shutil
     import tempfile
 
@@ -359,6 +515,8 @@ def _run_graph(args: argparse.Namespace, scenario) -> int:
             print(file=sys.stderr)
         status = Status.COMPLETED if run.status == "completed" else _status_of(run.reason)
         result = result_from_bag(bag_path, scenario, status, run.wall_time)
+        if on_result is not None and run.exit_code == 0:
+            on_result(result)
         print(format_summary(summarize(result), scenario.duration))
         print(f"{'topic':42} {'messages':>9}")
         for name, count in run.counts.items():
@@ -404,6 +562,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _cmd_replay(args)
     if args.command == "play":
         return _cmd_play(args)
+    if args.command == "sweep":
+        return _cmd_sweep(args)
+    if args.command == "rerun":
+        return _cmd_rerun(args)
     if args.command == "analyze":
         from quadsim.analysis import analyze
 

@@ -1,0 +1,144 @@
+"""Batched flight speed: N perturbed vehicles of paper-sim-feasible stepped together (quadsim.batch).
+
+    .venv/bin/python benchmarks/run_batch.py [--quick] [--sizes 1 10 100 500 1000] [--duration S]
+                                             [--workers 2] [--runs 1000] [--profile N] [--json out.json]
+
+For each N: the wall time of ``fly_batch`` on N perturbed samples (set-up, stepping and building the
+N logs; the samples are made beforehand), runs/s, vehicle-steps/s, the cost of one step of the whole
+batch and of one vehicle-step; then ``fly()`` on one vehicle for the ratio; then the sweep's case:
+--runs runs cut into --workers batches, one per worker process (the lead's target: 1000 runs of 20 s
+in <= 60 s with 2 workers). Samples vary the mass, inertia, a force amplitude, the wind, a gain and
+the seed (quadsim.sweep's kind of perturbation). --quick: 2 s runs, N up to 500. --profile N: the
+cProfile top of one batch of N. Wall-clock figures drop when other jobs share the 2 cores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import cProfile
+import io
+import json
+import pstats
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from quadsim.batch import fly_batch
+from quadsim.flight import fly
+from quadsim.scenario import Scenario, load_raw, scenario_from_mapping
+from quadsim.summary import summarize
+
+NAME = "paper-sim-feasible"
+
+
+def samples(n: int, duration: float, seed: int = 0) -> list[Scenario]:
+    """n perturbed copies of paper-sim-feasible lasting ``duration`` s."""
+    data, src = load_raw(NAME)
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        d = copy.deepcopy(data)
+        d["duration"] = duration
+        v = d["plant"]["vehicle"]
+        v["mass"] = float(v["mass"] * rng.uniform(0.8, 1.2))
+        f = rng.uniform(0.8, 1.2)
+        ix, iy, iz = v["inertia"]
+        v["inertia"] = [ix * f, iy * f, float(iz * f * rng.uniform(0.9, 1.0))]
+        d["environment"]["force"]["terms"][2]["amplitude"] = float(rng.uniform(0.0, 3.5))
+        d["environment"]["wind"]["mean"] = [float(2.0 + rng.normal()) for _ in range(3)]
+        d["controller"]["position"]["kp"] = [float(25.0 * rng.uniform(0.8, 1.2)) for _ in range(3)]
+        d["seed"] = int(rng.integers(0, 1_000_000))
+        out.append(scenario_from_mapping(d, src))
+    return out
+
+
+def _row(label: str, runs: int, steps: int, wall: float) -> dict:
+    return {
+        "case": label,
+        "runs": runs,
+        "steps": steps,
+        "wall_s": wall,
+        "runs_per_s": runs / wall,
+        "vehicle_steps_per_s": runs * steps / wall,
+        "us_per_step": wall / steps * 1e6,
+        "us_per_vehicle_step": wall / (runs * steps) * 1e6,
+    }
+
+
+def _worker(scs: list[Scenario]) -> list[float]:
+    """One worker's batch; returns the position RMSE of each run (small to send back)."""
+    return [float(np.linalg.norm(summarize(r).position_rmse)) for r in fly_batch(scs)]
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="2 s runs, N up to 500")
+    ap.add_argument("--sizes", type=int, nargs="+")
+    ap.add_argument("--duration", type=float)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--runs", type=int, default=1000, help="runs of the multi-process case (0: skip)")
+    ap.add_argument("--profile", type=int, metavar="N", help="print the cProfile top of one batch of N")
+    ap.add_argument("--json", type=Path)
+    args = ap.parse_args()
+    duration = args.duration if args.duration is not None else (2.0 if args.quick else 20.0)
+    sizes = args.sizes or ([1, 10, 100, 500] if args.quick else [1, 10, 100, 500, 1000])
+    rows = []
+
+    if args.profile:
+        scs = samples(args.profile, duration)
+        prof = cProfile.Profile()
+        prof.enable()
+        fly_batch(scs)
+        prof.disable()
+        buf = io.StringIO()
+        pstats.Stats(prof, stream=buf).sort_stats("tottime").print_stats(15)
+        print(buf.getvalue())
+
+    (one,) = samples(1, duration, seed=99)
+    t0 = time.perf_counter()
+    r = fly(one)
+    fly_row = _row("fly(), 1 vehicle", 1, r.steps, time.perf_counter() - t0)
+    for n in sizes:
+        scs = samples(n, duration)
+        t0 = time.perf_counter()
+        results = fly_batch(scs)
+        wall = time.perf_counter() - t0
+        steps = max(res.steps for res in results)
+        rows.append(_row(f"fly_batch, N = {n}", n, steps, wall))
+    rows.append(fly_row)
+    if args.runs:
+        scs = samples(args.runs, duration, seed=1)
+        w = max(1, args.workers)
+        size = -(-len(scs) // w)
+        chunks = [scs[i : i + size] for i in range(0, len(scs), size)]
+        t0 = time.perf_counter()
+        with ProcessPoolExecutor(max_workers=w) as pool:
+            rmse = [x for part in pool.map(_worker, chunks) for x in part]
+        wall = time.perf_counter() - t0
+        assert len(rmse) == len(scs)
+        rows.append(_row(f"{args.runs} runs, {w} workers", args.runs, round(duration / one.dt), wall))
+
+    print(f"{NAME}, {duration:g} s at dt = 1 ms per run ({round(duration / one.dt)} steps)")
+    head = f"{'case':24} {'wall s':>8} {'runs/s':>9} {'veh-steps/s':>12} {'us/step':>9} {'us/veh-step':>12}"
+    print(head)
+    for row in rows:
+        print(
+            f"{row['case']:24} {row['wall_s']:8.2f} {row['runs_per_s']:9.2f} "
+            f"{row['vehicle_steps_per_s']:12.4g} {row['us_per_step']:9.1f} {row['us_per_vehicle_step']:12.3f}"
+        )
+    per_fly = fly_row["us_per_vehicle_step"]
+    for row in rows:
+        if row["case"].startswith("fly_batch") or "workers" in row["case"]:
+            print(f"  {row['case']:24} {per_fly / row['us_per_vehicle_step']:6.1f}x fly() per vehicle-step")
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(rows, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

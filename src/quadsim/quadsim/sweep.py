@@ -1,0 +1,784 @@
+"""Monte Carlo over a scenario's uncertainty set (``quadsim sweep``) on the ROS-free path.
+
+A sweep is a scenario, a number of runs and a list of *vary* specifications, each
+``KEY OP DIST``:
+
+* ``KEY``: a dotted scenario key, with ``[i]`` to pick a list entry, e.g. ``plant.vehicle.mass``,
+  ``plant.vehicle.inertia[2]``, ``environment.force.terms[0].amplitude``, ``seed``.
+* ``OP``: ``=`` sets the key to the sample, ``*=`` multiplies its value by it, ``+=`` adds it.
+  On a vector key (``plant.vehicle.inertia``) every component gets its own independent draw.
+* ``DIST``: ``uniform(lo, hi)``, ``normal(mean, std)`` or ``choice(a, b, ...)`` (any YAML values).
+
+Sampling is reproducible and stable: specification ``j`` draws from
+``numpy.random.default_rng([seed, j])``, so adding a specification never changes the samples
+of the others. Unless ``seed`` itself is varied, run ``i`` flies with scenario seed
+``base seed + i`` (so noise and turbulence differ between runs). Every sampled scenario is
+built and validated before anything flies; a sample outside a key's range is an error naming
+the run, the key and the distribution (truncate the distribution instead).
+
+Runs whose scenarios share a :func:`quadsim.batch.structure` fly together in
+:func:`quadsim.batch.fly_batch` (equal to :func:`quadsim.flight.fly` to 1e-9); a scenario the
+batched path does not cover (:func:`quadsim.batch.unsupported`) flies alone on ``fly``. Work is
+cut into tasks of at most ``max_batch`` runs and spread over local worker processes, or over a
+Dask distributed cluster when a scheduler address is given (optional dependency
+``distributed``): the same tasks, so the same numbers.
+
+Per run the metrics are those of :func:`run_metrics` (position-loop samples, error = reference
+minus true position). The failure criterion is stated with the results: a run fails when it does
+not fly its whole duration (it left the envelope) or when its largest position error after the
+start transient exceeds ``fail_distance``.
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import dataclasses
+import enum
+import json
+import math
+import os
+import re
+import time
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import yaml
+
+from quad_common.params import to_mapping
+from quadsim.analysis import TRANSIENT_FRACTION, TRANSIENT_MAX_S
+from quadsim.flight import FlightResult, fly
+from quadsim.scenario import Scenario, ScenarioError, apply_overrides, load_raw, scenario_from_mapping
+
+__all__ = [
+    "Distribution",
+    "Op",
+    "SweepError",
+    "SweepPlan",
+    "SweepResult",
+    "Vary",
+    "failure_rate",
+    "load_sweep",
+    "parse_vary",
+    "run_metrics",
+    "run_sweep",
+    "statistics",
+    "write_sweep",
+]
+
+SCHEMA = 1
+"""Version of ``sweep.json``."""
+MAX_BATCH = 512
+"""Default largest number of runs in one task (one batch)."""
+MIN_BATCH = 16
+"""Smaller groups fly one by one on ``fly``: a batch costs ~0.45 ms per step whatever its size,
+one ``fly`` ~25 us (benchmarks/run_batch.py), so below ~20 vehicles batching is slower."""
+METRIC_KEYS = (
+    "completed",
+    "failed",
+    "status",
+    "end_time",
+    "rmse",
+    "rmse_x",
+    "rmse_y",
+    "rmse_z",
+    "rmse_after",
+    "max_error",
+    "max_error_after",
+    "attitude_rmse_roll",
+    "attitude_rmse_pitch",
+    "attitude_rmse_yaw",
+    "peak_tilt",
+    "peak_thrust",
+    "saturation_fraction",
+    "tilt_clamp_fraction",
+    "pos_estimate_x",
+    "pos_estimate_y",
+    "pos_estimate_z",
+    "att_estimate_x",
+    "att_estimate_y",
+    "att_estimate_z",
+)
+"""Columns of the metrics of one run, in table order (units in :func:`run_metrics`)."""
+SUMMARY_METRICS = (
+    "rmse",
+    "rmse_after",
+    "max_error_after",
+    "attitude_rmse_roll",
+    "attitude_rmse_pitch",
+    "attitude_rmse_yaw",
+    "peak_tilt",
+    "peak_thrust",
+    "saturation_fraction",
+    "end_time",
+)
+"""Metrics given summary statistics and a distribution figure."""
+
+
+class SweepError(ValueError):
+    """A sweep specification, sample, output directory or sweep file is not acceptable."""
+
+
+class Op(enum.Enum):
+    """How a sample acts on the scenario's value."""
+
+    SET = "="
+    SCALE = "*="
+    ADD = "+="
+
+
+_DIST_RE = re.compile(r"^\s*(uniform|normal|choice)\s*\((.*)\)\s*$", re.S)
+
+
+@dataclass(frozen=True)
+class Distribution:
+    """A distribution to draw samples from."""
+
+    kind: Literal["uniform", "normal", "choice"]
+    args: tuple[Any, ...]
+    """uniform: (lo, hi) with lo < hi; normal: (mean, std) with std >= 0; choice: the values."""
+
+    def __post_init__(self) -> None:
+        a = self.args
+        if self.kind in ("uniform", "normal"):
+            if len(a) != 2 or not all(_is_number(v) and math.isfinite(v) for v in a):
+                raise SweepError(f"{self}: needs two finite numbers")
+            if self.kind == "uniform" and not a[0] < a[1]:
+                raise SweepError(f"{self}: needs lo < hi")
+            if self.kind == "normal" and not a[1] >= 0:
+                raise SweepError(f"{self}: needs std >= 0")
+        elif not a:
+            raise SweepError(f"{self}: needs at least one value")
+
+    def sample(self, rng: np.random.Generator, size: tuple[int, ...]) -> np.ndarray:
+        """``size`` draws (an object array for ``choice``)."""
+        if self.kind == "uniform":
+            return rng.uniform(float(self.args[0]), float(self.args[1]), size)
+        if self.kind == "normal":
+            return rng.normal(float(self.args[0]), float(self.args[1]), size)
+        idx = rng.integers(0, len(self.args), size)
+        out = np.empty(size, dtype=object)
+        for pos in np.ndindex(*size):
+            out[pos] = copy.deepcopy(self.args[int(idx[pos])])
+        return out
+
+    def __str__(self) -> str:
+        return f"{self.kind}({', '.join(json.dumps(v) for v in self.args)})"
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+@dataclass(frozen=True)
+class Vary:
+    """One ``KEY OP DIST`` specification."""
+
+    key: str
+    op: Op
+    dist: Distribution
+
+    def __str__(self) -> str:
+        return f"{self.key}{self.op.value}{self.dist}"
+
+
+_VARY_RE = re.compile(r"^\s*([^=*+\s]+)\s*(\*=|\+=|=)\s*(.+)$", re.S)
+
+
+def parse_vary(text: str) -> Vary:
+    """Parse ``KEY=DIST``, ``KEY*=DIST`` or ``KEY+=DIST``; SweepError naming what is wrong."""
+    m = _VARY_RE.match(text)
+    if not m:
+        raise SweepError(f"--vary {text!r}: must be KEY=DIST, KEY*=DIST or KEY+=DIST")
+    key, op, dist = m.group(1), Op(m.group(2)), m.group(3)
+    _path_tokens(key)
+    d = _DIST_RE.match(dist)
+    if not d:
+        raise SweepError(
+            f"--vary {text!r}: DIST must be uniform(lo, hi), normal(mean, std) or choice(a, ...)"
+        )
+    try:
+        args = yaml.safe_load(f"[{d.group(2)}]")
+    except yaml.YAMLError as exc:
+        raise SweepError(f"--vary {text!r}: arguments are not valid YAML: {exc}") from None
+    try:
+        distribution = Distribution(d.group(1), tuple(args))  # type: ignore[arg-type]
+    except SweepError as exc:
+        raise SweepError(f"--vary {text!r}: {exc}") from None
+    if op is not Op.SET and distribution.kind == "choice" and not all(_is_number(v) for v in args):
+        raise SweepError(f"--vary {text!r}: {op.value} needs numbers")
+    return Vary(key, op, distribution)
+
+
+# --------------------------------------------------------------------------------------------
+# Dotted keys with list indices on plain mappings
+# --------------------------------------------------------------------------------------------
+
+_TOKEN_RE = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)")
+
+
+def _path_tokens(key: str) -> list[str | int]:
+    tokens: list[str | int] = []
+    for part in key.split("."):
+        m = _TOKEN_RE.fullmatch(part)
+        if not m:
+            raise SweepError(f"{key}: not a dotted key (name, name.sub, name[i])")
+        tokens.append(m.group(1))
+        tokens.extend(int(i) for i in re.findall(r"\[(\d+)\]", m.group(2)))
+    return tokens
+
+
+def _get(data: Any, key: str) -> Any:
+    node = data
+    for tok in _path_tokens(key):
+        if isinstance(tok, int):
+            if not isinstance(node, list) or tok >= len(node):
+                raise SweepError(f"{key}: [{tok}] does not exist (not a list, or too short)")
+        elif not isinstance(node, Mapping) or tok not in node:
+            raise SweepError(f"{key}: no such scenario key ({tok!r})")
+        node = node[tok]
+    return node
+
+
+def _set(data: Any, key: str, value: Any) -> None:
+    tokens = _path_tokens(key)
+    _get(data, key)  # exists
+    node = data
+    for tok in tokens[:-1]:
+        node = node[tok]
+    node[tokens[-1]] = value
+
+
+# --------------------------------------------------------------------------------------------
+# The plan: scenario, samples, per-run scenarios
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SweepPlan:
+    """What a sweep flies: everything needed to rebuild any of its runs."""
+
+    scenario: str
+    """Shipped scenario name or path."""
+    runs: int
+    varies: tuple[Vary, ...] = ()
+    overrides: tuple[str, ...] = ()
+    """``--set KEY=VALUE`` applied to the scenario before sampling."""
+    controller: str | None = None
+    duration: float | None = None
+    seed: int = 0
+    """Seed of the sampler."""
+    transient: float | None = None
+    """Start transient excluded from the ``*_after`` metrics, s (default: analysis' rule)."""
+    fail_distance: float = 1.0
+    """Largest position error after the transient before a run counts as failed, m."""
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.runs <= 10_000_000:
+            raise SweepError(f"--runs: must lie in 1..10000000, got {self.runs}")
+        if self.seed < 0:
+            raise SweepError(f"--seed: must be >= 0, got {self.seed}")
+        if not (self.fail_distance > 0 and math.isfinite(self.fail_distance)):
+            raise SweepError(f"--fail-distance: must be a finite number > 0 m, got {self.fail_distance}")
+        if self.transient is not None and not (self.transient >= 0 and math.isfinite(self.transient)):
+            raise SweepError(f"--transient: must be a finite number >= 0 s, got {self.transient}")
+
+    def base(self) -> tuple[Scenario, dict[str, Any], str]:
+        """The scenario before sampling, its complete mapping and its source."""
+        data, source = load_raw(self.scenario)
+        data = apply_overrides(data, self.overrides)
+        extra = {"duration": self.duration, "controller.type": self.controller}
+        data = apply_overrides(data, [f"{k}={json.dumps(v)}" for k, v in extra.items() if v is not None])
+        sc = scenario_from_mapping(data, source)
+        return sc, to_mapping(sc), source
+
+    def samples(self) -> list[dict[str, Any]]:
+        """Per run, the final value of every varied key (plain YAML values), in spec order."""
+        _, mapping, _ = self.base()
+        out: list[dict[str, Any]] = [{} for _ in range(self.runs)]
+        for j, v in enumerate(self.varies):
+            base = _get(mapping, v.key)
+            vector = isinstance(base, list)
+            if vector and not all(_is_number(b) for b in base) and v.op is not Op.SET:
+                raise SweepError(f"--vary {v}: {v.key} is not a list of numbers")
+            if not vector and v.op is not Op.SET and not _is_number(base):
+                raise SweepError(f"--vary {v}: {v.key} is {base!r}, not a number")
+            per_component = vector and v.dist.kind != "choice"
+            size = (self.runs, len(base)) if per_component else (self.runs,)
+            draws = v.dist.sample(np.random.default_rng([self.seed, j]), size)
+            for i in range(self.runs):
+                d = draws[i]
+                if per_component:
+                    value = [_apply(v.op, b, float(x)) for b, x in zip(base, d, strict=True)]
+                elif vector and v.op is not Op.SET:
+                    value = [_apply(v.op, b, _plain(d)) for b in base]
+                else:
+                    value = _apply(v.op, base, _plain(d))
+                out[i][v.key] = value
+        if not any(v.key == "seed" for v in self.varies):
+            base_seed = int(mapping["seed"])
+            for i in range(self.runs):
+                out[i]["seed"] = base_seed + i
+        return out
+
+    def scenarios(self, samples: list[dict[str, Any]] | None = None) -> list[Scenario]:
+        """Every run's scenario, validated; ScenarioError naming the run, key and reason."""
+        _, mapping, source = self.base()
+        samples = self.samples() if samples is None else samples
+        dist = {v.key: v for v in self.varies}
+        out = []
+        for i, sample in enumerate(samples):
+            data = copy.deepcopy(mapping)
+            for key, value in sample.items():
+                _set(data, key, value)
+            where = f"{source} (sweep run {i}"
+            try:
+                out.append(scenario_from_mapping(data, where + ")"))
+            except ScenarioError as exc:
+                culprit = next((str(dist[k]) for k in dist if exc.key.startswith(k.split("[")[0])), None)
+                note = f"; sampled by --vary {culprit}" if culprit else ""
+                raise ScenarioError(where + ")", exc.key, exc.reason + note) from None
+        return out
+
+    def to_json(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["varies"] = [str(v) for v in self.varies]
+        d["overrides"] = list(self.overrides)
+        return d
+
+    @staticmethod
+    def from_json(d: Mapping[str, Any]) -> SweepPlan:
+        d = dict(d)
+        d["varies"] = tuple(parse_vary(v) for v in d.get("varies", ()))
+        d["overrides"] = tuple(d.get("overrides", ()))
+        return SweepPlan(**d)
+
+
+def _plain(v: Any) -> Any:
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
+
+
+def _apply(op: Op, base: Any, x: Any) -> Any:
+    if op is Op.SET:
+        return float(x) if isinstance(x, np.floating) else x
+    if op is Op.SCALE:
+        return float(base) * float(x)
+    return float(base) + float(x)
+
+
+# --------------------------------------------------------------------------------------------
+# Metrics of one run
+# --------------------------------------------------------------------------------------------
+
+
+def default_transient(duration: float) -> float:
+    """The start transient of analysis' rule, s: min(5 s, 25 % of the run)."""
+    return min(TRANSIENT_MAX_S, TRANSIENT_FRACTION * duration)
+
+
+def run_metrics(result: FlightResult, transient: float | None = None, fail_distance: float = 1.0) -> dict:
+    """The table row of one flight (position-loop samples; e = reference - true position).
+
+    ``rmse*``/``max_error*`` in m (``rmse`` = sqrt(mean |e|^2), ``max_error`` = max |e|; ``_after``:
+    samples at or after the transient), ``attitude_rmse_*`` rad (setpoint - true, yaw wrapped),
+    ``peak_tilt`` rad, ``peak_thrust`` N, ``saturation_fraction`` of inner-loop updates with the
+    mixer saturated, ``tilt_clamp_fraction`` of outer-loop updates clamped, the final adaptive
+    estimates, ``end_time`` s, ``completed`` (flew its whole duration) and ``failed`` (not
+    completed, or ``max_error_after`` > ``fail_distance`` m).
+    """
+    from quad_dynamics.core import Status
+    from quadsim.summary import summarize
+
+    s = summarize(result)
+    log = result.log
+    tr = default_transient(result.scenario.duration) if transient is None else transient
+    nan = math.nan
+    rmse = rmse_after = max_err = max_after = nan
+    if log.t:
+        t = np.asarray(log.t)
+        e = np.asarray(log.reference) - np.asarray(log.position)
+        n2 = np.einsum("ij,ij->i", e, e)
+        rmse = float(np.sqrt(np.mean(n2)))
+        max_err = float(np.sqrt(np.max(n2)))
+        after = n2[t >= tr - 1e-12]
+        if after.size:
+            rmse_after = float(np.sqrt(np.mean(after)))
+            max_after = float(np.sqrt(np.max(after)))
+    completed = result.status is Status.COMPLETED
+    failed = (not completed) or not (max_after <= fail_distance)
+    n_pos = len(log.t)
+    row = {
+        "completed": completed,
+        "failed": failed,
+        "status": result.status.value,
+        "end_time": result.end_time,
+        "rmse": rmse,
+        "rmse_x": s.position_rmse[0],
+        "rmse_y": s.position_rmse[1],
+        "rmse_z": s.position_rmse[2],
+        "rmse_after": rmse_after,
+        "max_error": max_err,
+        "max_error_after": max_after,
+        "attitude_rmse_roll": s.attitude_rmse[0],
+        "attitude_rmse_pitch": s.attitude_rmse[1],
+        "attitude_rmse_yaw": s.attitude_rmse[2],
+        "peak_tilt": s.peak_tilt,
+        "peak_thrust": s.peak_thrust,
+        "saturation_fraction": s.mixer_saturations / s.attitude_updates if s.attitude_updates else nan,
+        "tilt_clamp_fraction": s.tilt_clamps / n_pos if n_pos else nan,
+    }
+    for prefix, est in (("pos_estimate", s.position_estimate), ("att_estimate", s.attitude_estimate)):
+        for axis, value in zip("xyz", est, strict=True):
+            row[f"{prefix}_{axis}"] = float(value)
+    return row
+
+
+# --------------------------------------------------------------------------------------------
+# Running
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Task:
+    """Runs flown together by one worker: batched, or one after the other on ``fly``."""
+
+    indices: tuple[int, ...]
+    scenarios: tuple[Scenario, ...]
+    batched: bool
+    transient: float | None
+    fail_distance: float
+
+
+def fly_task(task: Task) -> list[dict]:
+    """The metric rows of a task's runs, in its order (top level: picklable for any executor)."""
+    if task.batched:
+        from quadsim.batch import fly_batch
+
+        results = fly_batch(list(task.scenarios))
+    else:
+        results = [fly(sc) for sc in task.scenarios]
+    return [run_metrics(r, task.transient, task.fail_distance) for r in results]
+
+
+def plan_tasks(
+    scenarios: Sequence[Scenario],
+    workers: int,
+    max_batch: int = MAX_BATCH,
+    transient: float | None = None,
+    fail_distance: float = 1.0,
+    min_batch: int = MIN_BATCH,
+) -> tuple[list[Task], dict[str, int]]:
+    """Cut the runs into tasks; also, per reason, how many runs cannot be batched."""
+    from quadsim.batch import structure, unsupported
+
+    groups: dict[Any, list[int]] = {}
+    alone: list[int] = []
+    reasons: dict[str, int] = {}
+    for i, sc in enumerate(scenarios):
+        why = unsupported(sc)
+        if why is None:
+            groups.setdefault(structure(sc), []).append(i)
+        else:
+            alone.append(i)
+            reasons[why] = reasons.get(why, 0) + 1
+    tasks: list[Task] = []
+    for members in list(groups.values()):
+        if len(members) < min_batch:  # a batch's fixed cost per step exceeds a few single flights
+            alone.extend(members)
+            continue
+        size = max(min_batch, min(max_batch, math.ceil(len(members) / max(workers, 1))))
+        for a in range(0, len(members), size):
+            idx = tuple(members[a : a + size])
+            tasks.append(Task(idx, tuple(scenarios[i] for i in idx), True, transient, fail_distance))
+    alone.sort()
+    for a in range(0, len(alone), 4):
+        idx = tuple(alone[a : a + 4])
+        tasks.append(Task(idx, tuple(scenarios[i] for i in idx), False, transient, fail_distance))
+    return tasks, reasons
+
+
+@dataclass
+class SweepResult:
+    """What a sweep measured."""
+
+    plan: SweepPlan
+    samples: list[dict[str, Any]]
+    rows: list[dict[str, Any]]
+    """Per run, in index order: the metrics of :func:`run_metrics`."""
+    wall_time: float
+    """s, sampling excluded."""
+    vehicle_steps: int
+    """Simulation steps flown, all runs."""
+    unbatched: dict[str, int] = field(default_factory=dict)
+    """Reason -> runs flown on the single-vehicle path."""
+    engine: str = "local"
+
+    @property
+    def runs_per_second(self) -> float:
+        return len(self.rows) / self.wall_time if self.wall_time > 0 else math.inf
+
+    @property
+    def vehicle_steps_per_second(self) -> float:
+        return self.vehicle_steps / self.wall_time if self.wall_time > 0 else math.inf
+
+
+def run_sweep(
+    plan: SweepPlan,
+    *,
+    workers: int = 1,
+    address: str | None = None,
+    max_batch: int = MAX_BATCH,
+    min_batch: int = MIN_BATCH,
+    progress: Callable[[int, int], None] | None = None,
+    connect_timeout: float = 10.0,
+) -> SweepResult:
+    """Sample, validate, then fly every run of ``plan``.
+
+    ``workers`` local processes (1: in this process), or the Dask distributed scheduler at
+    ``address`` (then ``workers`` only sets how the runs are cut: one task per worker and batch).
+    Groups of batchable runs smaller than ``min_batch`` fly one by one (faster below ~20).
+    ``progress(done, total)`` is called as tasks finish; ``connect_timeout`` (s) bounds the
+    wait for the scheduler.
+    """
+    if workers < 1:
+        raise SweepError(f"--workers: must be >= 1, got {workers}")
+    samples = plan.samples()
+    scenarios = plan.scenarios(samples)
+    tasks, reasons = plan_tasks(scenarios, workers, max_batch, plan.transient, plan.fail_distance, min_batch)
+    rows: list[dict | None] = [None] * len(scenarios)
+    done = 0
+    t0 = time.perf_counter()
+
+    def collect(task: Task, out: list[dict]) -> None:
+        nonlocal done
+        for i, row in zip(task.indices, out, strict=True):
+            rows[i] = row
+        done += len(task.indices)
+        if progress is not None:
+            progress(done, len(scenarios))
+
+    engine = "local"
+    if address is not None:
+        engine = f"dask {address}"
+        for task, out in _dask_map(address, tasks, connect_timeout):
+            collect(task, out)
+    elif workers == 1 or len(tasks) == 1:
+        for task in tasks:
+            collect(task, fly_task(task))
+    else:
+        import concurrent.futures as cf
+        import multiprocessing
+
+        ctx = multiprocessing.get_context("spawn")
+        with cf.ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=ctx) as pool:
+            futures = {pool.submit(fly_task, task): task for task in tasks}
+            for fut in cf.as_completed(futures):
+                collect(futures[fut], fut.result())
+    wall = time.perf_counter() - t0
+    final = [r for r in rows if r is not None]
+    assert len(final) == len(scenarios)
+    steps = sum(round(r["end_time"] / sc.dt) for r, sc in zip(final, scenarios, strict=True))
+    return SweepResult(plan, samples, final, wall, steps, reasons, engine)
+
+
+def _dask_map(address: str, tasks: list[Task], timeout: float) -> Iterable[tuple[Task, list[dict]]]:
+    try:
+        from distributed import Client
+    except ImportError:
+        raise SweepError(
+            "--address needs the optional dependency 'distributed' (pip install distributed)"
+        ) from None
+    try:
+        client = Client(address, timeout=timeout, set_as_default=False)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise SweepError(f"--address {address}: cannot reach a Dask scheduler: {exc}") from None
+    try:
+        futures = [client.submit(fly_task, task, pure=False) for task in tasks]
+        for task, fut in zip(tasks, futures, strict=True):  # in order: every task runs meanwhile
+            yield task, fut.result()
+    finally:
+        client.close()
+
+
+# --------------------------------------------------------------------------------------------
+# Statistics
+# --------------------------------------------------------------------------------------------
+
+
+def failure_rate(failed: int, n: int, z: float = 1.959964) -> dict[str, float]:
+    """Rate with its Wilson score interval (95 % by default)."""
+    if n == 0:
+        return {"rate": math.nan, "low": math.nan, "high": math.nan}
+    p = failed / n
+    denom = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return {"rate": p, "low": max(0.0, centre - half), "high": min(1.0, centre + half)}
+
+
+def statistics(rows: Sequence[Mapping[str, Any]], keys: Iterable[str] = SUMMARY_METRICS) -> dict[str, dict]:
+    """Per metric: count of finite values, mean, std, min, p5, p50, p95, max."""
+    out = {}
+    for key in keys:
+        v = np.array([float(r[key]) for r in rows], dtype=float)
+        v = v[np.isfinite(v)]
+        if v.size == 0:
+            out[key] = {"n": 0}
+            continue
+        p5, p50, p95 = np.percentile(v, [5, 50, 95])
+        out[key] = {
+            "n": int(v.size),
+            "mean": float(v.mean()),
+            "std": float(v.std(ddof=1)) if v.size > 1 else 0.0,
+            "min": float(v.min()),
+            "p5": float(p5),
+            "p50": float(p50),
+            "p95": float(p95),
+            "max": float(v.max()),
+        }
+    return out
+
+
+def failure_criterion(plan: SweepPlan, duration: float) -> str:
+    tr = default_transient(duration) if plan.transient is None else plan.transient
+    return (
+        f"a run fails when it does not fly its whole {duration:g} s (left the envelope) or when its "
+        f"position error |e| exceeds {plan.fail_distance:g} m after the first {tr:g} s"
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Files
+# --------------------------------------------------------------------------------------------
+
+
+def sample_columns(samples: Sequence[Mapping[str, Any]]) -> list[str]:
+    """Table columns of the samples: vector values become ``key[i]``."""
+    cols: list[str] = []
+    for key, value in samples[0].items() if samples else ():
+        cols.extend(f"{key}[{i}]" for i in range(len(value))) if isinstance(value, list) else cols.append(key)
+    return cols
+
+
+def _sample_cells(sample: Mapping[str, Any]) -> list[Any]:
+    cells: list[Any] = []
+    for value in sample.values():
+        cells.extend(value) if isinstance(value, list) else cells.append(value)
+    return cells
+
+
+def write_sweep(result: SweepResult, out: Path, *, figures: bool = True) -> dict[str, Path]:
+    """``runs.csv``, ``sweep.json`` (what rebuilds every run), ``summary.json`` and figures."""
+    out.mkdir(parents=True, exist_ok=True)
+    files: dict[str, Path] = {}
+    cols = ["index", *sample_columns(result.samples), *METRIC_KEYS]
+    path = out / "runs.csv"
+    with path.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(cols)
+        for i, (sample, row) in enumerate(zip(result.samples, result.rows, strict=True)):
+            w.writerow([i, *(_cell(c) for c in _sample_cells(sample)), *(_cell(row[k]) for k in METRIC_KEYS)])
+    files["runs"] = path
+    plan = result.plan
+    base, _, source = plan.base()
+    sweep = {"schema": SCHEMA, "plan": plan.to_json(), "source": source, "samples": result.samples}
+    files["sweep"] = _write_json(out / "sweep.json", sweep)
+    n = len(result.rows)
+    failed = sum(bool(r["failed"]) for r in result.rows)
+    summary = {
+        "scenario": base.name,
+        "controller": base.controller.type,
+        "runs": n,
+        "varies": [str(v) for v in plan.varies],
+        "seeds": "varied" if any(v.key == "seed" for v in plan.varies) else "base seed + run index",
+        "failure_criterion": failure_criterion(plan, base.duration),
+        "failed": failed,
+        "failure_rate": failure_rate(failed, n),
+        "statistics": statistics(result.rows),
+        "worst_runs": worst_runs(result.rows, 5),
+        "engine": result.engine,
+        "wall_time_s": result.wall_time,
+        "runs_per_second": result.runs_per_second,
+        "vehicle_steps": result.vehicle_steps,
+        "vehicle_steps_per_second": result.vehicle_steps_per_second,
+        "unbatched_runs": result.unbatched,
+    }
+    files["summary"] = _write_json(out / "summary.json", summary)
+    if figures:
+        from quadsim.sweep_figures import sweep_figures
+
+        files.update(sweep_figures(result, out))
+    return files
+
+
+def _cell(v: Any) -> Any:
+    if isinstance(v, float):
+        return repr(v)  # round-trips exactly
+    if isinstance(v, (list, dict)):
+        return json.dumps(v)
+    return v
+
+
+def _write_json(path: Path, data: Any) -> Path:
+    path.write_text(json.dumps(data, indent=1, allow_nan=True) + "\n", encoding="utf-8")
+    return path
+
+
+def worst_runs(rows: Sequence[Mapping[str, Any]], n: int, key: str = "rmse_after") -> list[int]:
+    """Indices of the ``n`` worst runs: failed first, then by ``key`` (NaN worst)."""
+
+    def badness(i: int) -> tuple[bool, float]:
+        v = float(rows[i][key])
+        return (bool(rows[i]["failed"]), math.inf if math.isnan(v) else v)
+
+    return sorted(range(len(rows)), key=badness, reverse=True)[:n]
+
+
+def load_sweep(directory: str | Path) -> tuple[SweepPlan, list[dict[str, Any]], list[dict[str, str]]]:
+    """A written sweep: its plan, samples and table rows (strings as in the CSV)."""
+    d = Path(directory)
+    try:
+        data = json.loads((d / "sweep.json").read_text(encoding="utf-8"))
+        with (d / "runs.csv").open(newline="", encoding="utf-8") as fh:
+            table = list(csv.DictReader(fh))
+    except FileNotFoundError as exc:
+        raise SweepError(f"{d}: not a sweep directory (missing {Path(exc.filename).name})") from None
+    except (OSError, json.JSONDecodeError, csv.Error) as exc:
+        raise SweepError(f"{d}: unreadable sweep: {exc}") from None
+    if not isinstance(data, dict) or data.get("schema") != SCHEMA:
+        raise SweepError(f"{d / 'sweep.json'}: not a sweep file of schema {SCHEMA}")
+    try:
+        plan = SweepPlan.from_json(data["plan"])
+        samples = list(data["samples"])
+    except (KeyError, TypeError) as exc:
+        raise SweepError(f"{d / 'sweep.json'}: malformed: {exc}") from None
+    if len(samples) != plan.runs or len(table) != plan.runs:
+        raise SweepError(f"{d}: {plan.runs} runs planned, {len(samples)} samples, {len(table)} table rows")
+    return plan, samples, table
+
+
+def compare_row(row: Mapping[str, Any], table_row: Mapping[str, str]) -> dict[str, float]:
+    """|difference| per numeric metric between a re-flown run and its table row (NaN = NaN)."""
+    out = {}
+    for key in METRIC_KEYS:
+        a = row[key]
+        b = table_row[key]
+        if isinstance(a, (bool, str)):
+            out[key] = 0.0 if str(a) == b else math.inf
+            continue
+        fa, fb = float(a), float(b)
+        out[key] = 0.0 if (math.isnan(fa) and math.isnan(fb)) or fa == fb else abs(fa - fb)
+    return out
+
+
+def cpu_workers() -> int:
+    """Default worker count: the CPUs this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)

@@ -1,0 +1,339 @@
+"""quadsim.batch: the vectorised flight equals the single-vehicle direct loop, value for value.
+
+Every comparison is against :func:`quadsim.flight.fly` on the same scenario: the logged samples
+(t, position, reference, euler, setpoint, thrust) to 1e-9 absolute (they are in fact bit for bit
+equal, which the shipped-scenario tests also assert), the counters, final estimates, status and
+end step exactly.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import re
+
+import numpy as np
+import pytest
+
+from quad_dynamics.core import EnvelopeParams, Status
+from quad_dynamics.plant import MotorParams
+from quadsim import batch
+from quadsim.batch import BatchError, fly_batch, structure, unsupported
+from quadsim.flight import FlightResult, fly
+from quadsim.scenario import load_raw, load_scenario, scenario_from_mapping
+from quadsim.summary import summarize
+
+FEASIBLE = "paper-sim-feasible"
+TOL = 1e-9
+_FIELDS = ("t", "position", "reference", "euler", "setpoint", "thrust")
+
+
+def _assert_same(a: FlightResult, b: FlightResult, exact: bool = False) -> None:
+    """b (batched) equals a (fly): status, steps, counters exactly; samples to TOL (or bitwise)."""
+    assert b.scenario is a.scenario
+    assert (b.status, b.steps, b.end_time) == (a.status, a.steps, a.end_time)
+    la, lb = a.log, b.log
+    for name in _FIELDS:
+        x, y = np.asarray(getattr(la, name), float), np.asarray(getattr(lb, name), float)
+        assert x.shape == y.shape, name
+        if x.size:
+            assert np.max(np.abs(x - y)) <= TOL, name
+        if exact:
+            assert getattr(la, name) == getattr(lb, name), name
+    assert (lb.tilt_clamps, lb.mixer_saturations, lb.attitude_updates) == (
+        la.tilt_clamps,
+        la.mixer_saturations,
+        la.attitude_updates,
+    )
+    np.testing.assert_allclose(lb.pos_estimate, la.pos_estimate, rtol=0.0, atol=TOL)
+    np.testing.assert_allclose(lb.att_estimate, la.att_estimate, rtol=0.0, atol=TOL)
+
+
+def _sample(rng: np.random.Generator, i: int, duration: float, name: str = FEASIBLE, **opts) -> object:
+    """A perturbed copy of ``name``: mass, inertia, disturbance amplitude and frequency, wind,
+    gains, nominal mass, noise std, seed; options: ``pd``, ``payload`` (on every 3rd sample),
+    ``envelope`` (max_distance), ``overrides`` (dotted key -> value on the mapping)."""
+    data, src = load_raw(name)
+    d = copy.deepcopy(data)
+    d["duration"] = duration
+    v = d["plant"]["vehicle"]
+    v["mass"] = float(v["mass"] * rng.uniform(0.8, 1.2))
+    f = rng.uniform(0.8, 1.2)
+    ix, iy, iz = v["inertia"]
+    v["inertia"] = [ix * f, iy * f, float(iz * f * rng.uniform(0.9, 1.0))]  # keeps ix + iy >= iz
+    env = d["environment"]
+    env["force"]["terms"][2]["amplitude"] = float(rng.uniform(0.0, 3.5))
+    env["force"]["terms"][0]["offset"] = float(rng.uniform(-0.5, 0.5))
+    env["torque"]["terms"][0]["frequency_hz"] = float(rng.uniform(0.2, 0.6))
+    env["wind"]["mean"] = [float(2.0 + rng.normal()) for _ in range(3)]
+    c = d["controller"]
+    c["position"]["kp"] = [float(25.0 * rng.uniform(0.8, 1.2)) for _ in range(3)]
+    c["attitude"]["kd"] = [float(50.0 * rng.uniform(0.8, 1.2)) for _ in range(3)]
+    c["nominal"]["mass"] = float(c["nominal"]["mass"] * rng.uniform(0.9, 1.1))
+    d["sensors"]["measured"]["velocity_noise_std"] = float(rng.uniform(0.0, 0.05))
+    d["seed"] = int(rng.integers(0, 10_000))
+    if opts.get("payload") and i % 3 == 0:
+        d["plant"]["payload"] = {
+            "enabled": True,
+            "time": 1.0 + 0.013 * i,
+            "mass": 0.6,
+            "inertia": [0.01, 0.01, 0.02],
+        }
+    if opts.get("pd"):
+        c["type"] = "pd"
+    if opts.get("envelope") is not None:
+        d["envelope"] = {"max_distance": opts["envelope"]}
+    for key, value in opts.get("overrides", {}).items():
+        node = d
+        *path, last = key.split(".")
+        for part in path:
+            node = node.setdefault(part, {})
+        node[last] = value
+    return scenario_from_mapping(d, src)
+
+
+# ------------------------------------------------------------------ the shipped scenarios
+
+
+@pytest.mark.parametrize(("name", "duration"), [(FEASIBLE, 3.0), ("hover", 3.0)])
+def test_shipped_scenario_equals_fly_bit_for_bit(name: str, duration: float) -> None:
+    sc = load_scenario(name, duration=duration)
+    (b,) = fly_batch([sc])
+    a = fly(sc)
+    _assert_same(a, b, exact=True)
+    assert b.status is Status.COMPLETED and b.steps == sc.steps
+    assert len(b.log.t) == sc.steps // 10 and b.log.mixer_saturations == a.log.mixer_saturations
+    sa, sb = summarize(a), summarize(b)
+    assert dataclasses.replace(sb, wall_time=0.0, real_time_factor=0.0) == dataclasses.replace(
+        sa, wall_time=0.0, real_time_factor=0.0
+    )
+
+
+def test_paper_sim_diverges_at_the_same_step() -> None:
+    """The printed study leaves the envelope at ~8.3 s: same status, same step, same log."""
+    sc = load_scenario("paper-sim")
+    (b,) = fly_batch([sc])
+    a = fly(sc)
+    assert a.status is not Status.COMPLETED and 8.0 < a.end_time < 8.6
+    _assert_same(a, b, exact=True)
+
+
+# ------------------------------------------------------------------ perturbed batches
+
+
+@pytest.mark.parametrize("pd", [False, True], ids=["adaptive", "pd"])
+def test_perturbed_batch_equals_fly_per_sample(pd: bool) -> None:
+    rng = np.random.default_rng(11 if pd else 7)
+    scs = [_sample(rng, i, 3.0, pd=pd, payload=True) for i in range(9)]
+    assert len({structure(s) for s in scs}) == 1
+    assert len({s.plant.vehicle.mass for s in scs}) == 9  # really different vehicles
+    results = fly_batch(scs)
+    assert len(results) == 9
+    assert len({r.wall_time for r in results}) == 1 and results[0].wall_time > 0.0
+    logs = [r.log.position[-1] for r in results]
+    assert len(set(logs)) == 9  # the vehicles flew differently
+    for sc, b in zip(scs, results, strict=True):
+        _assert_same(fly(sc), b)
+        if pd:
+            assert b.log.pos_estimate == (0.0, 0.0, 0.0) and b.log.att_estimate == (0.0, 0.0, 0.0)
+        else:
+            assert max(b.log.pos_estimate) > 0.0
+
+
+def test_vehicles_stopping_at_different_steps() -> None:
+    """Vehicles that leave their envelope stop there with their own status; the others fly on."""
+    rng = np.random.default_rng(3)
+    limits = [0.9, None, 1.05, None, 1.2, None, 0.95, 1.3]
+    scs = [_sample(rng, i, 3.0, envelope=d) for i, d in enumerate(limits)]
+    results = fly_batch(scs)
+    stopped = [r.steps for r in results if r.status is Status.FLYAWAY]
+    assert len(set(stopped)) >= 3 and all(s < 3000 for s in stopped)
+    assert [r.status is Status.COMPLETED for r in results] == [d is None for d in limits]
+    for sc, b in zip(scs, results, strict=True):
+        a = fly(sc)
+        _assert_same(a, b)
+        assert len(b.log.t) == math.ceil(a.steps / 10)
+
+
+def test_one_mixed_batch_equals_each_sample_batched_alone() -> None:
+    """No cross-talk: a vehicle's numbers do not depend on its companions (or on their stops)."""
+    rng = np.random.default_rng(5)
+    scs = [_sample(rng, i, 1.5, payload=True, envelope=(0.6 if i == 1 else None)) for i in range(4)]
+    together = fly_batch(scs)
+    assert together[1].status is Status.FLYAWAY
+    for sc, b in zip(scs, together, strict=True):
+        (alone,) = fly_batch([sc])
+        assert (alone.status, alone.steps) == (b.status, b.steps)
+        for name in _FIELDS:
+            assert getattr(alone.log, name) == getattr(b.log, name)
+        assert alone.log.pos_estimate == b.log.pos_estimate
+
+
+VARIANTS = {
+    "decimations": {
+        "sensors.measured.rate_hz": 250.0,
+        "controller.attitude.rate": 500.0,
+        "controller.position.rate": 50.0,
+    },
+    "desired-yaw-no-filter-sign": {
+        "controller.position.mapping_yaw": "desired",
+        "controller.attitude.filter_frequency": 0.0,
+        "controller.position.adaptive.boundary_layer": 0.0,
+        "controller.attitude.adaptive.boundary_layer": 0.0,
+        "controller.attitude.adaptive.robust_sign": "printed",
+        "controller.position.adaptive.shape": "scalar",
+    },
+    "terms-gusts-no-lag-circle": {
+        "environment.force": {
+            "terms": [
+                {"kind": "constant", "axis": "all", "value": 0.3},
+                {"kind": "step", "axis": "x", "t0": 0.6, "value": 2.0},
+                {"kind": "impulse", "axis": "y", "t0": 0.8, "width": 0.05, "value": 20.0},
+                {"kind": "ramp", "axis": "z", "t0": 0.2, "t1": 1.2, "v0": -1.0, "v1": 1.5},
+                {"kind": "sine", "axis": "all", "amplitude": 0.5, "frequency_hz": 1.3, "phase": 0.2},
+            ]
+        },
+        "environment.wind.gusts": {"terms": [{"kind": "step", "axis": "x", "t0": 0.7, "value": 1.0}]},
+        "plant.motor.lag_enabled": False,
+        "reference": {
+            "kind": "circle",
+            "radius": 0.5,
+            "t_ramp": 1.0,
+            "envelope_rate": 5.0,
+            "yaw_follows_velocity": True,
+        },
+    },
+    "no-limits-no-ground-takeoff": {
+        "plant.motor.limits_enabled": False,
+        "controller.attitude.mixer_limits": False,
+        "plant.ground": False,
+        "plant.inertia_drift.enabled": False,
+        "plant.air_angular_velocity": [0.1, -0.2, 0.3],
+        "plant.initial": {"position": [0.1, -0.1, 0.2], "yaw": 0.3},
+        "reference": {
+            "kind": "takeoff_land",
+            "t_wait": 0.1,
+            "height": 0.8,
+            "t_climb": 0.6,
+            "t_hover": 0.2,
+            "t_descend": 0.5,
+        },
+    },
+}
+
+
+@pytest.mark.parametrize("variant", list(VARIANTS))
+def test_structural_variants_equal_fly(variant: str) -> None:
+    rng = np.random.default_rng(len(variant))
+    scs = [_sample(rng, i, 1.5, payload=True, overrides=VARIANTS[variant]) for i in range(3)]
+    for sc, b in zip(scs, fly_batch(scs), strict=True):
+        _assert_same(fly(sc), b)
+
+
+# ------------------------------------------------------------------ structure and errors
+
+
+def test_structure_ignores_per_vehicle_numbers_and_names_the_switches() -> None:
+    rng = np.random.default_rng(1)
+    a, b = _sample(rng, 0, 2.0), _sample(rng, 3, 2.0, payload=True)
+    assert a.plant.vehicle.mass != b.plant.vehicle.mass and b.plant.payload.enabled
+    assert structure(a) == structure(b) and hash(structure(a)) == hash(structure(b))
+    cases = {
+        "controller.type": {"controller.type": "pd"},
+        "plant.motor.lag_enabled": {"plant.motor.lag_enabled": False},
+        "duration": {"duration": 2.5},
+        "environment.force.terms": {"environment.force": {"terms": [{"kind": "step", "t0": 1.0}]}},
+        "controller.position.rate": {"controller.position.rate": 50.0},
+        "reference": {"reference": {"kind": "hover"}},
+    }
+    for key, overrides in cases.items():
+        c = _sample(rng, 1, 2.0, overrides=overrides)
+        assert structure(c) != structure(a)
+        with pytest.raises(BatchError, match=rf"^{key}: scenario 1 "):
+            fly_batch([a, c])
+
+
+def _with(sc: object, **changes: object) -> object:
+    return dataclasses.replace(sc, **changes)  # type: ignore[type-var]
+
+
+def test_unsupported_names_the_key() -> None:
+    sc = load_scenario(FEASIBLE, duration=1.0)
+    assert unsupported(sc) is None
+    cases = {
+        "sensors.measured.source: mocap is not batched": ["sensors.measured.source=mocap"],
+        "sensors.measured.source: gps_baro is not batched": ["sensors.measured.source=gps_baro"],
+        "sensors.measured.enabled": ["sensors.measured.enabled=false"],
+        "environment.wind.turbulence: Dryden turbulence is not batched": [
+            "environment.wind.turbulence={sigma_u: 1.0}"
+        ],
+        "environment.force.terms[1].kind: random terms are not batched": [
+            "environment.force={terms: [{kind: constant, value: 1.0}, {kind: random, low: -1, high: 1}]}"
+        ],
+        "environment.wind.gusts.terms[0].kind: random": ["environment.wind.gusts={terms: [{kind: random}]}"],
+    }
+    for reason, overrides in cases.items():
+        s = load_scenario(FEASIBLE, overrides, duration=1.0)
+        why = unsupported(s)
+        assert why is not None and why.startswith(reason), why
+        with pytest.raises(BatchError, match=r"^" + re.escape(reason.split(":")[0]) + r": .*\(scenario 1, "):
+            fly_batch([sc, s])
+    se3 = _with(sc, controller=_with(sc.controller, type="se3"))
+    assert unsupported(se3) == "controller.type: se3 is not batched"
+
+
+def test_unknown_fields_off_their_default_are_reported(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A field this module does not reproduce is fine at its default and reported otherwise."""
+    monkeypatch.setitem(batch._KNOWN_FIELDS, MotorParams, frozenset(("lag_enabled", "limits_enabled")))
+    sc = load_scenario(FEASIBLE, duration=1.0)
+    assert sc.plant.motor.time_constant == MotorParams().time_constant
+    assert unsupported(sc) is None
+    lagged = load_scenario(FEASIBLE, ["plant.motor.time_constant=0.03"], duration=1.0)
+    assert unsupported(lagged) == "plant.motor.time_constant is not batched"
+
+    @dataclasses.dataclass(frozen=True)
+    class Envelope2(EnvelopeParams):
+        max_tilt: float = 1.0
+
+    other = _with(sc, envelope=Envelope2())
+    assert unsupported(other) == "envelope: Envelope2 is not batched"
+
+
+def test_empty_batch() -> None:
+    assert fly_batch([]) == []
+
+
+# ------------------------------------------------------------------ the element-wise functions
+
+
+def _bits(x: np.ndarray) -> np.ndarray:
+    return np.asarray(x, dtype=np.float64).view(np.int64)
+
+
+def test_remainder_is_math_remainder_bit_for_bit() -> None:
+    rng = np.random.default_rng(0)
+    tp = 2.0 * math.pi
+    edge = [0.0, -0.0, math.pi, -math.pi, tp, -tp, 2 * tp, -2 * tp, 3 * math.pi, -3 * math.pi, 5 * math.pi]
+    edge += [math.nextafter(math.pi, 0.0), math.nextafter(math.pi, 4.0), math.nextafter(-math.pi, 0.0)]
+    edge += [math.nextafter(tp, 0.0), math.nextafter(-tp, 0.0), 1e-300, -1e-300, 1e6 + 0.1, -7e5, math.nan]
+    x = np.concatenate((rng.uniform(-20.0, 20.0, 20_000), rng.uniform(-1e-3, 1e-3, 1000), edge))
+    got = batch._remainder_2pi(x)
+    want = np.array([math.remainder(v, tp) for v in x.tolist()])
+    finite = ~np.isnan(want)
+    assert np.array_equal(_bits(got[finite]), _bits(want[finite]))
+    assert np.isnan(got[~finite]).all()
+
+
+def test_transcendentals_round_like_libm() -> None:
+    """The batched sin/cos/asin/atan2 give math's floats (numpy's own arcsin/arctan2 do not here)."""
+    rng = np.random.default_rng(2)
+    x = rng.uniform(-30.0, 30.0, 5000)
+    y = rng.uniform(-1.0, 1.0, 5000)
+    z = rng.uniform(-1.0, 1.0, 5000)
+    assert np.array_equal(_bits(batch._sin(x)), _bits([math.sin(v) for v in x.tolist()]))
+    assert np.array_equal(_bits(batch._cos(x)), _bits([math.cos(v) for v in x.tolist()]))
+    assert np.array_equal(_bits(batch._asin(y)), _bits([math.asin(v) for v in y.tolist()]))
+    want = [math.atan2(a, b) for a, b in zip(y.tolist(), z.tolist(), strict=True)]
+    assert np.array_equal(_bits(batch._atan2(y, z)), _bits(want))
+    assert batch._atan2(y.reshape(50, 100), z.reshape(50, 100)).shape == (50, 100)
