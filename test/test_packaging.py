@@ -130,7 +130,8 @@ def test_setup_py(pkg: str, monkeypatch: pytest.MonkeyPatch) -> None:
     assert kw["zip_safe"] is True
     assert (kw["maintainer"], kw["maintainer_email"]) == MAINTAINER
     assert kw["description"] == (root.findtext("description") or "").strip()
-    assert kw["extras_require"] == {"test": ["pytest"]}
+    optional = {"quadsim": {"distributed": ["distributed"]}}  # quadsim sweep --address (Dask)
+    assert kw["extras_require"] == {"test": ["pytest"], **optional.get(pkg, {})}
     # The package and its subpackages, never the test directory.
     packages = kw["packages"]
     assert pkg in packages

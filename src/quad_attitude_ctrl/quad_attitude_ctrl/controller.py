@@ -53,6 +53,10 @@ class AttitudeCtrlParams(Params):
     """Damping ratio of the command filter."""
     mixer_limits: bool = False
     """Saturate rotor speeds to the nominal vehicle's limits, with priorities."""
+    idle_at_zero_thrust: bool = False
+    """A thrust setpoint of 0 (a landed vehicle, ``controller.position.ground_idle``) commands no
+    torque and holds the adaptive estimate: every rotor at its minimum speed (0 without
+    ``mixer_limits``). Off: the law keeps commanding torques."""
 
     def validate(self) -> None:
         check_len(self, "kp", 3)
@@ -176,6 +180,16 @@ class AttitudeController:
         e3 = (xd[0] - phi, xd[1] - theta, math.remainder(xd[2] - psi, 2.0 * math.pi))
         e4 = (dxd[0] - dphi, dxd[1] - dth, dxd[2] - dpsi)
         bound = self.bound
+        u1 = thrust.thrust
+        if u1 <= 0.0 and prm.idle_at_zero_thrust:  # landed: rotors idle, estimate held
+            mix = self.mixer.mix(0.0, 0.0, 0.0, 0.0)
+            return AttitudeOutput(
+                RotorSpeeds(stamp_ns, mix.speeds),
+                WrenchCmd(stamp_ns, 0.0, (0.0, 0.0, 0.0)),
+                Adaptation(stamp_ns, bound.estimate),
+                mix,
+                e3,
+            )
         s = bound.sliding(e3, e4)
         rob = bound.robust(s)
         kp, kd = prm.kp, prm.kd
@@ -187,7 +201,6 @@ class AttitudeController:
         u2 = ix * (v0 - st * v2)
         u3 = iy * (cf * v1 + ct * sf * v2)
         u4 = iz * (-sf * v1 + cf * ct * v2)
-        u1 = thrust.thrust
         mix = self.mixer.mix(u1, u2, u3, u4)
         return AttitudeOutput(
             RotorSpeeds(stamp_ns, mix.speeds),

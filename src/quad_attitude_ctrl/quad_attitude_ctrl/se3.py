@@ -172,6 +172,8 @@ class Se3AttitudeController:
         psi = math.atan2(r10, r00)
         e3 = (phd - phi, thd - theta, math.remainder(psd - psi, 2.0 * math.pi))
         u1 = thrust.thrust
+        if u1 <= 0.0 and self.loop.idle_at_zero_thrust:  # landed: rotors idle, no torque
+            u2 = u3 = u4 = 0.0
         mix = self.mixer.mix(u1, u2, u3, u4)
         return AttitudeOutput(
             RotorSpeeds(stamp_ns, mix.speeds),

@@ -207,3 +207,22 @@ def test_command_filter_yaw_takes_the_short_way() -> None:
     for _ in range(50):
         out = update(ctrl, (0.0, 0.0, 3.1), setpoint=(0.0, 0.0, -3.1))
         assert 0.0 <= out.attitude_error[2] < 0.0832
+
+
+# ------------------------------------------------------------------ landed state (idle_at_zero_thrust)
+
+
+def test_zero_thrust_idles_every_rotor_and_holds_the_estimate() -> None:
+    v = VehicleParams(min_rotor_speed=100.0, max_rotor_speed=950.0)
+    prm = AttitudeCtrlParams(mixer_limits=True, idle_at_zero_thrust=True, adaptive=AdaptiveParams(gamma=10.0))
+    ctrl = AttitudeController(prm, v)
+    tilted = Odom(0, (0.0, 0.0, 0.0), quat_from_euler(0.1, -0.05, 0.2), (0.0, 0.0, 0.0), (0.3, 0.0, 0.0))
+    sp = AttitudeSetpoint(0, (0.0, 0.0, 0.0))
+    before = ctrl.bound.estimate
+    out = ctrl.update(0, tilted, sp, ThrustSetpoint(0, 0.0))
+    assert out.motor.speeds == (100.0, 100.0, 100.0, 100.0)
+    assert out.wrench.torque == (0.0, 0.0, 0.0) and ctrl.bound.estimate == before
+    # the same errors with the idle off: torques, so the rotors leave their minimum
+    plain = AttitudeController(AttitudeCtrlParams(mixer_limits=True, adaptive=AdaptiveParams(gamma=10.0)), v)
+    out = plain.update(0, tilted, sp, ThrustSetpoint(0, 0.0))
+    assert max(out.motor.speeds) > 100.0 and any(abs(t) > 0 for t in out.wrench.torque)

@@ -35,7 +35,14 @@ from quad_common.params import ParameterError, Params, check_len, check_nonneg, 
 from quad_common.vehicle import VehicleParams
 from quad_common.wire import Adaptation, AttitudeSetpoint, Odom, ReferencePoint, ThrustSetpoint
 
-__all__ = ["PositionController", "PositionCtrlParams", "PositionOutput", "arcsin_mapping"]
+__all__ = [
+    "PositionController",
+    "PositionCtrlParams",
+    "PositionOutput",
+    "arcsin_mapping",
+    "idle_output",
+    "landed",
+]
 
 
 @dataclass(frozen=True)
@@ -58,6 +65,14 @@ class PositionCtrlParams(Params):
     mapping_yaw: Literal["desired", "measured"] = "desired"
     """Yaw used in the arcsin mapping: ``desired`` psi_d (the paper) or the ``measured`` yaw, which
     keeps the thrust pointing the right way while the yaw loop lags or saturates."""
+    ground_idle: bool = False
+    """Landed state (not in the paper): while the reference is on the ground and not rising
+    (z_d <= ``ground_idle_height``, dz_d <= 0) and the measured altitude is below
+    ``ground_idle_height``, command zero thrust and a level attitude (psi_d kept) and hold the
+    adaptive estimate; the attitude loop's mixer then clamps every rotor to its minimum (idle)
+    speed. Off: the law keeps asking for about m g on the ground."""
+    ground_idle_height: float = 0.02
+    """Altitude below which the vehicle counts as on the ground for ``ground_idle``, m."""
 
     def validate(self) -> None:
         for name in ("kp", "kd", "k1"):
@@ -68,6 +83,27 @@ class PositionCtrlParams(Params):
         check_range(self, "rate", 0.0, 1e5, lo_open=True)
         check_range(self, "max_tilt", 0.0, 0.5 * math.pi, lo_open=True, hi_open=True)
         check_range(self, "min_vertical_force", 0.0, 1.0, lo_open=True)
+        check_range(self, "ground_idle_height", 0.0, 10.0)
+
+
+def landed(prm: PositionCtrlParams, odom: Odom, ref: ReferencePoint) -> bool:
+    """The ``ground_idle`` condition: on (or just above) the ground with a grounded, non-rising reference."""
+    h = prm.ground_idle_height
+    return prm.ground_idle and ref.position[2] <= h and ref.velocity[2] <= 0.0 and odom.position[2] < h
+
+
+def idle_output(stamp_ns: int, ref: ReferencePoint, odom: Odom, estimate: Vec3) -> PositionOutput:
+    """What a landed vehicle publishes: zero thrust, level attitude at psi_d, the held estimate."""
+    rw, rz = ref.orientation[0], ref.orientation[3]
+    psi_d = (2.0 * math.atan2(rz, rw) + math.pi) % (2.0 * math.pi) - math.pi
+    pd, p = ref.position, odom.position
+    return PositionOutput(
+        AttitudeSetpoint(stamp_ns, (0.0, 0.0, psi_d)),
+        ThrustSetpoint(stamp_ns, 0.0),
+        Adaptation(stamp_ns, estimate),
+        False,
+        (pd[0] - p[0], pd[1] - p[1], pd[2] - p[2]),
+    )
 
 
 class PositionOutput(NamedTuple):
@@ -127,6 +163,8 @@ class PositionController:
     def update(self, stamp_ns: int, odom: Odom, ref: ReferencePoint) -> PositionOutput:
         """One outer-loop step at ``stamp_ns`` from the latest measured state and reference."""
         prm = self.params
+        if prm.ground_idle and landed(prm, odom, ref):
+            return idle_output(stamp_ns, ref, odom, self.bound.estimate)
         m = self.nominal.mass
         g = self.nominal.gravity
         qw, qx, qy, qz = odom.orientation

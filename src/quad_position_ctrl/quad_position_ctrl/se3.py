@@ -37,7 +37,7 @@ from quad_common.frames import Mat3, Vec3, euler_from_matrix
 from quad_common.params import ParameterError, Params, check_len, check_range
 from quad_common.vehicle import VehicleParams
 from quad_common.wire import Adaptation, AttitudeSetpoint, Odom, ReferencePoint, ThrustSetpoint
-from quad_position_ctrl.controller import PositionCtrlParams, PositionOutput
+from quad_position_ctrl.controller import PositionCtrlParams, PositionOutput, idle_output, landed
 
 __all__ = ["Se3PositionController", "Se3PositionParams", "desired_rotation"]
 
@@ -113,6 +113,8 @@ class Se3PositionController:
         ``position_error`` is x_d - x (the paper loop's e1 sign), m.
         """
         prm = self.params
+        if self.loop.ground_idle and landed(self.loop, odom, ref):
+            return idle_output(stamp_ns, ref, odom, _ZERO3)
         m = self.nominal.mass
         g = self.nominal.gravity
         qw, qx, qy, qz = odom.orientation

@@ -251,3 +251,49 @@ def test_closed_loop_pd_sag_and_robust_removal() -> None:
     )
     assert est_p[2] == 35.0
     assert err_p > 1.5 * 1.1772
+
+
+# ------------------------------------------------------------------ landed state (ground_idle)
+
+
+def _ground_odom(z: float) -> Odom:
+    return Odom(0, (0.1, -0.2, z), (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+
+
+def _ground_ref(z: float, vz: float, yaw: float = 0.7) -> ReferencePoint:
+    q = quat_from_euler(0.0, 0.0, yaw)
+    return ReferencePoint(0, (0.0, 0.0, z), q, (0.0, 0.0, vz), (0.0, 0.0, 0.0), 0.0, 0.0)
+
+
+def test_landed_vehicle_gets_zero_thrust_level_attitude_and_a_held_estimate() -> None:
+    prm = PositionCtrlParams(ground_idle=True, adaptive=AdaptiveParams(gamma=10.0, shape="per_axis"))
+    ctrl = PositionController(prm, VehicleParams())
+    ctrl.bound.keep((0.3, 0.2, 1.5), True)
+    before = ctrl.bound.estimate
+    out = ctrl.update(0, _ground_odom(0.005), _ground_ref(0.0, 0.0))
+    assert out.thrust.thrust == 0.0
+    assert out.attitude.angles == pytest.approx((0.0, 0.0, 0.7))
+    assert ctrl.bound.estimate == before == out.adaptation.estimate
+    assert out.position_error == pytest.approx((-0.1, 0.2, -0.005))
+
+
+@pytest.mark.parametrize(
+    ("z", "ref_z", "ref_vz"),
+    [(0.05, 0.0, 0.0), (0.005, 0.1, 0.0), (0.005, 0.0, 0.01)],
+    ids=["vehicle above 2 cm", "reference above ground", "reference rising"],
+)
+def test_not_landed_flies_the_law(z: float, ref_z: float, ref_vz: float) -> None:
+    prm = PositionCtrlParams(ground_idle=True)
+    plain = PositionController(PositionCtrlParams(), VehicleParams())
+    idle = PositionController(prm, VehicleParams())
+    a = idle.update(0, _ground_odom(z), _ground_ref(ref_z, ref_vz))
+    b = plain.update(0, _ground_odom(z), _ground_ref(ref_z, ref_vz))
+    assert a.thrust.thrust == b.thrust.thrust > 0.0 and a.attitude == b.attitude
+
+
+def test_without_ground_idle_the_law_asks_for_weight_on_the_ground() -> None:
+    out = PositionController(PositionCtrlParams(), VehicleParams()).update(
+        0, _ground_odom(0.0), _ground_ref(0.0, 0.0)
+    )
+    v = VehicleParams()
+    assert out.thrust.thrust > 0.5 * v.mass * v.gravity

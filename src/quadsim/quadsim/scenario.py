@@ -93,6 +93,14 @@ class ControllerParams(Params):
     se3: Se3Gains = field(default_factory=Se3Gains)
     """Gains of ``type: se3``."""
 
+    def validate(self) -> None:
+        if self.position.ground_idle and not self.attitude.idle_at_zero_thrust:
+            raise ParameterError(
+                "attitude.idle_at_zero_thrust",
+                "must be true when position.ground_idle is (else the landed vehicle's rotors keep "
+                "turning at the speeds of the attitude law's torques)",
+            )
+
     @property
     def law(self) -> Literal["paper", "se3"]:
         """The control law both nodes run: ``se3`` for ``type: se3``, else ``paper``."""
