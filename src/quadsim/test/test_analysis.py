@@ -248,7 +248,8 @@ def test_effort_of_constant_thrust_and_torque(tmp_path: Path) -> None:
 
 
 def test_saturation_tilt_clamp_and_adaptation_with_the_scenario(tmp_path: Path) -> None:
-    sc = load_scenario("paper-sim-feasible")  # nominal rotor limits [100, 950] rad/s, max_tilt 0.6
+    # nominal rotor limits [100, 950] rad/s, max_tilt 0.6; position bounds set to [0, 3] (x, y) here
+    sc = load_scenario("paper-sim-feasible", ["controller.position.adaptive.maximum=[3.0, 3.0, 35.0]"])
     assert sc.controller.nominal.max_rotor_speed == 950.0 and sc.controller.nominal.min_rotor_speed == 100.0
     assert sc.controller.position.max_tilt == 0.6
 

@@ -14,11 +14,19 @@
 #   rotor authority; the translational wind [2, 2, 2] m/s is kept.
 # - motor lag (20 ms) and rotor-speed limits [100, 950] rad/s on (~2.6x hover thrust), with the
 #   prioritising mixer; starts on the ground.
-# - adaptation: per-axis bound estimates with projection to [0, 3] (x, y) and [0, 35] (z) m/s^2 and
+# - adaptation: per-axis bound estimates with projection to [0, 15] (x, y) and [0, 35] (z) m/s^2 and
 #   [0, 2] rad/s^2 (attitude), Gamma 1000 / 100 and a boundary layer eps = 0.02; the printed scalar
 #   estimate with Gamma = 1 grows too slowly to matter in 20 s and chatters (paper-notes). Inside the
 #   layer the robust term is a gain theta/eps on S: with the 20 ms motor lag, eps below ~0.015 makes
 #   the altitude loop ring (the price: a residual altitude error of eps (needed/theta_max) / p12).
+#   The x, y bounds are sized to what those axes must absorb, in the nominal model's m/s^2: the mass
+#   error (m - m_nom)/m_nom |a_d| = 3 x 1 m/s^2, the force disturbance 4 N / 1.25 kg = 3.2 and the
+#   wind drag L w / m_nom = 3.2 (x) and 8 (y), i.e. 9.4 (x) and 14.2 (y): 15 for both. Bounds of 3
+#   (before) saturated within seconds and left adaptive no better than PD in x after the transient
+#   (RMSE t > 5 s 0.21 m against PD's 0.19). Measured now (adaptive / PD): RMSE 0.40 / 0.44,
+#   0.54 / 0.61, 0.31 / 0.73 m (x, y, z) over the whole run, 0.12 / 0.19, 0.22 / 0.36, 0.32 / 0.78
+#   m after 5 s; the first 3 s (lift-off while the reference circle opens) are rotor- and tilt-
+#   saturated alike for both controllers, so x over the whole run improves only ~10 %.
 # - the arcsin mapping uses the measured yaw: with real yaw authority the 1 rad yaw step takes ~2 s,
 #   and mapping with psi_d would point the thrust the wrong way meanwhile.
 # - k1 = L/m_nom: the printed 25 leaves the position loop almost undamped (kd - (k1 - L/m) = 0.4).
@@ -69,7 +77,7 @@ controller:
     k1: [1.6, 4.0, 4.8]
     max_tilt: 0.6
     mapping_yaw: measured
-    adaptive: {gamma: 1000.0, shape: per_axis, boundary_layer: 0.02, maximum: [3.0, 3.0, 35.0]}
+    adaptive: {gamma: 1000.0, shape: per_axis, boundary_layer: 0.02, maximum: [15.0, 15.0, 35.0]}
   attitude:
     rate: 1000.0
     kp: [50.0, 50.0, 50.0]

@@ -1,0 +1,264 @@
+"""Every shipped scenario flies, its key claim holds with numbers, and the node graph reproduces it.
+
+The claims are those the scenario headers state (the paper's experiments, figs. 8-14, and the
+disturbed hover and payload cases); the closed forms are those of a PD law without integral term
+and of the robust adaptive term inside its boundary layer, where it is the gain theta/eps on
+S = p12 e1 + p22 e2 (quad_common.adaptive).
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.util
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from quad_common.adaptive import sliding_weights
+from quad_dynamics.core import Status
+from quadsim.flight import FlightResult, fly
+from quadsim.record import BagSink
+from quadsim.scenario import ScenarioError, load_scenario, shipped_scenarios
+from quadsim.summary import summarize
+
+CONTROLLERS = ("adaptive", "pd")
+DIVERGES = {"paper-sim"}
+"""Shipped scenarios that are expected to leave the envelope (the printed study, paper-notes)."""
+
+
+@functools.cache
+def _graph_helpers():
+    """test_graph's ``_run`` (the CLI in a subprocess) and ``_payloads`` (a bag's messages by topic)."""
+    path = Path(__file__).with_name("test_graph.py")
+    spec = importlib.util.spec_from_file_location("_test_graph_helpers", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module._run, module._payloads
+
+
+class _Recorder:
+    """Keeps the ground-truth odometry and rotor speeds of every step."""
+
+    def __init__(self) -> None:
+        self.odom: list = []
+        self.rotors: list = []
+
+    def write(self, key: str, stamp_ns: int, value: object) -> None:
+        if key == "gt_odom":
+            self.odom.append(value)
+        elif key == "gt_rotors":
+            self.rotors.append(value)
+
+
+@functools.cache
+def _flight(name: str, controller: str) -> FlightResult:
+    return fly(load_scenario(name, controller=controller))
+
+
+@functools.cache
+def _recorded(name: str, controller: str) -> tuple[FlightResult, _Recorder]:
+    rec = _Recorder()
+    return fly(load_scenario(name, controller=controller), sink=rec), rec
+
+
+def _series(result: FlightResult) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(t s, reference minus position m, true Euler angles rad, attitude setpoint rad) per position step."""
+    log = result.log
+    return (
+        np.asarray(log.t),
+        np.asarray(log.reference) - np.asarray(log.position),
+        np.asarray(log.euler),
+        np.asarray(log.setpoint),
+    )
+
+
+def _robust_gain(name: str, axis: int) -> float:
+    """theta_max p12 / eps of the position loop on ``axis``: the adaptive term's gain on e1 (1/s^2)."""
+    sc = load_scenario(name)
+    pos = sc.controller.position
+    p12, _ = sliding_weights(pos.kp, pos.kd, pos.adaptive.lyapunov_weight)
+    return pos.adaptive.maximum[axis] * p12[axis] / pos.adaptive.boundary_layer
+
+
+# ------------------------------------------------------------------------------ every scenario
+
+
+@pytest.mark.parametrize("controller", CONTROLLERS)
+@pytest.mark.parametrize("name", sorted(shipped_scenarios()))
+def test_every_shipped_scenario_flies_its_whole_duration(name: str, controller: str) -> None:
+    result = _flight(name, controller)
+    assert np.all(np.isfinite(np.asarray(result.log.position)))
+    if name in DIVERGES:
+        assert result.status in (Status.OVERSPEED, Status.FLYAWAY, Status.OVERSPIN)
+        assert 0.0 < result.end_time < result.scenario.duration
+        return
+    assert result.status is Status.COMPLETED
+    assert result.steps == result.scenario.steps
+    assert result.end_time == pytest.approx(result.scenario.duration)
+
+
+@pytest.mark.parametrize("name", sorted(shipped_scenarios()))
+def test_single_mode_graph_reproduces_the_direct_loop(tmp_path: Path, name: str) -> None:
+    """0.5 s of each scenario: the node graph in one process writes the direct loop's bag, message
+    for message (sensor noise, wind, disturbances and controllers included)."""
+    run, payloads = _graph_helpers()
+    duration = 0.5
+    sc = load_scenario(name, duration=duration)
+    with BagSink(tmp_path / "direct", sc) as sink:
+        fly(sc, sink=sink)
+    bag = str(tmp_path / "single")
+    out = run("run", name, "--duration", str(duration), "--mode", "single", "--quiet", "--bag", bag)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "mode single: completed" in out.stdout
+    direct = payloads(tmp_path / "direct")
+    assert len(direct["/quad/ground_truth/odom"]) == sc.steps
+    assert payloads(tmp_path / "single") == direct
+
+
+# ------------------------------------------------------------------------------ figs. 8-10
+
+
+# (axis, push time, next push on that axis or the end of the run), s
+INDOOR_PUSHES = (
+    (0, 9.0, 13.0),
+    (0, 13.0, 20.0),
+    (1, 9.0, 13.0),
+    (1, 13.0, 20.0),
+    (2, 13.0, 17.0),
+    (2, 17.0, 20.0),
+)
+
+
+@pytest.mark.parametrize("controller", CONTROLLERS)
+def test_indoor_attitude_returns_within_005_rad_after_each_push(controller: str) -> None:
+    """Each torque pulse moves the angle (roll and pitch peak above 0.08 rad, yaw above 0.06 rad at
+    13 s); from 1 s (roll, pitch) or 1.5 s (yaw: 5 rad/s^2 of authority) after the pulse to the
+    next one the angle stays within 0.05 rad. Before the first push, within 0.03 rad."""
+    t, _, euler, _ = _series(_flight("indoor-attitude", controller))
+    quiet = (t >= 5.0) & (t < 9.0)
+    assert np.abs(euler[quiet]).max() < 0.03
+    for axis, t0, t_next in INDOOR_PUSHES:
+        push = (t >= t0) & (t < t0 + 0.5)
+        peak = np.abs(euler[push, axis]).max()
+        if axis < 2:
+            assert peak > 0.08, (axis, t0, peak)
+        elif t0 == 13.0:
+            assert peak > 0.06, (axis, t0, peak)
+        after = (t >= t0 + (1.0 if axis < 2 else 1.5)) & (t < t_next)
+        assert np.abs(euler[after, axis]).max() < 0.05, (axis, t0)
+
+
+# ------------------------------------------------------------------------------ figs. 11-13
+
+
+@pytest.mark.parametrize("controller", CONTROLLERS)
+def test_outdoor_attitude_stays_near_its_lean_in_wind(controller: str) -> None:
+    """After take-off (t >= 5 s): attitude tracking RMS below 0.06 rad (roll, pitch) and 0.01 rad
+    (yaw), roll and pitch within 0.08 rad (std) of their mean lean and never beyond 0.35 rad; the
+    5 m/s x wind is there (mean pitch below -0.08 rad: the vehicle leans into it)."""
+    t, _, euler, setpoint = _series(_flight("outdoor-wind", controller))
+    m = t >= 5.0
+    err = setpoint[m] - euler[m]
+    err[:, 2] = np.remainder(err[:, 2] + math.pi, 2.0 * math.pi) - math.pi
+    rms = np.sqrt(np.mean(err**2, axis=0))
+    assert rms[0] < 0.06 and rms[1] < 0.06 and rms[2] < 0.01, rms
+    assert np.all(euler[m, :2].std(axis=0) < 0.08)
+    assert np.abs(euler[m, :2]).max() < 0.35
+    assert np.abs(euler[m, 2]).max() < 0.02
+    assert euler[m, 1].mean() < -0.08
+
+
+# ------------------------------------------------------------------------------ fig. 14
+
+
+@pytest.mark.parametrize("controller", CONTROLLERS)
+def test_takeoff_land_tracks_and_ends_on_the_ground(controller: str) -> None:
+    """Flight (1-12 s) within 1 cm (x, y) and 2.5 cm (z) of the reference, hover at 1.5 m within
+    1 cm; the last 3 s on the ground: z below 0.02 m, speed below 0.06 m/s (it hops: see the idle
+    test below)."""
+    result, rec = _recorded("takeoff-land", controller)
+    t, e, _, _ = _series(result)
+    flight = (t > 1.0) & (t < 12.0)
+    assert np.abs(e[flight, :2]).max() < 0.01
+    assert np.abs(e[flight, 2]).max() < 0.025
+    hover = (t >= 5.0) & (t < 9.0)
+    z = np.asarray(result.log.position)[hover, 2]
+    assert np.abs(z - 1.5).max() < 0.01
+    last = rec.odom[-3000:]
+    assert max(o.position[2] for o in last) < 0.02
+    assert max(math.hypot(*o.linear_velocity) for o in last) < 0.06
+    assert rec.odom[-1].position[2] < 0.02
+
+
+@pytest.mark.parametrize("controller", CONTROLLERS)
+def test_takeoff_land_idles_the_rotors_once_landed(controller: str) -> None:
+    """The last second on the ground: every rotor within 10 % of the 100 rad/s idle speed."""
+    result, rec = _recorded("takeoff-land", controller)
+    idle = result.scenario.plant.vehicle.min_rotor_speed
+    assert max(max(r.speeds) for r in rec.rotors[-1000:]) < 1.1 * idle
+
+
+# ------------------------------------------------------------------------------ disturbed hover
+
+
+def test_hover_disturbed_holds_with_the_closed_form_offsets():
+    """20-25 s, every disturbance acting: PD's altitude error is F / (m kp) (3 N step), adaptive's
+    F / (m (kp + theta_max p12 / eps)) with its z estimate at the bound; adaptive holds every axis
+    within 0.06 m (PD 0.1 m) and its y and z offsets are below 0.75 and 0.65 of PD's."""
+    name = "hover-disturbed"
+    sc = load_scenario(name)
+    kp, m, force = sc.controller.position.kp[2], sc.controller.nominal.mass, 3.0
+    mean = {}
+    for c, band in (("pd", 0.1), ("adaptive", 0.06)):
+        result = _flight(name, c)
+        t, e, _, _ = _series(result)
+        w = t >= 20.0
+        assert np.abs(e[w]).max() < band, c
+        mean[c] = e[w].mean(axis=0)
+    assert mean["pd"][2] == pytest.approx(force / (m * kp), rel=0.05)
+    assert mean["adaptive"][2] == pytest.approx(force / (m * (kp + _robust_gain(name, 2))), rel=0.1)
+    assert _flight(name, "adaptive").log.pos_estimate[2] == sc.controller.position.adaptive.maximum[2]
+    assert abs(mean["adaptive"][1]) < 0.75 * abs(mean["pd"][1])
+    assert abs(mean["adaptive"][2]) < 0.65 * abs(mean["pd"][2])
+
+
+def test_payload_step_sags_by_the_closed_forms():
+    """Before the 0.5 kg payload (6-8 s) both hold within 1 cm; over 15-20 s PD settles
+    dm g / (m_nom kp) low and adaptive dm g / (m_nom (kp + theta_max p12 / eps)), x and y within
+    1 cm."""
+    name = "payload-step"
+    sc = load_scenario(name)
+    dm, m, g = sc.plant.payload.mass, sc.controller.nominal.mass, sc.plant.vehicle.gravity
+    kp = sc.controller.position.kp[2]
+    expected = {"pd": dm * g / (m * kp), "adaptive": dm * g / (m * (kp + _robust_gain(name, 2)))}
+    for c, sag in expected.items():
+        t, e, _, _ = _series(_flight(name, c))
+        before = (t >= 6.0) & (t < 8.0)
+        assert np.abs(e[before]).max() < 0.01, c
+        w = t >= 15.0
+        assert e[w, 2].mean() == pytest.approx(sag, rel=0.05), c
+        assert np.abs(e[w, :2]).max() < 0.01, c
+    assert expected["adaptive"] < 0.6 * expected["pd"]
+
+
+# ------------------------------------------------------------------------------ figs. 2-7, feasible
+
+
+def test_paper_sim_feasible_adaptive_tracks_better_than_pd_on_every_axis():
+    """Position RMSE: adaptive below PD on each axis over the whole run, and below 0.7 of PD's after
+    the lift-off transient (t > 5 s)."""
+    ad, pd = _flight("paper-sim-feasible", "adaptive"), _flight("paper-sim-feasible", "pd")
+    whole_ad, whole_pd = summarize(ad).position_rmse, summarize(pd).position_rmse
+    assert all(a < p for a, p in zip(whole_ad, whole_pd, strict=True)), (whole_ad, whole_pd)
+    late = []
+    for result in (ad, pd):
+        t, e, _, _ = _series(result)
+        late.append(np.sqrt(np.mean(e[t > 5.0] ** 2, axis=0)))
+    assert np.all(late[0] < 0.7 * late[1]), late
+
+
+def test_ground_idle_without_the_attitude_idle_is_refused_naming_the_key():
+    with pytest.raises(ScenarioError, match=r"controller\.attitude\.idle_at_zero_thrust: must be true"):
+        load_scenario("hover", ["controller.position.ground_idle=true"])
