@@ -59,6 +59,7 @@ class BareDynamics(_Bare):
             self.publisher(key)
         self.k = 0
         self.exit_code = 0
+        self.last_published_ns = -1
         # The same flow control as the real plant: at most recorder_window steps ahead of the
         # recorder's acknowledgement (else the recorder, not in the loop, falls behind and loses).
         self.window = _p(self, "recorder_window", 0)
@@ -101,6 +102,7 @@ class BareDynamics(_Bare):
             self.publish("gt_accel", Accel(s, Z3))
         self.publish("gt_rotors", RotorSpeeds(s, (0.0, 0.0, 0.0, 0.0)))
         self.publish("gt_disturbance", Disturbance(s, Z3, Z3))
+        self.last_published_ns = s
 
     def compute(self, step: Step) -> None:
         self.k += 1

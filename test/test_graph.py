@@ -235,3 +235,17 @@ def test_free_running_flies_at_the_asked_pace(tmp_path: Path) -> None:
     p = last.pose.pose.position
     assert math.dist((p.x, p.y, p.z), (0.0, 0.0, 1.0)) < 0.05
     assert wall > 3.0 / 2.0  # paced: 3 s of flight at 2x real time take at least 1.5 s
+
+
+@pytest.mark.parametrize("duration", ["0.502", "0.503"])
+def test_single_mode_ends_at_the_last_step_whatever_the_sensor_phase(tmp_path: Path, duration: str) -> None:
+    """Regression: with the measured state at the IMU's 333 Hz (decimation 3), a run of 503 steps
+    ((steps - 1) mod 3 = 1) was judged by the recorder's newest stamp when the plant finished; in
+    one executor the recorder had not been served the last step yet, and the run 'ended at
+    0.501 s'. The verdict now takes the plant's last published step and the bag equals direct."""
+    common = ["hover", "--duration", duration, "--quiet", "--set", "sensors.measured.source=mocap"]
+    common += ["--set", "sensors.measured.rate_hz=null"]
+    for mode in ("single", "direct"):
+        out = _run("run", *common, "--mode", mode, "--bag", str(tmp_path / mode))
+        assert out.returncode == 0, out.stdout + out.stderr
+    assert _payloads(tmp_path / "single") == _payloads(tmp_path / "direct")

@@ -93,6 +93,8 @@ class DynamicsNode(GraphNode):
         if self.accel_n:
             self.publisher("gt_accel")
         self.status = Status.RUNNING
+        self.last_published_ns = -1
+        """Stamp of the last ground truth published, ns (-1: none yet)."""
         self.exit_code = 0
         self._held_cmd = _ZERO4
         if self.lockstep:
@@ -166,6 +168,7 @@ class DynamicsNode(GraphNode):
             self.publish("gt_accel", Accel(stamp, core.acceleration()))
         self.publish("gt_rotors", core.rotor_speeds())
         self.publish("gt_disturbance", core.disturbance())
+        self.last_published_ns = stamp
 
     def _on_progress(self, msg: Clock) -> None:
         self._acked_k = (msg.clock.sec * 1_000_000_000 + msg.clock.nanosec) // self.step_ns

@@ -551,7 +551,9 @@ def _run_single(run: GraphRun, plan: _Plan, classes: dict[str, Any] | None) -> N
             executor.spin_once(timeout_sec=0.05)
             plan.tick(run, recorder)
         run.wall_time = time.monotonic() - plan.wall0 if plan.wall0 is not None else 0.0
-        final_ns = recorder.clock_ns
+        # The plant's last published step, not the recorder's newest: in one executor the
+        # recorder may not have been served the last messages yet when the plant finishes.
+        final_ns = max(recorder.clock_ns, dyn.last_published_ns)
         if dyn.done:
             run.status = "completed" if dyn.exit_code == 0 else "left the envelope"
             if dyn.exit_code:
