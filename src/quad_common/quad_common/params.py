@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import functools
 import math
 import types
 import typing
@@ -195,6 +196,15 @@ def _convert(tp: Any, value: Any, key: str) -> Any:
     raise ParameterError(key, f"unsupported parameter type {_type_name(tp)}")
 
 
+@functools.cache
+def _schema(cls: type) -> tuple[dict[str, Any], dict[str, dataclasses.Field]]:
+    """The resolved annotations and init fields of a dataclass (resolving string annotations
+    costs ~0.15 ms per class: a sweep builds thousands of scenarios)."""
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}  # type: ignore[arg-type]
+    return hints, fields
+
+
 def from_mapping(cls: type[T], data: Mapping[str, Any]) -> T:
     """Build the parameter dataclass ``cls`` from ``data``.
 
@@ -205,8 +215,7 @@ def from_mapping(cls: type[T], data: Mapping[str, Any]) -> T:
     """
     if not isinstance(data, Mapping):
         raise ParameterError("", f"must be a mapping, got {type(data).__name__}")
-    hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}  # type: ignore[arg-type]
+    hints, fields = _schema(cls)
     unknown = [k for k in data if k not in fields]
     if unknown:
         raise ParameterError(str(unknown[0]), f"unknown key (known: {', '.join(sorted(fields))})")

@@ -338,7 +338,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         if args.seed is not None:
             plan = dataclasses.replace(plan, overrides=(*plan.overrides, f"seed={args.seed}"))
         base, _, _ = plan.base()
-        plan.scenarios()  # every sample valid before anything flies or is written
+        scenarios = plan.scenarios()  # every sample valid before anything flies or is written
     except (SweepError, ScenarioError) as exc:
         print(f"quadsim: {exc}", file=sys.stderr)
         return EXIT_USAGE
@@ -354,7 +354,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             print(f"\r {done} of {total} runs", end="", file=sys.stderr, flush=True)
 
     try:
-        result = run_sweep(plan, workers=workers, address=args.address, progress=progress)
+        result = run_sweep(
+            plan, workers=workers, address=args.address, progress=progress, scenarios=scenarios
+        )
     except SweepError as exc:
         print(f"quadsim: {exc}", file=sys.stderr)
         return EXIT_USAGE

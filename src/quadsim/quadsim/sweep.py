@@ -517,6 +517,8 @@ class SweepResult:
     unbatched: dict[str, int] = field(default_factory=dict)
     """Reason -> runs flown on the single-vehicle path."""
     engine: str = "local"
+    scenarios: list[Scenario] = field(default_factory=list)
+    """Every run's scenario, in index order."""
 
     @property
     def runs_per_second(self) -> float:
@@ -536,6 +538,7 @@ def run_sweep(
     min_batch: int = MIN_BATCH,
     progress: Callable[[int, int], None] | None = None,
     connect_timeout: float = 10.0,
+    scenarios: Sequence[Scenario] | None = None,
 ) -> SweepResult:
     """Sample, validate, then fly every run of ``plan``.
 
@@ -543,12 +546,15 @@ def run_sweep(
     ``address`` (then ``workers`` only sets how the runs are cut: one task per worker and batch).
     Groups of batchable runs smaller than ``min_batch`` fly one by one (faster below ~20).
     ``progress(done, total)`` is called as tasks finish; ``connect_timeout`` (s) bounds the
-    wait for the scheduler.
+    wait for the scheduler. ``scenarios``: the plan's, already built by ``plan.scenarios()``.
     """
     if workers < 1:
         raise SweepError(f"--workers: must be >= 1, got {workers}")
     samples = plan.samples()
-    scenarios = plan.scenarios(samples)
+    if scenarios is None:
+        scenarios = plan.scenarios(samples)
+    elif len(scenarios) != plan.runs:
+        raise SweepError(f"{len(scenarios)} scenarios given for {plan.runs} runs")
     tasks, reasons = plan_tasks(scenarios, workers, max_batch, plan.transient, plan.fail_distance, min_batch)
     rows: list[dict | None] = [None] * len(scenarios)
     done = 0
@@ -583,7 +589,7 @@ def run_sweep(
     final = [r for r in rows if r is not None]
     assert len(final) == len(scenarios)
     steps = sum(round(r["end_time"] / sc.dt) for r, sc in zip(final, scenarios, strict=True))
-    return SweepResult(plan, samples, final, wall, steps, reasons, engine)
+    return SweepResult(plan, samples, final, wall, steps, reasons, engine, list(scenarios))
 
 
 def _dask_map(address: str, tasks: list[Task], timeout: float) -> Iterable[tuple[Task, list[dict]]]:

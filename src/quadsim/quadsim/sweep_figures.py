@@ -101,7 +101,7 @@ def sweep_figures(result: SweepResult, out: Path) -> dict[str, Path]:
         files["sensitivity"] = _save(fig, out / "sensitivity.png")
 
     worst = worst_runs(rows, WORST)
-    scenarios = result.plan.scenarios(result.samples)
+    scenarios = result.scenarios or result.plan.scenarios(result.samples)
     fig = Figure(figsize=(8.0, 3.2))
     fig.subplots_adjust(left=0.09, right=0.98, bottom=0.16, top=0.88)
     ax = fig.add_subplot(1, 1, 1)
