@@ -262,3 +262,15 @@ def test_paper_sim_feasible_adaptive_tracks_better_than_pd_on_every_axis():
 def test_ground_idle_without_the_attitude_idle_is_refused_naming_the_key():
     with pytest.raises(ScenarioError, match=r"controller\.attitude\.idle_at_zero_thrust: must be true"):
         load_scenario("hover", ["controller.position.ground_idle=true"])
+
+
+@pytest.mark.parametrize("name", sorted(set(shipped_scenarios()) - set(DIVERGES)))
+def test_se3_flies_every_flyable_scenario_with_its_gains(name: str) -> None:
+    """The SE(3) baseline with each file's se3 gains (the paper loop's poles per axis) flies the
+    whole run with every attitude RMSE below 0.15 rad (0.012-0.10 measured)."""
+    from quadsim.sweep import run_metrics
+
+    result = _flight(name, "se3")
+    assert result.status is Status.COMPLETED
+    m = run_metrics(result)
+    assert max(m["attitude_rmse_roll"], m["attitude_rmse_pitch"], m["attitude_rmse_yaw"]) < 0.15

@@ -236,7 +236,8 @@ def test_position_ctrl_names_and_kinds():
         "rate", "kp", "kd", "k1",
         "adaptive.enabled", "adaptive.gamma", "adaptive.lyapunov_weight", "adaptive.shape",
         "adaptive.boundary_layer", "adaptive.robust_sign", "adaptive.initial", "adaptive.minimum",
-        "adaptive.maximum", "max_tilt", "min_vertical_force", "mapping_yaw", "ground_idle", "ground_idle_height",
+        "adaptive.maximum", "max_tilt", "min_vertical_force", "mapping_yaw",
+        "ground_idle", "ground_idle_height",
     ]  # fmt: skip
     kinds = {p.name: p.kind for p in flat}
     assert kinds["rate"] is Kind.DOUBLE and kinds["kp"] is Kind.DOUBLE_ARRAY

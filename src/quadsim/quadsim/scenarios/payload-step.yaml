@@ -54,3 +54,7 @@ controller:
     filter_frequency: 20.0
     mixer_limits: true
     adaptive: {gamma: 1000.0, shape: per_axis, boundary_layer: 0.01, maximum: [25.0, 25.0, 25.0]}
+  # --controller se3: the same closed-loop poles per axis as the paper loop's gains above.
+  se3:
+    position: {kx: [6.25, 6.25, 25.0], kv: [6.25, 6.25, 25.0]}
+    attitude: {kR: [50.0, 50.0, 50.0], kOm: [50.0, 50.0, 50.0]}
