@@ -9,6 +9,11 @@ from __future__ import annotations
 
 import os
 import sys
+from pathlib import Path
+
+# test/graph_helpers.py is shared by the cross-package tests (pytest's importlib mode does not
+# put test directories on sys.path).
+sys.path.insert(0, str(Path(__file__).resolve().parent / "test"))
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "OFF")
 os.environ.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")

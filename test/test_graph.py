@@ -6,18 +6,15 @@ two runs at once never see each other's traffic.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import signal
 import subprocess
-import sys
 import time
-from collections import defaultdict
-from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+from graph_helpers import QUADSIM, long_run_stopped_by, payloads, run_cli
 
 from quad_common.topics import CONTRACT, resolve
 from quadsim.bag import BagReader
@@ -25,19 +22,6 @@ from quadsim.graph import topic_decimations
 from quadsim.scenario import load_scenario
 
 DURATION = 4.0
-QUADSIM = [sys.executable, "-m", "quadsim.cli"]
-
-
-def _run(*args: str, timeout: float = 240.0) -> subprocess.CompletedProcess:
-    return subprocess.run([*QUADSIM, *args], capture_output=True, text=True, timeout=timeout, check=False)
-
-
-def _payloads(bag: Path) -> dict[str, list[tuple[int, bytes]]]:
-    out: dict[str, list[tuple[int, bytes]]] = defaultdict(list)
-    with BagReader(bag) as reader:
-        for topic, _type, stamp, data in reader.messages():
-            out[topic].append((stamp, bytes(data)))
-    return {t: sorted(v) for t, v in out.items()}
 
 
 @pytest.fixture(scope="module")
@@ -60,9 +44,9 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     for p, out in zip(procs, outs, strict=True):
         assert p.returncode == 0, out
         assert "mode processes: completed" in out
-    single = _run("run", *common, "--mode", "single", "--bag", str(bags["single"]))
+    single = run_cli("run", *common, "--mode", "single", "--bag", str(bags["single"]))
     assert single.returncode == 0, single.stdout + single.stderr
-    direct = _run("run", *common, "--mode", "direct", "--bag", str(bags["direct"]))
+    direct = run_cli("run", *common, "--mode", "direct", "--bag", str(bags["direct"]))
     assert direct.returncode == 0, direct.stdout + direct.stderr
     return bags
 
@@ -90,9 +74,9 @@ def test_every_contract_topic_at_its_rate_read_by_rosbags(runs: dict[str, Path])
 
 
 def test_graph_modes_reproduce_the_direct_loop_message_for_message(runs: dict[str, Path]) -> None:
-    direct = _payloads(runs["direct"])
+    direct = payloads(runs["direct"])
     for mode in ("processes_a", "processes_b", "single"):
-        assert _payloads(runs[mode]) == direct, mode
+        assert payloads(runs[mode]) == direct, mode
 
 
 def test_ground_truth_positions_match_direct_to_1e9(runs: dict[str, Path]) -> None:
@@ -125,10 +109,10 @@ def test_se3_controller_in_single_mode_reproduces_the_direct_loop(tmp_path: Path
 
     common = ["hover", "--duration", "1.0", "--controller", "se3", "--quiet"]
     for mode in ("single", "direct"):
-        out = _run("run", *common, "--mode", mode, "--bag", str(tmp_path / mode))
+        out = run_cli("run", *common, "--mode", mode, "--bag", str(tmp_path / mode))
         assert out.returncode == 0, out.stdout + out.stderr
-    direct = _payloads(tmp_path / "direct")
-    assert _payloads(tmp_path / "single") == direct
+    direct = payloads(tmp_path / "direct")
+    assert payloads(tmp_path / "single") == direct
     with BagReader(tmp_path / "single") as reader:
         assert reader.custom_data["quadsim.controller"] == "se3"
         thrust = [
@@ -148,55 +132,8 @@ def test_bag_records_the_mode_and_the_scenario(runs: dict[str, Path]) -> None:
     assert custom["quadsim.scenario_name"] == "hover"
 
 
-def _wait_until_started(proc: subprocess.Popen) -> list[str]:
-    """Read the launcher's output until it says simulated time has started (blocking reads: the
-    event itself, no polling); returns the lines read."""
-    lines = []
-    for line in proc.stdout:  # type: ignore[union-attr]
-        lines.append(line)
-        if line.startswith("time started"):
-            return lines
-    raise AssertionError("the launcher ended before time started:\n" + "".join(lines))
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    return True
-
-
-def _long_run_stopped_by(tmp_path: Path, stop: Callable[[subprocess.Popen, dict], None]):
-    """Start a 60 s hover through the launcher, call ``stop(proc, pids)`` once time has started,
-    and return (exit code, output, s from the stop to the launcher's exit, bag path), after checking
-    that no node outlived the launcher (which is killed if it outlives the test)."""
-    bag, logs = tmp_path / "bag", tmp_path / "logs"
-    proc = subprocess.Popen(
-        [*QUADSIM, "run", "hover", "--duration", "60", "--quiet", "--bag", str(bag), "--log-dir", str(logs)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
-    try:
-        _wait_until_started(proc)
-        pids = json.loads((logs / "pids.json").read_text())
-        t_stop = time.monotonic()
-        stop(proc, pids)
-        out, _ = proc.communicate(timeout=60)
-        elapsed = time.monotonic() - t_stop
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    for name, pid in pids.items():
-        if name != "launcher":
-            assert not _alive(pid), f"{name} (pid {pid}) survived the launcher"
-    return proc.returncode, out, elapsed, bag
-
-
 def test_a_node_killed_mid_run_fails_the_run_and_leaves_a_readable_bag(tmp_path: Path) -> None:
-    code, out, elapsed, bag = _long_run_stopped_by(
+    code, out, elapsed, bag = long_run_stopped_by(
         tmp_path, lambda _proc, pids: os.kill(pids["attitude_ctrl_node"], signal.SIGKILL)
     )
     assert code == 1, out
@@ -209,7 +146,7 @@ def test_a_node_killed_mid_run_fails_the_run_and_leaves_a_readable_bag(tmp_path:
 
 
 def test_sigint_to_the_launcher_stops_everything_and_closes_the_bag(tmp_path: Path) -> None:
-    code, out, _elapsed, bag = _long_run_stopped_by(
+    code, out, _elapsed, bag = long_run_stopped_by(
         tmp_path, lambda proc, _pids: proc.send_signal(signal.SIGINT)
     )
     assert code == 130, out
@@ -223,7 +160,7 @@ def test_free_running_flies_at_the_asked_pace(tmp_path: Path) -> None:
     """--rtf: the plant steps on a wall timer, controllers on each new odom; not deterministic,
     so only the flight is checked (hover reaches and holds 1 m) and that it was paced."""
     t0 = time.monotonic()
-    out = _run("run", "hover", "--duration", "3", "--mode", "single", "--rtf", "2.0", "--quiet",
+    out = run_cli("run", "hover", "--duration", "3", "--mode", "single", "--rtf", "2.0", "--quiet",
                "--bag", str(tmp_path / "free"))  # fmt: skip
     wall = time.monotonic() - t0
     assert out.returncode == 0, out.stdout + out.stderr
@@ -246,6 +183,6 @@ def test_single_mode_ends_at_the_last_step_whatever_the_sensor_phase(tmp_path: P
     common = ["hover", "--duration", duration, "--quiet", "--set", "sensors.measured.source=mocap"]
     common += ["--set", "sensors.measured.rate_hz=null"]
     for mode in ("single", "direct"):
-        out = _run("run", *common, "--mode", mode, "--bag", str(tmp_path / mode))
+        out = run_cli("run", *common, "--mode", mode, "--bag", str(tmp_path / mode))
         assert out.returncode == 0, out.stdout + out.stderr
-    assert _payloads(tmp_path / "single") == _payloads(tmp_path / "direct")
+    assert payloads(tmp_path / "single") == payloads(tmp_path / "direct")

@@ -9,12 +9,12 @@ S = p12 e1 + p22 e2 (quad_common.adaptive).
 from __future__ import annotations
 
 import functools
-import importlib.util
 import math
 from pathlib import Path
 
 import numpy as np
 import pytest
+from graph_helpers import payloads, run_cli
 
 from quad_common.adaptive import sliding_weights
 from quad_dynamics.core import Status
@@ -26,16 +26,6 @@ from quadsim.summary import summarize
 CONTROLLERS = ("adaptive", "pd")
 DIVERGES = {"paper-sim"}
 """Shipped scenarios that are expected to leave the envelope (the printed study, paper-notes)."""
-
-
-@functools.cache
-def _graph_helpers():
-    """test_graph's ``_run`` (the CLI in a subprocess) and ``_payloads`` (a bag's messages by topic)."""
-    path = Path(__file__).with_name("test_graph.py")
-    spec = importlib.util.spec_from_file_location("_test_graph_helpers", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module._run, module._payloads
 
 
 class _Recorder:
@@ -103,13 +93,12 @@ def test_every_shipped_scenario_flies_its_whole_duration(name: str, controller: 
 def test_single_mode_graph_reproduces_the_direct_loop(tmp_path: Path, name: str) -> None:
     """0.5 s of each scenario: the node graph in one process writes the direct loop's bag, message
     for message (sensor noise, wind, disturbances and controllers included)."""
-    run, payloads = _graph_helpers()
     duration = 0.5
     sc = load_scenario(name, duration=duration)
     with BagSink(tmp_path / "direct", sc) as sink:
         fly(sc, sink=sink)
     bag = str(tmp_path / "single")
-    out = run("run", name, "--duration", str(duration), "--mode", "single", "--quiet", "--bag", bag)
+    out = run_cli("run", name, "--duration", str(duration), "--mode", "single", "--quiet", "--bag", bag)
     assert out.returncode == 0, out.stdout + out.stderr
     assert "mode single: completed" in out.stdout
     direct = payloads(tmp_path / "direct")

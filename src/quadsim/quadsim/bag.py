@@ -74,6 +74,7 @@ __all__ = [
     "BagFormatError",
     "BagPathError",
     "BagReader",
+    "BagWriteError",
     "BagWriter",
     "CdrError",
     "MessageTypeError",
@@ -114,6 +115,11 @@ class BagFormatError(BagError, ValueError):
 
 class BagClosedError(BagError, ValueError):
     """The writer is closed."""
+
+
+class BagWriteError(BagError, OSError):
+    """Writing the bag file failed (disk full, file too large, I/O error): the writer has closed
+    its file and accepts nothing more; the bag is readable up to its last complete chunk."""
 
 
 class TopicError(BagError, ValueError):
@@ -470,6 +476,8 @@ class BagWriter:
                 exc.errno, f"cannot create bag file: {exc.strerror}", str(self.mcap_path)
             ) from None
         self._file = open(fd, "wb", buffering=0)  # noqa: SIM115 - closed in close()
+        self.failed: BagWriteError | None = None
+        """Set when a write failed (the writer is then closed)."""
         self._pos = 0
         self._crc = 0
 
@@ -537,13 +545,27 @@ class BagWriter:
 
     def _write(self, data: bytes | bytearray) -> None:
         view = memoryview(data)
-        while view:
-            n = self._file.write(view)
-            if n is None:  # pragma: no cover - non-blocking files only
-                continue
-            view = view[n:]
+        try:
+            while view:
+                n = self._file.write(view)
+                if n is None:  # pragma: no cover - non-blocking files only
+                    continue
+                view = view[n:]
+        except OSError as exc:
+            self._fail(exc)
         self._crc = zlib.crc32(data, self._crc)
         self._pos += len(data)
+
+    def _fail(self, exc: OSError) -> None:
+        """A write failed: close the file (what is on disk stays readable up to its last complete
+        chunk), refuse everything from now on, raise :class:`BagWriteError`."""
+        self._closed = True
+        self.failed = BagWriteError(
+            exc.errno, f"cannot write the bag: {exc.strerror} after {self._pos} bytes", str(self.mcap_path)
+        )
+        with contextlib.suppress(OSError):
+            self._file.close()
+        raise self.failed from None
 
     def set_custom_data(self, key: str, value: str) -> None:
         """Set one ``custom_data`` entry (written at :meth:`close`)."""
@@ -629,6 +651,8 @@ class BagWriter:
             BagClosedError: the writer is closed.
         """
         if self._closed:
+            if self.failed is not None:
+                raise self.failed
             raise BagClosedError(f"bag {self.path} is closed")
         entry = self._topics.get(topic)
         if entry is None:

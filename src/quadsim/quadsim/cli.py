@@ -24,6 +24,7 @@ key and reason; nothing written); 130 interrupted (SIGINT/SIGTERM; the bag is cl
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -452,11 +453,23 @@ def _run_direct(args: argparse.Namespace, scenario, on_result=None) -> int:
         def progress(k: int, log: object) -> None:
             print(f"\r t = {k * scenario.dt:7.2f} s", end="", file=sys.stderr, flush=True)
 
+    from quadsim.bag import BagWriteError
+
     try:
-        result = fly(scenario, sink=sink, progress=progress)
-    finally:
-        if sink is not None:
-            sink.close()
+        try:
+            result = fly(scenario, sink=sink, progress=progress)
+        finally:
+            if sink is not None:
+                sink.close()
+    except BagWriteError as exc:
+        if progress is not None:
+            print(file=sys.stderr)
+        print(
+            f"quadsim: {exc.strerror} ({exc.filename}): the flight was stopped; the bag is readable up "
+            f"to its last complete chunk (quadsim info {args.bag})",
+            file=sys.stderr,
+        )
+        return EXIT_FAIL
     if progress is not None:
         print(file=sys.stderr)
     if on_result is not None:
@@ -505,14 +518,24 @@ def _run_graph(args: argparse.Namespace, scenario, on_result=None) -> int:
             )
         except LaunchError as exc:
             print(f"quadsim: {exc}", file=sys.stderr)
-            writer.close()
+            with contextlib.suppress(BagError):
+                writer.close()
             return EXIT_USAGE
         except BaseException:
-            writer.close()  # whatever happened, the bag is finished and readable
+            with contextlib.suppress(BagError):  # a full disk must not hide what happened
+                writer.close()  # whatever happened, the bag is finished and readable
             raise
-        writer.set_custom_data("quadsim.lockstep_timeouts", str(run.timeouts))
-        writer.set_custom_data("quadsim.messages_missing", str(sum(run.missing.values())))
-        writer.close()
+        if writer.failed is None:
+            writer.set_custom_data("quadsim.lockstep_timeouts", str(run.timeouts))
+            writer.set_custom_data("quadsim.messages_missing", str(sum(run.missing.values())))
+        try:
+            writer.close()
+        except BagError as exc:  # the disk filled while the last chunk was written
+            run.status, run.exit_code = "failed", 1
+            run.reason = f"{exc}: the bag is readable up to its last complete chunk (quadsim info)"
+        if writer.failed is not None:
+            print(f"quadsim: {run.reason}", file=sys.stderr)
+            return EXIT_FAIL
         if progress is not None:
             print(file=sys.stderr)
         status = Status.COMPLETED if run.status == "completed" else _status_of(run.reason)
@@ -554,6 +577,16 @@ def _status_of(reason: str):
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``quadsim`` console script."""
     args = _parser().parse_args(argv)
+    try:
+        return _dispatch(args)
+    except BrokenPipeError:  # `quadsim info BAG | head`: the reader left, not an error of ours
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_OK
+
+
+def _dispatch(args: argparse.Namespace) -> int:
     if args.command == "scenarios":
         return _cmd_scenarios()
     if args.command == "params":

@@ -358,6 +358,18 @@ class _Plan:
         run.reason = f"stopped by signal {signal.Signals(self.stop.signal).name}"
         return True
 
+    def bag_failed(self, run: GraphRun, recorder: Any) -> bool:
+        """True (and the run marked failed) when the recorder could not write the bag (disk full)."""
+        err = getattr(recorder, "write_error", None)
+        if err is None:
+            return False
+        run.status, run.exit_code = "failed", 1
+        run.reason = (
+            f"{err.strerror} ({err.filename}): the run was stopped; the bag is readable up to its "
+            "last complete chunk (quadsim info)"
+        )
+        return True
+
     def drain(self, recorder: Any, final_ns: int, wait: Callable[[], None]) -> None:
         """Wait (calling ``wait`` between looks) until the recorder holds every message due, at
         most ``drain_timeout`` s or until a signal."""
@@ -427,7 +439,7 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
             json.dumps({"launcher": os.getpid(), **{n: p.pid for n, p in children.items()}})
         )
         dyn = children["dynamics_node"]
-        while not plan.interrupted(run):
+        while not plan.interrupted(run) and not plan.bag_failed(run, recorder):
             code = dyn.poll()
             if code is not None:
                 if code == 0:
@@ -547,7 +559,7 @@ def _run_single(run: GraphRun, plan: _Plan, classes: dict[str, Any] | None) -> N
         executor = make_executor(context=ctx)
         for node in nodes:
             executor.add_node(node)
-        while not dyn.done and ctx.ok() and not plan.interrupted(run):
+        while not dyn.done and ctx.ok() and not plan.interrupted(run) and not plan.bag_failed(run, recorder):
             executor.spin_once(timeout_sec=0.05)
             plan.tick(run, recorder)
         run.wall_time = time.monotonic() - plan.wall0 if plan.wall0 is not None else 0.0

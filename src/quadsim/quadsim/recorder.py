@@ -32,7 +32,7 @@ from quad_common import msgs
 from quad_common.cdr import leading_stamp_ns
 from quad_common.rosnode import CONTRACT_QOS
 from quad_common.topics import CONTRACT, resolve
-from quadsim.bag import BagWriter
+from quadsim.bag import BagWriteError, BagWriter
 from quadsim.record import CONTRACT_QOS_PROFILE
 
 __all__ = ["Recorder", "TopicStats"]
@@ -88,6 +88,8 @@ class Recorder(Node):
         self.writer = writer
         self._lock = threading.Lock()
         self.clock_ns = -1
+        self.write_error: BagWriteError | None = None
+        """Set when the bag could not be written (disk full): nothing more is recorded."""
         """Newest step the plant reached (its ``ground_truth/odom``), ns (-1 before the first)."""
         self._pending: list[tuple[int, str, bytes]] = []
         self.beyond_end = 0
@@ -202,8 +204,14 @@ class Recorder(Node):
                 stats.gaps += (stamp - expected) // period
             elif stamp != expected:
                 stats.stamp_errors += 1
+        if self.write_error is not None:
+            return
         try:
             self.writer.write(name, stamp, data)
+        except BagWriteError as exc:  # disk full: the writer closed its file; the launcher stops
+            self.write_error = exc
+            self.get_logger().error(f"{exc}; recording stopped")
+            return
         except ValueError as exc:
             self.errors += 1
             self.get_logger().error(f"{name}: {exc}; message not recorded")

@@ -39,6 +39,7 @@ from quadsim.bag import (
     BagExistsError,
     BagPathError,
     BagReader,
+    BagWriteError,
     BagWriter,
     CdrError,
     MessageTypeError,
@@ -885,3 +886,36 @@ def test_a_bag_never_closed_still_holds_the_custom_data_of_its_opening(tmp_path:
     with BagReader(tmp_path / "crashed") as reader:
         assert reader.recovered
         assert reader.custom_data == {"quadsim.scenario_name": "hover"}
+
+
+def test_a_failed_write_closes_the_writer_keeps_what_is_on_disk_and_says_so(tmp_path: Path) -> None:
+    """Disk full mid-run: the write that fails raises BagWriteError (an OSError naming the file),
+    every later write raises it again, close() is quiet, and the chunks already on disk read back."""
+    import errno
+
+    rng = np.random.default_rng(2)
+    w = BagWriter(tmp_path / "full", chunk_size=4096)
+    w.add_topic("/odom", "nav_msgs/msg/Odometry")
+    written = 0
+    for k in range(60):  # several chunks reach the disk
+        w.write("/odom", k * 1_000_000, make_message("nav_msgs/msg/Odometry", rng, k))
+        written += 1
+
+    def full(data: Any) -> int:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    w._file.write = full
+    with pytest.raises(BagWriteError) as exc:
+        for k in range(60, 400):
+            w.write("/odom", k * 1_000_000, make_message("nav_msgs/msg/Odometry", rng, k))
+    assert exc.value.errno == errno.ENOSPC and exc.value.filename == str(w.mcap_path)
+    assert "No space left on device" in str(exc.value) and isinstance(exc.value, OSError)
+    assert w.failed is exc.value
+    with pytest.raises(BagWriteError):
+        w.write("/odom", 10**9, make_message("nav_msgs/msg/Odometry", rng, 0))
+    w.close()  # quiet: nothing more can be written
+    assert w.closed
+    with BagReader(tmp_path / "full") as reader:
+        assert reader.recovered
+        stamps = [s for _t, _ty, s, _d in reader.messages()]
+    assert stamps == [k * 1_000_000 for k in range(len(stamps))] and 0 < len(stamps) <= written

@@ -1,0 +1,77 @@
+"""Helpers shared by the tests that run the `quadsim` command: the CLI in a subprocess, a bag's
+messages by topic, and a long launcher run stopped from outside (importable from every test
+module: the root conftest puts this directory on sys.path)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from collections import defaultdict
+from collections.abc import Callable
+from pathlib import Path
+
+from quadsim.bag import BagReader
+
+QUADSIM = [sys.executable, "-m", "quadsim.cli"]
+
+
+def run_cli(*args: str, timeout: float = 240.0) -> subprocess.CompletedProcess:
+    return subprocess.run([*QUADSIM, *args], capture_output=True, text=True, timeout=timeout, check=False)
+
+
+def payloads(bag: Path) -> dict[str, list[tuple[int, bytes]]]:
+    out: dict[str, list[tuple[int, bytes]]] = defaultdict(list)
+    with BagReader(bag) as reader:
+        for topic, _type, stamp, data in reader.messages():
+            out[topic].append((stamp, bytes(data)))
+    return {t: sorted(v) for t, v in out.items()}
+
+
+def wait_until_started(proc: subprocess.Popen) -> list[str]:
+    """Read the launcher's output until it says simulated time has started (blocking reads: the
+    event itself, no polling); returns the lines read."""
+    lines = []
+    for line in proc.stdout:  # type: ignore[union-attr]
+        lines.append(line)
+        if line.startswith("time started"):
+            return lines
+    raise AssertionError("the launcher ended before time started:\n" + "".join(lines))
+
+
+def alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def long_run_stopped_by(tmp_path: Path, stop: Callable[[subprocess.Popen, dict], None]):
+    """Start a 60 s hover through the launcher, call ``stop(proc, pids)`` once time has started,
+    and return (exit code, output, s from the stop to the launcher's exit, bag path), after checking
+    that no node outlived the launcher (which is killed if it outlives the test)."""
+    bag, logs = tmp_path / "bag", tmp_path / "logs"
+    proc = subprocess.Popen(
+        [*QUADSIM, "run", "hover", "--duration", "60", "--quiet", "--bag", str(bag), "--log-dir", str(logs)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    try:
+        wait_until_started(proc)
+        pids = json.loads((logs / "pids.json").read_text())
+        t_stop = time.monotonic()
+        stop(proc, pids)
+        out, _ = proc.communicate(timeout=60)
+        elapsed = time.monotonic() - t_stop
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    for name, pid in pids.items():
+        if name != "launcher":
+            assert not alive(pid), f"{name} (pid {pid}) survived the launcher"
+    return proc.returncode, out, elapsed, bag

@@ -1,0 +1,143 @@
+"""Process and file faults (issue 6): a full disk, an unwritable bag path, SIGTERM to the launcher,
+the launcher (and with it the recorder) killed outright, broken pipes. Nothing crashes with a
+traceback, nothing is left running, the bag is readable and says what it holds."""
+
+from __future__ import annotations
+
+import os
+import resource
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+from graph_helpers import QUADSIM, alive, long_run_stopped_by, wait_until_started
+
+from quadsim.bag import BagReader
+
+FILE_LIMIT = 300_000
+"""Bytes a run may write per file in the disk-full tests (the first chunks of a 3 s hover)."""
+
+
+def _small_disk() -> None:
+    """In the child: files may not grow past FILE_LIMIT (EFBIG, as a full disk gives ENOSPC)."""
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (FILE_LIMIT, FILE_LIMIT))
+
+
+@pytest.mark.parametrize("mode", ["direct", "single"])
+def test_a_full_disk_stops_the_run_cleanly_with_a_readable_bag(tmp_path: Path, mode: str) -> None:
+    bag = tmp_path / "bag"
+    out = subprocess.run(
+        [*QUADSIM, "run", "hover", "--duration", "3", "--mode", mode, "--bag", str(bag), "--quiet"],
+        preexec_fn=_small_disk,
+        capture_output=True,
+        text=True,
+        timeout=240,
+        check=False,
+    )
+    assert out.returncode == 1, out.stdout + out.stderr
+    assert "Traceback" not in out.stderr
+    assert "cannot write the bag: File too large" in out.stderr and str(bag) in out.stderr
+    assert "readable up to its last complete chunk" in out.stderr
+    with BagReader(bag) as reader:
+        assert reader.recovered
+        stamps = [s for _t, _ty, s, _d in reader.messages({"/quad/ground_truth/odom"})]
+    assert 100 < len(stamps) < 3000  # the flight up to the last chunk that fitted
+    assert stamps == sorted(stamps) and stamps[0] == 0
+    info = subprocess.run([*QUADSIM, "info", str(bag)], capture_output=True, text=True, check=False)
+    assert info.returncode == 0 and "RECOVERED" in info.stdout and "The end is missing" in info.stdout
+
+
+def test_an_unwritable_bag_path_is_refused_before_flying(tmp_path: Path) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    for mode in ("direct", "single"):
+        out = subprocess.run(
+            [*QUADSIM, "run", "hover", "--mode", mode, "--bag", str(blocker / "bag"), "--quiet"],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            check=False,
+        )
+        assert out.returncode == 2, out.stdout + out.stderr
+        assert "cannot write bag" in out.stderr and str(blocker / "bag") in out.stderr
+        assert "time started" not in out.stdout and "Traceback" not in out.stderr
+    assert blocker.read_text() == "not a directory"
+
+
+def test_sigterm_to_the_launcher_stops_everything_and_closes_the_bag(tmp_path: Path) -> None:
+    code, out, _elapsed, bag = long_run_stopped_by(
+        tmp_path, lambda proc, _pids: proc.send_signal(signal.SIGTERM)
+    )
+    assert code == 130, out
+    assert "stopped by signal SIGTERM" in out
+    with BagReader(bag) as reader:
+        assert not reader.recovered
+        assert reader.message_count > 0
+
+
+def test_the_launcher_killed_outright_takes_its_nodes_and_leaves_a_recoverable_bag(tmp_path: Path) -> None:
+    """SIGKILL to the launcher (the recorder lives in it): every node dies with it (parent-death
+    signal), the bag is readable up to its last chunk and `quadsim info` says what was recovered."""
+    import json
+
+    bag, logs = tmp_path / "bag", tmp_path / "logs"
+    proc = subprocess.Popen(
+        [*QUADSIM, "run", "hover", "--duration", "60", "--quiet", "--bag", str(bag), "--log-dir", str(logs)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    try:
+        wait_until_started(proc)
+        pids = json.loads((logs / "pids.json").read_text())
+        mcap = bag / "bag_0.mcap"
+        deadline = time.monotonic() + 60.0
+        while mcap.stat().st_size < 100_000 and time.monotonic() < deadline:
+            time.sleep(0.05)  # polling for the first chunks on disk (the event under test is the kill)
+        proc.kill()
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    nodes = {n: p for n, p in pids.items() if n != "launcher"}
+    deadline = time.monotonic() + 10.0
+    while any(alive(p) for p in nodes.values()) and time.monotonic() < deadline:
+        time.sleep(0.05)  # polling the processes' exit, not synchronising with them
+    survivors = [n for n, p in nodes.items() if alive(p)]
+    for p in nodes.values():
+        if alive(p):
+            os.kill(p, signal.SIGKILL)
+    assert not survivors, f"outlived the launcher: {survivors}"
+    with BagReader(bag) as reader:
+        assert reader.recovered
+        assert reader.message_count > 0
+    info = subprocess.run([*QUADSIM, "info", str(bag)], capture_output=True, text=True, check=False)
+    assert info.returncode == 0 and "RECOVERED" in info.stdout
+
+
+def test_a_closed_pipe_on_stdout_is_not_an_error(tmp_path: Path) -> None:
+    reader = subprocess.Popen([*QUADSIM, "scenarios"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert reader.stdout is not None
+    reader.stdout.close()  # the reader of `quadsim scenarios | head -0` went away
+    _, err = reader.communicate(timeout=60)
+    assert reader.returncode == 0 and b"Traceback" not in err
+
+
+def test_cli_usage_errors_exit_2_and_name_what_is_wrong(tmp_path: Path) -> None:
+    def run(*args: str) -> subprocess.CompletedProcess:
+        return subprocess.run([*QUADSIM, *args], capture_output=True, text=True, timeout=60, check=False)
+
+    r = run("run")
+    assert r.returncode == 2 and "usage:" in r.stderr
+    r = run("run", "hover", "--mode", "warp")
+    assert r.returncode == 2 and "invalid choice: 'warp'" in r.stderr
+    r = run("run", str(tmp_path / "nope.yaml"), "--mode", "direct")
+    assert r.returncode == 2 and str(tmp_path / "nope.yaml") in r.stderr
+    r = run("info", str(tmp_path / "nobag"))
+    assert r.returncode == 2 and str(tmp_path / "nobag") in r.stderr
+    r = run("run", "hover", "--mode", "direct", "--set", "dt=0.0007")
+    assert r.returncode == 2 and "rate_hz" in r.stderr and "is not an integer decimation" in r.stderr
