@@ -196,6 +196,13 @@ def _convert(tp: Any, value: Any, key: str) -> Any:
     raise ParameterError(key, f"unsupported parameter type {_type_name(tp)}")
 
 
+def _key_text(key: Any) -> str:
+    """A key as it can stand in a one-line message: itself when a plain printable name, else its repr."""
+    if isinstance(key, str) and key and key.isprintable() and key.strip() == key:
+        return key
+    return repr(key)
+
+
 @functools.cache
 def _schema(cls: type) -> tuple[dict[str, Any], dict[str, dataclasses.Field]]:
     """The resolved annotations and init fields of a dataclass (resolving string annotations
@@ -218,7 +225,7 @@ def from_mapping(cls: type[T], data: Mapping[str, Any]) -> T:
     hints, fields = _schema(cls)
     unknown = [k for k in data if k not in fields]
     if unknown:
-        raise ParameterError(str(unknown[0]), f"unknown key (known: {', '.join(sorted(fields))})")
+        raise ParameterError(_key_text(unknown[0]), f"unknown key (known: {', '.join(sorted(fields))})")
     kwargs = {}
     for name, value in data.items():
         loader = fields[name].metadata.get("loader")

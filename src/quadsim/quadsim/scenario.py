@@ -56,6 +56,9 @@ class ScenarioError(ValueError):
     """A scenario file or override is not acceptable: ``str()`` is one line naming file and key."""
 
     def __init__(self, source: str, key: str, reason: str) -> None:
+        # One line whatever the input held (a YAML error spans lines; a key may hold a newline).
+        reason = " ".join(str(reason).split())
+        key = key if key.isprintable() else repr(key)
         self.source = source
         self.key = key
         self.reason = reason
