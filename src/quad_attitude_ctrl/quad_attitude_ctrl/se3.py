@@ -29,7 +29,7 @@ import math
 from dataclasses import dataclass
 
 from quad_attitude_ctrl.controller import AttitudeCtrlParams, AttitudeOutput, CommandFilter
-from quad_common.frames import Vec3
+from quad_common.frames import Vec3, matrix_from_quat
 from quad_common.mixer import Mixer
 from quad_common.params import ParameterError, Params, check_len, check_range
 from quad_common.vehicle import VehicleParams
@@ -106,15 +106,7 @@ class Se3AttitudeController:
         prm = self.params
         qw, qx, qy, qz = odom.orientation
         # Measured R (body to world).
-        r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
-        r01 = 2.0 * (qx * qy - qw * qz)
-        r02 = 2.0 * (qx * qz + qw * qy)
-        r10 = 2.0 * (qx * qy + qw * qz)
-        r11 = 1.0 - 2.0 * (qx * qx + qz * qz)
-        r12 = 2.0 * (qy * qz - qw * qx)
-        r20 = 2.0 * (qx * qz - qw * qy)
-        r21 = 2.0 * (qy * qz + qw * qx)
-        r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = matrix_from_quat((qw, qx, qy, qz))
         p, q, r = odom.angular_velocity
         if self.filter is not None:
             xd, dxd, ddxd = self.filter.step(attitude.angles)

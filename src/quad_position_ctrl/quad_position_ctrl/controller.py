@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 from typing import Literal, NamedTuple
 
 from quad_common.adaptive import AdaptiveBound, AdaptiveParams
-from quad_common.frames import Vec3
+from quad_common.frames import Vec3, matrix_from_quat
 from quad_common.params import ParameterError, Params, check_len, check_nonneg, check_range
 from quad_common.vehicle import VehicleParams
 from quad_common.wire import Adaptation, AttitudeSetpoint, Odom, ReferencePoint, ThrustSetpoint
@@ -169,15 +169,7 @@ class PositionController:
         g = self.nominal.gravity
         qw, qx, qy, qz = odom.orientation
         # Rotation matrix rows of q (body to world): world velocity = R v_body.
-        r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
-        r01 = 2.0 * (qx * qy - qw * qz)
-        r02 = 2.0 * (qx * qz + qw * qy)
-        r10 = 2.0 * (qx * qy + qw * qz)
-        r11 = 1.0 - 2.0 * (qx * qx + qz * qz)
-        r12 = 2.0 * (qy * qz - qw * qx)
-        r20 = 2.0 * (qx * qz - qw * qy)
-        r21 = 2.0 * (qy * qz + qw * qx)
-        r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = matrix_from_quat((qw, qx, qy, qz))
         bx, by, bz = odom.linear_velocity
         v = (r00 * bx + r01 * by + r02 * bz, r10 * bx + r11 * by + r12 * bz, r20 * bx + r21 * by + r22 * bz)
         p = odom.position

@@ -33,7 +33,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from quad_common.frames import Mat3, Vec3, euler_from_matrix
+from quad_common.frames import Mat3, Vec3, euler_from_matrix, matrix_from_quat
 from quad_common.params import ParameterError, Params, check_len, check_range
 from quad_common.vehicle import VehicleParams
 from quad_common.wire import Adaptation, AttitudeSetpoint, Odom, ReferencePoint, ThrustSetpoint
@@ -118,15 +118,7 @@ class Se3PositionController:
         m = self.nominal.mass
         g = self.nominal.gravity
         qw, qx, qy, qz = odom.orientation
-        r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
-        r01 = 2.0 * (qx * qy - qw * qz)
-        r02 = 2.0 * (qx * qz + qw * qy)
-        r10 = 2.0 * (qx * qy + qw * qz)
-        r11 = 1.0 - 2.0 * (qx * qx + qz * qz)
-        r12 = 2.0 * (qy * qz - qw * qx)
-        r20 = 2.0 * (qx * qz - qw * qy)
-        r21 = 2.0 * (qy * qz + qw * qx)
-        r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = matrix_from_quat((qw, qx, qy, qz))
         bx, by, bz = odom.linear_velocity
         v0 = r00 * bx + r01 * by + r02 * bz
         v1 = r10 * bx + r11 * by + r12 * bz

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quad_common.frames import Vec3
+from quad_common.frames import Vec3, matrix_from_quat
 from quad_common.params import Params, check_len, check_nonneg, check_positive, check_range
 from quad_common.schedule import decimation
 from quad_common.wire import ImuSample, Odom
@@ -135,18 +135,10 @@ class Imu:
         """The IMU sample of the state ``truth`` with world kinematic acceleration ``accel_world`` (m/s^2)."""
         q = truth.orientation
         w, x, y, z = q
-        # R^T (a + g e3), R = matrix_from_quat(q) written out (same expressions, same rounding).
+        # R^T (a + g e3) with R = matrix_from_quat(q).
         ax, ay, az = accel_world
         az = az + self._g
-        r00 = 1.0 - 2.0 * (y * y + z * z)
-        r01 = 2.0 * (x * y - w * z)
-        r02 = 2.0 * (x * z + w * y)
-        r10 = 2.0 * (x * y + w * z)
-        r11 = 1.0 - 2.0 * (x * x + z * z)
-        r12 = 2.0 * (y * z - w * x)
-        r20 = 2.0 * (x * z - w * y)
-        r21 = 2.0 * (y * z + w * x)
-        r22 = 1.0 - 2.0 * (x * x + y * y)
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = matrix_from_quat(q)
         fx = r00 * ax + r10 * ay + r20 * az
         fy = r01 * ax + r11 * ay + r21 * az
         fz = r02 * ax + r12 * ay + r22 * az

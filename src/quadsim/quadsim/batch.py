@@ -46,6 +46,7 @@ import numpy as np
 
 from quad_attitude_ctrl.controller import AttitudeController, AttitudeCtrlParams
 from quad_common.adaptive import AdaptiveParams
+from quad_common.frames import matrix_from_quat
 from quad_common.vehicle import VehicleParams
 from quad_dynamics.core import EnvelopeParams, EnvironmentParams, Status
 from quad_dynamics.plant import InertiaDrift, InitialState, MotorParams, PayloadStep, Plant, PlantParams
@@ -699,15 +700,7 @@ class _Batch:
         by = (qx * qy - qw * qz) * vx2 + (1.0 - 2.0 * (qx * qx + qz * qz)) * vy + (qy * qz + qw * qx) * vz2
         bz = (qx * qz + qw * qy) * vx2 + (qy * qz - qw * qx) * vy2 + (1.0 - 2.0 * (qx * qx + qy * qy)) * vz
         # ... and the controller turns it back into the world frame.
-        r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
-        r01 = 2.0 * (qx * qy - qw * qz)
-        r02 = 2.0 * (qx * qz + qw * qy)
-        r10 = 2.0 * (qx * qy + qw * qz)
-        r11 = 1.0 - 2.0 * (qx * qx + qz * qz)
-        r12 = 2.0 * (qy * qz - qw * qx)
-        r20 = 2.0 * (qx * qz - qw * qy)
-        r21 = 2.0 * (qy * qz + qw * qx)
-        r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = matrix_from_quat((qw, qx, qy, qz))
         v = np.stack(
             (r00 * bx + r01 * by + r02 * bz, r10 * bx + r11 * by + r12 * bz, r20 * bx + r21 * by + r22 * bz)
         )
