@@ -49,10 +49,11 @@ def alive(pid: int) -> bool:
     return True
 
 
-def long_run_stopped_by(tmp_path: Path, stop: Callable[[subprocess.Popen, dict], None]):
+def long_run_stopped_by(tmp_path: Path, stop: Callable[[subprocess.Popen, dict], None], grace: float = 0.0):
     """Start a 60 s hover through the launcher, call ``stop(proc, pids)`` once time has started,
     and return (exit code, output, s from the stop to the launcher's exit, bag path), after checking
-    that no node outlived the launcher (which is killed if it outlives the test)."""
+    that no node outlived the launcher by more than ``grace`` s (a launcher killed outright cannot
+    wait for its nodes: they get the parent-death signal). Survivors and the launcher are killed."""
     bag, logs = tmp_path / "bag", tmp_path / "logs"
     proc = subprocess.Popen(
         [*QUADSIM, "run", "hover", "--duration", "60", "--quiet", "--bag", str(bag), "--log-dir", str(logs)],
@@ -71,7 +72,12 @@ def long_run_stopped_by(tmp_path: Path, stop: Callable[[subprocess.Popen, dict],
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    for name, pid in pids.items():
-        if name != "launcher":
-            assert not alive(pid), f"{name} (pid {pid}) survived the launcher"
+    nodes = {n: p for n, p in pids.items() if n != "launcher"}
+    deadline = time.monotonic() + grace
+    while any(alive(p) for p in nodes.values()) and time.monotonic() < deadline:
+        time.sleep(0.05)  # polling for the processes' exit, not synchronising with them
+    survivors = [n for n, p in nodes.items() if alive(p)]
+    for n in survivors:
+        os.kill(nodes[n], 9)
+    assert not survivors, f"outlived the launcher: {survivors}"
     return proc.returncode, out, elapsed, bag

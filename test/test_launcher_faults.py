@@ -4,7 +4,6 @@ traceback, nothing is left running, the bag is readable and says what it holds."
 
 from __future__ import annotations
 
-import os
 import resource
 import signal
 import subprocess
@@ -12,7 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
-from graph_helpers import QUADSIM, alive, long_run_stopped_by, wait_until_started
+from graph_helpers import QUADSIM, long_run_stopped_by
 
 from quadsim.bag import BagReader
 
@@ -80,38 +79,17 @@ def test_sigterm_to_the_launcher_stops_everything_and_closes_the_bag(tmp_path: P
 
 def test_the_launcher_killed_outright_takes_its_nodes_and_leaves_a_recoverable_bag(tmp_path: Path) -> None:
     """SIGKILL to the launcher (the recorder lives in it): every node dies with it (parent-death
-    signal), the bag is readable up to its last chunk and `quadsim info` says what was recovered."""
-    import json
+    signal, within 10 s), the bag is readable up to its last chunk and `quadsim info` says so."""
 
-    bag, logs = tmp_path / "bag", tmp_path / "logs"
-    proc = subprocess.Popen(
-        [*QUADSIM, "run", "hover", "--duration", "60", "--quiet", "--bag", str(bag), "--log-dir", str(logs)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
-    try:
-        wait_until_started(proc)
-        pids = json.loads((logs / "pids.json").read_text())
-        mcap = bag / "bag_0.mcap"
+    def kill_once_chunks_are_on_disk(proc: subprocess.Popen, _pids: dict) -> None:
+        mcap = tmp_path / "bag" / "bag_0.mcap"
         deadline = time.monotonic() + 60.0
         while mcap.stat().st_size < 100_000 and time.monotonic() < deadline:
             time.sleep(0.05)  # polling for the first chunks on disk (the event under test is the kill)
         proc.kill()
-        proc.wait(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    nodes = {n: p for n, p in pids.items() if n != "launcher"}
-    deadline = time.monotonic() + 10.0
-    while any(alive(p) for p in nodes.values()) and time.monotonic() < deadline:
-        time.sleep(0.05)  # polling the processes' exit, not synchronising with them
-    survivors = [n for n, p in nodes.items() if alive(p)]
-    for p in nodes.values():
-        if alive(p):
-            os.kill(p, signal.SIGKILL)
-    assert not survivors, f"outlived the launcher: {survivors}"
+
+    code, _out, _elapsed, bag = long_run_stopped_by(tmp_path, kill_once_chunks_are_on_disk, grace=10.0)
+    assert code == -signal.SIGKILL
     with BagReader(bag) as reader:
         assert reader.recovered
         assert reader.message_count > 0
