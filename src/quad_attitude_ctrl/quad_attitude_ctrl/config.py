@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from quad_attitude_ctrl.controller import AttitudeController, AttitudeCtrlParams
+from quad_attitude_ctrl.failsafe import AttitudeFailsafe
 from quad_attitude_ctrl.se3 import Se3AttitudeController, Se3AttitudeParams
 from quad_common.params import Params, check_range
 from quad_common.vehicle import VehicleParams
@@ -34,14 +35,22 @@ class AttitudeCtrlConfig(Params):
         check_range(self, "odom_decimation", 1, 1_000_000)
         check_range(self, "setpoint_decimation", 1, 1_000_000)
 
-    def make_controller(self) -> AttitudeController | Se3AttitudeController:
-        """The core of the configured law (what the node and the direct loop run)."""
+    def make_controller(self) -> AttitudeController | Se3AttitudeController | AttitudeFailsafe:
+        """The core of the configured law (what the node and the direct loop run), wrapped in
+        its failsafe when ``controller.failsafe.enabled``."""
+        law: AttitudeController | Se3AttitudeController
         if self.law == "se3":
-            return Se3AttitudeController(self.se3, self.controller, self.nominal)
-        return AttitudeController(self.controller, self.nominal)
+            law = Se3AttitudeController(self.se3, self.controller, self.nominal)
+        else:
+            law = AttitudeController(self.controller, self.nominal)
+        if self.controller.failsafe.enabled:
+            return AttitudeFailsafe(law, self.controller.failsafe)
+        return law
 
-    def reconfigure(self, core: AttitudeController | Se3AttitudeController) -> None:
+    def reconfigure(self, core: AttitudeController | Se3AttitudeController | AttitudeFailsafe) -> None:
         """Hand this configuration to a running ``core`` of the same law (see its ``reconfigure``)."""
+        if isinstance(core, AttitudeFailsafe):
+            core = core.law
         if isinstance(core, Se3AttitudeController):
             core.reconfigure(self.se3, self.controller, self.nominal)
         else:

@@ -27,6 +27,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from quad_common.adaptive import AdaptiveBound, AdaptiveParams
+from quad_common.failsafe import FailsafeParams
 from quad_common.frames import Vec3
 from quad_common.mixer import Mixer, MixResult
 from quad_common.params import ParameterError, Params, check_len, check_nonneg, check_range
@@ -57,6 +58,8 @@ class AttitudeCtrlParams(Params):
     """A thrust setpoint of 0 (a landed vehicle, ``controller.position.ground_idle``) commands no
     torque and holds the adaptive estimate: every rotor at its minimum speed (0 without
     ``mixer_limits``). Off: the law keeps commanding torques."""
+    failsafe: FailsafeParams = field(default_factory=FailsafeParams)
+    """What the loop does when its measured state or setpoints stop being valid."""
 
     def validate(self) -> None:
         check_len(self, "kp", 3)
@@ -117,6 +120,8 @@ class AttitudeOutput(NamedTuple):
     mix: MixResult
     attitude_error: Vec3
     """e3, rad."""
+    mode: str = "nominal"
+    """Failsafe mode (quad_common.failsafe.Mode value)."""
 
 
 class AttitudeController:

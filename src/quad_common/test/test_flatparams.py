@@ -238,6 +238,8 @@ def test_position_ctrl_names_and_kinds():
         "adaptive.boundary_layer", "adaptive.robust_sign", "adaptive.initial", "adaptive.minimum",
         "adaptive.maximum", "max_tilt", "min_vertical_force", "mapping_yaw",
         "ground_idle", "ground_idle_height",
+        "failsafe.enabled", "failsafe.state_timeout", "failsafe.setpoint_timeout", "failsafe.land_after",
+        "failsafe.descent_rate", "failsafe.open_loop_drop", "failsafe.hover_tau",
     ]  # fmt: skip
     kinds = {p.name: p.kind for p in flat}
     assert kinds["rate"] is Kind.DOUBLE and kinds["kp"] is Kind.DOUBLE_ARRAY
@@ -253,6 +255,8 @@ def test_scenario_yaml_kinds_are_exactly_the_non_flat_fields():
         "environment.force",
         "environment.torque",
         "sensors.measured.rate_hz",
+        "sensors.measured.timeout",
+        "sensors.faults",
         "reference",
     }
     assert flat["seed"].kind is Kind.INTEGER

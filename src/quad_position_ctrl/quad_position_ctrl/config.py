@@ -8,6 +8,7 @@ from typing import Literal
 from quad_common.params import Params, check_range
 from quad_common.vehicle import VehicleParams
 from quad_position_ctrl.controller import PositionController, PositionCtrlParams
+from quad_position_ctrl.failsafe import PositionFailsafe
 from quad_position_ctrl.se3 import Se3PositionController, Se3PositionParams
 
 __all__ = ["PositionCtrlConfig"]
@@ -31,14 +32,22 @@ class PositionCtrlConfig(Params):
     def validate(self) -> None:
         check_range(self, "odom_decimation", 1, 1_000_000)
 
-    def make_controller(self) -> PositionController | Se3PositionController:
-        """The core of the configured law (what the node and the direct loop run)."""
+    def make_controller(self) -> PositionController | Se3PositionController | PositionFailsafe:
+        """The core of the configured law (what the node and the direct loop run), wrapped in
+        its failsafe when ``controller.failsafe.enabled``."""
+        law: PositionController | Se3PositionController
         if self.law == "se3":
-            return Se3PositionController(self.se3, self.controller, self.nominal)
-        return PositionController(self.controller, self.nominal)
+            law = Se3PositionController(self.se3, self.controller, self.nominal)
+        else:
+            law = PositionController(self.controller, self.nominal)
+        if self.controller.failsafe.enabled:
+            return PositionFailsafe(law, self.controller.failsafe, self.controller, self.nominal)
+        return law
 
-    def reconfigure(self, core: PositionController | Se3PositionController) -> None:
+    def reconfigure(self, core: PositionController | Se3PositionController | PositionFailsafe) -> None:
         """Hand this configuration to a running ``core`` of the same law (see its ``reconfigure``)."""
+        if isinstance(core, PositionFailsafe):
+            core = core.law
         if isinstance(core, Se3PositionController):
             core.reconfigure(self.se3, self.controller, self.nominal)
         else:

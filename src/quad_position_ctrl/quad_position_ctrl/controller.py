@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 from typing import Literal, NamedTuple
 
 from quad_common.adaptive import AdaptiveBound, AdaptiveParams
+from quad_common.failsafe import FailsafeParams
 from quad_common.frames import Vec3, matrix_from_quat
 from quad_common.params import ParameterError, Params, check_len, check_nonneg, check_range
 from quad_common.vehicle import VehicleParams
@@ -73,6 +74,8 @@ class PositionCtrlParams(Params):
     speed. Off: the law keeps asking for about m g on the ground."""
     ground_idle_height: float = 0.02
     """Altitude below which the vehicle counts as on the ground for ``ground_idle``, m."""
+    failsafe: FailsafeParams = field(default_factory=FailsafeParams)
+    """What the loop does when its measured state or reference stops being valid."""
 
     def validate(self) -> None:
         for name in ("kp", "kd", "k1"):
@@ -115,6 +118,8 @@ class PositionOutput(NamedTuple):
     tilt_clamped: bool
     position_error: Vec3
     """e1, m (world)."""
+    mode: str = "nominal"
+    """Failsafe mode (quad_common.failsafe.Mode value)."""
 
 
 def _clamp1(x: float) -> float:

@@ -72,6 +72,9 @@ __all__ = [
     "differentiator_lag",
 ]
 
+_NAN3 = (math.nan, math.nan, math.nan)
+_NAN4 = (math.nan, math.nan, math.nan, math.nan)
+
 Source = Literal["mocap", "gps_baro", "truth"]
 VelocitySource = Literal["truth_noise", "differentiated"]
 SOURCES: tuple[str, ...] = ("mocap", "gps_baro", "truth")
@@ -94,6 +97,12 @@ class MeasuredParams(Params):
     """``truth_noise``: std of the velocity error per world axis, m/s."""
     velocity_tau: float = 0.02
     """``differentiated``: time constant of the low-pass on the position differences, s."""
+    timeout: float | None = None
+    """A source whose newest valid sample is older than this (s) is lost: its fields of the
+    output become NaN ("not measured": position and linear velocity for the position source,
+    angular velocity for the gyro; for ``mocap`` the orientation falls back to the IMU's AHRS
+    estimate while it is fresh). None: three sample periods of the slowest source used (plus
+    the mocap latency). Never acts while every sensor delivers at its rate."""
 
     def validate(self) -> None:
         if self.rate_hz is not None:
@@ -106,6 +115,8 @@ class MeasuredParams(Params):
             )
         check_nonneg(self, "velocity_noise_std")
         check_range(self, "velocity_tau", 0.0, 10.0)
+        if self.timeout is not None:
+            check_positive(self, "timeout")
 
 
 def differentiator_lag(period: float, tau: float) -> float:
@@ -165,8 +176,11 @@ class MeasuredState:
         imu_rate_hz: float,
         baro: BaroParams | None = None,
         gps: GpsParams | None = None,
+        timeout: float = math.inf,
     ) -> None:
         self.params = params
+        self._timeout_ns = math.inf if math.isinf(timeout) else round(timeout * 1e9)
+        """Age (ns) beyond which a source is lost (the suite derives it, see ``timeout``)."""
         rate = params.rate_hz if params.rate_hz is not None else imu_rate_hz
         self.n = decimation(rate, dt, "measured.rate_hz")
         """Decimation of the base step."""
@@ -193,6 +207,7 @@ class MeasuredState:
         self._z: float | None = None
         self._vxy: tuple[float, ...] = (0.0, 0.0)
         self._vz = 0.0
+        self._imu_ns = self._pos_ns = self._xy_ns = self._z_ns = 0
 
     # ---------------------------------------------------------------------------- inputs
 
@@ -200,6 +215,7 @@ class MeasuredState:
         """A new IMU sample: gyro (and, for ``gps_baro``, orientation)."""
         self._gyro = s.angular_velocity
         self._q_imu = s.orientation
+        self._imu_ns = s.stamp_ns
 
     def on_mocap(self, s: MocapSample, captured: Odom) -> None:
         """A new mocap sample, made from the true state ``captured``."""
@@ -208,6 +224,7 @@ class MeasuredState:
         q = s.orientation
         self._pos = s.position
         self._q = q
+        self._pos_ns = s.stamp_ns
         if self._diff3 is not None:
             self._vb = quat_rotate_inverse(q, self._diff3.update(s.stamp_ns, s.position))  # type: ignore[arg-type]
             return
@@ -231,6 +248,7 @@ class MeasuredState:
             return
         x, y, _ = self._frame.geodetic_to_enu(s.latitude, s.longitude, s.altitude)
         self._xy = (x, y)
+        self._xy_ns = s.stamp_ns
         if self._diff_xy is not None:
             self._vxy = self._diff_xy.update(s.stamp_ns, (x, y))
             return
@@ -246,6 +264,7 @@ class MeasuredState:
             return
         z = altitude_from_pressure(s.pressure, self._p0) - self._h0
         self._z = z
+        self._z_ns = s.stamp_ns
         if self._diff_z is not None:
             self._vz = self._diff_z.update(s.stamp_ns, (z,))[0]
             return
@@ -259,14 +278,24 @@ class MeasuredState:
     def output(self, stamp_ns: int, truth: Odom) -> Odom | None:
         """The measured odometry at ``stamp_ns`` (``truth``: the plant state of this step)."""
         src = self.source
+        lim = self._timeout_ns
         if src == "mocap":
             if self._pos is None or self._gyro is None:
                 return None
-            return Odom(stamp_ns, self._pos, self._q, self._vb, self._gyro)  # type: ignore[arg-type]
+            imu_ok = stamp_ns - self._imu_ns <= lim
+            w = self._gyro if imu_ok else _NAN3
+            if stamp_ns - self._pos_ns > lim:  # motion capture lost: attitude from the AHRS
+                q = self._q_imu if imu_ok else _NAN4
+                return Odom(stamp_ns, _NAN3, q, _NAN3, w)  # type: ignore[arg-type]
+            return Odom(stamp_ns, self._pos, self._q, self._vb, w)  # type: ignore[arg-type]
         if src == "gps_baro":
             if self._xy is None or self._z is None or self._gyro is None:
                 return None
+            if stamp_ns - self._imu_ns > lim:
+                return Odom(stamp_ns, _NAN3, _NAN4, _NAN3, _NAN3)
             q = self._q_imu
+            if stamp_ns - self._xy_ns > lim or stamp_ns - self._z_ns > lim:
+                return Odom(stamp_ns, _NAN3, q, _NAN3, self._gyro)  # type: ignore[arg-type]
             vb = quat_rotate_inverse(q, (self._vxy[0], self._vxy[1], self._vz))  # type: ignore[arg-type]
             return Odom(stamp_ns, (self._xy[0], self._xy[1], self._z), q, vb, self._gyro)  # type: ignore[arg-type]
         if truth.stamp_ns == stamp_ns:

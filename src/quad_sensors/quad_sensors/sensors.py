@@ -22,6 +22,7 @@ Steps must be consecutive (k, k+1, ...): the mocap delay line records the truth 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -32,6 +33,7 @@ from quad_common.params import ParameterError, Params
 from quad_common.schedule import dt_ns
 from quad_common.wire import BaroSample, GpsSample, ImuSample, MocapSample, Odom
 from quad_sensors.baro import Barometer, BaroParams
+from quad_sensors.faults import FaultInjector, SensorFault
 from quad_sensors.gps import Gps, GpsParams
 from quad_sensors.imu import Imu, ImuParams
 from quad_sensors.measured import MeasuredParams, MeasuredState
@@ -64,8 +66,13 @@ class SensorSuiteParams(Params):
     """Motion capture pose."""
     measured: MeasuredParams = field(default_factory=MeasuredParams)
     """The odometry the controllers use."""
+    faults: tuple[SensorFault, ...] = ()
+    """Injected sensor faults (dropout, freeze, bias), see :mod:`quad_sensors.faults`."""
 
     def validate(self) -> None:
+        for i, f in enumerate(self.faults):
+            if not getattr(self, f.sensor).enabled:
+                raise ParameterError(f"faults[{i}].sensor", f"{f.sensor} is not enabled")
         m = self.measured
         if not m.enabled or m.source == "truth":
             return
@@ -77,6 +84,22 @@ class SensorSuiteParams(Params):
                     f"source {m.source!r} needs the {name} (angular velocity from the gyro"
                     f"{'' if name == 'imu' else ', position from ' + name}), but {name}.enabled is false",
                 )
+
+
+def _measured_timeout(p: SensorSuiteParams) -> float:
+    """Age (s) beyond which the measured state declares a source lost (MeasuredParams.timeout)."""
+    m = p.measured
+    if m.timeout is not None:
+        return m.timeout
+    if m.source == "truth":
+        return math.inf
+    rates = (
+        [p.imu.rate_hz, p.mocap.rate_hz]
+        if m.source == "mocap"
+        else [p.imu.rate_hz, p.gps.rate_hz, p.baro.rate_hz]
+    )
+    latency = p.mocap.latency if m.source == "mocap" else 0.0
+    return 3.0 / min(rates) + latency
 
 
 _new_tuple = tuple.__new__
@@ -117,9 +140,18 @@ class SensorSuite:
         self.baro = Barometer(p.baro, ch[1], dt) if p.baro.enabled else None
         self.gps = Gps(p.gps, ch[2], dt) if p.gps.enabled else None
         self.mocap = Mocap(p.mocap, ch[3], dt) if p.mocap.enabled else None
+        timeout = _measured_timeout(p)
         self.measured = (
-            MeasuredState(p.measured, ch[4], dt, p.imu.rate_hz, p.baro, p.gps) if p.measured.enabled else None
+            MeasuredState(p.measured, ch[4], dt, p.imu.rate_hz, p.baro, p.gps, timeout)
+            if p.measured.enabled
+            else None
         )
+        frame = self.gps.frame if self.gps is not None else None
+        self._faults = {
+            name: FaultInjector(tuple(f for f in p.faults if f.sensor == name), dt, frame)
+            for name in ("imu", "baro", "gps", "mocap")
+            if any(f.sensor == name for f in p.faults)
+        }
         # Decimations; 0 marks a disabled sensor (never due).
         self._n_imu = self.imu.n if self.imu else 0
         self._n_baro = self.baro.n if self.baro else 0
@@ -146,20 +178,30 @@ class SensorSuite:
         stamp = k * self._step_ns
         meas = self.measured
         imu = baro = gps = mocap = odom = None
+        faults = self._faults
         n = self._n_imu
         if n and k % n == 0:
             imu = self.imu.sample(stamp, truth, accel_world)  # type: ignore[union-attr]
-            if meas is not None:
+            usable = True
+            if faults and "imu" in faults:
+                imu, usable = faults["imu"].apply(k, imu)
+            if meas is not None and usable:
                 meas.on_imu(imu)
         n = self._n_baro
         if n and k % n == 0:
             baro = self.baro.sample(stamp, truth)  # type: ignore[union-attr]
-            if meas is not None:
+            usable = True
+            if faults and "baro" in faults:
+                baro, usable = faults["baro"].apply(k, baro)
+            if meas is not None and usable:
                 meas.on_baro(baro, truth)
         n = self._n_gps
         if n and k % n == 0:
             gps = self.gps.sample(stamp, truth)  # type: ignore[union-attr]
-            if meas is not None:
+            usable = True
+            if faults and "gps" in faults:
+                gps, usable = faults["gps"].apply(k, gps)
+            if meas is not None and usable:
                 meas.on_gps(gps, truth)
         if self._push is not None:
             self._push(truth)
@@ -167,7 +209,10 @@ class SensorSuite:
         if n and k % n == 0:
             mc = self.mocap
             mocap = mc.sample(stamp, truth)  # type: ignore[union-attr]
-            if meas is not None:
+            usable = True
+            if faults and "mocap" in faults:
+                mocap, usable = faults["mocap"].apply(k, mocap)
+            if meas is not None and usable:
                 meas.on_mocap(mocap, mc.captured)  # type: ignore[union-attr, arg-type]
         n = self._n_meas
         if n and k % n == 0:

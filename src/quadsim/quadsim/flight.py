@@ -81,6 +81,8 @@ class FlightLog:
     attitude_updates: int = 0
     pos_estimate: tuple = (0.0, 0.0, 0.0)
     att_estimate: tuple = (0.0, 0.0, 0.0)
+    modes: list[tuple[float, str, str]] = field(default_factory=list)
+    """Failsafe mode changes: (t s, loop ``position`` | ``attitude``, new mode)."""
 
 
 @dataclass
@@ -108,6 +110,11 @@ _REST = (0.0, 0.0, 0.0, 0.0)
 _SENSOR_KEYS = ("imu", "baro", "gps", "mocap", "odom")
 
 
+def _finite(v: tuple[float, ...]) -> bool:
+    """Every entry finite."""
+    return all(map(math.isfinite, v))
+
+
 def fly(
     scenario: Scenario,
     sink: Sink | None = None,
@@ -124,7 +131,8 @@ def fly(
     dt = scenario.dt
     log = FlightLog()
     write = sink.write if sink is not None else None
-    odom = att_sp = thrust_sp = None
+    odom = att_odom = att_sp = thrust_sp = None
+    pos_mode = att_mode = "nominal"
     cmd = (0.0, 0.0, 0.0, 0.0)
     status = Status.RUNNING
     n = scenario.steps
@@ -137,8 +145,14 @@ def fly(
         accel_due = imu_n and k % imu_n == 0
         acc = dyn.acceleration() if accel_due else _ZERO
         out = sens.step(k, truth, acc)
-        if out.measured is not None:
-            odom = out.measured
+        m = out.measured
+        if m is not None:
+            # Each loop keeps the newest measured state valid in the fields it reads (a sensor
+            # dropout publishes NaN, see quad_sensors.faults), as the nodes' input checks do.
+            if _finite(m.position) and _finite(m.orientation) and _finite(m.linear_velocity):
+                odom = m
+            if _finite(m.orientation) and _finite(m.angular_velocity):
+                att_odom = m
         if write is not None:
             if k % n_clock == 0:
                 write("clock", stamp, stamp)
@@ -161,6 +175,9 @@ def fly(
             log.setpoint.append(att_sp.angles)
             log.thrust.append(thrust_sp.thrust)
             log.pos_estimate = po.adaptation.estimate
+            if po.mode != pos_mode:
+                pos_mode = po.mode
+                log.modes.append((k * dt, "position", pos_mode))
             if po.tilt_clamped:
                 log.tilt_clamps += 1
             if write is not None:
@@ -169,11 +186,14 @@ def fly(
                 write("thrust_sp", stamp, thrust_sp)
                 write("pos_adapt", stamp, po.adaptation)
         if k % n_att == 0:
-            if att_sp is not None and odom is not None:
-                ao = att.update(stamp, odom, att_sp, thrust_sp)
+            if att_sp is not None and att_odom is not None:
+                ao = att.update(stamp, att_odom, att_sp, thrust_sp)
                 cmd = ao.motor.speeds
                 log.attitude_updates += 1
                 log.att_estimate = ao.adaptation.estimate
+                if ao.mode != att_mode:
+                    att_mode = ao.mode
+                    log.modes.append((k * dt, "attitude", att_mode))
                 if ao.mix.saturated:
                     log.mixer_saturations += 1
                 if write is not None:
