@@ -46,3 +46,20 @@ def test_motion_capture_lost_for_good_lands_and_without_the_failsafe_it_does_not
     blind = _fly(fault, 25.0)
     _t, q, _e = _errors(blind)
     assert blind.status is not Status.COMPLETED or q[-1, 2] > 0.5  # flies on, blind
+
+
+def test_the_node_graph_flies_a_dropout_and_its_failsafe_as_the_direct_loop(tmp_path) -> None:
+    """Single mode, 2.5 s of hover with motion capture lost from 1.0 to 1.6 s: the nodes drop the
+    NaN samples (the attitude loop keeps the AHRS attitude), the failsafe holds and recovers, and
+    the bag equals the direct loop's message for message."""
+    from graph_helpers import payloads, run_cli
+
+    common = ["hover", "--duration", "2.5", "--quiet", *(a for s in MOCAP + FAILSAFE for a in ("--set", s))]
+    common += ["--set", "sensors.faults=[{sensor: mocap, kind: dropout, start: 1.0, end: 1.6}]"]
+    for mode in ("single", "direct"):
+        out = run_cli("run", *common, "--mode", mode, "--bag", str(tmp_path / mode))
+        assert out.returncode == 0, out.stdout + out.stderr
+    direct = payloads(tmp_path / "direct")
+    assert payloads(tmp_path / "single") == direct
+    r = _fly([*FAILSAFE, "sensors.faults=[{sensor: mocap, kind: dropout, start: 1.0, end: 1.6}]"], 2.5)
+    assert [m for _t, loop, m in r.log.modes if loop == "position"] == ["hold", "nominal"]

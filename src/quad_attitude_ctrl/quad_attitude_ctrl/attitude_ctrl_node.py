@@ -23,6 +23,7 @@ from quad_common.lockstep import InputSpec, Step
 from quad_common.rosnode import GraphNode, main_for
 from quad_common.rosparams import ParamBinding
 from quad_common.schedule import decimation
+from quad_common.validate import Limits
 from quad_common.wire import RotorSpeeds
 
 __all__ = ["AttitudeCtrlNode", "main"]
@@ -45,6 +46,10 @@ class AttitudeCtrlNode(GraphNode):
         for key in ("motor_cmd", "wrench_cmd", "att_adapt"):
             self.publisher(key)
         self.saturations = 0
+        self.mode = "nominal"
+        """The failsafe mode of the latest update (quad_common.failsafe)."""
+        self.limits = Limits.for_vehicle(cfg.nominal)
+        self.check_as = {"odom": "odom_attitude"}  # the law reads the attitude and body rates only
         self.setup_inputs(
             n,
             [
@@ -53,6 +58,9 @@ class AttitudeCtrlNode(GraphNode):
                 InputSpec("thrust_sp", cfg.setpoint_decimation),
             ],
         )
+
+    def diagnostic_values(self) -> list[tuple[str, str]]:
+        return [("mixer saturations", str(self.saturations)), ("failsafe mode", self.mode)]
 
     def _reconfigure(self, cfg: AttitudeCtrlConfig) -> None:
         cfg.reconfigure(self.controller)
@@ -67,6 +75,13 @@ class AttitudeCtrlNode(GraphNode):
         out = self.controller.update(step.stamp_ns, odom, att, thrust)
         if out.mix.saturated:
             self.saturations += 1
+        if out.mode != self.mode:
+            self.mode = out.mode
+            text = f"failsafe: {out.mode} at t = {step.stamp_ns * 1e-9:.3f} s"
+            if out.mode == "nominal":  # (rclpy: one severity per logging call site)
+                self.get_logger().info(text)
+            else:
+                self.get_logger().warning(text)
         self.publish("motor_cmd", out.motor)
         self.publish("wrench_cmd", out.wrench)
         self.publish("att_adapt", out.adaptation)

@@ -25,6 +25,14 @@ runs ahead: it needs the motor command of every step.
 A missing producer never deadlocks the graph: :meth:`Gate.force` proceeds with what is held,
 counting the inputs it had to do without, and marks them *lost*; a lost input is not waited for
 again until a message of it arrives. The node decides when to force (a wall-clock timeout).
+
+An *invalid* message (one that fails ``quad_common.validate``: NaN, out of range, wrong frame)
+whose stamp is trustworthy is not dropped silently: :meth:`Gate.offer_unusable` records that its
+producer reached that stamp, with the input's previous value held for it (zero-order hold of the
+last valid message; None if there was none). A step whose only message of an input was invalid
+therefore proceeds as soon as its other inputs are there, with the previous value, instead of
+waiting for the timeout. A message whose stamp itself is invalid (behind, far ahead) says nothing
+about the producer's progress and must not be offered at all.
 """
 
 from __future__ import annotations
@@ -117,6 +125,8 @@ class Gate:
         """Input name -> steps computed without its required message."""
         self.late: dict[str, int] = {name: 0 for name in self._inputs}
         """Input name -> messages that arrived after the step that needed them was forced."""
+        self.unusable: dict[str, int] = {name: 0 for name in self._inputs}
+        """Input name -> invalid messages offered with :meth:`offer_unusable`."""
 
     @property
     def finished(self) -> bool:
@@ -144,6 +154,27 @@ class Gate:
             self.late[name] += 1
             return
         inp.buf.append((stamp_ns, value))
+
+    def offer_unusable(self, name: str, stamp_ns: int) -> None:
+        """Record an invalid message of input ``name`` stamped ``stamp_ns`` (its content is not
+        used): its producer has reached that stamp, and the input's value there is its previous
+        one (the newest buffered message's; None if none). It clears the *lost* mark as any
+        message does. A stamp at or before the newest buffered one changes nothing (a valid
+        message of that step, or a later one, is already held).
+
+        Raises:
+            KeyError: ``name`` is not an input.
+        """
+        inp = self._inputs[name]
+        inp.lost = False
+        self.unusable[name] += 1
+        buf = inp.buf
+        if buf:
+            last_ns, last = buf[-1]
+            if stamp_ns > last_ns:
+                buf.append((stamp_ns, last))
+        else:
+            buf.append((stamp_ns, None))
 
     def ready(self) -> bool:
         """True when the next step may be computed with every required message held."""

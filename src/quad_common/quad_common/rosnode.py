@@ -14,6 +14,21 @@ input's value at that step, in step order:
 - **free-running**: the node computes at each due step of ``/clock`` with the latest input of
   each kind, whatever its stamp (as on a real vehicle).
 
+Every input message is validated after decoding (:mod:`quad_common.validate`, with the node's
+:attr:`GraphNode.limits` and the header's frame id): an invalid one is dropped before the gate or
+the handler (the node keeps its last valid input), counted in :attr:`GraphNode.rejected` by topic
+and reason, and logged once per topic and reason naming the field. In lockstep an invalid message
+with a sound stamp still tells the gate that its producer reached that step
+(:meth:`quad_common.lockstep.Gate.offer_unusable`): the step goes on at once with the previous
+value instead of waiting for the timeout.
+
+Each node publishes a ``diagnostic_msgs/DiagnosticStatus`` on the global ``/diagnostics`` every
+``diagnostics_period`` s of wall time (steady clock) and once when it is destroyed: steps,
+lockstep timeouts, rejected messages per topic and reason, and the node's own counters; level OK,
+WARN when a count grew since the last report, ERROR when the node reports a failure (the plant left
+its envelope) or an input has delivered only invalid messages for more than
+:data:`STARVED_AFTER` s.
+
 Contract topics are relative names under the node's namespace (``/quad`` unless remapped with
 ``-r __ns:=/other``): two vehicles can share one graph.
 """
@@ -21,11 +36,13 @@ Contract topics are relative names under the node's namespace (``/quad`` unless 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
@@ -37,8 +54,19 @@ from rclpy.time import Time
 from quad_common import cdr, msgs
 from quad_common.lockstep import Gate, InputSpec, Step
 from quad_common.topics import QOS_DEPTH, by_key
+from quad_common.validate import Limits, Reason, checker
 
-__all__ = ["CONTRACT_QOS", "GraphNode", "all_fields", "main_for", "make_executor", "spin_nodes"]
+__all__ = [
+    "CONTRACT_QOS",
+    "DIAGNOSTICS_TOPIC",
+    "HARDWARE_ID",
+    "STARVED_AFTER",
+    "GraphNode",
+    "all_fields",
+    "main_for",
+    "make_executor",
+    "spin_nodes",
+]
 
 CONTRACT_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
@@ -53,6 +81,13 @@ that matches late still gets what was published: nobody misses the take-off)."""
 DEFAULT_NAMESPACE = "quad"
 STARTUP_TIMEOUT = 30.0
 """Wall time a node waits for the inputs of its first step before going on without them, s."""
+DIAGNOSTICS_TOPIC = "/diagnostics"
+"""The ROS standard diagnostics topic (global; not part of the vehicle's topic contract)."""
+HARDWARE_ID = "quadsim"
+"""``hardware_id`` of every node's DiagnosticStatus."""
+STARVED_AFTER = 1.0
+"""Wall time after which an input that has delivered only invalid messages (since its last valid
+one, or since the start) makes the node's diagnostics level ERROR, s."""
 
 
 def _descriptor(
@@ -77,7 +112,11 @@ class GraphNode(Node):
 
     - ``dt`` (s): the simulation base step;
     - ``duration`` (s): the run length; the node computes no step at or after it (0: no end);
-    - ``lockstep`` (bool), ``lockstep_timeout`` (s of wall time).
+    - ``lockstep`` (bool), ``lockstep_timeout`` (s of wall time);
+    - ``diagnostics_period`` (s of wall time between two ``/diagnostics`` reports).
+
+    A node sets :attr:`limits` (the validity ranges of its inputs) before it subscribes, and may
+    override :meth:`diagnostic_values` and :meth:`diagnostic_error`.
     """
 
     def __init__(self, name: str, *, namespace: str = DEFAULT_NAMESPACE, **kwargs: Any) -> None:
@@ -104,14 +143,32 @@ class GraphNode(Node):
             "Wall time to wait for a missing input before going on, s",
             float_range=(0.01, 3600.0),
         )
+        self.diagnostics_period: float = self._ro(
+            "diagnostics_period",
+            1.0,
+            "Wall time between two reports on /diagnostics, s",
+            float_range=(0.01, 3600.0),
+        )
         self.step_ns = round(self.dt * 1e9)
         if abs(self.step_ns - self.dt * 1e9) > 1e-6 or self.step_ns <= 0:
             raise ValueError(f"dt: must be a positive whole number of nanoseconds, got {self.dt!r}")
         self.end_k: int | None = round(self.duration / self.dt) - 1 if self.duration > 0.0 else None
         self._pubs: dict[str, Any] = {}
         self._encode: dict[str, Callable[[Any], bytes]] = {}
-        self.rejected: dict[str, int] = {}
-        """Topic -> messages dropped because they did not decode."""
+        self.limits = Limits()
+        self.check_as: dict[str, str] = {}
+        """Input key -> the check it gets when the node reads only part of it (quad_common.validate
+        ``odom_attitude``); set before subscribing."""
+        """Validity ranges of the inputs (quad_common.validate); set before subscribing."""
+        self.rejected: dict[str, dict[Reason, int]] = {}
+        """Topic (contract name) -> reason -> input messages dropped (``Reason.DOES_NOT_DECODE``:
+        not CDR of the topic's type; the others: failed quad_common.validate.check)."""
+        self._invalid_since: dict[str, float] = {}
+        """Topic -> time.monotonic() of its first invalid message since its last valid one."""
+        self._reported_counts = (0, 0)
+        self._final_report_sent = False
+        self.last_step_ns = -1
+        """Stamp of the last step computed, ns (-1: none yet)."""
         self.gate: Gate | None = None
         self._free_inputs: dict[str, Any] = {}
         self._started = False
@@ -129,9 +186,17 @@ class GraphNode(Node):
         # Python callback per step for nothing the node uses (~70 us per step per node here).
         # Free-running, the TimeSource follows /clock as usual.
         self._sim_clock = False
+        self._free_clock = False
+        """Free-running on /clock: the node's time for the stamp check is its ROS clock."""
         if self.lockstep and self.get_parameter("use_sim_time").value:
             self._time_source.detach_node()
             self._sim_clock = True
+        elif not self.lockstep and self.get_parameter("use_sim_time").value:
+            self._free_clock = True
+        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
+        self._diag_timer = self.create_timer(
+            self.diagnostics_period, self.publish_diagnostics, clock=self._steady
+        )
 
     # -- parameters ----------------------------------------------------------------------------
 
@@ -166,26 +231,70 @@ class GraphNode(Node):
         rclpy would serialise, without building a message object)."""
         self._pubs[key].publish(self._encode[key](value))
 
-    def subscribe(self, key: str, handler: Callable[[Any], None]) -> None:
-        """Subscribe contract topic ``key`` raw; ``handler`` receives its decoded wire value.
+    def subscribe(
+        self,
+        key: str,
+        handler: Callable[[Any], None],
+        on_unusable: Callable[[int], None] | None = None,
+    ) -> None:
+        """Subscribe contract topic ``key`` raw; ``handler`` receives its decoded, valid wire value.
 
-        A message that does not decode (truncated, not CDR, a sequence too short) is dropped,
-        counted in :attr:`rejected` by topic and logged once per topic."""
-        decode = cdr.DECODE[key]
-        rejected = self.rejected
+        A message that does not decode (truncated, not CDR, a sequence too short) or fails
+        :func:`quad_common.validate.check` (with :attr:`limits`, its header's frame id, the
+        node's :meth:`now_ns` and the newest stamp accepted on the topic) is dropped, counted in
+        :attr:`rejected` by topic and reason, and logged once per topic and reason; when its stamp
+        is sound, ``on_unusable(stamp_ns)`` is called (lockstep: the gate holds the previous
+        value for that step)."""
+        decode = functools.partial(cdr.decode_with_frame, key)
+        check = checker(self.check_as.get(key, key), self.limits)
         name = by_key(key).name
+        is_clock = key == "clock"
+        now_ns = self.now_ns
+        newest: list[int | None] = [None]
+        invalid_since = self._invalid_since
 
         def on_raw(data: bytes) -> None:
             try:
-                value = decode(data)
+                value, frame_id = decode(data)
             except cdr.CdrDecodeError as exc:
-                rejected[name] = rejected.get(name, 0) + 1
-                if rejected[name] == 1:
-                    self.get_logger().error(f"{name}: dropped a message that does not decode: {exc}")
+                self._reject(name, Reason.DOES_NOT_DECODE, str(exc))
                 return
-            handler(value)
+            fault = check(value, frame_id, now_ns(), newest[0])
+            stamp = value if is_clock else value[0]
+            if fault is None:
+                newest[0] = stamp
+                if name in invalid_since:
+                    del invalid_since[name]
+                handler(value)
+                return
+            self._reject(name, fault.reason, f"{fault.field} in {value!r} (frame {frame_id!r})")
+            if on_unusable is not None and fault.stamp_usable:
+                on_unusable(stamp)
 
         self.create_subscription(msgs.message_class(key), name, on_raw, CONTRACT_QOS, raw=True)
+
+    def _reject(self, topic: str, reason: Reason, detail: str) -> None:
+        """Count a dropped input message; log the first of each topic and reason."""
+        by_reason = self.rejected.setdefault(topic, {})
+        n = by_reason.get(reason, 0) + 1
+        by_reason[reason] = n
+        self._invalid_since.setdefault(topic, time.monotonic())
+        if n == 1:
+            self.get_logger().error(
+                f"{topic}: dropped a message ({reason.value}): {detail} "
+                "(counted on /diagnostics; logged once per topic and reason)"
+            )
+
+    def now_ns(self) -> int | None:
+        """The node's current time for the stamp check of its inputs, ns: in lockstep the stamp of
+        its next step; free-running on /clock its ROS clock (None before the first /clock);
+        otherwise None (no future check)."""
+        if self.lockstep and self.gate is not None:
+            return self.gate.next_k * self.step_ns
+        if self._free_clock:
+            t = self.get_clock().now().nanoseconds
+            return t if t > 0 else None
+        return None
 
     # -- the gate --------------------------------------------------------------------------------
 
@@ -210,7 +319,8 @@ class GraphNode(Node):
         if self.lockstep or always_lockstep:
             self.gate = Gate(self.step_ns, decimation, inputs, start_k=start_k, end_k=self.end_k)
             for spec in inputs:
-                self.subscribe(spec.name, self._make_gate_handler(spec.name))
+                handler, unusable = self._make_gate_handlers(spec.name)
+                self.subscribe(spec.name, handler, unusable)
         else:
             self._free_next = start_k
             self._free_trigger = free_trigger
@@ -220,7 +330,8 @@ class GraphNode(Node):
             max(0.005, self.lockstep_timeout / 4.0), self._check_timeout, clock=self._steady
         )
 
-    def _make_gate_handler(self, name: str) -> Callable[[Any], None]:
+    def _make_gate_handlers(self, name: str) -> tuple[Callable[[Any], None], Callable[[int], None]]:
+        """The handlers of a valid message and of an invalid one with a sound stamp."""
         gate = self.gate
         assert gate is not None
         stamp_of = _stamp_of
@@ -232,7 +343,14 @@ class GraphNode(Node):
                 self._last_progress = time.monotonic()
             self.pump()
 
-        return handler
+        def unusable(stamp_ns: int) -> None:
+            gate.offer_unusable(name, stamp_ns)
+            if not self._started:
+                self._started = True
+                self._last_progress = time.monotonic()
+            self.pump()
+
+        return handler, unusable
 
     def _make_free_handler(self, name: str) -> Callable[[Any], None]:
         held = self._free_inputs
@@ -252,6 +370,7 @@ class GraphNode(Node):
             return
         self._free_next = k + self._decimation
         self.steps += 1
+        self.last_step_ns = k * self.step_ns
         self.compute(Step(k, k * self.step_ns, dict(self._free_inputs), ()))
         if self.end_k is not None and self._free_next > self.end_k:
             self.done = True
@@ -301,6 +420,7 @@ class GraphNode(Node):
     def _run_step(self, step: Step) -> None:
         """Compute one step, with the node's ROS clock at its time (lockstep sim time)."""
         self.steps += 1
+        self.last_step_ns = step.stamp_ns
         if self._sim_clock:
             self._clock.set_ros_time_override(Time(nanoseconds=step.stamp_ns, clock_type=ClockType.ROS_TIME))
         self.compute(step)
@@ -309,7 +429,78 @@ class GraphNode(Node):
         """Compute one due step (override)."""
         raise NotImplementedError
 
+    # -- diagnostics -----------------------------------------------------------------------------
+
+    def diagnostic_values(self) -> list[tuple[str, str]]:
+        """The node's own counters for /diagnostics, (key, value) pairs (override)."""
+        return []
+
+    def diagnostic_error(self) -> str | None:
+        """A failure that makes the diagnostics level ERROR, or None (override)."""
+        return None
+
+    def diagnostic_status(self) -> DiagnosticStatus:
+        """This node's DiagnosticStatus now. The level compares the counts with those of the last
+        call: WARN when rejected messages or lockstep timeouts grew since then, OK when not;
+        ERROR (whatever the counts) when :meth:`diagnostic_error` reports a failure or an input
+        has delivered only invalid messages for more than :data:`STARVED_AFTER` s."""
+        now = time.monotonic()
+        rejected = sum(n for by_reason in self.rejected.values() for n in by_reason.values())
+        counts = (rejected, self.timeouts)
+        new_rejected = counts[0] - self._reported_counts[0]
+        new_timeouts = counts[1] - self._reported_counts[1]
+        self._reported_counts = counts
+        errors = []
+        failure = self.diagnostic_error()
+        if failure:
+            errors.append(failure)
+        for topic, since in sorted(self._invalid_since.items()):
+            if now - since > STARVED_AFTER:
+                errors.append(f"{topic}: only invalid messages for {now - since:.1f} s")
+        st = DiagnosticStatus(name=self.get_fully_qualified_name(), hardware_id=HARDWARE_ID)
+        if errors:
+            st.level, st.message = DiagnosticStatus.ERROR, "; ".join(errors)
+        elif new_rejected or new_timeouts:
+            st.level = DiagnosticStatus.WARN
+            st.message = (
+                f"{new_rejected} input messages rejected, {new_timeouts} lockstep timeouts "
+                "since the last report"
+            )
+        else:
+            st.level, st.message = DiagnosticStatus.OK, "ok"
+        values = [
+            ("steps computed", str(self.steps)),
+            ("last step time", f"{max(self.last_step_ns, 0) * 1e-9:.9f}"),
+            ("lockstep timeouts", str(self.timeouts)),
+            ("rejected messages", str(rejected)),
+        ]
+        for topic in sorted(self.rejected):
+            for reason, n in sorted(self.rejected[topic].items(), key=lambda item: item[0].value):
+                values.append((f"rejected {topic}: {reason.value}", str(n)))
+        values.extend(self.diagnostic_values())
+        st.values = [KeyValue(key=k, value=v) for k, v in values]
+        return st
+
+    def publish_diagnostics(self) -> None:
+        """Publish :meth:`diagnostic_status` on /diagnostics (the steady-clock timer calls it)."""
+        msg = DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.status = [self.diagnostic_status()]
+        self._diag_pub.publish(msg)
+
     # -- shutdown --------------------------------------------------------------------------------
+
+    def destroy_node(self) -> None:
+        """Publish a last /diagnostics report (waiting briefly for its subscribers), then destroy."""
+        if not self._final_report_sent:
+            self._final_report_sent = True
+            try:
+                if self.context.ok():
+                    self.publish_diagnostics()
+                    self._diag_pub.wait_for_all_acked(Duration(seconds=0.5))
+            except Exception:  # the context is shutting down: nothing more can be sent
+                pass
+        super().destroy_node()
 
     def flush(self, timeout: float = 10.0) -> bool:
         """Wait (at most ``timeout`` s in all) until every subscriber acknowledged what this node
@@ -333,8 +524,11 @@ class GraphNode(Node):
         gate = self.gate
         lost = {k: v for k, v in gate.missed.items() if v} if gate else {}
         cpu = time.process_time()
-        return f"{self.steps} steps computed, {self.timeouts} lockstep timeouts, {cpu:.2f} s CPU" + (
-            f", inputs missed: {lost}" if lost else ""
+        rejected = {t: {r.value: n for r, n in by.items()} for t, by in self.rejected.items()}
+        return (
+            f"{self.steps} steps computed, {self.timeouts} lockstep timeouts, {cpu:.2f} s CPU"
+            + (f", inputs missed: {lost}" if lost else "")
+            + (f", input messages rejected: {rejected}" if rejected else "")
         )
 
 

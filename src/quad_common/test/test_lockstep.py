@@ -92,3 +92,100 @@ def test_a_message_older_than_needed_after_a_force_is_counted_late() -> None:
 def test_bad_configuration_is_refused(kwargs) -> None:
     with pytest.raises(ValueError):
         Gate(**kwargs)
+
+
+# --- invalid messages (quad_common.validate rejected them; their stamps are sound) -------------
+
+
+def test_a_step_whose_only_message_was_invalid_proceeds_at_once_with_the_previous_value() -> None:
+    g = _gate()
+    g.offer("odom", 0, "o0")
+    g.offer("sp", 0, "s0")
+    assert g.take().k == 0 and g.take().k == 2
+    # k = 4 needs odom stamped 3: its only message was invalid. The step is ready without a
+    # force (no timeout), with odom held at o0; nothing is counted missed.
+    assert not g.ready()
+    g.offer_unusable("odom", 3 * STEP)
+    assert g.ready() and g.waiting_for() == ()
+    step = g.take()
+    assert (step.k, step.values, step.missing) == (4, {"odom": "o0", "sp": "s0"}, ())
+    assert g.missed == {"odom": 0, "sp": 0} and g.forced == 0 and g.unusable == {"odom": 1, "sp": 0}
+    # k = 6 needs odom 6: a valid one arrives and is used.
+    g.offer("odom", 6 * STEP, "o6")
+    assert g.take().values == {"odom": "o6", "sp": "s0"}
+
+
+def test_an_invalid_first_message_gives_none_until_a_valid_one_arrives() -> None:
+    g = Gate(STEP, 1, [InputSpec("cmd", 1)])
+    g.offer_unusable("cmd", 0)
+    assert g.ready() and g.take().values == {"cmd": None}
+    g.offer_unusable("cmd", STEP)
+    assert g.take().values == {"cmd": None}
+    g.offer("cmd", 2 * STEP, "c2")
+    g.offer_unusable("cmd", 3 * STEP)
+    assert [g.take().values["cmd"] for _ in range(2)] == ["c2", "c2"]
+
+
+def test_an_invalid_copy_of_a_held_step_changes_nothing() -> None:
+    """A valid message of stamp s, then an invalid one of the same stamp (or an older one): the
+    step sees the valid one, nothing is counted late, the buffer does not grow."""
+    g = Gate(STEP, 1, [InputSpec("cmd", 1)])
+    g.offer("cmd", 0, "c0")
+    g.offer("cmd", STEP, "c1")
+    g.offer_unusable("cmd", STEP)
+    g.offer_unusable("cmd", 0)
+    assert g.held() == {"cmd": STEP}
+    assert [g.take().values["cmd"] for _ in range(2)] == ["c0", "c1"]
+    assert g.late == {"cmd": 0} and g.unusable == {"cmd": 2}
+    assert not g.ready()
+
+
+def test_an_invalid_message_clears_the_lost_mark() -> None:
+    """A producer that was forced without (lost) and then speaks, even invalidly, is waited for
+    again: its next step waits for its next message."""
+    g = Gate(STEP, 1, [InputSpec("a", 1), InputSpec("b", 1)])
+    g.offer("a", 0, "a0")
+    g.force()  # b lost
+    g.offer("a", STEP, "a1")
+    g.offer_unusable("b", STEP)
+    assert g.take().values == {"a": "a1", "b": None}
+    g.offer("a", 2 * STEP, "a2")
+    assert g.waiting_for() == ("b",)  # no longer lost: waited for
+
+
+def test_random_interleavings_with_invalid_messages_hold_the_latest_valid_value() -> None:
+    """Each message replaced, at random, by an invalid one of the same stamp: every step sees the
+    latest *valid* message stamped at or before its required stamp (None before the first), in
+    every arrival interleaving, and no step waits for a timeout."""
+    rng = random.Random(11)
+    end = 300
+    for _ in range(20):
+        valid = {
+            "odom": {k: rng.random() > 0.3 for k in range(0, end + 1, 3)},
+            "sp": {k: rng.random() > 0.3 for k in range(0, end + 1, 10)},
+        }
+
+        def latest(name: str, req: int, valid=valid) -> str | None:
+            ok = [k for k, v in valid[name].items() if v and k <= req]
+            return f"{name[0]}{max(ok)}" if ok else None
+
+        expected = [
+            (k, {"odom": latest("odom", k - k % 3), "sp": latest("sp", k - k % 10)})
+            for k in range(0, end + 1, 2)
+        ]
+        g = _gate(end_k=end)
+        streams = {name: sorted(v) for name, v in valid.items()}
+        seen = []
+        while any(streams.values()):
+            name = rng.choice([n for n, s in streams.items() if s])
+            k = streams[name].pop(0)
+            if valid[name][k]:
+                g.offer(name, k * STEP, f"{name[0]}{k}")
+            else:
+                g.offer_unusable(name, k * STEP)
+            while g.ready():
+                st = g.take()
+                seen.append((st.k, st.values))
+        assert seen == expected
+        assert g.finished and g.forced == 0
+        assert sum(g.unusable.values()) == sum(not v for s in valid.values() for v in s.values())

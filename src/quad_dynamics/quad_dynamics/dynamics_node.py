@@ -27,6 +27,7 @@ from quad_common.lockstep import InputSpec, Step
 from quad_common.rosnode import CONTRACT_QOS, GraphNode, all_fields, main_for
 from quad_common.rosparams import ParamBinding
 from quad_common.seeds import STREAM_DYNAMICS, stream
+from quad_common.validate import Limits
 from quad_common.wire import Accel
 from quad_dynamics.config import DynamicsConfig
 from quad_dynamics.core import DynamicsCore, Status
@@ -97,6 +98,9 @@ class DynamicsNode(GraphNode):
         """Stamp of the last ground truth published, ns (-1: none yet)."""
         self.exit_code = 0
         self._held_cmd = _ZERO4
+        # Motor commands are checked against the simulated vehicle's rotors (with a margin: with the
+        # mixer limits off a controller commands beyond them, and the plant applies what it gets).
+        self.limits = Limits.for_vehicle(cfg.plant.vehicle)
         if self.lockstep:
             self.setup_inputs(1, [InputSpec("motor_cmd", cfg.motor_cmd_decimation)])
             self._running = False
@@ -218,6 +222,14 @@ class DynamicsNode(GraphNode):
     def _free_tick(self) -> None:
         if not self.done:
             self._integrate(self._held_cmd, self.core.k)
+
+    def diagnostic_values(self) -> list[tuple[str, str]]:
+        return [("status", self.status.value), ("recorder waits", str(self.window_waits))]
+
+    def diagnostic_error(self) -> str | None:
+        if self.status in (Status.RUNNING, Status.COMPLETED):
+            return None
+        return f"left the envelope: {self.status.value}"
 
     def _finish(self, status: Status) -> None:
         self.status = status

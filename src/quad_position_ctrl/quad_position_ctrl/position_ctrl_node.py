@@ -21,6 +21,7 @@ from quad_common.lockstep import InputSpec, Step
 from quad_common.rosnode import GraphNode, main_for
 from quad_common.rosparams import ParamBinding
 from quad_common.schedule import decimation
+from quad_common.validate import Limits
 from quad_position_ctrl.config import PositionCtrlConfig
 
 __all__ = ["PositionCtrlNode", "main"]
@@ -42,7 +43,13 @@ class PositionCtrlNode(GraphNode):
         for key in ("attitude_sp", "thrust_sp", "pos_adapt"):
             self.publisher(key)
         self.tilt_clamps = 0
+        self.mode = "nominal"
+        """The failsafe mode of the latest update (quad_common.failsafe)."""
+        self.limits = Limits.for_vehicle(cfg.nominal)
         self.setup_inputs(n, [InputSpec("odom", cfg.odom_decimation), InputSpec("reference", n)])
+
+    def diagnostic_values(self) -> list[tuple[str, str]]:
+        return [("tilt clamps", str(self.tilt_clamps)), ("failsafe mode", self.mode)]
 
     def _reconfigure(self, cfg: PositionCtrlConfig) -> None:
         cfg.reconfigure(self.controller)
@@ -55,6 +62,13 @@ class PositionCtrlNode(GraphNode):
         out = self.controller.update(step.stamp_ns, odom, ref)
         if out.tilt_clamped:
             self.tilt_clamps += 1
+        if out.mode != self.mode:
+            self.mode = out.mode
+            text = f"failsafe: {out.mode} at t = {step.stamp_ns * 1e-9:.3f} s"
+            if out.mode == "nominal":  # (rclpy: one severity per logging call site)
+                self.get_logger().info(text)
+            else:
+                self.get_logger().warning(text)
         self.publish("attitude_sp", out.attitude)
         self.publish("thrust_sp", out.thrust)
         self.publish("pos_adapt", out.adaptation)

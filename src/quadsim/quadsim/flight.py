@@ -26,6 +26,7 @@ from typing import Protocol
 
 from quad_common.frames import euler_from_quat
 from quad_common.seeds import STREAM_DYNAMICS, STREAM_SENSORS, stream
+from quad_common.validate import Limits, checker
 from quad_common.wire import Accel, RotorSpeeds
 from quad_dynamics.core import DynamicsCore, Status
 from quad_reference.trajectories import make_reference, to_wire
@@ -110,11 +111,6 @@ _REST = (0.0, 0.0, 0.0, 0.0)
 _SENSOR_KEYS = ("imu", "baro", "gps", "mocap", "odom")
 
 
-def _finite(v: tuple[float, ...]) -> bool:
-    """Every entry finite."""
-    return all(map(math.isfinite, v))
-
-
 def fly(
     scenario: Scenario,
     sink: Sink | None = None,
@@ -131,6 +127,8 @@ def fly(
     dt = scenario.dt
     log = FlightLog()
     write = sink.write if sink is not None else None
+    pos_check = checker("odom", Limits.for_vehicle(st.config.position.nominal))
+    att_check = checker("odom_attitude", Limits.for_vehicle(st.config.attitude.nominal))
     odom = att_odom = att_sp = thrust_sp = None
     pos_mode = att_mode = "nominal"
     cmd = (0.0, 0.0, 0.0, 0.0)
@@ -148,10 +146,10 @@ def fly(
         m = out.measured
         if m is not None:
             # Each loop keeps the newest measured state valid in the fields it reads (a sensor
-            # dropout publishes NaN, see quad_sensors.faults), as the nodes' input checks do.
-            if _finite(m.position) and _finite(m.orientation) and _finite(m.linear_velocity):
+            # dropout publishes NaN, see quad_sensors.faults): the nodes' input checks.
+            if pos_check(m, None, None, None) is None:
                 odom = m
-            if _finite(m.orientation) and _finite(m.angular_velocity):
+            if att_check(m, None, None, None) is None:
                 att_odom = m
         if write is not None:
             if k % n_clock == 0:
