@@ -133,12 +133,20 @@ def test_bag_records_the_mode_and_the_scenario(runs: dict[str, Path]) -> None:
 
 
 def test_a_node_killed_mid_run_fails_the_run_and_leaves_a_readable_bag(tmp_path: Path) -> None:
-    code, out, elapsed, bag = long_run_stopped_by(
-        tmp_path, lambda _proc, pids: os.kill(pids["attitude_ctrl_node"], signal.SIGKILL)
-    )
+    killed: list[float] = []
+
+    def kill(_proc: subprocess.Popen, pids: dict) -> None:
+        os.kill(pids["attitude_ctrl_node"], signal.SIGKILL)
+        killed.append(time.monotonic())
+
+    code, out, elapsed, bag = long_run_stopped_by(tmp_path, kill)
     assert code == 1, out
     assert "attitude_ctrl_node exited with code -9" in out
-    assert elapsed < 15.0
+    assert elapsed < 15.0  # noticed, the others stopped, the bag closed
+    (line,) = (tmp_path / "logs" / "launcher.log").read_text().splitlines()
+    noticed, text = line.split(" ", 1)
+    assert text == "attitude_ctrl_node exited with code -9: stopping the other nodes"
+    assert float(noticed) - killed[0] < 1.0  # both CLOCK_MONOTONIC
     with BagReader(bag) as reader:
         assert not reader.recovered  # closed properly, with its summary
         n = sum(1 for _ in reader.messages({"/clock"}))

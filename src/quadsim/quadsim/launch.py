@@ -459,6 +459,7 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
             ]
             if dead:
                 name, code = dead[0]
+                _event(run.log_dir, f"{name} exited with code {code}: stopping the other nodes")
                 run.status, run.exit_code = "failed", 1
                 run.reason = (
                     f"{name} exited with code {code} mid-run: {_last_line(run.log_dir / f'{name}.log')}"
@@ -523,6 +524,13 @@ def _last_line(path: Path, containing: str = "") -> str:
         return "(no output)"
     line = lines[-1].strip()
     return line.split("]: ", 1)[1] if line.startswith("[") and "]: " in line else line
+
+
+def _event(log_dir: Path, text: str) -> None:
+    """One line in ``launcher.log`` of the run's log directory, with the CLOCK_MONOTONIC time (s,
+    the clock every process of the machine shares: a test can compare it with its own)."""
+    with (log_dir / "launcher.log").open("a", encoding="utf-8") as fh:
+        fh.write(f"{time.monotonic():.6f} {text}\n")
 
 
 def _count_in(path: Path, needle: str) -> int:
