@@ -77,11 +77,7 @@ class AttitudeCtrlNode(GraphNode):
             self.saturations += 1
         if out.mode != self.mode:
             self.mode = out.mode
-            text = f"failsafe: {out.mode} at t = {step.stamp_ns * 1e-9:.3f} s"
-            if out.mode == "nominal":  # (rclpy: one severity per logging call site)
-                self.get_logger().info(text)
-            else:
-                self.get_logger().warning(text)
+            self.log_mode(out.mode, step.stamp_ns)
         self.publish("motor_cmd", out.motor)
         self.publish("wrench_cmd", out.wrench)
         self.publish("att_adapt", out.adaptation)

@@ -425,6 +425,15 @@ class GraphNode(Node):
             self._clock.set_ros_time_override(Time(nanoseconds=step.stamp_ns, clock_type=ClockType.ROS_TIME))
         self.compute(step)
 
+    def log_mode(self, mode: str, stamp_ns: int) -> None:
+        """Log a change of the loop's failsafe mode (quad_common.failsafe): a warning when it
+        leaves ``nominal``, information when it is back."""
+        text = f"failsafe: {mode} at t = {stamp_ns * 1e-9:.3f} s"
+        if mode == "nominal":  # (rclpy: one severity per logging call site)
+            self.get_logger().info(text)
+        else:
+            self.get_logger().warning(text)
+
     def compute(self, step: Step) -> None:  # pragma: no cover - abstract
         """Compute one due step (override)."""
         raise NotImplementedError

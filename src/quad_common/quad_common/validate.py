@@ -159,20 +159,16 @@ class Limits(Params):
 # The fields of each message, and their rules
 # --------------------------------------------------------------------------------------------
 
+_ODOM_FIELDS = (
+    ("position", "position"),
+    ("orientation", "quaternion"),
+    ("linear_velocity", "speed"),
+    ("angular_velocity", "body_rate"),
+)
 FIELDS: dict[str, tuple[tuple[str, str], ...]] = {
     "clock": (),
-    "gt_odom": (
-        ("position", "position"),
-        ("orientation", "quaternion"),
-        ("linear_velocity", "speed"),
-        ("angular_velocity", "body_rate"),
-    ),
-    "odom": (
-        ("position", "position"),
-        ("orientation", "quaternion"),
-        ("linear_velocity", "speed"),
-        ("angular_velocity", "body_rate"),
-    ),
+    "gt_odom": _ODOM_FIELDS,
+    "odom": _ODOM_FIELDS,
     "motor_cmd": (("speeds", "rotors"),),
     "gt_accel": (("linear", "acceleration"),),
     "reference": (

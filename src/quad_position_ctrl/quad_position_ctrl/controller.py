@@ -89,6 +89,32 @@ class PositionCtrlParams(Params):
         check_range(self, "ground_idle_height", 0.0, 10.0)
 
 
+def tilt_clamp(
+    fx: float, fy: float, fz: float, fz_min: float, tan_tilt: float
+) -> tuple[float, float, float, bool]:
+    """The desired force (N) with F_z kept at or above ``fz_min`` and its tilt from vertical
+    inside the cone of ``atan(tan_tilt)`` (the horizontal part scaled, its direction kept);
+    ``True`` when either acted."""
+    clamped = False
+    if fz < fz_min:
+        fz = fz_min
+        clamped = True
+    fh = math.sqrt(fx * fx + fy * fy)
+    fh_max = fz * tan_tilt
+    if fh > fh_max:
+        scale = fh_max / fh
+        fx *= scale
+        fy *= scale
+        clamped = True
+    return fx, fy, fz, clamped
+
+
+def desired_yaw(ref: ReferencePoint) -> float:
+    """psi_d of the reference's yaw-only quaternion, rad, wrapped to [-pi, pi)."""
+    rw, rz = ref.orientation[0], ref.orientation[3]
+    return (2.0 * math.atan2(rz, rw) + math.pi) % (2.0 * math.pi) - math.pi
+
+
 def landed(prm: PositionCtrlParams, odom: Odom, ref: ReferencePoint) -> bool:
     """The ``ground_idle`` condition: on (or just above) the ground with a grounded, non-rising reference."""
     h = prm.ground_idle_height
@@ -97,8 +123,7 @@ def landed(prm: PositionCtrlParams, odom: Odom, ref: ReferencePoint) -> bool:
 
 def idle_output(stamp_ns: int, ref: ReferencePoint, odom: Odom, estimate: Vec3) -> PositionOutput:
     """What a landed vehicle publishes: zero thrust, level attitude at psi_d, the held estimate."""
-    rw, rz = ref.orientation[0], ref.orientation[3]
-    psi_d = (2.0 * math.atan2(rz, rw) + math.pi) % (2.0 * math.pi) - math.pi
+    psi_d = desired_yaw(ref)
     pd, p = ref.position, odom.position
     return PositionOutput(
         AttitudeSetpoint(stamp_ns, (0.0, 0.0, psi_d)),
@@ -189,21 +214,8 @@ class PositionController:
         fy = m * (ad[1] + k1[1] * v[1] + kp[1] * e1[1] + kd[1] * e2[1] + rob[1])
         fz = m * (ad[2] + k1[2] * v[2] + kp[2] * e1[2] + kd[2] * e2[2] + rob[2] + g)
         bound.update(s, self.dt)
-        # Tilt clamp: keep F_z positive and the horizontal part inside the cone.
-        clamped = False
-        fz_min = prm.min_vertical_force * m * g
-        if fz < fz_min:
-            fz = fz_min
-            clamped = True
-        fh = math.sqrt(fx * fx + fy * fy)
-        fh_max = fz * self._tan_tilt
-        if fh > fh_max:
-            scale = fh_max / fh
-            fx *= scale
-            fy *= scale
-            clamped = True
-        rw, rz = ref.orientation[0], ref.orientation[3]
-        psi_d = (2.0 * math.atan2(rz, rw) + math.pi) % (2.0 * math.pi) - math.pi
+        fx, fy, fz, clamped = tilt_clamp(fx, fy, fz, prm.min_vertical_force * m * g, self._tan_tilt)
+        psi_d = desired_yaw(ref)
         psi_map = math.atan2(r10, r00) if self._measured_yaw else psi_d
         phi_d, theta_d = arcsin_mapping(fx, fy, fz, psi_map)
         u1 = fx * r02 + fy * r12 + fz * r22

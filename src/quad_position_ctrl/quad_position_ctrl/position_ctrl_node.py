@@ -64,11 +64,7 @@ class PositionCtrlNode(GraphNode):
             self.tilt_clamps += 1
         if out.mode != self.mode:
             self.mode = out.mode
-            text = f"failsafe: {out.mode} at t = {step.stamp_ns * 1e-9:.3f} s"
-            if out.mode == "nominal":  # (rclpy: one severity per logging call site)
-                self.get_logger().info(text)
-            else:
-                self.get_logger().warning(text)
+            self.log_mode(out.mode, step.stamp_ns)
         self.publish("attitude_sp", out.attitude)
         self.publish("thrust_sp", out.thrust)
         self.publish("pos_adapt", out.adaptation)

@@ -37,7 +37,14 @@ from quad_common.frames import Mat3, Vec3, euler_from_matrix, matrix_from_quat
 from quad_common.params import ParameterError, Params, check_len, check_range
 from quad_common.vehicle import VehicleParams
 from quad_common.wire import Adaptation, AttitudeSetpoint, Odom, ReferencePoint, ThrustSetpoint
-from quad_position_ctrl.controller import PositionCtrlParams, PositionOutput, idle_output, landed
+from quad_position_ctrl.controller import (
+    PositionCtrlParams,
+    PositionOutput,
+    desired_yaw,
+    idle_output,
+    landed,
+    tilt_clamp,
+)
 
 __all__ = ["Se3PositionController", "Se3PositionParams", "desired_rotation"]
 
@@ -130,20 +137,8 @@ class Se3PositionController:
         fx = m * (-kx[0] * ex0 - kv[0] * (v0 - vd[0]) + ad[0])
         fy = m * (-kx[1] * ex1 - kv[1] * (v1 - vd[1]) + ad[1])
         fz = m * (-kx[2] * ex2 - kv[2] * (v2 - vd[2]) + ad[2] + g)
-        clamped = False
-        fz_min = self.loop.min_vertical_force * m * g
-        if fz < fz_min:
-            fz = fz_min
-            clamped = True
-        fh = math.sqrt(fx * fx + fy * fy)
-        fh_max = fz * self._tan_tilt
-        if fh > fh_max:
-            scale = fh_max / fh
-            fx *= scale
-            fy *= scale
-            clamped = True
-        rw, rz = ref.orientation[0], ref.orientation[3]
-        psi_d = (2.0 * math.atan2(rz, rw) + math.pi) % (2.0 * math.pi) - math.pi
+        fx, fy, fz, clamped = tilt_clamp(fx, fy, fz, self.loop.min_vertical_force * m * g, self._tan_tilt)
+        psi_d = desired_yaw(ref)
         angles = euler_from_matrix(desired_rotation(fx, fy, fz, psi_d))
         u1 = fx * r02 + fy * r12 + fz * r22
         if u1 < 0.0:
