@@ -46,6 +46,7 @@ __all__ = [
     "Rejection",
     "check",
     "checker",
+    "predicate",
 ]
 
 
@@ -465,6 +466,32 @@ def checker(key: str, limits: Limits) -> Checker:
         return slow(value)
 
     return run
+
+
+def predicate(key: str, limits: Limits) -> Callable[[Any], bool]:
+    """Whether a value's fields are valid for ``key`` (a :data:`FIELDS` or :data:`READERS` key),
+    stamp and frame not checked: the fast path of :func:`checker` with its exact fallback. For
+    the direct loop, whose values are stamped by the loop itself (about 0.3 us per odometry)."""
+    if key in READERS:
+        fields = READERS[key][1]
+        fast = _FAST_READER[key](limits)
+    else:
+        fields = FIELDS[key]
+        fast = _FAST[key](limits)
+    project = _PROJECT.get(key)
+
+    def ok(value: Any) -> bool:
+        v = project(value) if project is not None else value
+        try:
+            if fast(v):
+                return True
+        except (TypeError, ValueError):
+            pass
+        return all(
+            _field_fault(name, rule, x, limits) is None for (name, rule), x in zip(fields, v[1:], strict=True)
+        )
+
+    return ok
 
 
 def check(

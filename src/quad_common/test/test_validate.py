@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 
 from quad_common.params import ParameterError
 from quad_common.topics import by_key
-from quad_common.validate import FIELDS, ROTOR_MARGIN, Limits, Reason, Rejection, check, checker
+from quad_common.validate import FIELDS, ROTOR_MARGIN, Limits, Reason, Rejection, check, checker, predicate
 from quad_common.vehicle import VehicleParams
 from quad_common.wire import (
     Accel,
@@ -434,3 +434,18 @@ def test_the_attitude_loop_reads_odom_without_its_position() -> None:
     r = check("odom_attitude", good._replace(angular_velocity=(1e3, 0.0, 0.0)), "world", LIM, None)
     assert r is not None and r.field == "angular_velocity"
     assert check("odom_attitude", good, "base_link", LIM, None).reason is Reason.WRONG_FRAME
+
+
+@pytest.mark.parametrize("key", ["odom", "odom_attitude", "reference", "attitude_sp", "thrust_sp"])
+def test_the_direct_loops_predicate_agrees_with_the_nodes_check(key: str) -> None:
+    """``predicate`` (no stamp or frame) says valid exactly when ``check`` finds no field at fault."""
+    ok = predicate(key, LIM)
+    base = "odom" if key == "odom_attitude" else key
+
+    @FUZZ
+    @given(value=_value_strategy(base))
+    def run(value: Any) -> None:
+        got = check(key, value._replace(stamp_ns=0), None, LIM, None)  # the fields alone
+        assert ok(value) == (got is None), got
+
+    run()

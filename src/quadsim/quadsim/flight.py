@@ -26,7 +26,7 @@ from typing import Protocol
 
 from quad_common.frames import euler_from_quat
 from quad_common.seeds import STREAM_DYNAMICS, STREAM_SENSORS, stream
-from quad_common.validate import Limits, checker
+from quad_common.validate import Limits, predicate
 from quad_common.wire import Accel, RotorSpeeds
 from quad_dynamics.core import DynamicsCore, Status
 from quad_reference.trajectories import make_reference, to_wire
@@ -127,8 +127,11 @@ def fly(
     dt = scenario.dt
     log = FlightLog()
     write = sink.write if sink is not None else None
-    pos_check = checker("odom", Limits.for_vehicle(st.config.position.nominal))
-    att_check = checker("odom_attitude", Limits.for_vehicle(st.config.attitude.nominal))
+    pos_limits = Limits.for_vehicle(st.config.position.nominal)
+    att_limits = Limits.for_vehicle(st.config.attitude.nominal)
+    pos_ok = predicate("odom", pos_limits)
+    att_ok = predicate("odom_attitude", att_limits)
+    same_limits = pos_limits == att_limits  # then a valid odom is valid for the attitude loop too
     odom = att_odom = att_sp = thrust_sp = None
     pos_mode = att_mode = "nominal"
     cmd = (0.0, 0.0, 0.0, 0.0)
@@ -147,9 +150,11 @@ def fly(
         if m is not None:
             # Each loop keeps the newest measured state valid in the fields it reads (a sensor
             # dropout publishes NaN, see quad_sensors.faults): the nodes' input checks.
-            if pos_check(m, None, None, None) is None:
+            if pos_ok(m):
                 odom = m
-            if att_check(m, None, None, None) is None:
+                if same_limits or att_ok(m):
+                    att_odom = m
+            elif att_ok(m):
                 att_odom = m
         if write is not None:
             if k % n_clock == 0:
