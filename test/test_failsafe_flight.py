@@ -3,9 +3,12 @@ motion capture); the failsafe holds, lands when the loss lasts, and recovers whe
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 
 from quad_dynamics.core import Status
+from quadsim.bag import BagReader
 from quadsim.flight import FlightResult, fly
 from quadsim.scenario import load_scenario
 
@@ -56,10 +59,18 @@ def test_the_node_graph_flies_a_dropout_and_its_failsafe_as_the_direct_loop(tmp_
 
     common = ["hover", "--duration", "2.5", "--quiet", *(a for s in MOCAP + FAILSAFE for a in ("--set", s))]
     common += ["--set", "sensors.faults=[{sensor: mocap, kind: dropout, start: 1.0, end: 1.6}]"]
-    for mode in ("single", "direct"):
+    for mode in ("processes", "single", "direct"):
         out = run_cli("run", *common, "--mode", mode, "--bag", str(tmp_path / mode))
         assert out.returncode == 0, out.stdout + out.stderr
     direct = payloads(tmp_path / "direct")
     assert payloads(tmp_path / "single") == direct
+    assert payloads(tmp_path / "processes") == direct
     r = _fly([*FAILSAFE, "sensors.faults=[{sensor: mocap, kind: dropout, start: 1.0, end: 1.6}]"], 2.5)
-    assert [m for _t, loop, m in r.log.modes if loop == "position"] == ["hold", "nominal"]
+    changes = [[round(t, 3), loop, m] for t, loop, m in r.log.modes]
+    assert [m for _t, loop, m in changes if loop == "position"] == ["hold", "nominal"]
+    # the mode changes are recorded in the bag, the same whichever way it was flown
+    for mode in ("processes", "single", "direct"):
+        with BagReader(tmp_path / mode) as reader:
+            assert json.loads(reader.custom_data["quadsim.failsafe_modes"]) == changes, mode
+    info = run_cli("info", str(tmp_path / "processes"))
+    assert "failsafe  position hold at 1.230 s, position nominal at 1.600 s" in info.stdout, info.stdout

@@ -156,6 +156,8 @@ class GraphNode(Node):
         self._pubs: dict[str, Any] = {}
         self._encode: dict[str, Callable[[Any], bytes]] = {}
         self.limits = Limits()
+        self.mode_changes: list[tuple[int, str]] = []
+        """(stamp ns, new mode) of each failsafe mode change logged by :meth:`log_mode`."""
         self.check_as: dict[str, str] = {}
         """Input key -> the check it gets when the node reads only part of it (quad_common.validate
         ``odom_attitude``); set before subscribing."""
@@ -428,6 +430,7 @@ class GraphNode(Node):
     def log_mode(self, mode: str, stamp_ns: int) -> None:
         """Log a change of the loop's failsafe mode (quad_common.failsafe): a warning when it
         leaves ``nominal``, information when it is back."""
+        self.mode_changes.append((stamp_ns, mode))
         text = f"failsafe: {mode} at t = {stamp_ns * 1e-9:.3f} s"
         if mode == "nominal":  # (rclpy: one severity per logging call site)
             self.get_logger().info(text)

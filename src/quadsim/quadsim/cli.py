@@ -458,6 +458,9 @@ def _run_direct(args: argparse.Namespace, scenario, on_result=None) -> int:
     try:
         try:
             result = fly(scenario, sink=sink, progress=progress)
+            if sink is not None:
+                modes = sorted((round(t, 3), loop, mode) for t, loop, mode in result.log.modes)
+                sink.writer.set_custom_data("quadsim.failsafe_modes", _modes_text(modes))
         finally:
             if sink is not None:
                 sink.close()
@@ -526,6 +529,7 @@ def _run_graph(args: argparse.Namespace, scenario, on_result=None) -> int:
                 writer.close()  # whatever happened, the bag is finished and readable
             raise
         if writer.failed is None:
+            writer.set_custom_data("quadsim.failsafe_modes", _modes_text(run.modes))
             writer.set_custom_data("quadsim.lockstep_timeouts", str(run.timeouts))
             writer.set_custom_data("quadsim.messages_missing", str(sum(run.missing.values())))
         try:
@@ -558,6 +562,14 @@ def _run_graph(args: argparse.Namespace, scenario, on_result=None) -> int:
     finally:
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _modes_text(modes: list) -> str:
+    """The failsafe mode changes as bag custom data: JSON [[t s, loop, mode], ...] (the same in
+    every mode of running)."""
+    import json
+
+    return json.dumps([[t, loop, mode] for t, loop, mode in modes])
 
 
 def _say_started(run) -> None:

@@ -17,6 +17,7 @@ too.
 from __future__ import annotations
 
 import itertools
+import json
 import shutil
 import statistics
 import sys
@@ -167,6 +168,8 @@ class BagInfo:
     mode: str | None
     scenario_duration_s: float | None
     """Duration the scenario asked for, s (to say how much of the run is in the bag)."""
+    failsafe_modes: tuple[tuple[float, str, str], ...] = ()
+    """Failsafe mode changes stored by quadsim (t s, loop, mode)."""
 
     @property
     def duration_s(self) -> float:
@@ -255,7 +258,15 @@ def bag_info(path: str | Path) -> BagInfo:
         custom.get("quadsim.controller"),
         custom.get("quadsim.mode"),
         duration,
+        _modes(custom.get("quadsim.failsafe_modes")),
     )
+
+
+def _modes(text: str | None) -> tuple[tuple[float, str, str], ...]:
+    try:
+        return tuple((float(t), str(loop), str(mode)) for t, loop, mode in json.loads(text or "[]"))
+    except (ValueError, TypeError):
+        return ()
 
 
 def format_info(info: BagInfo) -> str:
@@ -276,6 +287,9 @@ def format_info(info: BagInfo) -> str:
         )
         if info.scenario_duration_s:
             lines.append(f"           the scenario asked for {info.scenario_duration_s:g} s")
+    if info.failsafe_modes:
+        changes = ", ".join(f"{loop} {mode} at {t:.3f} s" for t, loop, mode in info.failsafe_modes)
+        lines.append(f"failsafe  {changes}")
     lines.append(f"{'topic':42} {'type':42} {'count':>7} {'rate Hz':>9} {'gaps':>5} {'disorder':>8}")
     for t in info.topics:
         lines.append(

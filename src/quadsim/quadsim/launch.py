@@ -33,6 +33,7 @@ import fcntl
 import json
 import math
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -187,6 +188,8 @@ class GraphRun:
     beyond_end: int = 0
     timeouts: int = 0
     """Lockstep timeouts reported by the nodes."""
+    modes: list[tuple[float, str, str]] = field(default_factory=list)
+    """Failsafe mode changes of the controllers: (t s, ``position`` | ``attitude``, mode), by time."""
     log_dir: Path | None = None
 
     @property
@@ -479,6 +482,11 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
         run.timeouts = sum(
             _count_in(run.log_dir / f"{n}.log", "lockstep timeout at step") for n in NODE_NAMES
         )
+        run.modes = sorted(
+            (float(t), loop, mode)
+            for node, loop in _LOOP_OF.items()
+            for mode, t in _MODE_RE.findall(_read(run.log_dir / f"{node}.log"))
+        )
         _finish_recording(run, recorder, recorder.clock_ns)
         if hasattr(executor, "shutdown"):
             executor.shutdown()
@@ -533,6 +541,18 @@ def _event(log_dir: Path, text: str) -> None:
         fh.write(f"{time.monotonic():.6f} {text}\n")
 
 
+_LOOP_OF = {"position_ctrl_node": "position", "attitude_ctrl_node": "attitude"}
+_MODE_RE = re.compile(r"failsafe: (\w+) at t = ([0-9.]+) s")
+"""What GraphNode.log_mode writes."""
+
+
+def _read(path: Path) -> str:
+    try:
+        return path.read_text(errors="replace")
+    except OSError:
+        return ""
+
+
 def _count_in(path: Path, needle: str) -> int:
     try:
         return path.read_text(errors="replace").count(needle)
@@ -580,6 +600,12 @@ def _run_single(run: GraphRun, plan: _Plan, classes: dict[str, Any] | None) -> N
                 run.reason = f"{dyn.status.value} at t = {dyn.core.k * dyn.dt:.3f} s"
             plan.drain(recorder, final_ns, lambda: executor.spin_once(timeout_sec=0.02))
         run.timeouts = sum(getattr(n, "timeouts", 0) for n in nodes)
+        run.modes = sorted(
+            (round(ns * 1e-9, 3), _LOOP_OF[n.get_name()], mode)
+            for n in nodes
+            if n.get_name() in _LOOP_OF
+            for ns, mode in getattr(n, "mode_changes", ())
+        )
         _finish_recording(run, recorder, final_ns)
     finally:
         for node in nodes:
