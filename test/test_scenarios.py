@@ -165,8 +165,8 @@ def test_outdoor_attitude_stays_near_its_lean_in_wind(controller: str) -> None:
 @pytest.mark.parametrize("controller", CONTROLLERS)
 def test_takeoff_land_tracks_and_ends_on_the_ground(controller: str) -> None:
     """Flight (1-12 s) within 1 cm (x, y) and 2.5 cm (z) of the reference, hover at 1.5 m within
-    1 cm; the last 3 s on the ground: z below 0.02 m, speed below 0.06 m/s (it hops: see the idle
-    test below)."""
+    1 cm; the last 3 s on the ground at rest (the rotors idle, so it does not hop: z and speed
+    exactly 0 measured; without ground_idle it hopped by 4 mm at up to 0.05 m/s)."""
     result, rec = _recorded("takeoff-land", controller)
     t, e, _, _ = _series(result)
     flight = (t > 1.0) & (t < 12.0)
@@ -176,8 +176,8 @@ def test_takeoff_land_tracks_and_ends_on_the_ground(controller: str) -> None:
     z = np.asarray(result.log.position)[hover, 2]
     assert np.abs(z - 1.5).max() < 0.01
     last = rec.odom[-3000:]
-    assert max(o.position[2] for o in last) < 0.02
-    assert max(math.hypot(*o.linear_velocity) for o in last) < 0.06
+    assert max(o.position[2] for o in last) < 1e-3
+    assert max(math.hypot(*o.linear_velocity) for o in last) < 1e-3
     assert rec.odom[-1].position[2] < 0.02
 
 

@@ -16,7 +16,7 @@
 # position law has no landed state: it keeps asking for about m g (11-18 N against a 14.7 N weight),
 # the rotors stay near hover speed (450-630 rad/s) and the vehicle hops by up to 4 mm.
 name: takeoff-land
-description: Fig. 14 indoors on motion capture; climb to 1.5 m, hover, land (rotors do not idle after).
+description: Fig. 14 indoors on motion capture; climb to 1.5 m, hover, land; the rotors idle once on the ground.
 duration: 16.0
 dt: 0.001
 seed: 14
