@@ -7,15 +7,15 @@ For each N: the wall time of ``fly_batch`` on N perturbed samples (set-up, stepp
 N logs; the samples are made beforehand), runs/s, vehicle-steps/s, the cost of one step of the whole
 batch and of one vehicle-step; then ``fly()`` on one vehicle for the ratio; then the sweep's case:
 --runs runs cut into --workers batches, one per worker process (the lead's target: 1000 runs of 20 s
-in <= 60 s with 2 workers). Samples vary the mass, inertia, a force amplitude, the wind, a gain and
-the seed (quadsim.sweep's kind of perturbation). --quick: 2 s runs, N up to 500. --profile N: the
-cProfile top of one batch of N. Wall-clock figures drop when other jobs share the 2 cores.
+in <= 60 s with 2 workers). Samples come from quadsim.sweep's sampler (VARIES): the mass,
+inertia z, a force amplitude, the wind, a gain; seed + run index. --quick: 2 s runs, N up to
+500. --profile N: the cProfile top of one batch of N. Wall-clock figures drop when other jobs
+share the 2 cores.
 """
 
 from __future__ import annotations
 
 import argparse
-import copy
 import cProfile
 import io
 import json
@@ -29,31 +29,26 @@ import numpy as np
 
 from quadsim.batch import fly_batch
 from quadsim.flight import fly
-from quadsim.scenario import Scenario, load_raw, scenario_from_mapping
+from quadsim.scenario import Scenario
 from quadsim.summary import summarize
+from quadsim.sweep import SweepPlan, parse_vary
 
 NAME = "paper-sim-feasible"
 
 
+VARIES = (
+    "plant.vehicle.mass*=uniform(0.8, 1.2)",
+    "plant.vehicle.inertia[2]*=uniform(0.9, 1.0)",
+    "environment.force.terms[2].amplitude=uniform(0.0, 3.5)",
+    "environment.wind.mean+=normal(0.0, 1.0)",
+    "controller.position.kp*=uniform(0.8, 1.2)",
+)
+"""The perturbations, as `quadsim sweep --vary` specs (seed + run index per run)."""
+
+
 def samples(n: int, duration: float, seed: int = 0) -> list[Scenario]:
-    """n perturbed copies of paper-sim-feasible lasting ``duration`` s."""
-    data, src = load_raw(NAME)
-    rng = np.random.default_rng(seed)
-    out = []
-    for _ in range(n):
-        d = copy.deepcopy(data)
-        d["duration"] = duration
-        v = d["plant"]["vehicle"]
-        v["mass"] = float(v["mass"] * rng.uniform(0.8, 1.2))
-        f = rng.uniform(0.8, 1.2)
-        ix, iy, iz = v["inertia"]
-        v["inertia"] = [ix * f, iy * f, float(iz * f * rng.uniform(0.9, 1.0))]
-        d["environment"]["force"]["terms"][2]["amplitude"] = float(rng.uniform(0.0, 3.5))
-        d["environment"]["wind"]["mean"] = [float(2.0 + rng.normal()) for _ in range(3)]
-        d["controller"]["position"]["kp"] = [float(25.0 * rng.uniform(0.8, 1.2)) for _ in range(3)]
-        d["seed"] = int(rng.integers(0, 1_000_000))
-        out.append(scenario_from_mapping(d, src))
-    return out
+    """n perturbed copies of paper-sim-feasible lasting ``duration`` s (the sweep's sampler)."""
+    return SweepPlan(NAME, n, tuple(parse_vary(v) for v in VARIES), duration=duration, seed=seed).scenarios()
 
 
 def _row(label: str, runs: int, steps: int, wall: float) -> dict:
