@@ -159,14 +159,31 @@ class _Scaled(Reference):
         return s._replace(**{self.field: v})
 
 
-@pytest.mark.parametrize("field", _POS_CHAIN[1:] + _YAW_CHAIN[1:])
-@pytest.mark.parametrize("name", ["paper", "takeoff_land", "circle_spinup", "figure8_spin_env"])
+_DETECT_CASES = ("paper", "takeoff_land", "circle_spinup", "figure8_spin_env")
+_CONSTANT_YAW = ("takeoff_land", "figure8_spin_env")
+"""Cases whose yaw never moves: a scaled yaw derivative is still zero, nothing to detect."""
+
+
+def test_the_cases_left_out_of_the_yaw_detection_have_a_constant_yaw() -> None:
+    for name in _CONSTANT_YAW:
+        params, t_max, _ = CASES[name]
+        scales = _scales(make_reference(params), t_max)
+        assert scales["yaw_rate"] <= 1e-9 and scales["yaw_acceleration"] <= 1e-9, name
+
+
+@pytest.mark.parametrize(
+    ("name", "field"),
+    [
+        (name, field)
+        for name in _DETECT_CASES
+        for field in _POS_CHAIN[1:] + _YAW_CHAIN[1:]
+        if not (field.startswith("yaw") and name in _CONSTANT_YAW)
+    ],
+)
 def test_checker_detects_a_derivative_off_by_one_part_in_ten_thousand(name: str, field: str) -> None:
     params, t_max, boundaries = CASES[name]
     inner = make_reference(params)
     scales = _scales(inner, t_max)
-    if field.startswith("yaw") and scales[field] <= 1e-9:
-        pytest.skip("constant yaw: nothing to get wrong")
     bad = _Scaled(inner, field, 1.0 + 1e-4)
     worst = max(_fd_errors(bad, t, scales)[field] for t in _times(t_max, boundaries))
     assert worst > 10 * RTOL
