@@ -63,6 +63,7 @@ __all__ = [
     "comparison_rows",
     "decode",
     "default_out",
+    "default_transient",
     "format_comparison",
     "format_metrics",
     "load_flight",
@@ -595,7 +596,8 @@ def _saturation(s: Series, lo: float, hi: float, run: float) -> dict[str, Any]:
     }
 
 
-def _default_transient(duration: float) -> float:
+def default_transient(duration: float) -> float:
+    """The start transient (s) excluded from "after transient" statistics: min(5 s, 25 % of the run)."""
     return min(TRANSIENT_MAX_S, TRANSIENT_FRACTION * duration)
 
 
@@ -641,7 +643,7 @@ def metrics(flight: Flight, *, transient: float | None = None) -> dict[str, Any]
     na: dict[str, str] = {}
     duration = flight.duration_s
     start = flight.start_s
-    tr = _default_transient(duration) if transient is None else float(transient)
+    tr = default_transient(duration) if transient is None else float(transient)
     sc = flight.scenario
     out: dict[str, Any] = {
         "bag": str(flight.path),

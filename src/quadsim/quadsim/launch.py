@@ -554,10 +554,7 @@ def _read(path: Path) -> str:
 
 
 def _count_in(path: Path, needle: str) -> int:
-    try:
-        return path.read_text(errors="replace").count(needle)
-    except OSError:
-        return 0
+    return _read(path).count(needle)
 
 
 def _run_single(run: GraphRun, plan: _Plan, classes: dict[str, Any] | None) -> None:

@@ -49,7 +49,7 @@ import numpy as np
 import yaml
 
 from quad_common.params import to_mapping
-from quadsim.analysis import TRANSIENT_FRACTION, TRANSIENT_MAX_S
+from quadsim.analysis import default_transient
 from quadsim.flight import FlightResult, fly
 from quadsim.scenario import Scenario, ScenarioError, apply_overrides, load_raw, scenario_from_mapping
 
@@ -374,11 +374,6 @@ def _apply(op: Op, base: Any, x: Any) -> Any:
 # --------------------------------------------------------------------------------------------
 # Metrics of one run
 # --------------------------------------------------------------------------------------------
-
-
-def default_transient(duration: float) -> float:
-    """The start transient of analysis' rule, s: min(5 s, 25 % of the run)."""
-    return min(TRANSIENT_MAX_S, TRANSIENT_FRACTION * duration)
 
 
 def run_metrics(result: FlightResult, transient: float | None = None, fail_distance: float = 1.0) -> dict:
