@@ -28,7 +28,13 @@ from quad_common.wire import RotorSpeeds
 
 __all__ = ["AttitudeCtrlNode", "main"]
 
-_READ_ONLY = ("law", "controller.rate", "odom_decimation", "setpoint_decimation")
+_READ_ONLY = (
+    "law",
+    "controller.rate",
+    "odom_decimation",
+    "setpoint_decimation",
+    "controller.failsafe.enabled",
+)
 _REST = (0.0, 0.0, 0.0, 0.0)
 
 

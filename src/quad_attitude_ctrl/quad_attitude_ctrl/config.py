@@ -50,6 +50,7 @@ class AttitudeCtrlConfig(Params):
     def reconfigure(self, core: AttitudeController | Se3AttitudeController | AttitudeFailsafe) -> None:
         """Hand this configuration to a running ``core`` of the same law (see its ``reconfigure``)."""
         if isinstance(core, AttitudeFailsafe):
+            core.set_params(self.controller.failsafe)
             core = core.law
         if isinstance(core, Se3AttitudeController):
             core.reconfigure(self.se3, self.controller, self.nominal)

@@ -29,17 +29,17 @@ class AttitudeFailsafe:
 
     def __init__(self, law: Any, params: FailsafeParams) -> None:
         self.law = law
-        self.params = params
-        self._state_ns = params.ns(params.state_timeout)
-        self._sp_ns = params.ns(params.setpoint_timeout)
-        self._land_ns = params.ns(params.land_after)
+        self.set_params(params)
         self._since: int | None = None
         self._held: tuple[float, float] | None = None
         self.mode = Mode.NOMINAL
 
-    def reconfigure(self, *args: Any, **kwargs: Any) -> None:
-        """Pass a new parameter set to the law (see its ``reconfigure``)."""
-        self.law.reconfigure(*args, **kwargs)
+    def set_params(self, params: FailsafeParams) -> None:
+        """Take new failsafe settings (in flight: the mode and what it holds are kept)."""
+        self.params = params
+        self._state_ns = params.ns(params.state_timeout)
+        self._sp_ns = params.ns(params.setpoint_timeout)
+        self._land_ns = params.ns(params.land_after)
 
     def update(
         self, stamp_ns: int, odom: Odom, attitude: AttitudeSetpoint, thrust: ThrustSetpoint

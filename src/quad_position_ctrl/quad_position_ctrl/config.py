@@ -47,6 +47,7 @@ class PositionCtrlConfig(Params):
     def reconfigure(self, core: PositionController | Se3PositionController | PositionFailsafe) -> None:
         """Hand this configuration to a running ``core`` of the same law (see its ``reconfigure``)."""
         if isinstance(core, PositionFailsafe):
+            core.set_params(self.controller.failsafe, self.controller, self.nominal)
             core = core.law
         if isinstance(core, Se3PositionController):
             core.reconfigure(self.se3, self.controller, self.nominal)

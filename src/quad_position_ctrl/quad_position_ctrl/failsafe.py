@@ -40,22 +40,23 @@ class PositionFailsafe:
 
     def __init__(self, law: Any, params: FailsafeParams, loop: PositionCtrlParams, nominal: VehicleParams):
         self.law = law
-        self.params = params
         self.dt = 1.0 / loop.rate
-        self._k1z = loop.k1[2]
-        self._m = nominal.mass
         self.hover_thrust = nominal.mass * nominal.gravity
         """The estimate of the thrust that holds the vehicle, N."""
-        self._state_ns = params.ns(params.state_timeout)
-        self._ref_ns = params.ns(params.setpoint_timeout)
-        self._land_ns = params.ns(params.land_after)
+        self.set_params(params, loop, nominal)
         self._since: int | None = None
         self._hold: tuple[tuple[float, float, float], float] | None = None
         self.mode = Mode.NOMINAL
 
-    def reconfigure(self, *args: Any, **kwargs: Any) -> None:
-        """Pass a new parameter set to the law (see its ``reconfigure``)."""
-        self.law.reconfigure(*args, **kwargs)
+    def set_params(self, params: FailsafeParams, loop: PositionCtrlParams, nominal: VehicleParams) -> None:
+        """Take new failsafe settings, loop limits and nominal model (in flight: the mode, the hold
+        point and the hover-thrust estimate are kept)."""
+        self.params = params
+        self._k1z = loop.k1[2]
+        self._m = nominal.mass
+        self._state_ns = params.ns(params.state_timeout)
+        self._ref_ns = params.ns(params.setpoint_timeout)
+        self._land_ns = params.ns(params.land_after)
 
     def update(self, stamp_ns: int, odom: Odom, ref: ReferencePoint) -> PositionOutput:
         p = self.params

@@ -26,7 +26,7 @@ from quad_position_ctrl.config import PositionCtrlConfig
 
 __all__ = ["PositionCtrlNode", "main"]
 
-_READ_ONLY = ("law", "controller.rate", "odom_decimation")
+_READ_ONLY = ("law", "controller.rate", "odom_decimation", "controller.failsafe.enabled")
 
 
 class PositionCtrlNode(GraphNode):

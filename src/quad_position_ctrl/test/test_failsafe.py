@@ -100,3 +100,21 @@ def test_the_hover_thrust_estimate_is_a_first_order_filter_of_the_vertical_thrus
         est += a * (out.thrust.thrust * (1.0 - 2.0 * (x * x + y * y)) - est)
         fs.update(s, _odom(s), _ref(s))
     assert fs.hover_thrust == pytest.approx(est, rel=1e-12)
+
+
+def test_new_failsafe_settings_act_in_flight_through_the_config() -> None:
+    """PositionCtrlConfig.reconfigure hands new timeouts to the running failsafe (it used to keep the
+    ones it was built with)."""
+    import dataclasses
+
+    from quad_position_ctrl.config import PositionCtrlConfig
+
+    cfg = PositionCtrlConfig(controller=dataclasses.replace(LOOP, failsafe=FS), nominal=NOMINAL)
+    core = cfg.make_controller()
+    assert isinstance(core, PositionFailsafe)
+    core.update(0, _odom(0), _ref(0))
+    assert core.update(300 * MS, _odom(0), _ref(300 * MS)).mode == "hold"  # 0.3 s > 0.2 s
+    core.update(310 * MS, _odom(310 * MS), _ref(310 * MS))
+    longer = dataclasses.replace(FS, state_timeout=0.5)
+    dataclasses.replace(cfg, controller=dataclasses.replace(LOOP, failsafe=longer)).reconfigure(core)
+    assert core.update(610 * MS, _odom(310 * MS), _ref(610 * MS)).mode == "nominal"  # 0.3 s < 0.5 s
