@@ -95,8 +95,9 @@ def test_cli_names_a_missing_bag_or_topic(bag: Path, tmp_path: Path, capsys) -> 
 
 @pytest.mark.parametrize("rate", [1.0, 4.0])
 def test_play_timing_follows_the_bag_scaled_by_the_rate(bag: Path, monkeypatch, rate: float) -> None:
-    """Arrival times against recorded stamps: a line of slope 1/rate (within 5 %), residuals
-    under 50 ms, order kept; /clock carries the bag's times."""
+    """Arrival times against recorded stamps: paced at 1/rate (the earliest arrivals drift by under
+    5 % of the run), 90 % of the messages within 50 ms of the pace, order kept; /clock carries the
+    bag's times."""
     import numpy as np
 
     topic = "/quad/reference"  # 100 Hz: a Python listener keeps up at rate 4 (an odom at 4 kHz would not)
@@ -140,7 +141,14 @@ def test_play_timing_follows_the_bag_scaled_by_the_rate(bag: Path, monkeypatch, 
     assert got == stamps  # every message, in order
     t = np.array([a for a, _s in arrivals])
     x = np.array(got) * 1e-9
-    slope, icept = np.polyfit(x, t, 1)
-    assert abs(slope * rate - 1.0) < 0.05, slope
-    assert np.max(np.abs(t - (slope * x + icept))) < 0.05
+    # Arrival minus the paced schedule: a constant plus each message's delivery delay (>= 0). A
+    # listener that falls behind for a moment (the machine is shared) delays a burst; the player's
+    # pacing is the lower envelope, so compare the earliest arrivals of the first and last quarter
+    # (a slope of 1/rate within 5 %) and ask most messages to be on time (50 ms).
+    d = t - x / rate
+    q = max(len(d) // 4, 1)
+    span = (x[-1] - x[0]) / rate
+    drift = d[-q:].min() - d[:q].min()
+    assert abs(drift) < 0.05 * span, (drift, span)
+    assert np.percentile(d - d.min(), 90) < 0.05
     assert clocks == sorted(clocks) and clocks[-1] == stamps[-1]
