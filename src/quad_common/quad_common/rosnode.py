@@ -49,6 +49,7 @@ from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
 from rclpy.time import Time
 
 from quad_common import cdr, msgs
@@ -65,6 +66,7 @@ __all__ = [
     "all_fields",
     "main_for",
     "make_executor",
+    "peak_rss_mib",
     "spin_nodes",
 ]
 
@@ -177,10 +179,11 @@ class GraphNode(Node):
         self._last_progress = time.monotonic()
         self.timeouts = 0
         """Steps computed after a lockstep timeout."""
+        self._cpu_first_step = 0.0
         self.steps = 0
         """Steps computed."""
-        self.done = False
-        """True when the node has computed its last step (or the run ended)."""
+        self.done_future = Future()
+        """Completed (result True) when :attr:`done` becomes true: what a spin loop waits on."""
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         # use_sim_time in lockstep: the node's ROS clock is set to the time of the step it is
         # computing (exactly the simulation time of its inputs and outputs), instead of following
@@ -199,6 +202,16 @@ class GraphNode(Node):
         self._diag_timer = self.create_timer(
             self.diagnostics_period, self.publish_diagnostics, clock=self._steady
         )
+
+    @property
+    def done(self) -> bool:
+        """True when the node has computed its last step (or the run ended)."""
+        return self.done_future.done()
+
+    @done.setter
+    def done(self, value: bool) -> None:
+        if value and not self.done_future.done():
+            self.done_future.set_result(True)
 
     # -- parameters ----------------------------------------------------------------------------
 
@@ -421,6 +434,8 @@ class GraphNode(Node):
 
     def _run_step(self, step: Step) -> None:
         """Compute one step, with the node's ROS clock at its time (lockstep sim time)."""
+        if not self.steps:
+            self._cpu_first_step = time.process_time()
         self.steps += 1
         self.last_step_ns = step.stamp_ns
         if self._sim_clock:
@@ -536,12 +551,40 @@ class GraphNode(Node):
         gate = self.gate
         lost = {k: v for k, v in gate.missed.items() if v} if gate else {}
         cpu = time.process_time()
+        stepping = cpu - self._cpu_first_step if self.steps else 0.0
         rejected = {t: {r.value: n for r, n in by.items()} for t, by in self.rejected.items()}
+        extra = "".join(f", {k} {v}" for k, v in self.report_values())
         return (
-            f"{self.steps} steps computed, {self.timeouts} lockstep timeouts, {cpu:.2f} s CPU"
+            f"{self.steps} steps computed, {self.timeouts} lockstep timeouts, {cpu:.2f} s CPU "
+            f"({stepping:.2f} s from the first step), peak RSS {peak_rss_mib():.1f} MiB"
+            + extra
             + (f", inputs missed: {lost}" if lost else "")
             + (f", input messages rejected: {rejected}" if rejected else "")
         )
+
+    def report_values(self) -> list[tuple[str, str]]:
+        """The node's own figures for its line at exit, (name, value) pairs (override)."""
+        return []
+
+
+def peak_rss_mib() -> float:
+    """This program's peak resident memory so far, MiB: ``VmHWM`` of ``/proc/self/status``.
+
+    Not ``getrusage``'s ``ru_maxrss``: Linux carries it across ``exec``, so a node forked from
+    a 100 MiB launcher would report at least 100 MiB whatever it used itself. Elsewhere than
+    Linux, ``ru_maxrss`` all the same (KiB on Linux and BSD, bytes on macOS)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except (OSError, ValueError, IndexError):
+        pass
+    import resource
+    import sys
+
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return peak / 2**20 if sys.platform == "darwin" else peak / 1024.0
 
 
 def all_fields(cls: type) -> tuple[str, ...]:
@@ -554,11 +597,28 @@ def _stamp_of(value: Any) -> int:
     return value if type(value) is int else value.stamp_ns
 
 
-def spin_nodes(nodes: Sequence[GraphNode], executor: Any, until: Callable[[], bool]) -> None:
-    """Spin ``executor`` (holding ``nodes``) until ``until()`` is true or the context ends."""
+def spin_nodes(
+    nodes: Sequence[GraphNode],
+    executor: Any,
+    until: Callable[[], bool],
+    wake: Future | None = None,
+    period: float = 0.1,
+) -> None:
+    """Spin ``executor`` (holding ``nodes``) until ``until()`` is true or the context ends.
+
+    ``until`` is looked at as soon as ``wake`` completes (or the context shuts down) and
+    otherwise about every ``period`` s: the EventsExecutor looks at its timeout only when it
+    runs out of ready events, which a graph node does between two steps. In between, the
+    executor serves its events without returning to Python (in C++), which costs 5-15 us less
+    CPU per message than a ``spin_once`` per event (measured here with one publisher process and
+    one subscriber process at 1 kHz: 68-83 against 84-94 us per message). Not for a loop that
+    must look at something at a fixed pace while events never stop (the single-process graph,
+    which is never idle: quadsim.launch keeps ``spin_once`` there).
+    """
     ctx = nodes[0].context
+    future = wake if wake is not None else Future()
     while ctx.ok() and not until():
-        executor.spin_once(timeout_sec=0.1)
+        executor.spin_until_future_complete(future, timeout_sec=period)
 
 
 def make_executor(context: Any = None) -> Any:
@@ -605,7 +665,8 @@ def main_for(factory: Callable[[], GraphNode], args: Sequence[str] | None = None
             return 2
         executor = make_executor()
         executor.add_node(node)
-        spin_nodes([node], executor, lambda: node.done and node.exit_when_done)
+        wake = node.done_future if node.exit_when_done else None
+        spin_nodes([node], executor, lambda: node.done and node.exit_when_done, wake)
         code = getattr(node, "exit_code", 0)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

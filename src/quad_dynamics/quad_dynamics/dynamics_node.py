@@ -226,6 +226,9 @@ class DynamicsNode(GraphNode):
     def diagnostic_values(self) -> list[tuple[str, str]]:
         return [("status", self.status.value), ("recorder waits", str(self.window_waits))]
 
+    def report_values(self) -> list[tuple[str, str]]:
+        return [("recorder waits", str(self.window_waits))]
+
     def diagnostic_error(self) -> str | None:
         if self.status in (Status.RUNNING, Status.COMPLETED):
             return None

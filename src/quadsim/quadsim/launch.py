@@ -191,6 +191,9 @@ class GraphRun:
     modes: list[tuple[float, str, str]] = field(default_factory=list)
     """Failsafe mode changes of the controllers: (t s, ``position`` | ``attitude``, mode), by time."""
     log_dir: Path | None = None
+    peak_rss_mib: float = 0.0
+    """This process's peak resident memory when the bag was closed (the recorder's share of it
+    included; what the summary reads afterwards is not), MiB."""
 
     @property
     def real_time_factor(self) -> float:
@@ -395,7 +398,9 @@ class _Plan:
 
 
 def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> None:
-    from quad_common.rosnode import make_executor
+    from rclpy.task import Future
+
+    from quad_common.rosnode import make_executor, peak_rss_mib
 
     ctx = _init_context()
     recorder = plan.recorder(ctx)
@@ -404,9 +409,12 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
     spinning = threading.Event()
     spinning.set()
 
+    never = Future()
+
     def spin() -> None:
+        # The executor serves its events in C++ between two looks at the flags (spin_nodes).
         while spinning.is_set() and ctx.ok():
-            executor.spin_once(timeout_sec=0.05)
+            executor.spin_until_future_complete(never, timeout_sec=0.05)
 
     spinner = threading.Thread(target=spin, name="recorder", daemon=True)
     spinner.start()
@@ -488,6 +496,8 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
             for mode, t in _MODE_RE.findall(_read(run.log_dir / f"{node}.log"))
         )
         _finish_recording(run, recorder, recorder.clock_ns)
+        run.peak_rss_mib = peak_rss_mib()
+        _event(run.log_dir, f"bag closed: peak RSS {run.peak_rss_mib:.1f} MiB")
         if hasattr(executor, "shutdown"):
             executor.shutdown()
         recorder.destroy_node()
@@ -559,7 +569,7 @@ def _count_in(path: Path, needle: str) -> int:
 
 def _run_single(run: GraphRun, plan: _Plan, classes: dict[str, Any] | None) -> None:
     from quad_attitude_ctrl.attitude_ctrl_node import AttitudeCtrlNode
-    from quad_common.rosnode import make_executor
+    from quad_common.rosnode import make_executor, peak_rss_mib
     from quad_dynamics.dynamics_node import DynamicsNode
     from quad_position_ctrl.position_ctrl_node import PositionCtrlNode
     from quad_reference.reference_node import ReferenceNode
@@ -604,6 +614,7 @@ def _run_single(run: GraphRun, plan: _Plan, classes: dict[str, Any] | None) -> N
             for ns, mode in getattr(n, "mode_changes", ())
         )
         _finish_recording(run, recorder, final_ns)
+        run.peak_rss_mib = peak_rss_mib()
     finally:
         for node in nodes:
             node.destroy_node()

@@ -274,6 +274,7 @@ def main(args: list[str] | None = None) -> int:
     not known here)."""
     import rclpy
     from rclpy.executors import ExternalShutdownException
+    from rclpy.task import Future
 
     from quad_common.rosnode import make_executor
 
@@ -297,9 +298,11 @@ def main(args: list[str] | None = None) -> int:
     executor = make_executor()
     executor.add_node(node)
     try:
-        # spin_once in a loop: EventsExecutor.spin() busy-waits here without serving the node.
+        # Not EventsExecutor.spin(): it busy-waits here without serving the node. Events are
+        # served in C++ between two looks at the context (quad_common.rosnode.spin_nodes).
+        never = Future()
         while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
+            executor.spin_until_future_complete(never, timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
