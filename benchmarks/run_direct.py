@@ -2,13 +2,14 @@
 
     .venv/bin/python benchmarks/run_direct.py [--repeat 3] [--no-anchor] [--no-bag] [--json out/bench.json]
 
-Times `paper-sim` (the printed study: it stops early, where the vehicle leaves the envelope, so
-its figure is per simulated second of what it flew), `paper-sim-feasible` (20 s at 1 kHz, the
-full-length figure) and `hover`, each without a bag and with a bag written; then runs the RotorPy
-anchor (SE3 controller, 1 m circle, 20 s at 1 ms) in its own venv (benchmarks/setup_rotorpy.sh)
-and prints the ratio. Each figure is the median of --repeat runs, with min and max, by wall clock;
-"CPU RTF" is the median per CPU second of the timing thread (no waiting for a core, no other threads).
-Targets (issue 2): >= 30x real time, >= 75x RotorPy.
+Times `paper-sim` 20 s at 1 kHz (its envelope widened so that it steps all 20 s: as printed the
+vehicle leaves the envelope at 8.3 s and the run stops there; the work per step is the same),
+`paper-sim` as printed (per simulated second of the 8.3 s it flew), `paper-sim-feasible` (20 s)
+and `hover` (10 s), each without a bag and, for paper-sim, with a bag written; then runs the
+RotorPy anchor (SE3 controller, 1 m circle, 20 s at 1 ms) in its own venv
+(benchmarks/setup_rotorpy.sh) and gives the ratio. Each figure is the median of --repeat runs,
+with min and max, by wall clock; the note gives the median per CPU second of the timing thread
+(no waiting for a core). Targets (issue 7): >= 30x real time and >= 75x RotorPy.
 """
 
 from __future__ import annotations
@@ -22,16 +23,35 @@ import tempfile
 import time
 from pathlib import Path
 
-from quadsim.flight import fly
-from quadsim.record import BagSink
-from quadsim.scenario import load_scenario
-
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))
+
+from benchmarks.figures import Figure, format_table, to_json  # noqa: E402
+from quadsim.flight import fly  # noqa: E402
+from quadsim.record import BagSink  # noqa: E402
+from quadsim.scenario import load_scenario  # noqa: E402
+
+TARGET_RTF = 30.0
+TARGET_X_ROTORPY = 75.0
+WIDE_ENVELOPE = (
+    "envelope.max_speed=1.0e+6",
+    "envelope.max_body_rate=1.0e+6",
+    "envelope.max_distance=1.0e+9",
+)
+"""Overrides that let the printed paper-sim step all 20 s (it leaves its envelope at 8.3 s)."""
+
+CASES = (
+    # (figure name, scenario, overrides, duration or None, with-bag case too, judged)
+    ("direct paper-sim, 20 s at 1 kHz (envelope widened)", "paper-sim", WIDE_ENVELOPE, None, True, True),
+    ("direct paper-sim as printed (8.3 s flown)", "paper-sim", (), None, False, False),
+    ("direct paper-sim-feasible, 20 s at 1 kHz", "paper-sim-feasible", (), None, False, True),
+    ("direct hover, 10 s at 1 kHz", "hover", (), None, False, False),
+)
 
 
-def _time_run(name: str, bag: bool) -> tuple[float, float, float]:
+def time_run(name: str, overrides: tuple[str, ...] = (), duration: float | None = None, bag: bool = False):
     """(simulated s, wall s, CPU s of this thread) of one direct run."""
-    sc = load_scenario(name)
+    sc = load_scenario(name, list(overrides), duration=duration)
     if not bag:
         t0, c0 = time.perf_counter(), time.thread_time()
         r = fly(sc)
@@ -43,7 +63,8 @@ def _time_run(name: str, bag: bool) -> tuple[float, float, float]:
         return r.end_time, time.perf_counter() - t0, time.thread_time() - c0
 
 
-def _anchor(repeat: int) -> dict | None:
+def anchor(repeat: int) -> dict | None:
+    """RotorPy's figures (rotorpy_anchor.py's JSON line), or None (reason on stderr)."""
     setup = HERE / "setup_rotorpy.sh"
     proc = subprocess.run(["bash", str(setup)], capture_output=True, text=True, check=False)
     if proc.returncode != 0:
@@ -57,7 +78,50 @@ def _anchor(repeat: int) -> dict | None:
         check=False,
     )
     lines = [ln for ln in out.stdout.splitlines() if ln.startswith("{")]
-    return json.loads(lines[-1]) if lines else None
+    if not lines:
+        print(f"RotorPy anchor gave no result: {out.stderr.strip()[-300:]}", file=sys.stderr)
+        return None
+    return json.loads(lines[-1])
+
+
+def measure(*, repeat: int = 3, with_anchor: bool = True, with_bag: bool = True) -> list[Figure]:
+    """The direct-loop figures; each judged one carries the RotorPy anchor of this invocation."""
+    rows = []
+    for label, name, overrides, duration, bag_too, judged in CASES:
+        for bag in (False, True) if (bag_too and with_bag) else (False,):
+            rtfs, cpu_rtfs = [], []
+            for _ in range(repeat):
+                sim, wall, cpu = time_run(name, overrides, duration, bag)
+                rtfs.append(sim / wall)
+                cpu_rtfs.append(sim / cpu)
+            rows.append((label + (", bag written" if bag else ""), rtfs, cpu_rtfs, judged and not bag))
+    rp = anchor(repeat) if with_anchor else None
+    rp_rtf = rp["rtf"] if rp else None
+    figures = []
+    for label, rtfs, cpu_rtfs, judged in rows:
+        note = f"per CPU second of the loop thread: {statistics.median(cpu_rtfs):.1f}x"
+        figures.append(
+            Figure(
+                label,
+                "x real time",
+                tuple(rtfs),
+                target=TARGET_RTF if judged else None,
+                anchor_name="RotorPy 3.0.0" if rp_rtf else None,
+                anchor=rp_rtf,
+                ratio_target=TARGET_X_ROTORPY if judged and rp_rtf else None,
+                note=note,
+            )
+        )
+    if rp:
+        figures.append(
+            Figure(
+                "RotorPy 3.0.0 anchor (SE3, 1 m circle, 20 s at 1 ms)",
+                "x real time",
+                tuple(20.0 / w for w in rp["wall_s"]),
+                note=f"CPU: {rp.get('rtf_cpu', float('nan')):.3f}x; its own venv (setup_rotorpy.sh)",
+            )
+        )
+    return figures
 
 
 def main() -> int:
@@ -67,45 +131,10 @@ def main() -> int:
     ap.add_argument("--no-bag", action="store_true", help="skip the runs that write a bag")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
-    rows = []
-    for name in ("paper-sim", "paper-sim-feasible", "hover"):
-        for bag in (False,) if args.no_bag else (False, True):
-            rtfs, cpu_rtfs, sim = [], [], 0.0
-            for _ in range(args.repeat):
-                sim, wall, cpu = _time_run(name, bag)
-                rtfs.append(sim / wall)
-                cpu_rtfs.append(sim / cpu)
-            rows.append(
-                {
-                    "figure": f"{name} {'with bag' if bag else 'no bag'}",
-                    "sim_s": sim,
-                    "rtf_median": statistics.median(rtfs),
-                    "rtf_min": min(rtfs),
-                    "rtf_max": max(rtfs),
-                    "rtf_cpu_median": statistics.median(cpu_rtfs),
-                }
-            )
-    anchor = None if args.no_anchor else _anchor(args.repeat)
-    print(
-        f"{'figure':32} {'sim s':>7} {'RTF med':>8} {'min':>7} {'max':>7} {'CPU RTF':>8} {'target':>7} "
-        f"{'x RotorPy':>10}"
-    )
-    for row in rows:
-        ratio = row["rtf_median"] / anchor["rtf"] if anchor else float("nan")
-        row["x_rotorpy"] = ratio
-        target = "30" if "no bag" in row["figure"] else "-"
-        print(
-            f"{row['figure']:32} {row['sim_s']:7.2f} {row['rtf_median']:8.2f} {row['rtf_min']:7.2f} "
-            f"{row['rtf_max']:7.2f} {row['rtf_cpu_median']:8.2f} {target:>7} {ratio:10.1f}"
-        )
-    if anchor:
-        print(
-            f"RotorPy 3.0.0 anchor: RTF {anchor['rtf']:.3f} "
-            f"(median wall {anchor['median_wall_s']:.1f} s for 20 s)"
-        )
+    figures = measure(repeat=args.repeat, with_anchor=not args.no_anchor, with_bag=not args.no_bag)
+    print(format_table(figures))
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps({"rows": rows, "anchor": anchor}, indent=2))
+        to_json(figures, args.json)
     return 0
 
 

@@ -6,14 +6,14 @@ the same invocation.
                                              [--json out/bench-graph.json]
 
 Real-time factor = simulated seconds / wall seconds from the first to the last step (start-up
-and shutdown excluded; they are printed apart). Targets (issue 3): processes >= 1.0, single >= 2.0.
-Each figure is the median of --repeat runs, with min and max.
+and shutdown excluded; they are given apart). Targets (issues 3 and 7): processes >= 1.0,
+single >= 2.0. Each figure is the median of --repeat runs, with min and max; real and bare runs
+alternate, so both see the same load.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import sys
 import tempfile
@@ -24,6 +24,8 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))  # `benchmarks.bare_graph` importable by the node processes
 
 from benchmarks.bare_graph import BARE_MODULES, CLASSES  # noqa: E402
+from benchmarks.figures import Figure, format_table, to_json  # noqa: E402
+from benchmarks.run_direct import WIDE_ENVELOPE  # noqa: E402
 from quadsim.launch import run_graph  # noqa: E402
 from quadsim.record import open_bag  # noqa: E402
 from quadsim.scenario import load_scenario  # noqa: E402
@@ -56,6 +58,41 @@ def _one(scenario, mode: str, bare: bool) -> tuple[float, float, float]:
     return run.real_time_factor, run.wall_time, total
 
 
+def scenario_for(name: str = "paper-sim", duration: float | None = None):
+    """The benchmark's scenario: ``paper-sim`` with its envelope widened (the printed study leaves
+    it at 8.3 s; the graph benchmark needs the full 20 s of stepping; the work per step is the
+    same)."""
+    overrides = list(WIDE_ENVELOPE) if name == "paper-sim" else []
+    return load_scenario(name, overrides, duration=duration)
+
+
+def measure(*, repeat: int = 3, scenario: str = "paper-sim", duration: float | None = None) -> list[Figure]:
+    """RTF of each mode beside its bare ceiling, runs alternating real and bare."""
+    sc = scenario_for(scenario, duration)
+    label = f"{sc.name}, {sc.duration:g} s at {1 / sc.dt:g} Hz, recorded"
+    figures = []
+    for mode in ("processes", "single"):
+        real, bare, overhead = [], [], []
+        for _ in range(repeat):
+            rtf, wall, total = _one(sc, mode, False)
+            real.append(rtf)
+            overhead.append(total - wall)
+            bare.append(_one(sc, mode, True)[0])
+        figures.append(
+            Figure(
+                f"graph {mode}: {label}",
+                "x real time",
+                tuple(real),
+                target=TARGETS[mode],
+                anchor_name="bare rclpy graph",
+                anchor=statistics.median(bare),
+                note=f"bare ceiling {min(bare):.2f}-{max(bare):.2f}; start-up and shutdown "
+                f"{statistics.median(overhead):.1f} s, not counted",
+            )
+        )
+    return figures
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--scenario", default="paper-sim")
@@ -63,46 +100,10 @@ def main() -> int:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
-    overrides = []
-    if args.scenario == "paper-sim":
-        # The printed study leaves its envelope at 8.3 s; the graph benchmark needs the full 20 s of
-        # stepping, so its envelope check is widened (the work per step is the same).
-        overrides = [
-            "envelope.max_speed=1.0e+6",
-            "envelope.max_body_rate=1.0e+6",
-            "envelope.max_distance=1.0e+9",
-        ]
-    scenario = load_scenario(args.scenario, overrides, duration=args.duration)
-    rows = []
-    for mode in ("processes", "single"):
-        for bare in (False, True):
-            figs = [_one(scenario, mode, bare) for _ in range(args.repeat)]
-            rtf = [f[0] for f in figs]
-            rows.append(
-                {
-                    "figure": f"{mode}{' bare ceiling' if bare else ''}",
-                    "rtf_median": statistics.median(rtf),
-                    "rtf_min": min(rtf),
-                    "rtf_max": max(rtf),
-                    "overhead_s": statistics.median(f[2] - f[1] for f in figs),
-                }
-            )
-    rate = 1 / scenario.dt
-    print(f"{scenario.name}, {scenario.duration:g} s at {rate:g} Hz, recorded, {args.repeat} runs each")
-    head = f"{'figure':26} {'RTF median':>10} {'min':>6} {'max':>6} {'target':>7} {'of ceiling':>10}"
-    print(f"{head} {'start+stop s':>12}")
-    for mode in ("processes", "single"):
-        real = next(r for r in rows if r["figure"] == mode)
-        bare = next(r for r in rows if r["figure"] == f"{mode} bare ceiling")
-        real["ratio_to_ceiling"] = real["rtf_median"] / bare["rtf_median"]
-        for r in (real, bare):
-            target = f"{TARGETS[mode]:.1f}" if r is real else "-"
-            ratio = f"{r['ratio_to_ceiling']:.2f}" if r is real else "-"
-            figs = f"{r['rtf_median']:10.2f} {r['rtf_min']:6.2f} {r['rtf_max']:6.2f}"
-            print(f"{r['figure']:26} {figs} {target:>7} {ratio:>10} {r['overhead_s']:12.1f}")
+    figures = measure(repeat=args.repeat, scenario=args.scenario, duration=args.duration)
+    print(format_table(figures))
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(rows, indent=2))
+        to_json(figures, args.json)
     return 0
 
 

@@ -5,19 +5,22 @@
 
 Each run is a sample of the scenario's uncertainty set (mass, inertia z, force-disturbance amplitude,
 mean wind, seed): the batched path flies them in tasks of at most 512 vehicles
-spread over the worker processes. Prints wall time (sampling and validation excluded; worker start-up
-included), runs per second, vehicle-steps per second, and the target (issue 5: 1000 x 20 s of
-paper-sim-feasible at 1 kHz in <= 60 s on this 2-core machine).
+spread over the worker processes. The figure is the wall time of `run_sweep` (sampling, validation
+and worker start-up included), with runs per second and vehicle-steps per second in its note; the
+target (issues 5 and 7): 1000 x 20 s of paper-sim-feasible at 1 kHz in <= 60 s on this 2-core machine.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
+import sys
 import time
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from benchmarks.figures import Figure, format_table, to_json
 from quadsim.sweep import SweepPlan, parse_vary, run_sweep
 
 VARIES = (
@@ -29,6 +32,37 @@ VARIES = (
 TARGET_S = 60.0
 
 
+def measure(
+    *, runs: int = 1000, duration: float = 20.0, workers: int = 2, repeat: int = 1,
+    scenario: str = "paper-sim-feasible",
+) -> list[Figure]:  # fmt: skip
+    """Wall time of the sweep (sampling and validation included), median of ``repeat``."""
+    plan = SweepPlan(scenario, runs, tuple(parse_vary(v) for v in VARIES), duration=duration)
+    walls, flying = [], []
+    result = None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        result = run_sweep(plan, workers=workers)
+        walls.append(time.perf_counter() - t0)
+        flying.append(result.wall_time)
+    assert result is not None
+    med = statistics.median(walls)
+    steps = result.vehicle_steps
+    full = runs == 1000 and duration == 20.0
+    return [
+        Figure(
+            f"Monte Carlo: {runs} x {duration:g} s {scenario} at 1 kHz, {workers} workers",
+            "s",
+            tuple(walls),
+            target=TARGET_S if full else None,
+            higher_is_better=False,
+            note=f"{runs / med:.1f} runs/s, {steps / med:.3g} vehicle-steps/s; flying "
+            f"{statistics.median(flying):.1f} s, the rest sampling and validating"
+            + (f"; not batched: {result.unbatched}" if result.unbatched else ""),
+        )
+    ]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="paper-sim-feasible")
@@ -38,35 +72,12 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--json", type=Path)
     a = ap.parse_args()
-    plan = SweepPlan(a.scenario, a.runs, tuple(parse_vary(v) for v in VARIES), duration=a.duration)
-    walls = []
-    result = None
-    for _ in range(a.repeat):
-        t0 = time.perf_counter()
-        result = run_sweep(plan, workers=a.workers)
-        walls.append(time.perf_counter() - t0)
-    assert result is not None
-    med = statistics.median(walls)
-    steps = result.vehicle_steps
-    failed = sum(bool(r["failed"]) for r in result.rows)
-    print(f"{a.runs} runs of {a.scenario}, {a.duration:g} s each at dt = 1 ms, {a.workers} workers")
-    print(f"  wall (incl. sampling)  median {med:.2f} s (min {min(walls):.2f}, max {max(walls):.2f})")
-    print(f"  flying                  {result.wall_time:.2f} s")
-    print(f"  runs per second         {a.runs / med:.1f}")
-    print(f"  vehicle-steps per s     {steps / med:.3g}  ({steps} steps)")
-    print(f"  failed runs             {failed}")
-    if result.unbatched:
-        print(f"  not batched             {result.unbatched}")
-    scaled = med * (1000 / a.runs) * (20.0 / a.duration)
-    print(f"  target                  1000 x 20 s in <= {TARGET_S:g} s: this rate gives {scaled:.1f} s "
-          f"({'met' if scaled <= TARGET_S else 'MISSED'})")  # fmt: skip
+    figures = measure(
+        runs=a.runs, duration=a.duration, workers=a.workers, repeat=a.repeat, scenario=a.scenario
+    )
+    print(format_table(figures))
     if a.json:
-        a.json.parent.mkdir(parents=True, exist_ok=True)
-        a.json.write_text(json.dumps({
-            "runs": a.runs, "duration": a.duration, "workers": a.workers, "walls_s": walls,
-            "median_s": med, "runs_per_s": a.runs / med, "vehicle_steps_per_s": steps / med,
-            "target_s": TARGET_S, "scaled_1000x20s_s": scaled,
-        }, indent=1))  # fmt: skip
+        to_json(figures, a.json)
 
 
 if __name__ == "__main__":

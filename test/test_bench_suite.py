@@ -1,0 +1,93 @@
+"""benchmarks/figures.py and benchmarks/suite.py: what the one benchmark command reports.
+
+The figures' arithmetic (median, range, ratio to the anchor, the verdict against each target)
+is checked on hand-made samples; the suite is run once on its cheapest section (the direct
+loop, quick) and its JSON read back.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from benchmarks import suite  # noqa: E402
+from benchmarks.figures import Figure, format_table, to_json  # noqa: E402
+
+
+def test_a_figure_is_the_median_of_its_samples_with_min_and_max() -> None:
+    f = Figure("x", "s", (3.0, 1.0, 10.0, 2.0))
+    assert (f.median, f.min, f.max) == (2.5, 1.0, 10.0)
+    assert f.ratio is None and f.met is None
+
+
+def test_targets_are_judged_on_the_median_in_the_stated_direction() -> None:
+    assert Figure("rtf", "x", (29.0, 31.0, 40.0), target=30.0).met is True
+    assert Figure("rtf", "x", (29.0, 29.5, 40.0), target=30.0).met is False
+    # a maximum: Monte Carlo wall time
+    assert Figure("mc", "s", (55.0, 61.0, 70.0), target=60.0, higher_is_better=False).met is False
+    assert Figure("mc", "s", (55.0, 59.0, 70.0), target=60.0, higher_is_better=False).met is True
+
+
+def test_the_ratio_is_median_over_anchor_and_has_its_own_target() -> None:
+    f = Figure(
+        "direct", "x", (40.0, 50.0, 60.0), target=30.0, anchor_name="RotorPy", anchor=0.5, ratio_target=75.0
+    )
+    assert f.ratio == pytest.approx(100.0)
+    assert f.met is True
+    slow = Figure("direct", "x", (40.0,), target=30.0, anchor_name="RotorPy", anchor=0.6, ratio_target=75.0)
+    assert slow.ratio == pytest.approx(66.667, rel=1e-4)
+    assert slow.met is False  # the RTF target is met, the ratio target is not
+    assert Figure("x", "x", (1.0,), anchor=0.0, ratio_target=1.0).met is False  # no usable anchor
+
+
+def test_a_figure_without_samples_is_refused() -> None:
+    with pytest.raises(ValueError, match="at least one sample"):
+        Figure("empty", "s", ())
+
+
+def test_the_table_shows_every_figure_and_its_verdict(tmp_path: Path) -> None:
+    figs = [
+        Figure("fast", "x", (2.0, 4.0), target=1.0, anchor_name="bare", anchor=2.0),
+        Figure("slow", "s", (70.0,), target=60.0, higher_is_better=False, note="under load"),
+    ]
+    table = format_table(figs).splitlines()
+    fast = next(ln for ln in table if ln.startswith("fast"))
+    slow = next(ln for ln in table if ln.startswith("slow"))
+    assert "3.00" in fast and ">= 1.00" in fast and "bare 2.00" in fast and "1.50" in fast and "yes" in fast
+    assert "70.0" in slow and "<= 60.0" in slow and "NO" in slow
+    assert any("under load" in ln for ln in table)
+    to_json(figs, tmp_path / "b.json", machine={"cores": 2})
+    doc = json.loads((tmp_path / "b.json").read_text())
+    assert doc["machine"] == {"cores": 2}
+    assert [f["median"] for f in doc["figures"]] == [3.0, 70.0]
+    assert [f["met"] for f in doc["figures"]] == [True, False]
+    assert doc["figures"][0]["samples"] == [2.0, 4.0] and doc["figures"][0]["ratio"] == 1.5
+
+
+def test_the_suite_refuses_a_bad_repeat_count(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        suite.main(["--repeat", "0", "--only", "direct"])
+    assert exc.value.code == 2
+    assert "--repeat must be >= 1, got 0" in capsys.readouterr().err
+
+
+def test_the_suite_runs_a_section_and_writes_its_figures(tmp_path: Path) -> None:
+    code = suite.main(["--quick", "--only", "direct", "--out", str(tmp_path)])
+    doc = json.loads((tmp_path / "bench.json").read_text())
+    assert doc["sections"] == ["direct"] and doc["quick"] is True and not doc["failed"]
+    names = [f["name"] for f in doc["figures"]]
+    assert names[0] == "direct paper-sim, 20 s at 1 kHz (envelope widened)"
+    assert "direct paper-sim-feasible, 20 s at 1 kHz" in names
+    judged = [f for f in doc["figures"] if f["target"] is not None]
+    assert judged and all(f["target"] == 30.0 for f in judged)
+    # quick: no RotorPy, so no ratio; the exit code follows the RTF verdicts alone
+    assert all(f["anchor"] is None for f in doc["figures"])
+    assert code == (0 if all(f["met"] for f in judged) else 1)
+    # every figure is a real-time factor of a flight that ran: positive and finite
+    assert all(0.0 < f["median"] < 1e4 for f in doc["figures"])
