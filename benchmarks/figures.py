@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-__all__ = ["Figure", "format_table", "to_json"]
+__all__ = ["Figure", "emit", "format_markdown", "format_table", "to_json"]
 
 
 @dataclass(frozen=True)
@@ -129,8 +129,36 @@ def format_table(figures: Sequence[Figure]) -> str:
     return "\n".join(lines)
 
 
+def format_markdown(figures: Sequence[Figure]) -> str:
+    """The figures as a Markdown table (for the README): figure, ours (min-max, n), target,
+    anchor, ratio, met."""
+    lines = [
+        "| figure | ours: median (min-max, runs) | target | anchor, same run | ratio | met |",
+        "|---|---|---|---|---|---|",
+    ]
+    for f in figures:
+        op = ">=" if f.higher_is_better else "<="
+        target = [f"{op} {_num(f.target)} {f.unit}"] if f.target is not None else []
+        if f.ratio_target is not None:
+            target.append(f"ratio >= {_num(f.ratio_target)}")
+        anchor = f"{f.anchor_name}: {_num(f.anchor)}" if f.anchor_name and f.anchor is not None else "-"
+        lines.append(
+            f"| {f.name} | {_num(f.median)} {f.unit} ({_num(f.min)}-{_num(f.max)}, {len(f.samples)}) "
+            f"| {'; '.join(target) or '-'} | {anchor} | {f'{f.ratio:.2f}' if f.ratio is not None else '-'} "
+            f"| {({True: 'yes', False: '**no**', None: '-'})[f.met]} |"
+        )
+    return "\n".join(lines)
+
+
 def to_json(figures: Sequence[Figure], path: Path, **extra: Any) -> None:
     """Write the figures (and ``extra`` top-level keys) as JSON to ``path``."""
     path.parent.mkdir(parents=True, exist_ok=True)
     doc = {**extra, "figures": [f.as_dict() for f in figures]}
     path.write_text(json.dumps(doc, indent=1) + "\n")
+
+
+def emit(figures: Sequence[Figure], json_path: Path | None = None, **extra: Any) -> None:
+    """What a benchmark script ends with: print the table; write the JSON when a path is given."""
+    print(format_table(figures))
+    if json_path is not None:
+        to_json(figures, json_path, **extra)

@@ -26,7 +26,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
-from benchmarks.figures import Figure, format_table, to_json  # noqa: E402
+from benchmarks.figures import Figure, emit  # noqa: E402
 from quadsim.flight import fly  # noqa: E402
 from quadsim.record import BagSink  # noqa: E402
 from quadsim.scenario import load_scenario  # noqa: E402
@@ -132,9 +132,7 @@ def main() -> int:
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
     figures = measure(repeat=args.repeat, with_anchor=not args.no_anchor, with_bag=not args.no_bag)
-    print(format_table(figures))
-    if args.json:
-        to_json(figures, args.json)
+    emit(figures, args.json)
     return 0
 
 

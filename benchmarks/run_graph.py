@@ -24,7 +24,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))  # `benchmarks.bare_graph` importable by the node processes
 
 from benchmarks.bare_graph import BARE_MODULES, CLASSES  # noqa: E402
-from benchmarks.figures import Figure, format_table, to_json  # noqa: E402
+from benchmarks.figures import Figure, emit  # noqa: E402
 from benchmarks.run_direct import WIDE_ENVELOPE  # noqa: E402
 from quadsim.launch import run_graph  # noqa: E402
 from quadsim.record import open_bag  # noqa: E402
@@ -101,9 +101,7 @@ def main() -> int:
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
     figures = measure(repeat=args.repeat, scenario=args.scenario, duration=args.duration)
-    print(format_table(figures))
-    if args.json:
-        to_json(figures, args.json)
+    emit(figures, args.json)
     return 0
 
 

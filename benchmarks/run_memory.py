@@ -30,7 +30,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
-from benchmarks.figures import Figure, format_table, to_json  # noqa: E402
+from benchmarks.figures import Figure, emit  # noqa: E402
 from benchmarks.run_direct import WIDE_ENVELOPE  # noqa: E402
 from quadsim.graph import NODE_NAMES  # noqa: E402
 
@@ -150,9 +150,7 @@ def main() -> int:
     figures = measure(
         scenario=args.scenario, duration=args.duration, repeat=args.repeat, long=args.long or None
     )
-    print(format_table(figures))
-    if args.json:
-        to_json(figures, args.json)
+    emit(figures, args.json)
     return 0
 
 

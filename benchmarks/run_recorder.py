@@ -57,7 +57,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))  # `benchmarks.figures` importable when run as a script
 
-from benchmarks.figures import Figure, format_table, to_json  # noqa: E402
+from benchmarks.figures import Figure, emit  # noqa: E402
 from quadsim.bag import BagReader  # noqa: E402
 from quadsim.flight import fly  # noqa: E402
 from quadsim.launch import DomainLease  # noqa: E402
@@ -804,9 +804,7 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGTERM, terminate)
     figures = measure(quick=args.quick, repeat=args.repeat)
-    print(format_table(figures))
-    if args.json:
-        to_json(figures, args.json, benchmark="run_recorder", quick=args.quick, repeat=args.repeat)
+    emit(figures, args.json, benchmark="run_recorder", quick=args.quick, repeat=args.repeat)
     return 0
 
 

@@ -20,7 +20,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from benchmarks.figures import Figure, format_table, to_json
+from benchmarks.figures import Figure, emit
 from quadsim.sweep import SweepPlan, parse_vary, run_sweep
 
 VARIES = (
@@ -75,9 +75,7 @@ def main() -> None:
     figures = measure(
         runs=a.runs, duration=a.duration, workers=a.workers, repeat=a.repeat, scenario=a.scenario
     )
-    print(format_table(figures))
-    if a.json:
-        to_json(figures, a.json)
+    emit(figures, a.json)
 
 
 if __name__ == "__main__":

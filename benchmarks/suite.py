@@ -16,7 +16,8 @@ Sections, in this order (each a module of this folder with a ``measure`` functio
 
 Prints each section's table when it is done and, at the end, all figures in one table (figure,
 our median with min-max, target, the anchor measured in this invocation, the ratio, met); writes
-``OUT/bench.json`` (the figures, their samples, the machine, the commit). Exit code 0 when every
+``OUT/bench.json`` (the figures, their samples, the machine, the commit) and ``OUT/bench.md``
+(the table in Markdown, for the README). Exit code 0 when every
 section ran and every target was met, 1 otherwise (the table says which). ``--quick`` is a smoke
 run (short flights, one repeat, no RotorPy): its figures are not the targets' conditions.
 """
@@ -37,7 +38,7 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(ROOT))
 
-from benchmarks.figures import Figure, format_table, to_json  # noqa: E402
+from benchmarks.figures import Figure, format_markdown, format_table, to_json  # noqa: E402
 
 SECTIONS = ("direct", "graph", "sweep", "recorder", "memory", "scaling")
 
@@ -171,7 +172,8 @@ def main(argv: list[str] | None = None) -> int:
         seconds=timings,
         loadavg=[load0, load1],
     )
-    print(f"written: {out}")
+    (args.out / "bench.md").write_text(format_markdown(figures) + "\n")
+    print(f"written: {out}, {args.out / 'bench.md'}")
     return 1 if failed or missed else 0
 
 

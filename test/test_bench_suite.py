@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from benchmarks import suite  # noqa: E402
-from benchmarks.figures import Figure, format_table, to_json  # noqa: E402
+from benchmarks.figures import Figure, format_markdown, format_table, to_json  # noqa: E402
 
 
 def test_a_figure_is_the_median_of_its_samples_with_min_and_max() -> None:
@@ -62,6 +62,10 @@ def test_the_table_shows_every_figure_and_its_verdict(tmp_path: Path) -> None:
     assert "3.00" in fast and ">= 1.00" in fast and "bare 2.00" in fast and "1.50" in fast and "yes" in fast
     assert "70.0" in slow and "<= 60.0" in slow and "NO" in slow
     assert any("under load" in ln for ln in table)
+    md = format_markdown(figs).splitlines()
+    assert len(md) == 2 + len(figs)
+    assert md[2] == "| fast | 3.00 x (2.00-4.00, 2) | >= 1.00 x | bare: 2.00 | 1.50 | yes |"
+    assert md[3] == "| slow | 70.0 s (70.0-70.0, 1) | <= 60.0 s | - | - | **no** |"
     to_json(figs, tmp_path / "b.json", machine={"cores": 2})
     doc = json.loads((tmp_path / "b.json").read_text())
     assert doc["machine"] == {"cores": 2}
@@ -80,6 +84,7 @@ def test_the_suite_refuses_a_bad_repeat_count(capsys: pytest.CaptureFixture[str]
 def test_the_suite_runs_a_section_and_writes_its_figures(tmp_path: Path) -> None:
     code = suite.main(["--quick", "--only", "direct", "--out", str(tmp_path)])
     doc = json.loads((tmp_path / "bench.json").read_text())
+    assert (tmp_path / "bench.md").read_text().count("| direct ") == len(doc["figures"])
     assert doc["sections"] == ["direct"] and doc["quick"] is True and not doc["failed"]
     names = [f["name"] for f in doc["figures"]]
     assert names[0] == "direct paper-sim, 20 s at 1 kHz (envelope widened)"
