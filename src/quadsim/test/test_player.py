@@ -32,6 +32,17 @@ def bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
+@pytest.fixture(scope="module")
+def long_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """10 s of hover: long enough that a moment in which the shared machine holds the listener
+    back (0.2 s seen in CI) is a small part of every quarter of the play, even at rate 4."""
+    path = tmp_path_factory.mktemp("play-long") / "hover"
+    scenario = load_scenario("hover", duration=10.0)
+    with BagSink(path, scenario) as sink:
+        fly(scenario, sink=sink)
+    return path
+
+
 def test_play_publishes_every_message_with_its_bytes_and_timing(bag: Path, monkeypatch) -> None:
     topics = ["/quad/ground_truth/odom", "/quad/motor_cmd", "/quad/reference"]
     with BagReader(bag) as reader:
@@ -94,14 +105,14 @@ def test_cli_names_a_missing_bag_or_topic(bag: Path, tmp_path: Path, capsys) -> 
 
 
 @pytest.mark.parametrize("rate", [1.0, 4.0])
-def test_play_timing_follows_the_bag_scaled_by_the_rate(bag: Path, monkeypatch, rate: float) -> None:
+def test_play_timing_follows_the_bag_scaled_by_the_rate(long_bag: Path, monkeypatch, rate: float) -> None:
     """Arrival times against recorded stamps: paced at 1/rate (the earliest arrivals drift by under
     5 % of the run), 90 % of the messages within 50 ms of the pace, order kept; /clock carries the
     bag's times."""
     import numpy as np
 
     topic = "/quad/reference"  # 100 Hz: a Python listener keeps up at rate 4 (an odom at 4 kHz would not)
-    with BagReader(bag) as reader:
+    with BagReader(long_bag) as reader:
         stamps = [s for _t, _ty, s, _d in reader.messages({topic})]
     with DomainLease() as lease:
         monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -125,7 +136,7 @@ def test_play_timing_follows_the_bag_scaled_by_the_rate(bag: Path, monkeypatch, 
         executor.add_node(node)
         env = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
         proc = subprocess.Popen(
-            [sys.executable, "-m", "quadsim.cli", "play", str(bag), "--rate", str(rate), "--clock",
+            [sys.executable, "-m", "quadsim.cli", "play", str(long_bag), "--rate", str(rate), "--clock",
              "--domain-id", str(lease.domain_id), "--topics", topic, "--wait-for-subscribers", "30"],
             env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
         )  # fmt: skip
