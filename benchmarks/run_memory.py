@@ -42,10 +42,9 @@ GROWTH_TARGET = 0.10
 
 _WRAPPER = """
 import atexit, sys
+from quad_common.memory import peak_rss_mib
 def _peak(path=sys.argv[1]):
-    for line in open("/proc/self/status"):
-        if line.startswith("VmHWM:"):
-            open(path, "w").write(str(int(line.split()[1]) / 1024.0))
+    open(path, "w").write(str(peak_rss_mib()))
 atexit.register(_peak)
 from quadsim.cli import main
 sys.exit(main(sys.argv[2:]))

@@ -58,6 +58,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))  # `benchmarks.figures` importable when run as a script
 
 from benchmarks.figures import Figure, emit  # noqa: E402
+from quad_common.memory import status_kib  # noqa: E402
 from quadsim.bag import BagReader  # noqa: E402
 from quadsim.flight import fly  # noqa: E402
 from quadsim.launch import DomainLease  # noqa: E402
@@ -177,17 +178,6 @@ def _ros_env(domain_id: int) -> dict[str, str]:
     return env
 
 
-def _status_kib(pid: int, key: str) -> int | None:
-    try:
-        with open(f"/proc/{pid}/status") as f:
-            for line in f:
-                if line.startswith(key + ":"):
-                    return int(line.split()[1])
-    except (OSError, ValueError):
-        pass
-    return None
-
-
 def _cpu_s(pid: int) -> float | None:
     try:
         with open(f"/proc/{pid}/stat") as f:
@@ -200,11 +190,11 @@ def _cpu_s(pid: int) -> float | None:
 _LAUNCH = """
 import atexit, runpy, sys
 out = sys.argv.pop(1)
+from quad_common.memory import status_kib
 def report():
-    with open("/proc/self/status") as f:
-        hwm = [line.split()[1] for line in f if line.startswith("VmHWM:")]
+    hwm = status_kib("VmHWM")
     with open(out, "w") as f:
-        f.write(hwm[0] if hwm else "")
+        f.write("" if hwm is None else str(hwm))
 atexit.register(report)
 runpy.run_module("quadsim.recorder", run_name="__main__", alter_sys=True)
 """
@@ -255,8 +245,8 @@ class RecorderProcess:
             self._done.wait(0.002)
         while not self._done.is_set():
             now = time.monotonic()
-            rss = _status_kib(pid, "VmRSS")
-            hwm = _status_kib(pid, "VmHWM")
+            rss = status_kib("VmRSS", pid)
+            hwm = status_kib("VmHWM", pid)
             cpu = _cpu_s(pid)
             if rss is not None:
                 self.rss_kib.append((now, rss))

@@ -76,15 +76,13 @@ TOLERANCE = 0.1
 
 _CHILD = r"""
 import json, resource, sys, time
+from quad_common.memory import peak_rss_mib
 from quadsim.flight import fly
 from quadsim.scenario import load_scenario
 
 
 def hwm():  # peak RSS of this address space, bytes: VmHWM (ru_maxrss also counts the parent's at fork)
-    for line in open("/proc/self/status"):
-        if line.startswith("VmHWM:"):
-            return int(line.split()[1]) * 1024
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    return round(peak_rss_mib() * 2**20)
 
 
 fly(load_scenario(sys.argv[1], duration=0.05))  # lazy imports and caches, as the in-process warm-up

@@ -54,6 +54,7 @@ from rclpy.time import Time
 
 from quad_common import cdr, msgs
 from quad_common.lockstep import Gate, InputSpec, Step
+from quad_common.memory import peak_rss_mib
 from quad_common.topics import QOS_DEPTH, by_key
 from quad_common.validate import Limits, Reason, checker
 
@@ -66,7 +67,6 @@ __all__ = [
     "all_fields",
     "main_for",
     "make_executor",
-    "peak_rss_mib",
     "spin_nodes",
 ]
 
@@ -565,26 +565,6 @@ class GraphNode(Node):
     def report_values(self) -> list[tuple[str, str]]:
         """The node's own figures for its line at exit, (name, value) pairs (override)."""
         return []
-
-
-def peak_rss_mib() -> float:
-    """This program's peak resident memory so far, MiB: ``VmHWM`` of ``/proc/self/status``.
-
-    Not ``getrusage``'s ``ru_maxrss``: Linux carries it across ``exec``, so a node forked from
-    a 100 MiB launcher would report at least 100 MiB whatever it used itself. Elsewhere than
-    Linux, ``ru_maxrss`` all the same (KiB on Linux and BSD, bytes on macOS)."""
-    try:
-        with open("/proc/self/status", encoding="ascii") as fh:
-            for line in fh:
-                if line.startswith("VmHWM:"):
-                    return int(line.split()[1]) / 1024.0
-    except (OSError, ValueError, IndexError):
-        pass
-    import resource
-    import sys
-
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    return peak / 2**20 if sys.platform == "darwin" else peak / 1024.0
 
 
 def all_fields(cls: type) -> tuple[str, ...]:

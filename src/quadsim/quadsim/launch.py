@@ -400,7 +400,8 @@ class _Plan:
 def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> None:
     from rclpy.task import Future
 
-    from quad_common.rosnode import make_executor, peak_rss_mib
+    from quad_common.memory import peak_rss_mib
+    from quad_common.rosnode import make_executor
 
     ctx = _init_context()
     recorder = plan.recorder(ctx)
@@ -569,7 +570,8 @@ def _count_in(path: Path, needle: str) -> int:
 
 def _run_single(run: GraphRun, plan: _Plan, classes: dict[str, Any] | None) -> None:
     from quad_attitude_ctrl.attitude_ctrl_node import AttitudeCtrlNode
-    from quad_common.rosnode import make_executor, peak_rss_mib
+    from quad_common.memory import peak_rss_mib
+    from quad_common.rosnode import make_executor
     from quad_dynamics.dynamics_node import DynamicsNode
     from quad_position_ctrl.position_ctrl_node import PositionCtrlNode
     from quad_reference.reference_node import ReferenceNode
