@@ -28,7 +28,7 @@ from __future__ import annotations
 import enum
 import functools
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from typing import Any, NamedTuple
 
@@ -223,6 +223,16 @@ def _is_finite(x: Any) -> bool | None:
         return True
 
 
+def _first_outside(
+    comps: Sequence[float], labels: Sequence[str], m: float, reason: Reason
+) -> Rejection | None:
+    """The first component outside [-m, m], as a rejection for ``reason``; None if all are inside."""
+    for c, label in zip(comps, labels, strict=True):
+        if not -m <= c <= m:
+            return Rejection(reason, label)
+    return None
+
+
 def _field_fault(name: str, rule: str, x: Any, lim: Limits) -> Rejection | None:
     """The first fault of one field (components finite first, then the rule), or None."""
     n = _LENGTH[rule]
@@ -241,11 +251,7 @@ def _field_fault(name: str, rule: str, x: Any, lim: Limits) -> Rejection | None:
         if not finite:
             return Rejection(Reason.NOT_FINITE, label)
     if rule == "position":
-        m = lim.max_position
-        for c, label in zip(comps, labels, strict=True):
-            if not -m <= c <= m:
-                return Rejection(Reason.OUT_OF_RANGE, label)
-        return None
+        return _first_outside(comps, labels, lim.max_position, Reason.OUT_OF_RANGE)
     if rule == "quaternion":
         n2 = sum(c * c for c in comps)
         tol = lim.quaternion_tolerance
@@ -258,11 +264,7 @@ def _field_fault(name: str, rule: str, x: Any, lim: Limits) -> Rejection | None:
             return Rejection(Reason.OUT_OF_RANGE, name)
         return None
     if rule == "rotors":
-        m = lim.max_rotor_speed
-        for c, label in zip(comps, labels, strict=True):
-            if not -m <= c <= m:
-                return Rejection(Reason.ROTOR_LIMIT, label)
-        return None
+        return _first_outside(comps, labels, lim.max_rotor_speed, Reason.ROTOR_LIMIT)
     if rule == "euler":
         t, yaw = lim.max_tilt, math.pi + lim.yaw_tolerance
         for c, label, m in zip(comps[:2], labels[:2], (t, t), strict=True):
