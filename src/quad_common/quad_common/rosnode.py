@@ -578,7 +578,7 @@ def _stamp_of(value: Any) -> int:
 
 
 def spin_nodes(
-    nodes: Sequence[GraphNode],
+    nodes: Sequence[Node],
     executor: Any,
     until: Callable[[], bool],
     wake: Future | None = None,

@@ -398,10 +398,8 @@ class _Plan:
 
 
 def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> None:
-    from rclpy.task import Future
-
     from quad_common.memory import peak_rss_mib
-    from quad_common.rosnode import make_executor
+    from quad_common.rosnode import make_executor, spin_nodes
 
     ctx = _init_context()
     recorder = plan.recorder(ctx)
@@ -410,12 +408,8 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
     spinning = threading.Event()
     spinning.set()
 
-    never = Future()
-
     def spin() -> None:
-        # The executor serves its events in C++ between two looks at the flags (spin_nodes).
-        while spinning.is_set() and ctx.ok():
-            executor.spin_until_future_complete(never, timeout_sec=0.05)
+        spin_nodes([recorder], executor, lambda: not spinning.is_set(), period=0.05)
 
     spinner = threading.Thread(target=spin, name="recorder", daemon=True)
     spinner.start()

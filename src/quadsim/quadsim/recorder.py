@@ -274,9 +274,8 @@ def main(args: list[str] | None = None) -> int:
     not known here)."""
     import rclpy
     from rclpy.executors import ExternalShutdownException
-    from rclpy.task import Future
 
-    from quad_common.rosnode import make_executor
+    from quad_common.rosnode import make_executor, spin_nodes
 
     rclpy.init(args=args)
     probe = rclpy.create_node("recorder_args", namespace="quad")
@@ -298,11 +297,8 @@ def main(args: list[str] | None = None) -> int:
     executor = make_executor()
     executor.add_node(node)
     try:
-        # Not EventsExecutor.spin(): it busy-waits here without serving the node. Events are
-        # served in C++ between two looks at the context (quad_common.rosnode.spin_nodes).
-        never = Future()
-        while rclpy.ok():
-            executor.spin_until_future_complete(never, timeout_sec=0.1)
+        # Not EventsExecutor.spin(): it busy-waits here without serving the node.
+        spin_nodes([node], executor, lambda: False)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
