@@ -33,15 +33,26 @@ last valid message; None if there was none). A step whose only message of an inp
 therefore proceeds as soon as its other inputs are there, with the previous value, instead of
 waiting for the timeout. A message whose stamp itself is invalid (behind, far ahead) says nothing
 about the producer's progress and must not be offered at all.
+
+:class:`StampSequence` says which message of a topic is its producer's next one. In lockstep a
+producer publishes every one of its due stamps, once, in order (one publisher, reliable QoS), so
+of the messages that reach a subscription only the one stamped exactly one period after the last
+one taken can be the producer's next: a stamp behind it, ahead of it, or repeating it comes from
+another publisher (an outside node, a ``ros2 topic pub``, a stale bag being played) and is not
+offered to the gate, whatever its content. What it cannot tell: a message from another publisher
+stamped exactly the producer's next stamp that arrives before the producer's own (rclpy gives a
+subscription no publisher identity); the producer's message then arrives as a *conflict* (same
+stamp, other bytes), which the node counts and reports, so such a change is never silent.
 """
 
 from __future__ import annotations
 
+import enum
 from collections import deque
 from collections.abc import Iterable, Mapping
 from typing import Any, NamedTuple
 
-__all__ = ["Gate", "InputSpec", "Step"]
+__all__ = ["Arrival", "Gate", "InputSpec", "StampSequence", "Step"]
 
 
 class InputSpec(NamedTuple):
@@ -231,6 +242,87 @@ class Gate:
         self.next_k = k + self.decimation
         return Step(k, k * step, values, missing)
 
+    def is_lost(self, name: str) -> bool:
+        """True when input ``name`` was forced past (:meth:`force`) and has not spoken since."""
+        return self._inputs[name].lost
+
     def held(self) -> Mapping[str, int | None]:
         """Input name -> stamp of the newest buffered message (None if none), for diagnostics."""
         return {inp.name: (inp.buf[-1][0] if inp.buf else None) for inp in self._list}
+
+
+class Arrival(enum.Enum):
+    """Where a message's stamp lies in its producer's sequence (:meth:`StampSequence.classify`)."""
+
+    NEXT = "next"
+    """The stamp the producer sends next: the message may be taken."""
+    REPEATED = "repeated"
+    """The stamp of the message taken last, with the same bytes (a duplicate)."""
+    CONFLICT = "conflict"
+    """The stamp of the message taken last, with other bytes: two publishers sent that stamp."""
+    PAST = "past"
+    """Behind the producer's next stamp (and not the last one taken)."""
+    AHEAD = "ahead"
+    """Ahead of the producer's next stamp: the producer has not sent the messages in between."""
+
+
+class StampSequence:
+    """The stamps one producer sends on one topic in lockstep: ``first_ns``, then one every
+    ``period_ns`` (see the module docstring).
+
+    Args:
+        period_ns: the producer's period, ns (its decimation times the base step; > 0).
+        first_ns: the stamp of its first message, ns (>= 0).
+
+    Raises:
+        ValueError: a non-positive period or a negative first stamp.
+    """
+
+    __slots__ = ("expected", "last_data", "last_ns", "period")
+
+    def __init__(self, period_ns: int, first_ns: int = 0) -> None:
+        if period_ns <= 0:
+            raise ValueError(f"period_ns must be > 0, got {period_ns}")
+        if first_ns < 0:
+            raise ValueError(f"first_ns must be >= 0, got {first_ns}")
+        self.period = period_ns
+        self.expected = first_ns
+        """The stamp the producer sends next, ns."""
+        self.last_ns = -1
+        """Stamp of the message taken last, ns (-1: none yet)."""
+        self.last_data: Any = None
+        """Its content (bytes, or what the reader reads of it: to tell a duplicate from a conflict)."""
+
+    @property
+    def started(self) -> bool:
+        """True once a message has been taken."""
+        return self.last_ns >= 0
+
+    def classify(self, stamp_ns: int, data: Any) -> Arrival:
+        """Where ``stamp_ns`` (with the message's content ``data``, compared by ``==`` with the
+        last one taken) lies; changes nothing."""
+        expected = self.expected
+        if stamp_ns == expected:
+            return Arrival.NEXT
+        if stamp_ns > expected:
+            return Arrival.AHEAD
+        if stamp_ns == self.last_ns:
+            return Arrival.REPEATED if data == self.last_data else Arrival.CONFLICT
+        return Arrival.PAST
+
+    def on_grid(self, stamp_ns: int) -> bool:
+        """True when ``stamp_ns`` is one of the producer's stamps (a whole number of periods after
+        the next one)."""
+        return (stamp_ns - self.expected) % self.period == 0
+
+    def restart_at(self, stamp_ns: int) -> None:
+        """Expect ``stamp_ns`` next (after a lockstep timeout: the stamp the node needs now)."""
+        self.expected = stamp_ns
+
+    def take(self, stamp_ns: int, data: Any) -> None:
+        """Take the message stamped ``stamp_ns``: the producer's next stamp is one period later.
+        Taking a stamp ahead of :attr:`expected` (on the grid) resynchronises the sequence (after a
+        lockstep timeout, when the messages in between will never come)."""
+        self.last_ns = stamp_ns
+        self.last_data = data
+        self.expected = stamp_ns + self.period

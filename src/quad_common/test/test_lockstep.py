@@ -6,7 +6,7 @@ import random
 
 import pytest
 
-from quad_common.lockstep import Gate, InputSpec
+from quad_common.lockstep import Arrival, Gate, InputSpec, StampSequence
 
 STEP = 1_000_000
 
@@ -189,3 +189,68 @@ def test_random_interleavings_with_invalid_messages_hold_the_latest_valid_value(
         assert seen == expected
         assert g.finished and g.forced == 0
         assert sum(g.unusable.values()) == sum(not v for s in valid.values() for v in s.values())
+
+
+# --- the producer's stamp sequence ---------------------------------------------------------
+
+
+def test_a_sequence_takes_only_the_producer_s_next_stamp() -> None:
+    seq = StampSequence(3 * STEP)
+    assert not seq.started and seq.expected == 0
+    assert seq.classify(3 * STEP, b"a") is Arrival.AHEAD  # nothing before 0 was taken
+    assert seq.classify(0, b"a") is Arrival.NEXT
+    seq.take(0, b"a")
+    assert seq.started and (seq.expected, seq.last_ns) == (3 * STEP, 0)
+    assert seq.classify(0, b"a") is Arrival.REPEATED
+    assert seq.classify(0, b"b") is Arrival.CONFLICT
+    assert seq.classify(3 * STEP, b"c") is Arrival.NEXT
+    assert seq.classify(3 * STEP + 1, b"c") is Arrival.AHEAD  # off the grid, ahead
+    assert seq.classify(6 * STEP, b"c") is Arrival.AHEAD
+    seq.take(3 * STEP, b"c")
+    assert seq.classify(0, b"a") is Arrival.PAST  # behind, and not the last taken
+    assert seq.classify(3 * STEP - 1, b"a") is Arrival.PAST
+
+
+def test_taking_a_stamp_ahead_on_the_grid_resynchronises() -> None:
+    seq = StampSequence(2 * STEP)
+    seq.take(0, None)
+    assert seq.on_grid(8 * STEP) and not seq.on_grid(7 * STEP)
+    seq.take(8 * STEP, None)
+    assert seq.expected == 10 * STEP and seq.classify(2 * STEP, None) is Arrival.PAST
+
+
+def test_another_publisher_cannot_move_a_sequence_fed_in_order() -> None:
+    """Whatever an outside publisher interleaves (zero, behind, ahead, on the grid or off it, copies),
+    a sequence fed the producer's stamps in order takes exactly them, once each; the only foreign
+    message it can take is one stamped exactly the producer's next stamp, and then the producer's
+    own message of the last such step arrives as a conflict: it is never silent."""
+    rng = random.Random(7)
+    period = 5 * STEP
+    real = [(k * period, ("real", k)) for k in range(200)]
+    for _ in range(50):
+        foreign = []
+        for _ in range(300):
+            s = rng.choice([0, rng.randrange(0, 1000 * STEP), rng.randrange(0, 200) * period])
+            foreign.append((s, ("foreign", s)))
+        arrivals = sorted(
+            [(i, x) for i, x in enumerate(real)] + [(rng.uniform(0, 200), x) for x in foreign],
+            key=lambda item: item[0],
+        )
+        seq = StampSequence(period)
+        taken, conflicts = [], 0
+        for _, (stamp, data) in arrivals:
+            a = seq.classify(stamp, data)
+            if a is Arrival.NEXT:
+                seq.take(stamp, data)
+                taken.append((stamp, data))
+            conflicts += a is Arrival.CONFLICT and data[0] == "real"
+        assert [s for s, _ in taken] == [s for s, _ in real]
+        stolen = sum(d[0] == "foreign" for _, d in taken)
+        assert (stolen == 0) == (conflicts == 0)
+
+
+def test_a_sequence_refuses_a_bad_period_or_first_stamp() -> None:
+    with pytest.raises(ValueError, match="period_ns"):
+        StampSequence(0)
+    with pytest.raises(ValueError, match="first_ns"):
+        StampSequence(STEP, -1)
