@@ -91,7 +91,8 @@ Corrupt = Callable[[Any], bytes]
 
 def corruptions(key: str) -> list[tuple[Corrupt, Reason, str | None]]:
     """Every numeric field of ``key`` (each component) at NaN, +inf and out of range, then a stamp
-    1 ns behind the newest, a stamp 2 s ahead, a wrong frame and bytes that do not decode; with
+    1 ns behind the newest, a stamp 2 s ahead (off the producer's sequence), a wrong frame and bytes
+    that do not decode; with
     the field corrupted (None: the whole message)."""
     enc = cdr.ENCODE[key]
     cases: list[tuple[Corrupt, Reason, str | None]] = []
@@ -107,7 +108,7 @@ def corruptions(key: str) -> list[tuple[Corrupt, Reason, str | None]]:
     cases += [
         # off the stamp grid by 1 ns: no clean message has the same bytes
         (lambda w: enc(w._replace(stamp_ns=w.stamp_ns - 1)), Reason.STAMP_PAST, None),
-        (lambda w: enc(w._replace(stamp_ns=w.stamp_ns + 2 * NS + 1)), Reason.STAMP_FUTURE, None),
+        (lambda w: enc(w._replace(stamp_ns=w.stamp_ns + 2 * NS + 1)), Reason.STAMP_AHEAD, None),
         (lambda w: _wrong_frame(key, enc(w)), Reason.WRONG_FRAME, None),
         (lambda w: enc(w)[:20], Reason.DOES_NOT_DECODE, None),
     ]
@@ -141,7 +142,13 @@ def _values(status: DiagnosticStatus) -> dict[str, str]:
 
 
 def test_a_step_whose_only_message_was_invalid_runs_at_once_with_the_held_value(ctx: Context) -> None:
-    node = AttitudeCtrlNode(context=ctx, parameter_overrides=[Parameter("lockstep_timeout", value=600.0)])
+    node = AttitudeCtrlNode(
+        context=ctx,
+        parameter_overrides=[
+            Parameter("lockstep_timeout", value=600.0),
+            Parameter("wait_for_readers", value=False),  # nothing subscribes here: compute at once
+        ],
+    )
     try:
         published: list[tuple[str, Any]] = []
         node.publish = lambda key, value: published.append((key, value))  # type: ignore[method-assign]
@@ -174,13 +181,14 @@ def test_a_step_whose_only_message_was_invalid_runs_at_once_with_the_held_value(
             other.update(k * MS, _odom(k - k % 3), att0, thrust0)
         assert other.update(10 * MS, _odom(9), att10, ThrustSetpoint(10 * MS, 60.0)).motor != expected[10]
 
-        # Unsound stamps say nothing about progress: step 12 still waits for odom 12.
+        # Stamps off the producer's sequence say nothing about progress: step 12 still waits for
+        # odom 12.
         feed["odom"](cdr.ENCODE["odom"](_odom(12)._replace(stamp_ns=12 * MS + 2 * NS)))
         feed["odom"](cdr.ENCODE["odom"](_odom(6)))
         feed["odom"](b"\x00\x01\x00\x00garbage")
         assert node.gate.next_k == 12 and node.gate.waiting_for() == ("odom",)
         assert node.rejected["odom"] == {
-            Reason.STAMP_FUTURE: 1,
+            Reason.STAMP_AHEAD: 1,
             Reason.STAMP_PAST: 1,
             Reason.DOES_NOT_DECODE: 1,
         }
@@ -265,13 +273,13 @@ def test_reports_reach_diagnostics_and_a_last_one_is_sent_at_destruction(ctx: Co
         assert (st.name, st.hardware_id, st.level) == ("/quad/reference_node", "quadsim", DiagnosticStatus.OK)
         assert _values(st)["rejected messages"] == "0"
         feed = _feeders(node)
-        feed["clock"](cdr.ENCODE["clock"](5 * NS))  # 5 s ahead of its next step (0): not valid
+        feed["clock"](cdr.ENCODE["clock"](5 * NS))  # 5 s ahead of the producer's first (0): dropped
         node.destroy_node()
         destroyed = True
         spin_until(2)
         (st,) = got[1].status
         assert st.level == DiagnosticStatus.WARN
-        assert _values(st)["rejected /clock: stamp in the future"] == "1"
+        assert _values(st)["rejected /clock: stamp ahead of its sequence"] == "1"
     finally:
         executor.remove_node(listener)
         listener.destroy_node()
@@ -369,8 +377,8 @@ def faulted(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
         """The recorder keeps the flight: it sees the corrupted copies (counted), and leaves them
         out of the bag and of its stamp-grid accounting."""
 
-        def _handler(self, name: str) -> Callable[[bytes], None]:
-            inner = super()._handler(name)
+        def _handler(self, name: str, *args: Any) -> Callable[[bytes], None]:
+            inner = super()._handler(name, *args)
 
             def on_message(data: bytes) -> None:
                 raw = bytes(data)
@@ -432,7 +440,7 @@ def test_every_injected_message_is_counted_by_each_node_that_reads_the_topic(fau
         Reason.OUT_OF_RANGE: ROUNDS * 9,
         Reason.QUATERNION_NORM: ROUNDS * 4,
         Reason.STAMP_PAST: ROUNDS,
-        Reason.STAMP_FUTURE: ROUNDS,
+        Reason.STAMP_AHEAD: ROUNDS,
         Reason.WRONG_FRAME: ROUNDS,
         Reason.DOES_NOT_DECODE: ROUNDS,
     }

@@ -34,6 +34,7 @@ def graph() -> Iterator[tuple[Context, PositionCtrlNode, object, dict]]:
         parameter_overrides=[
             Parameter("odom_decimation", value=10),
             Parameter("lockstep_timeout", value=60.0),
+            Parameter("wait_for_readers", value=False),  # the driver reads only the thrust
         ],
     )
     driver = rclpy.create_node("driver", namespace="quad", context=ctx)
@@ -49,6 +50,8 @@ def graph() -> Iterator[tuple[Context, PositionCtrlNode, object, dict]]:
     executor = make_executor(context=ctx)
     executor.add_node(node)
     executor.add_node(driver)
+    # The node's subscriptions are volatile: publish only once they have matched the driver.
+    _spin_until(executor, lambda: all(p.get_subscription_count() for p in pubs.values()))
     state = {"executor": executor, "pubs": pubs, "got": got}
     yield ctx, node, driver, state
     node.destroy_node()

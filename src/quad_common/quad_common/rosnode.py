@@ -31,12 +31,34 @@ its envelope) or an input has delivered only invalid messages for more than
 
 Contract topics are relative names under the node's namespace (``/quad`` unless remapped with
 ``-r __ns:=/other``): two vehicles can share one graph.
+
+QoS: publishers offer :data:`CONTRACT_QOS` (reliable, transient local, keep last 1000) and
+subscriptions request :data:`SUBSCRIPTION_QOS` (reliable, volatile, keep last 1000), so any
+reliable publisher meets them, rclpy's default one included; every endpoint takes ROS 2's
+standard overrides (``qos_overrides.<topic>.<publisher|subscription>.<policy>``: history, depth,
+reliability, durability), so a best-effort sensor driver is met with
+``qos_overrides./quad/odom.subscription.reliability:=best_effort``. An endpoint that meets an
+incompatible one (rclpy's incompatible-QoS event) logs it and makes the node's diagnostics ERROR,
+naming the topic, the policy and the other node.
+
+Lockstep without transient-local subscriptions: a volatile subscription receives what a publisher
+sends once the publisher has matched it, and nothing before. So before its first step a lockstep
+node waits until each of its publishers has matched every reader the graph has for it
+(:data:`quad_common.topics.LOCKSTEP_READERS`, plus the recorder with ``wait_for_recorder``) and each
+of its inputs has a publisher (``wait_for_readers``); the plant starts time only then. Every
+message of the run is therefore published after its readers matched, whatever order the nodes
+started in. In lockstep each input follows its producer's stamp sequence
+(:class:`quad_common.lockstep.StampSequence`): only the producer's next stamp is taken, so a
+message of another publisher stamped behind, ahead of or repeating the sequence never reaches the
+gate, and a second publisher on a lockstep input is reported.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import functools
+import signal
+import threading
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -46,28 +68,54 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
+from rclpy.event_handler import (
+    PublisherEventCallbacks,
+    QoSOfferedIncompatibleQoSInfo,
+    QoSRequestedIncompatibleQoSInfo,
+    QoSSubscriptionMatchedInfo,
+    SubscriptionEventCallbacks,
+    qos_policy_name_from_kind,
+)
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSCompatibility,
+    QoSPolicyKind,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_check_compatible,
+)
+from rclpy.qos_overriding_options import QoSOverridingOptions
+from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from rclpy.time import Time
 
 from quad_common import cdr, msgs
-from quad_common.lockstep import Gate, InputSpec, Step
+from quad_common.lockstep import Arrival, Gate, InputSpec, StampSequence, Step
 from quad_common.memory import peak_rss_mib
-from quad_common.topics import QOS_DEPTH, by_key
-from quad_common.validate import Limits, Reason, checker
+from quad_common.topics import LOCKSTEP_READERS, QOS_DEPTH, by_key
+from quad_common.validate import Limits, Reason, checker, view
 
 __all__ = [
     "CONTRACT_QOS",
     "DIAGNOSTICS_TOPIC",
     "HARDWARE_ID",
+    "QOS_OVERRIDES",
     "STARVED_AFTER",
+    "SUBSCRIPTION_QOS",
     "GraphNode",
     "all_fields",
+    "create_publisher",
+    "create_subscription",
+    "incompatible_peers",
+    "init",
     "main_for",
     "make_executor",
+    "sole_producer",
     "spin_nodes",
+    "stop_requested",
 ]
 
 CONTRACT_QOS = QoSProfile(
@@ -76,9 +124,33 @@ CONTRACT_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
-"""Every contract topic: reliable (lockstep must not lose a message), keep last 1000 (one second
-of the fastest topic buffered for a slow reader such as the recorder), transient local (a reader
-that matches late still gets what was published: nobody misses the take-off)."""
+"""What every contract publisher offers: reliable (lockstep must not lose a message), keep last 1000
+(one second of the fastest topic buffered for a slow reader such as the recorder), transient local
+(a transient-local reader that matches late, such as a viewer started mid-flight, still gets the
+history). The most any subscription can request: every subscription is compatible with it."""
+
+SUBSCRIPTION_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=QOS_DEPTH,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+"""What every subscription of the graph requests: reliable, keep last 1000, volatile. Volatile is
+compatible with volatile and transient-local publishers alike (rclpy's default publisher, a bridge,
+another simulator); reliable keeps lockstep lossless and is what rclpy's default publisher offers.
+A best-effort publisher needs the override ``reliability: best_effort`` (see the module docstring)."""
+
+QOS_OVERRIDES = QoSOverridingOptions(
+    policy_kinds=(
+        QoSPolicyKind.HISTORY,
+        QoSPolicyKind.DEPTH,
+        QoSPolicyKind.RELIABILITY,
+        QoSPolicyKind.DURABILITY,
+    )
+)
+"""The policies every endpoint lets a user override by parameter, ROS 2's standard way:
+``qos_overrides.<fully qualified topic>.<publisher|subscription>.<history|depth|reliability|durability>``
+(read-only parameters, read when the endpoint is created)."""
 
 DEFAULT_NAMESPACE = "quad"
 STARTUP_TIMEOUT = 30.0
@@ -107,6 +179,94 @@ def _descriptor(
     return d
 
 
+def create_publisher(
+    node: Node,
+    msg_type: Any,
+    topic: str,
+    qos: QoSProfile,
+    *,
+    on_incompatible: Callable[[str, str, str], None] | None = None,
+) -> Any:
+    """``node.create_publisher`` with the standard QoS overrides (:data:`QOS_OVERRIDES`) and, when
+    given, ``on_incompatible(topic, "publisher", policy)`` called on rclpy's offered-incompatible-QoS
+    event (``policy``: the last incompatible policy's name, e.g. ``DURABILITY``)."""
+    callbacks = PublisherEventCallbacks()
+    if on_incompatible is not None:
+        resolved = node.resolve_topic_name(topic)
+
+        def incompatible(info: QoSOfferedIncompatibleQoSInfo) -> None:
+            on_incompatible(resolved, "publisher", qos_policy_name_from_kind(info.last_policy_kind))
+
+        callbacks = PublisherEventCallbacks(incompatible_qos=incompatible)
+    return node.create_publisher(
+        msg_type, topic, qos, qos_overriding_options=QOS_OVERRIDES, event_callbacks=callbacks
+    )
+
+
+def create_subscription(
+    node: Node,
+    msg_type: Any,
+    topic: str,
+    callback: Callable[[Any], None],
+    qos: QoSProfile,
+    *,
+    raw: bool = False,
+    on_incompatible: Callable[[str, str, str], None] | None = None,
+    on_matched: Callable[[int], None] | None = None,
+) -> Any:
+    """``node.create_subscription`` with the standard QoS overrides (:data:`QOS_OVERRIDES`);
+    ``on_incompatible(topic, "subscription", policy)`` on rclpy's requested-incompatible-QoS event and
+    ``on_matched(publishers now matched)`` on its matched event, when given."""
+    resolved = node.resolve_topic_name(topic)
+    kwargs: dict[str, Any] = {}
+    if on_incompatible is not None:
+
+        def incompatible(info: QoSRequestedIncompatibleQoSInfo) -> None:
+            on_incompatible(resolved, "subscription", qos_policy_name_from_kind(info.last_policy_kind))
+
+        kwargs["incompatible_qos"] = incompatible
+    if on_matched is not None:
+
+        def matched(info: QoSSubscriptionMatchedInfo) -> None:
+            on_matched(info.current_count)
+
+        kwargs["matched"] = matched
+    return node.create_subscription(
+        msg_type,
+        topic,
+        callback,
+        qos,
+        raw=raw,
+        qos_overriding_options=QOS_OVERRIDES,
+        event_callbacks=SubscriptionEventCallbacks(**kwargs),
+    )
+
+
+def incompatible_peers(node: Node, topic: str, side: str, qos: QoSProfile) -> list[str]:
+    """Fully qualified names of the nodes whose endpoints on ``topic`` cannot talk to this node's
+    ``side`` (``"publisher"``: their subscriptions; ``"subscription"``: their publishers) of QoS
+    ``qos``, from the graph (what an incompatible-QoS event does not say)."""
+    if side == "publisher":
+        peers = node.get_subscriptions_info_by_topic(topic)
+        pairs = [(qos, e.qos_profile, e) for e in peers]
+    else:
+        peers = node.get_publishers_info_by_topic(topic)
+        pairs = [(e.qos_profile, qos, e) for e in peers]
+    out = []
+    for offered, requested, e in pairs:
+        if qos_check_compatible(offered, requested)[0] == QoSCompatibility.ERROR:
+            out.append(f"{e.node_namespace.rstrip('/')}/{e.node_name}")
+    return sorted(set(out))
+
+
+def sole_producer(node: Node, topic: str, producer: str) -> bool:
+    """True when the graph shows exactly one publisher on ``topic`` (resolved) and it belongs to a
+    node named ``producer``: every message on the topic is then that producer's. (A matched count
+    alone cannot say it: an outside publisher may have matched first.)"""
+    infos = node.get_publishers_info_by_topic(topic)
+    return len(infos) == 1 and infos[0].node_name == producer
+
+
 class GraphNode(Node):
     """Base of the five nodes: common parameters, contract publishers/subscriptions, the gate.
 
@@ -115,6 +275,8 @@ class GraphNode(Node):
     - ``dt`` (s): the simulation base step;
     - ``duration`` (s): the run length; the node computes no step at or after it (0: no end);
     - ``lockstep`` (bool), ``lockstep_timeout`` (s of wall time);
+    - ``wait_for_readers`` (bool), ``wait_for_recorder`` (bool): what a lockstep node waits for
+      before its first step (see the module docstring);
     - ``diagnostics_period`` (s of wall time between two ``/diagnostics`` reports).
 
     A node sets :attr:`limits` (the validity ranges of its inputs) before it subscribes, and may
@@ -145,6 +307,27 @@ class GraphNode(Node):
             "Wall time to wait for a missing input before going on, s",
             float_range=(0.01, 3600.0),
         )
+        self.wait_for_readers: bool = self._ro(
+            "wait_for_readers",
+            True,
+            "Lockstep: compute the first step only once every publisher has matched the graph's "
+            "readers of its topic and every input has a publisher (false: at once; a first message "
+            "published before its reader matched is then lost)",
+        )
+        self.wait_for_recorder: bool = self._ro(
+            "wait_for_recorder",
+            False,
+            "Lockstep: a recorder reads every topic; wait for it too before the first step "
+            "(the launcher sets it; by hand, with `ros2 run quadsim recorder`)",
+        )
+        self.max_stamp_ahead: float = self._ro(
+            "max_stamp_ahead",
+            0.05,
+            "Free-running: how far an input's stamp may lie ahead of the node's clock (/clock, or the "
+            "system clock), s; a later one is dropped (an outside publisher's future stamps must not "
+            "shut the producer's messages out as stamps in the past)",
+            float_range=(0.0, 3600.0),
+        )
         self.diagnostics_period: float = self._ro(
             "diagnostics_period",
             1.0,
@@ -156,7 +339,17 @@ class GraphNode(Node):
             raise ValueError(f"dt: must be a positive whole number of nanoseconds, got {self.dt!r}")
         self.end_k: int | None = round(self.duration / self.dt) - 1 if self.duration > 0.0 else None
         self._pubs: dict[str, Any] = {}
+        self._subs: dict[str, Any] = {}
+        """Contract key -> its subscription (the inputs)."""
         self._encode: dict[str, Callable[[Any], bytes]] = {}
+        self.publishers_matched: dict[str, int] = {}
+        """Input topic -> publishers its subscription has matched now (rclpy's matched event)."""
+        self.incompatible: dict[tuple[str, str], str] = {}
+        """(topic, ``publisher`` | ``subscription``) -> the last QoS policy an incompatible endpoint
+        of another node failed on (rclpy's incompatible-QoS events)."""
+        self._matched = True
+        """Lockstep with ``wait_for_readers``: False until every endpoint has matched its peers."""
+        self._created = time.monotonic()
         self.limits = Limits()
         self.mode_changes: list[tuple[int, str]] = []
         """(stamp ns, new mode) of each failsafe mode change logged by :meth:`log_mode`."""
@@ -169,11 +362,15 @@ class GraphNode(Node):
         not CDR of the topic's type; the others: failed quad_common.validate.check)."""
         self._invalid_since: dict[str, float] = {}
         """Topic -> time.monotonic() of its first invalid message since its last valid one."""
-        self._reported_counts = (0, 0)
+        self._reported_counts = (0, 0, 0)
         self._final_report_sent = False
         self.last_step_ns = -1
         """Stamp of the last step computed, ns (-1: none yet)."""
         self.gate: Gate | None = None
+        self.accepting_inputs = True
+        """Lockstep: False while nothing of the run can have been sent yet (the plant before it
+        starts time): every input message is then another publisher's, dropped and counted."""
+        self._sequences: dict[str, StampSequence] = {}
         self._free_inputs: dict[str, Any] = {}
         self._started = False
         self._last_progress = time.monotonic()
@@ -198,7 +395,7 @@ class GraphNode(Node):
             self._sim_clock = True
         elif not self.lockstep and self.get_parameter("use_sim_time").value:
             self._free_clock = True
-        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
+        self._diag_pub = create_publisher(self, DiagnosticArray, DIAGNOSTICS_TOPIC, QoSProfile(depth=10))
         self._diag_timer = self.create_timer(
             self.diagnostics_period, self.publish_diagnostics, clock=self._steady
         )
@@ -236,10 +433,42 @@ class GraphNode(Node):
     # -- topics --------------------------------------------------------------------------------
 
     def publisher(self, key: str) -> None:
-        """Create the publisher of contract topic ``key`` (relative name, contract QoS)."""
+        """Create the publisher of contract topic ``key`` (relative name, :data:`CONTRACT_QOS` with
+        the standard overrides)."""
         topic = by_key(key)
-        self._pubs[key] = self.create_publisher(msgs.message_class(key), topic.name, CONTRACT_QOS)
+        self._pubs[key] = create_publisher(
+            self, msgs.message_class(key), topic.name, CONTRACT_QOS, on_incompatible=self._on_incompatible
+        )
         self._encode[key] = cdr.ENCODE[key]
+
+    def _on_incompatible(self, topic: str, side: str, policy: str) -> None:
+        """An endpoint of another node cannot talk to ours (rclpy's incompatible-QoS event): log it
+        once per topic, side and policy, and report ERROR on /diagnostics while it lasts."""
+        first = self.incompatible.get((topic, side)) != policy
+        self.incompatible[(topic, side)] = policy
+        if first:
+            self.get_logger().error(self._incompatible_text(topic, side, policy))
+
+    def _incompatible_text(self, topic: str, side: str, policy: str) -> str:
+        ours = self._endpoint_qos(topic, side)
+        peers = incompatible_peers(self, topic, side, ours) if ours is not None else []
+        who = ", ".join(peers) if peers else "another node"
+        if side == "subscription":
+            return (
+                f"incompatible QoS on {topic}: {who} publishes what this subscription cannot take "
+                f"({policy}); to accept it set qos_overrides.{topic}.subscription.{policy.lower()} "
+                "to what it offers"
+            )
+        return f"incompatible QoS on {topic}: {who} requests what this publisher does not offer ({policy})"
+
+    def _endpoint_qos(self, topic: str, side: str) -> QoSProfile | None:
+        table = self._pubs if side == "publisher" else self._subs
+        for endpoint in table.values():
+            if self.resolve_topic_name(endpoint.topic_name) == topic:
+                return endpoint.qos_profile
+        if side == "publisher" and topic == DIAGNOSTICS_TOPIC:
+            return self._diag_pub.qos_profile
+        return None
 
     def publish(self, key: str, value: Any) -> None:
         """Publish the wire value of ``key``, encoded straight to CDR (quad_common.cdr: the bytes
@@ -251,49 +480,151 @@ class GraphNode(Node):
         key: str,
         handler: Callable[[Any], None],
         on_unusable: Callable[[int], None] | None = None,
+        sequence: StampSequence | None = None,
     ) -> None:
         """Subscribe contract topic ``key`` raw; ``handler`` receives its decoded, valid wire value.
 
         A message that does not decode (truncated, not CDR, a sequence too short) or fails
-        :func:`quad_common.validate.check` (with :attr:`limits`, its header's frame id, the
-        node's :meth:`now_ns` and the newest stamp accepted on the topic) is dropped, counted in
-        :attr:`rejected` by topic and reason, and logged once per topic and reason; when its stamp
-        is sound, ``on_unusable(stamp_ns)`` is called (lockstep: the gate holds the previous
-        value for that step)."""
+        :func:`quad_common.validate.check` (with :attr:`limits` and its header's frame id) is
+        dropped, counted in :attr:`rejected` by topic and reason, and logged once per topic and
+        reason. Its stamp is judged first:
+
+        - with ``sequence`` (lockstep): only the producer's next stamp is taken
+          (:class:`quad_common.lockstep.StampSequence`); a message behind, ahead of or repeating the
+          sequence is dropped whatever its content. A stamp ahead on the producer's grid resumes
+          the sequence (the producer's messages in between were lost) when the contract's
+          producer is the topic's only publisher (:func:`sole_producer`), or after a lockstep
+          timeout that lost this input if it lies within ``max_ahead`` of the node's time. An
+          invalid message at the next stamp is evidence that its producer reached that step:
+          ``on_unusable(stamp_ns)`` is called (the gate holds the previous value) and the sequence
+          moves on; for an input's first message only when the contract's producer is the only
+          publisher. While it is not, an input's first message must also be valid as a whole message
+          of its type (every field, not only those the node reads): an outside publisher's stamp-0
+          messages (a default header) cannot then start the run in place of the producer's;
+        - without (free-running): a stamp behind the newest accepted one, or more than
+          ``max_stamp_ahead`` (parameter) ahead of the node's clock, is dropped; so is every
+          message before the first ``/clock`` of a node on simulated time.
+        """
         decode = functools.partial(cdr.decode_with_frame, key)
         check = checker(self.check_as.get(key, key), self.limits)
+        check_whole = checker(key, self.limits)
+        check_free = checker(
+            self.check_as.get(key, key), dataclasses.replace(self.limits, max_ahead=self.max_stamp_ahead)
+        )
+        read = view(self.check_as.get(key, key))
         name = by_key(key).name
         is_clock = key == "clock"
         now_ns = self.now_ns
-        newest: list[int | None] = [None]
         invalid_since = self._invalid_since
+        reject = self._reject
+        publishers = self.publishers_matched
+        publishers[name] = 0
+        resolved = self.resolve_topic_name(name)
+        producer = by_key(key).publisher
 
-        def on_raw(data: bytes) -> None:
+        def on_free(data: bytes) -> None:
             try:
                 value, frame_id = decode(data)
             except cdr.CdrDecodeError as exc:
-                self._reject(name, Reason.DOES_NOT_DECODE, str(exc))
+                reject(name, Reason.DOES_NOT_DECODE, str(exc), producer=False)
                 return
-            fault = check(value, frame_id, now_ns(), newest[0])
-            stamp = value if is_clock else value[0]
+            now = now_ns()
+            if now is None:  # simulated time has not started: no stamp can be judged yet
+                reject(name, Reason.BEFORE_START, f"{value!r} (no /clock yet)", producer=False)
+                return
+            fault = check_free(value, frame_id, now, newest[0])
             if fault is None:
-                newest[0] = stamp
+                newest[0] = value if is_clock else value[0]
                 if name in invalid_since:
                     del invalid_since[name]
                 handler(value)
                 return
-            self._reject(name, fault.reason, f"{fault.field} in {value!r} (frame {frame_id!r})")
-            if on_unusable is not None and fault.stamp_usable:
-                on_unusable(stamp)
+            detail = f"{fault.field} in {value!r} (frame {frame_id!r})"
+            reject(name, fault.reason, detail, producer=fault.stamp_usable)
 
-        self.create_subscription(msgs.message_class(key), name, on_raw, CONTRACT_QOS, raw=True)
+        newest: list[int | None] = [None]
+        gate = self.gate
+        ahead_ns = round(self.limits.max_ahead * 1e9)
 
-    def _reject(self, topic: str, reason: Reason, detail: str) -> None:
-        """Count a dropped input message; log the first of each topic and reason."""
+        def on_lockstep(data: bytes) -> None:
+            assert sequence is not None and gate is not None
+            try:
+                value, frame_id = decode(data)
+            except cdr.CdrDecodeError as exc:
+                reject(name, Reason.DOES_NOT_DECODE, str(exc), producer=False)
+                return
+            if not self.accepting_inputs:
+                reject(name, Reason.BEFORE_START, f"{value!r}", producer=False)
+                return
+            stamp = value if is_clock else value[0]
+            used = read(value)  # what the node reads of it: a copy that differs elsewhere is no conflict
+            if type(stamp) is int and stamp >= 0:
+                arrival = sequence.classify(stamp, used)
+                if arrival is not Arrival.NEXT and not (
+                    arrival is Arrival.AHEAD
+                    and sequence.on_grid(stamp)
+                    and (
+                        (gate.is_lost(key) and stamp <= gate.next_k * gate.step_ns + ahead_ns)
+                        or sole_producer(self, resolved, producer)
+                    )
+                ):
+                    # A second message of the step taken last is judged by its content first: an
+                    # invalid copy is only that; a valid one that differs is a conflict; one equal
+                    # to it (in what the node reads) changes nothing and is let go.
+                    fault = check(value, frame_id, None, None) if arrival in _SAME_STEP else None
+                    if fault is None and arrival is Arrival.REPEATED:
+                        return
+                    if fault is not None:
+                        detail = f"{fault.field} in {value!r} (frame {frame_id!r})"
+                        reject(name, fault.reason, detail, producer=False)
+                    else:
+                        detail = f"stamp_ns {stamp} (the producer's next: {sequence.expected})"
+                        reject(name, _ARRIVAL_REASON[arrival], detail, producer=False)
+                    return
+            fault = check(value, frame_id, None, None)
+            if fault is None and not sequence.started and not sole_producer(self, resolved, producer):
+                fault = check_whole(value, frame_id, None, None)
+                if fault is not None:  # not the producer's: it does not start the sequence
+                    detail = f"{fault.field} in {value!r} (first message, shared topic)"
+                    reject(name, fault.reason, detail, producer=False)
+                    return
+            if fault is None:
+                sequence.take(stamp, used)
+                if name in invalid_since:
+                    del invalid_since[name]
+                handler(value)
+                return
+            ours = fault.stamp_usable and (sequence.started or sole_producer(self, resolved, producer))
+            reject(name, fault.reason, f"{fault.field} in {value!r} (frame {frame_id!r})", producer=ours)
+            if ours:
+                sequence.take(stamp, used)
+                if on_unusable is not None:
+                    on_unusable(stamp)
+
+        def matched(count: int) -> None:
+            publishers[name] = count
+
+        self._subs[key] = create_subscription(
+            self,
+            msgs.message_class(key),
+            name,
+            on_lockstep if sequence is not None else on_free,
+            SUBSCRIPTION_QOS,
+            raw=True,
+            on_incompatible=self._on_incompatible,
+            on_matched=matched,
+        )
+
+    def _reject(self, topic: str, reason: Reason, detail: str, *, producer: bool = True) -> None:
+        """Count a dropped input message; log the first of each topic and reason. ``producer``:
+        it may be the input's producer's (a fault in its content at the stamp the producer sends
+        next): only those make an input *starved* (ERROR after :data:`STARVED_AFTER` s); a message
+        that is not the producer's by its stamp says nothing about the producer."""
         by_reason = self.rejected.setdefault(topic, {})
         n = by_reason.get(reason, 0) + 1
         by_reason[reason] = n
-        self._invalid_since.setdefault(topic, time.monotonic())
+        if producer:
+            self._invalid_since.setdefault(topic, time.monotonic())
         if n == 1:
             self.get_logger().error(
                 f"{topic}: dropped a message ({reason.value}): {detail} "
@@ -301,15 +632,11 @@ class GraphNode(Node):
             )
 
     def now_ns(self) -> int | None:
-        """The node's current time for the stamp check of its inputs, ns: in lockstep the stamp of
-        its next step; free-running on /clock its ROS clock (None before the first /clock);
-        otherwise None (no future check)."""
-        if self.lockstep and self.gate is not None:
-            return self.gate.next_k * self.step_ns
-        if self._free_clock:
-            t = self.get_clock().now().nanoseconds
-            return t if t > 0 else None
-        return None
+        """The node's current time for the stamp check of its free-running inputs, ns: its ROS
+        clock (simulated time on /clock, None before the first /clock; else the system clock, the
+        time a real vehicle's driver stamps with)."""
+        t = self.get_clock().now().nanoseconds
+        return t if t > 0 else None
 
     # -- the gate --------------------------------------------------------------------------------
 
@@ -335,7 +662,11 @@ class GraphNode(Node):
             self.gate = Gate(self.step_ns, decimation, inputs, start_k=start_k, end_k=self.end_k)
             for spec in inputs:
                 handler, unusable = self._make_gate_handlers(spec.name)
-                self.subscribe(spec.name, handler, unusable)
+                sequence = self._sequences[spec.name] = StampSequence(spec.decimation * self.step_ns)
+                self.subscribe(spec.name, handler, unusable, sequence)
+            if self.lockstep and self.wait_for_readers:
+                self._matched = False
+                self._match_timer = self.create_timer(0.01, self._on_match_timer, clock=self._steady)
         else:
             self._free_next = start_k
             self._free_trigger = free_trigger
@@ -393,7 +724,7 @@ class GraphNode(Node):
     def pump(self) -> None:
         """Compute every step that is ready."""
         gate = self.gate
-        if gate is None:
+        if gate is None or not (self._matched or self.endpoints_matched()):
             return
         progressed = False
         while self.may_step() and gate.ready():
@@ -404,6 +735,47 @@ class GraphNode(Node):
         if gate.finished:
             self.done = True
 
+    def unmatched(self) -> list[str]:
+        """What the node still waits for before its first lockstep step: each publisher with fewer
+        matched subscriptions than its topic's readers (:data:`quad_common.topics.LOCKSTEP_READERS`,
+        plus one for the recorder with ``wait_for_recorder``), and each input without a publisher."""
+        out = []
+        extra = 1 if self.wait_for_recorder else 0
+        for key, pub in self._pubs.items():
+            need = len(LOCKSTEP_READERS.get(key, ())) + extra
+            have = pub.get_subscription_count()
+            if have < need:
+                out.append(f"{by_key(key).name} ({have} of {need} readers)")
+        for key, sub in self._subs.items():
+            if sub.get_publisher_count() < 1:
+                out.append(f"{by_key(key).name} (no publisher)")
+        return out
+
+    def endpoints_matched(self) -> bool:
+        """True once every endpoint has matched its peers (:meth:`unmatched` is empty), or when
+        :data:`STARTUP_TIMEOUT` s have passed since the node started (logged, naming what is
+        missing: a graph must never wait for ever)."""
+        if self._matched:
+            return True
+        missing = self.unmatched()
+        if missing and time.monotonic() - self._created < STARTUP_TIMEOUT:
+            return False
+        if missing:
+            self.get_logger().warning(
+                f"went on after {STARTUP_TIMEOUT:g} s without the readers of {', '.join(missing)}: "
+                "their first messages may be lost"
+            )
+        self._matched = True
+        timer = getattr(self, "_match_timer", None)
+        if timer is not None:
+            timer.cancel()
+        return True
+
+    def _on_match_timer(self) -> None:
+        if self.endpoints_matched():
+            self._last_progress = time.monotonic()
+            self.pump()
+
     def may_step(self) -> bool:
         """Whether the node may compute now, apart from its inputs (override: the plant waits for
         the start of time and for the recorder)."""
@@ -411,7 +783,7 @@ class GraphNode(Node):
 
     def _check_timeout(self) -> None:
         gate = self.gate
-        if gate is None or not self._started or self.done or gate.finished:
+        if gate is None or not self._started or self.done or gate.finished or not self._matched:
             return
         # Before its first step a node may be waiting for discovery to match a publisher (under
         # load a participant announcement can take seconds; transient local delivers what was
@@ -423,6 +795,12 @@ class GraphNode(Node):
             self.pump()
             return
         step = gate.force()
+        for name in step.missing:
+            # The producer's next message is now the one the next step needs: a sequence that an
+            # outside publisher moved (taken for the producer's) cannot hold the input for ever.
+            seq = self._sequences.get(name)
+            if seq is not None:
+                seq.restart_at(gate.required_ns(name))
         self.timeouts += 1
         self.get_logger().warning(
             f"lockstep timeout at step {step.k} (t = {step.stamp_ns * 1e-9:.3f} s): went on without "
@@ -469,13 +847,18 @@ class GraphNode(Node):
     def diagnostic_status(self) -> DiagnosticStatus:
         """This node's DiagnosticStatus now. The level compares the counts with those of the last
         call: WARN when rejected messages or lockstep timeouts grew since then, OK when not;
-        ERROR (whatever the counts) when :meth:`diagnostic_error` reports a failure or an input
-        has delivered only invalid messages for more than :data:`STARVED_AFTER` s."""
+        ERROR (whatever the counts) when :meth:`diagnostic_error` reports a failure, an input
+        has delivered only invalid messages for more than :data:`STARVED_AFTER` s, an endpoint of
+        another node has QoS incompatible with ours (while it is there), or a lockstep input got a
+        conflicting message since the last report (two publishers sent one step: the step may have
+        used the other's). WARN, besides, while a lockstep input has more than one publisher."""
         now = time.monotonic()
         rejected = sum(n for by_reason in self.rejected.values() for n in by_reason.values())
-        counts = (rejected, self.timeouts)
+        conflicts = sum(by.get(Reason.STAMP_CONFLICT, 0) for by in self.rejected.values())
+        counts = (rejected, self.timeouts, conflicts)
         new_rejected = counts[0] - self._reported_counts[0]
         new_timeouts = counts[1] - self._reported_counts[1]
+        new_conflicts = counts[2] - self._reported_counts[2]
         self._reported_counts = counts
         errors = []
         failure = self.diagnostic_error()
@@ -484,15 +867,27 @@ class GraphNode(Node):
         for topic, since in sorted(self._invalid_since.items()):
             if now - since > STARVED_AFTER:
                 errors.append(f"{topic}: only invalid messages for {now - since:.1f} s")
+        for (topic, side), policy in sorted(self.incompatible.items()):
+            qos = self._endpoint_qos(topic, side)
+            if qos is not None and incompatible_peers(self, topic, side, qos):
+                errors.append(self._incompatible_text(topic, side, policy))
+        if new_conflicts:
+            errors.append(
+                f"{new_conflicts} conflicting messages (a second publisher sent a step of a lockstep input)"
+            )
+        shared = self.shared_inputs()
         st = DiagnosticStatus(name=self.get_fully_qualified_name(), hardware_id=HARDWARE_ID)
         if errors:
             st.level, st.message = DiagnosticStatus.ERROR, "; ".join(errors)
-        elif new_rejected or new_timeouts:
-            st.level = DiagnosticStatus.WARN
-            st.message = (
-                f"{new_rejected} input messages rejected, {new_timeouts} lockstep timeouts "
-                "since the last report"
-            )
+        elif new_rejected or new_timeouts or shared:
+            parts = [f"{topic}: {n} publishers on a lockstep input" for topic, n in shared]
+            if new_rejected or new_timeouts:
+                parts.insert(
+                    0,
+                    f"{new_rejected} input messages rejected, {new_timeouts} lockstep timeouts "
+                    "since the last report",
+                )
+            st.level, st.message = DiagnosticStatus.WARN, "; ".join(parts)
         else:
             st.level, st.message = DiagnosticStatus.OK, "ok"
         values = [
@@ -504,9 +899,19 @@ class GraphNode(Node):
         for topic in sorted(self.rejected):
             for reason, n in sorted(self.rejected[topic].items(), key=lambda item: item[0].value):
                 values.append((f"rejected {topic}: {reason.value}", str(n)))
+        for topic, n in sorted(self.publishers_matched.items()):
+            values.append((f"publishers {topic}", str(n)))
+        for (topic, side), policy in sorted(self.incompatible.items()):
+            values.append((f"incompatible QoS {topic} ({side})", policy))
         values.extend(self.diagnostic_values())
         st.values = [KeyValue(key=k, value=v) for k, v in values]
         return st
+
+    def shared_inputs(self) -> list[tuple[str, int]]:
+        """(topic, publishers) of each lockstep input that more than one publisher feeds now."""
+        if self.gate is None:
+            return []
+        return [(self.resolve_topic_name(t), n) for t, n in sorted(self.publishers_matched.items()) if n > 1]
 
     def publish_diagnostics(self) -> None:
         """Publish :meth:`diagnostic_status` on /diagnostics (the steady-clock timer calls it)."""
@@ -567,6 +972,14 @@ class GraphNode(Node):
         return []
 
 
+_SAME_STEP = (Arrival.REPEATED, Arrival.CONFLICT)
+_ARRIVAL_REASON = {
+    Arrival.PAST: Reason.STAMP_PAST,
+    Arrival.AHEAD: Reason.STAMP_AHEAD,
+    Arrival.CONFLICT: Reason.STAMP_CONFLICT,
+}
+
+
 def all_fields(cls: type) -> tuple[str, ...]:
     """Every top-level field name of a parameter dataclass (to make them all read-only)."""
     return tuple(f.name for f in dataclasses.fields(cls))
@@ -591,13 +1004,16 @@ def spin_nodes(
     runs out of ready events, which a graph node does between two steps. In between, the
     executor serves its events without returning to Python (in C++), which costs 5-15 us less
     CPU per message than a ``spin_once`` per event (measured here with one publisher process and
-    one subscriber process at 1 kHz: 68-83 against 84-94 us per message). Not for a loop that
+    one subscriber process at 1 kHz: 68-83 against 84-94 us per message). Raises KeyboardInterrupt
+    once a stop was requested by signal (:func:`init`). Not for a loop that
     must look at something at a fixed pace while events never stop (the single-process graph,
     which is never idle: quadsim.launch keeps ``spin_once`` there).
     """
     ctx = nodes[0].context
     future = wake if wake is not None else Future()
     while ctx.ok() and not until():
+        if _STOP.is_set():
+            raise KeyboardInterrupt
         executor.spin_until_future_complete(future, timeout_sec=period)
 
 
@@ -627,15 +1043,45 @@ def make_executor(context: Any = None) -> Any:
         sys.stderr = saved
 
 
+_STOP = threading.Event()
+
+
+def _request_stop(signum: int, frame: object) -> None:
+    _STOP.set()
+
+
+def stop_requested() -> bool:
+    """True once SIGINT or SIGTERM reached an executable started with :func:`init`."""
+    return _STOP.is_set()
+
+
+def init(args: Sequence[str] | None = None) -> None:
+    """``rclpy.init`` for an executable that stops cleanly on Ctrl-C and SIGTERM.
+
+    rclpy's own signal handler shuts the context down inside the signal, so whatever runs after it
+    (the last log line, a pending callback's publish) fails with "publisher's context is invalid";
+    and an exception raised by a handler would surface inside whatever callback the executor is
+    running. Here SIGINT and SIGTERM only note the request (:func:`stop_requested`); the spin loop
+    (:func:`spin_nodes`) sees it within its period, between callbacks, and raises
+    KeyboardInterrupt there: the executable logs, destroys its node and shuts the context down
+    itself, in that order, and prints nothing alarming.
+    """
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGINT, _request_stop)
+    signal.signal(signal.SIGTERM, _request_stop)
+
+
 def main_for(factory: Callable[[], GraphNode], args: Sequence[str] | None = None) -> int:
     """``main`` of a node executable: init, spin until done or Ctrl-C, flush, destroy, shutdown.
 
     Returns the process exit code: 0, or 2 when the node refused its parameters (the reason is
-    printed, naming the parameter).
+    printed, naming the parameter). On Ctrl-C or SIGTERM the node logs its last line and exits 0
+    without waiting for its subscribers' acknowledgements.
     """
-    rclpy.init(args=args)
+    init(args)
     node = None
     code = 0
+    interrupted = False
     try:
         try:
             node = factory()
@@ -649,15 +1095,17 @@ def main_for(factory: Callable[[], GraphNode], args: Sequence[str] | None = None
         spin_nodes([node], executor, lambda: node.done and node.exit_when_done, wake)
         code = getattr(node, "exit_code", 0)
     except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        interrupted = True
     finally:
-        if node is not None:
-            try:
-                if rclpy.ok():
+        try:
+            if node is not None:
+                if rclpy.ok() and not interrupted:
                     node.flush()
-            except KeyboardInterrupt:  # stopped while flushing: exit quietly all the same
-                pass
-            node.get_logger().info(node.report())
-            node.destroy_node()
-        rclpy.try_shutdown()
+                node.get_logger().info(node.report())
+                node.destroy_node()
+        except KeyboardInterrupt:  # a second Ctrl-C while closing: close all the same
+            if node is not None:
+                node.destroy_node()
+        finally:
+            rclpy.try_shutdown()
     return code

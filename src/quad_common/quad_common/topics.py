@@ -8,12 +8,12 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-__all__ = ["CONTRACT", "QOS_DEPTH", "Topic", "by_key", "resolve"]
+__all__ = ["CONTRACT", "LOCKSTEP_READERS", "QOS_DEPTH", "Topic", "by_key", "resolve"]
 
 QOS_DEPTH = 1000
-"""History depth of every contract topic (reliable, keep last, transient local): one second of the
-fastest topic buffered for a slow reader. rclpy's profile (quad_common.rosnode.CONTRACT_QOS) and
-the one bags record (quadsim.record.CONTRACT_QOS_PROFILE) both take it from here."""
+"""History depth of every contract topic, offered and requested (keep last): one second of the
+fastest topic buffered for a slow reader. rclpy's profiles (quad_common.rosnode.CONTRACT_QOS,
+SUBSCRIPTION_QOS) and the one bags record (quadsim.record.CONTRACT_QOS_PROFILE) take it from here."""
 
 
 class Topic(NamedTuple):
@@ -119,6 +119,22 @@ CONTRACT: tuple[Topic, ...] = (
 )
 
 _BY_KEY = {t.key: t for t in CONTRACT}
+
+LOCKSTEP_READERS: dict[str, tuple[str, ...]] = {
+    "clock": ("reference_node",),
+    "gt_odom": ("sensors_node",),
+    "gt_accel": ("sensors_node",),
+    "odom": ("position_ctrl_node", "attitude_ctrl_node"),
+    "reference": ("position_ctrl_node",),
+    "attitude_sp": ("attitude_ctrl_node",),
+    "thrust_sp": ("attitude_ctrl_node",),
+    "motor_cmd": ("dynamics_node",),
+}
+"""Contract key -> the nodes of the graph that read it in lockstep (the plant reads ``motor_cmd``,
+whichever node it is). The recorder reads every topic besides. Before its first lockstep step a
+node waits until each of its publishers has matched that many subscriptions (plus the recorder's),
+so that no first message is published before its reader is there to take it
+(quad_common.rosnode, ``wait_for_readers``)."""
 
 
 def by_key(key: str) -> Topic:

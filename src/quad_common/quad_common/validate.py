@@ -47,6 +47,7 @@ __all__ = [
     "check",
     "checker",
     "predicate",
+    "view",
 ]
 
 
@@ -63,6 +64,15 @@ class Reason(enum.Enum):
     ROTOR_LIMIT = "rotor limit"
     STAMP_PAST = "stamp in the past"
     STAMP_FUTURE = "stamp in the future"
+    STAMP_AHEAD = "stamp ahead of its sequence"
+    """Lockstep: ahead of the producer's next stamp (quad_common.lockstep.StampSequence)."""
+    BEFORE_START = "before time started"
+    """Lockstep, the plant: a motor command before the plant started time (nothing of the run can
+    exist before its first step, so it is another publisher's); free-running, a node on simulated
+    time: any message before its first /clock (its time is unknown: no stamp can be judged)."""
+    STAMP_CONFLICT = "conflicting message"
+    """Lockstep: the stamp of the message taken last with other bytes: a second publisher sent
+    that step (one of the two messages was not the producer's)."""
     WRONG_FRAME = "wrong frame"
 
 
@@ -468,6 +478,16 @@ def checker(key: str, limits: Limits) -> Checker:
         return slow(value)
 
     return run
+
+
+def view(key: str) -> Callable[[Any], Any]:
+    """What a reader of check ``key`` (a :data:`FIELDS` or :data:`READERS` key) reads of a wire
+    value: the value itself, or its projection (``odom_attitude``: stamp, orientation, body rates)."""
+    return _PROJECT.get(key, _identity)
+
+
+def _identity(value: Any) -> Any:
+    return value
 
 
 def predicate(key: str, limits: Limits) -> Callable[[Any], bool]:

@@ -9,7 +9,9 @@ Lockstep (default): step k is integrated only once the motor command stamped at 
 attitude step <= k has arrived. Time does not start until the graph is complete (parameter
 ``start``: ``graph`` waits until every node named in ``wait_for_nodes`` is up and every topic it
 exchanges has both ends; ``service`` waits for a call of ``~/start`` (std_srvs/srv/Trigger);
-``now`` starts at once). Free-running (``lockstep: false``): a wall-clock timer steps the plant
+``now`` starts at once); with ``graph`` and ``service`` it then also waits until its publishers
+have matched their readers (``wait_for_readers``, quad_common.rosnode), so that no first message
+is lost. Free-running (``lockstep: false``): a wall-clock timer steps the plant
 at ``realtime_factor`` times real time with whatever motor command arrived last.
 
 Exit code: 0 when the run completed, 3 when the plant left its envelope (the reason is logged).
@@ -24,7 +26,7 @@ from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
 from quad_common.lockstep import InputSpec, Step
-from quad_common.rosnode import CONTRACT_QOS, GraphNode, all_fields, main_for
+from quad_common.rosnode import SUBSCRIPTION_QOS, GraphNode, all_fields, create_subscription, main_for
 from quad_common.rosparams import ParamBinding
 from quad_common.seeds import STREAM_DYNAMICS, stream
 from quad_common.validate import Limits
@@ -103,23 +105,36 @@ class DynamicsNode(GraphNode):
         self.limits = Limits.for_vehicle(cfg.plant.vehicle)
         if self.lockstep:
             self.setup_inputs(1, [InputSpec("motor_cmd", cfg.motor_cmd_decimation)])
+            self.accepting_inputs = False  # no motor command of the run exists before time starts
             self._running = False
         else:
             self.subscribe("motor_cmd", self._hold_cmd)
             self._running = False
         if self.recorder_window:
-            self.create_subscription(Clock, "recorder/progress", self._on_progress, CONTRACT_QOS)
+            create_subscription(
+                self,
+                Clock,
+                "recorder/progress",
+                self._on_progress,
+                SUBSCRIPTION_QOS,
+                on_incompatible=self._on_incompatible,
+            )
+        self._start_requested = False
+        if self.start_mode == "now":
+            self._matched = True  # at once, as asked: nothing is waited for
         self._start_srv = self.create_service(Trigger, "~/start", self._on_start)
         self._graph_timer = self.create_timer(0.02, self._check_graph, clock=self._steady)
 
     # -- start -------------------------------------------------------------------------------------
 
     def _on_start(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        if self._running:
+        if self._running or self._start_requested:
             response.success, response.message = False, "already running"
         else:
-            self._begin()
-            response.success, response.message = True, "time started"
+            self._start_requested = True
+            self._check_graph()
+            response.success = True
+            response.message = "time started" if self._running else "time starts once every reader matched"
         return response
 
     def graph_complete(self) -> bool:
@@ -140,11 +155,16 @@ class DynamicsNode(GraphNode):
         if self._running:
             self._graph_timer.cancel()
             return
-        if self.start_mode == "now" or (self.start_mode == "graph" and self.graph_complete()):
+        if self.start_mode == "now":
+            self._begin()
+            return
+        wanted = self._start_requested if self.start_mode == "service" else self.graph_complete()
+        if wanted and self.endpoints_matched():
             self._begin()
 
     def _begin(self) -> None:
         self._running = True
+        self.accepting_inputs = True
         self._graph_timer.cancel()
         self.get_logger().info(
             f"time starts: {self.end_k + 1} steps of {self.dt:g} s, "
@@ -201,6 +221,11 @@ class DynamicsNode(GraphNode):
 
     def may_step(self) -> bool:
         return self._running and self._window_open()
+
+    def now_ns(self) -> int | None:
+        """The plant's own time, ns: the simulated time of the step it integrates next (it is the
+        graph's clock, so its ROS clock is wall time; stamps are simulated time)."""
+        return self.core.k * self.step_ns
 
     def compute(self, step: Step) -> None:
         cmd = step.values["motor_cmd"]

@@ -1,6 +1,7 @@
 """reference_node: the desired trajectory, one point per position-loop step.
 
-Subscribes ``/clock`` (published every ``clock_decimation`` steps); at each step k that is due
+Subscribes ``/clock`` (published every ``clock_decimation`` steps in lockstep, every step when
+free-running); at each step k that is due
 at its decimation (the position loop's) it publishes ``reference``
 (trajectory_msgs/MultiDOFJointTrajectory, one point) sampled at k dt from
 :func:`quad_reference.trajectories.make_reference`."""
@@ -27,7 +28,9 @@ class ReferenceNode(GraphNode):
         cfg = self.binding.value
         self.trajectory = make_reference(cfg.reference)
         self.publisher("reference")
-        self.setup_inputs(cfg.decimation, [InputSpec("clock", cfg.clock_decimation)], always_lockstep=True)
+        # Free-running, the plant publishes /clock at every step (quad_dynamics.dynamics_node).
+        clock_n = cfg.clock_decimation if self.lockstep else 1
+        self.setup_inputs(cfg.decimation, [InputSpec("clock", clock_n)], always_lockstep=True)
 
     def compute(self, step: Step) -> None:
         self.publish("reference", to_wire(self.trajectory.sample(step.k * self.dt), step.stamp_ns))

@@ -4,7 +4,7 @@
     quadsim run SCENARIO [--mode processes|single|direct] [--bag PATH] [--overwrite]
                          [--duration S] [--seed N] [--controller adaptive|pd|se3]
                          [--set KEY=VALUE ...] [--domain-id N] [--rtf R] [--timeout S] [--quiet]
-    quadsim params SCENARIO [--out FILE] [...the same scenario options]
+    quadsim params SCENARIO [--out FILE] [--rtf R] [...the same scenario options]
     quadsim info BAG
     quadsim analyze BAG [BAG ...] [--out DIR] [--json] [--transient S]
     quadsim play BAG [--rate R] [--topics T ...] [--start S] [--duration D] [--loop] [--clock]
@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -141,6 +142,12 @@ def _parser() -> argparse.ArgumentParser:
     q = sub.add_parser("params", help="write the ROS 2 params file of every node for a scenario")
     _scenario_args(q)
     q.add_argument("--out", metavar="FILE", help="file to write (default: standard output)")
+    q.add_argument(
+        "--rtf",
+        type=float,
+        metavar="R",
+        help="free-running at R times real time (the file `quadsim run --rtf R` uses) instead of lockstep",
+    )
     return p
 
 
@@ -263,13 +270,18 @@ def _cmd_params(args: argparse.Namespace) -> int:
     except ScenarioError as exc:
         print(f"quadsim: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    params = node_parameters(scenario)
-    # By hand there may be no recorder: do not wait for one (`-p recorder_window:=300` with
-    # `ros2 run quadsim recorder` restores the flow control).
+    if args.rtf is not None and not 1e-3 <= args.rtf <= 1e3:
+        print(f"quadsim: --rtf: must lie in [0.001, 1000], got {args.rtf}", file=sys.stderr)
+        return EXIT_USAGE
+    lockstep = args.rtf is None
+    params = node_parameters(scenario, lockstep=lockstep, realtime_factor=args.rtf or 1.0)
+    # By hand there may be no recorder: do not wait for one (`-p recorder_window:=300
+    # -p wait_for_recorder:=true` with `ros2 run quadsim recorder` restores the flow control).
     params["dynamics_node"]["wait_for_nodes"] = [n for n in params if n != "dynamics_node"]
     params["dynamics_node"]["recorder_window"] = 0
     for values in params.values():
         values["exit_when_done"] = True
+        values["wait_for_recorder"] = False
     if args.out:
         write_params_file(Path(args.out), params)
     else:
@@ -532,6 +544,7 @@ def _run_graph(args: argparse.Namespace, scenario, on_result=None) -> int:
             writer.set_custom_data("quadsim.failsafe_modes", _modes_text(run.modes))
             writer.set_custom_data("quadsim.lockstep_timeouts", str(run.timeouts))
             writer.set_custom_data("quadsim.messages_missing", str(sum(run.missing.values())))
+            writer.set_custom_data("quadsim.foreign_messages", json.dumps(run.foreign, sort_keys=True))
         try:
             writer.close()
         except BagError as exc:  # the disk filled while the last chunk was written
@@ -550,6 +563,12 @@ def _run_graph(args: argparse.Namespace, scenario, on_result=None) -> int:
         print(f"{'topic':42} {'messages':>9}")
         for name, count in run.counts.items():
             print(f"{name:42} {count:9d}")
+        if run.foreign:
+            left_out = sum(n for by in run.foreign.values() for n in by.values())
+            print(
+                f"left out of the bag: {left_out} messages of other publishers on the contract topics "
+                f"{json.dumps(run.foreign, sort_keys=True)}"
+            )
         extra = f", {run.timeouts} lockstep timeouts" if run.timeouts else ""
         if args.rtf is not None and run.missing:
             extra += f", {sum(run.missing.values())} due messages skipped (free-running)"

@@ -137,6 +137,8 @@ def node_parameters(
         # The launcher stops the nodes once the recorder holds everything: a node that exited at
         # its last step could take unacknowledged messages with it.
         "exit_when_done": False,
+        # The launcher's recorder reads every topic: no node publishes before it has matched it.
+        "wait_for_recorder": True,
     }
     out: dict[str, dict[str, Any]] = {}
     for name, cfg in g.by_node().items():
@@ -191,6 +193,11 @@ class GraphRun:
     modes: list[tuple[float, str, str]] = field(default_factory=list)
     """Failsafe mode changes of the controllers: (t s, ``position`` | ``attitude``, mode), by time."""
     log_dir: Path | None = None
+    foreign: dict[str, dict[str, int]] = field(default_factory=dict)
+    """Topic -> reason -> messages the recorder left out of the bag as not the flight's (another
+    publisher's: quadsim.recorder)."""
+    diagnostics: list[str] = field(default_factory=list)
+    """Each distinct ERROR the nodes reported on /diagnostics (printed as it came)."""
     peak_rss_mib: float = 0.0
     """This process's peak resident memory when the bag was closed (the recorder's share of it
     included; what the summary reads afterwards is not), MiB."""
@@ -255,6 +262,8 @@ def run_graph(
         raise ValueError(f"mode must be processes or single, got {mode!r}")
     params = node_parameters(scenario, lockstep=lockstep, timeout=timeout, realtime_factor=realtime_factor)
     decimations = topic_decimations(scenario)
+    if not lockstep:
+        decimations["clock"] = 1  # free-running, the plant publishes /clock at every step
     step_ns = round(scenario.dt * 1e9)
     final_expected = (scenario.steps - 1) * step_ns
     own_logs = log_dir is None
@@ -312,6 +321,7 @@ def _finish_recording(run: GraphRun, recorder: Any, final_ns: int) -> None:
     run.counts = recorder.counts()
     run.missing = recorder.missing(final_ns)
     run.beyond_end = recorder.beyond_end
+    run.foreign = {t: dict(by) for t, by in recorder.rejected.items()}
 
 
 @dataclass
@@ -333,6 +343,12 @@ class _Plan:
     """time.monotonic() when simulated time started."""
     last_progress: float = 0.0
 
+    def watch(self, ctx: Any, run: GraphRun) -> Any:
+        """The ear on /diagnostics (quadsim.watch): prints the nodes' errors as they come."""
+        from quadsim.watch import DiagnosticsWatch
+
+        return DiagnosticsWatch(on_error=run.diagnostics.append, context=ctx)
+
     def recorder(self, ctx: Any) -> Any:
         from quadsim.recorder import Recorder
 
@@ -342,6 +358,7 @@ class _Plan:
             decimations=self.decimations,
             step_ns=self.step_ns,
             ack_every=RECORDER_ACK_EVERY,
+            free_running=not self.lockstep,
             context=ctx,
         )
 
@@ -403,8 +420,10 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
 
     ctx = _init_context()
     recorder = plan.recorder(ctx)
+    watch = plan.watch(ctx, run)
     executor = make_executor(context=ctx)
     executor.add_node(recorder)
+    executor.add_node(watch)
     spinning = threading.Event()
     spinning.set()
 
@@ -496,6 +515,7 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
         if hasattr(executor, "shutdown"):
             executor.shutdown()
         recorder.destroy_node()
+        watch.destroy_node()
         ctx.try_shutdown()
     plan.verdict(run)
 
@@ -577,6 +597,7 @@ def _run_single(run: GraphRun, plan: _Plan, classes: dict[str, Any] | None) -> N
     try:
         recorder = plan.recorder(ctx)
         nodes.append(recorder)
+        nodes.append(plan.watch(ctx, run))
         order = (SensorsNode, ReferenceNode, PositionCtrlNode, AttitudeCtrlNode, DynamicsNode)
         if classes is not None:
             order = tuple(classes[n] for n in NODE_NAMES[1:] + NODE_NAMES[:1])

@@ -192,11 +192,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     [-p loop:=true] [-p start:=S] [-p duration:=D] [-p topics:=[...]]``."""
     import rclpy
     from rclpy.parameter import Parameter
-    from rclpy.signals import SignalHandlerOptions
 
+    from quad_common.rosnode import init, stop_requested
     from quadsim.bag import BagError
 
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    init(argv)
     node = rclpy.create_node("player")
     try:
         bag = node.declare_parameter("bag", "").value
@@ -212,7 +212,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         if not bag:
             print("error: bag: give the bag with -p bag:=PATH", flush=True)
             return 2
-        stats = play(bag, options, node)
+        stats = play(bag, options, node, should_stop=stop_requested)
+        if stats.interrupted:
+            return 0
     except (BagError, ValueError) as exc:
         print(f"error: {exc}", flush=True)
         return 2

@@ -1,8 +1,10 @@
 """The recorder node: every contract topic into a rosbag2 MCAP bag, and a count of what is lost.
 
 It subscribes each topic *raw* (the CDR bytes as they arrive: nothing is deserialised) with the
-contract QoS (reliable, transient local: a recorder that matches late still gets what was
-published) and writes through the same :class:`quadsim.bag.BagWriter` as the direct loop.
+graph's subscription QoS (reliable, volatile, keep last 1000, with the standard
+``qos_overrides.<topic>.subscription.<policy>`` parameters; the nodes wait for the recorder's
+subscriptions before their first message, ``wait_for_recorder``) and writes through the same
+:class:`quadsim.bag.BagWriter` as the direct loop.
 
 - **Log time** = the message's own stamp (header stamp; ``/clock``'s time), simulation time: a
   bag replays with the run's timing, and two runs give the same bag content.
@@ -16,10 +18,22 @@ published) and writes through the same :class:`quadsim.bag.BagWriter` as the dir
   step, how many messages each topic lacks. (The publishers' sequence numbers would also do, but
   rclpy's EventsExecutor cannot deliver message info with a message; in lockstep the stamp grid
   is the stronger check: it also catches a message never sent.) The bag's own per-channel
-  sequence numbers are written by the bag writer."""
+  sequence numbers are written by the bag writer.
+- **Only the flight**: given the decimations, each topic follows its producer's stamp sequence
+  (:class:`quad_common.lockstep.StampSequence`): a message stamped behind, repeating or (unless
+  the contract's producer is the topic's only publisher: then it skipped) ahead of it is left out
+  of the bag and counted in :attr:`Recorder.rejected` by topic and reason; so is, unless the
+  producer is the only publisher, a first message that is not a plausible message of its type
+  (:func:`plausible`: an outside publisher's default header is stamp 0, the stamp of every topic's
+  first message). Another node
+  publishing on a contract topic, a ``ros2 topic pub`` or a stale bag being played, cannot put its
+  messages into the flight's bag
+  (what it cannot tell: such a message stamped exactly the producer's next stamp and arriving
+  before the producer's; the producer's then counts as a conflict)."""
 
 from __future__ import annotations
 
+import math
 import sys
 import threading
 from collections.abc import Mapping
@@ -30,7 +44,14 @@ from rclpy.node import Node
 
 from quad_common import msgs
 from quad_common.cdr import leading_stamp_ns
-from quad_common.rosnode import CONTRACT_QOS
+from quad_common.lockstep import Arrival, StampSequence
+from quad_common.rosnode import (
+    CONTRACT_QOS,
+    SUBSCRIPTION_QOS,
+    create_publisher,
+    create_subscription,
+    sole_producer,
+)
 from quad_common.topics import CONTRACT, resolve
 from quadsim.bag import BagWriteError, BagWriter
 from quadsim.record import CONTRACT_QOS_PROFILE
@@ -72,6 +93,9 @@ class Recorder(Node):
         ack_every: every this many steps of ``ground_truth/odom`` received, publish that time on
             ``recorder/progress`` (rosgraph_msgs/Clock) so that the dynamics node can keep within
             its ``recorder_window`` of the recorder (flow control); 0: never.
+        free_running: the graph is free-running: the controllers skip steps by design, so a stamp
+            of theirs ahead of its sequence (on the grid) is taken while it is no more than
+            :data:`FREE_AHEAD` s ahead of the plant's newest ground truth, whoever else publishes.
     """
 
     def __init__(
@@ -82,6 +106,7 @@ class Recorder(Node):
         decimations: Mapping[str, int] | None = None,
         step_ns: int = 1_000_000,
         ack_every: int = 0,
+        free_running: bool = False,
         **kwargs: Any,
     ) -> None:
         super().__init__("recorder", namespace=namespace, **kwargs)
@@ -99,6 +124,10 @@ class Recorder(Node):
         self.errors = 0
         """Messages that could not be written (not CDR...), each logged."""
         self.stats: dict[str, TopicStats] = {}
+        self.rejected: dict[str, dict[str, int]] = {}
+        """Topic -> reason -> messages left out of the bag as not the flight's (see the module
+        docstring): ``stamp in the past``, ``stamp repeated``, ``conflicting message``, ``stamp
+        ahead of its sequence``, ``implausible first message``."""
         self._latest: dict[str, bytes] = {}
         self._gt_name = resolve("ground_truth/odom", namespace)
         self._ref_name = resolve("reference", namespace)
@@ -106,13 +135,16 @@ class Recorder(Node):
         """Largest position tracking error seen by :meth:`tracking_error`, m."""
         self.keys: dict[str, str] = {}
         self._step_ns = step_ns
+        self._free_running = free_running
         self._ack_every = ack_every * step_ns
         self._next_ack = 0
         self._progress = None
         if ack_every:
             from rosgraph_msgs.msg import Clock
 
-            self._progress = self.create_publisher(Clock, "recorder/progress", CONTRACT_QOS)
+            self._progress = create_publisher(
+                self, Clock, "recorder/progress", CONTRACT_QOS, on_incompatible=self._on_incompatible
+            )
             self._ack_msg = Clock()
             self._acked = -1
             # Also on a wall-clock timer: when the plant waits for the recorder no new ground
@@ -130,15 +162,37 @@ class Recorder(Node):
             writer.add_topic(name, topic.type_name, CONTRACT_QOS_PROFILE)
             self.stats[name] = TopicStats(name, n * step_ns)
             self.keys[name] = topic.key
-            self.create_subscription(
-                msgs.message_class(topic.key), name, self._handler(name), CONTRACT_QOS, raw=True
+            create_subscription(
+                self,
+                msgs.message_class(topic.key),
+                name,
+                self._handler(name, StampSequence(n * step_ns) if n else None, topic.publisher),
+                SUBSCRIPTION_QOS,
+                raw=True,
+                on_incompatible=self._on_incompatible,
             )
 
-    def _handler(self, name: str):
+    def _on_incompatible(self, topic: str, side: str, policy: str) -> None:
+        self.get_logger().error(
+            f"incompatible QoS on {topic}: another node's endpoint cannot talk to this {side} ({policy}); "
+            f"its messages are not recorded"
+        )
+
+    def _leave_out(self, name: str, reason: str) -> None:
+        by_reason = self.rejected.setdefault(name, {})
+        by_reason[reason] = by_reason.get(reason, 0) + 1
+
+    def _handler(self, name: str, sequence: StampSequence | None, producer: str):
         stats = self.stats[name]
+        key = self.keys[name]
         is_truth = name == self._gt_name
+        skips = self._free_running and producer in ("position_ctrl_node", "attitude_ctrl_node")
+        free_ahead = round(FREE_AHEAD * 1e9)
         keep = name in (self._gt_name, self._ref_name)
         latest = self._latest
+
+        def sole() -> bool:
+            return sole_producer(self, name, producer)
 
         def on_message(data: bytes) -> None:
             self.last_arrival = monotonic()
@@ -148,6 +202,20 @@ class Recorder(Node):
                 self.errors += 1
                 self.get_logger().error(f"{name}: {exc}; message not recorded")
                 return
+            if sequence is not None:
+                arrival = sequence.classify(stamp, data)
+                if arrival is Arrival.AHEAD and sequence.on_grid(stamp) and (
+                    (skips and stamp <= self.clock_ns + free_ahead) or sole()
+                ):
+                    arrival = Arrival.NEXT  # the producer skipped steps (a gap, counted)
+                first = arrival is Arrival.NEXT and not sequence.started
+                if first and not sole() and not plausible(key, data):
+                    self._leave_out(name, "implausible first message")
+                    return
+                if arrival is not Arrival.NEXT:
+                    self._leave_out(name, _LEFT_OUT[arrival])
+                    return
+                sequence.take(stamp, data)
             if keep:
                 latest[name] = data
             with self._lock:
@@ -268,6 +336,68 @@ class Recorder(Node):
         return {name: st.count for name, st in self.stats.items()}
 
 
+FREE_AHEAD = 0.1
+"""Free-running: how far a controller's stamp may lie ahead of the plant's newest ground truth the
+recorder holds and still be the controller's (it computes on a measured state of a step the plant
+has published), s."""
+
+PLAUSIBLE_MAGNITUDE = 1.0e6
+"""Largest magnitude of a number in a plausible message of a topic no node reads (imu, baro, gps,
+mocap, rotor speeds, disturbance, wrench, adaptation estimates): Pa, m, rad/s, N, N m; a flight's
+first message is far inside it."""
+
+
+def plausible(key: str, data: bytes) -> bool:
+    """Whether ``data`` is a plausible message of contract topic ``key``: the node-side rules
+    (quad_common.validate, every field) where a node reads the topic; otherwise it deserializes and
+    every number in it is finite and within :data:`PLAUSIBLE_MAGNITUDE`."""
+    from quad_common import cdr
+    from quad_common.validate import FIELDS, Limits, check
+
+    if key in FIELDS:
+        try:
+            value, frame_id = cdr.decode_with_frame(key, data)
+        except cdr.CdrDecodeError:
+            return False
+        return check(key, value, frame_id, Limits(), None) is None
+    from rclpy.serialization import deserialize_message
+
+    try:
+        msg = deserialize_message(data, msgs.message_class(key))
+    except Exception:  # rclpy raises its own errors for bytes that are not the type
+        return False
+    return all(math.isfinite(x) and abs(x) <= PLAUSIBLE_MAGNITUDE for x in _numbers(msg))
+
+
+def _numbers(msg: Any) -> list[float]:
+    """Every float of a message, nested messages and arrays included."""
+    out: list[float] = []
+    stack = [msg]
+    while stack:
+        m = stack.pop()
+        for field in m.get_fields_and_field_types():
+            v = getattr(m, field)
+            if isinstance(v, float):
+                out.append(v)
+            elif hasattr(v, "get_fields_and_field_types"):
+                stack.append(v)
+            elif isinstance(v, (list, tuple)) or hasattr(v, "tolist"):
+                for item in v.tolist() if hasattr(v, "tolist") else v:
+                    if isinstance(item, float):
+                        out.append(item)
+                    elif hasattr(item, "get_fields_and_field_types"):
+                        stack.append(item)
+    return out
+
+
+_LEFT_OUT = {
+    Arrival.PAST: "stamp in the past",
+    Arrival.AHEAD: "stamp ahead of its sequence",
+    Arrival.REPEATED: "stamp repeated",
+    Arrival.CONFLICT: "conflicting message",
+}
+
+
 def main(args: list[str] | None = None) -> int:
     """``ros2 run quadsim recorder --ros-args -p bag:=PATH [-p overwrite:=true] [-r __ns:=/quad]``:
     record the contract topics until Ctrl-C, then close the bag (no stamp check: the schedule is
@@ -275,9 +405,9 @@ def main(args: list[str] | None = None) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
-    from quad_common.rosnode import make_executor, spin_nodes
+    from quad_common.rosnode import init, make_executor, spin_nodes
 
-    rclpy.init(args=args)
+    init(args)
     probe = rclpy.create_node("recorder_args", namespace="quad")
     bag = probe.declare_parameter("bag", "").value
     overwrite = probe.declare_parameter("overwrite", False).value

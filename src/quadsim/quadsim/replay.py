@@ -142,10 +142,11 @@ def _replay_one(
     from rclpy.serialization import deserialize_message
     from rclpy.signals import SignalHandlerOptions
 
-    from quad_common.rosnode import CONTRACT_QOS, make_executor
+    from quad_common.rosnode import CONTRACT_QOS, SUBSCRIPTION_QOS, make_executor
     from quadsim.launch import DomainLease, node_parameters, write_params_file
 
     params = node_parameters(scenario)
+    params[_NODE_NAME[which]]["wait_for_recorder"] = False  # the driver is its only reader
     ns = f"/replay/{which}"
     node_name = _NODE_NAME[which]
     with DomainLease() as lease:
@@ -186,12 +187,13 @@ def _replay_one(
                         msgs.message_class(key),
                         by_key(key).name,
                         _collector(got[key]),
-                        CONTRACT_QOS,
+                        SUBSCRIPTION_QOS,
                         raw=True,
                     )
                 executor = make_executor(context=ctx)
                 executor.add_node(node)
                 executor.add_node(driver)
+                _wait_matched(node, pubs, executor, step_timeout)
                 _drive(which, node, pubs, recorded, got, executor, step_timeout, progress)
             finally:
                 for n in (locals().get("node"), locals().get("driver")):
@@ -220,6 +222,16 @@ def _replay_one(
         result.compared[name] = n
         if lacking:
             result.missing[name] = lacking
+
+
+def _wait_matched(node: Any, pubs: dict[str, Any], executor: Any, timeout: float) -> None:
+    """Spin until the node's subscriptions (volatile) have matched the driver's publishers and the
+    node has matched its readers: a message published before would not reach it."""
+    deadline = time.monotonic() + timeout
+    while not (all(p.get_subscription_count() for p in pubs.values()) and node.endpoints_matched()):
+        if time.monotonic() > deadline:
+            raise ReplayError(f"the fresh controller did not match the replay's topics within {timeout:g} s")
+        executor.spin_once(timeout_sec=0.01)
 
 
 def _collector(store: dict[int, bytes]) -> Callable[[bytes], None]:

@@ -1,0 +1,457 @@
+"""The nodes meet any ROS 2 publisher, and none can stall or change a run (across processes).
+
+- Standard QoS: ``position_ctrl_node`` and ``attitude_ctrl_node``, started by hand free-running from
+  ``quadsim params --rtf 1``, fly on an outside rclpy node that publishes ``/clock``, ``odom`` and
+  ``reference`` with rclpy's default QoS, or with sensor-data QoS (best effort) plus the standard
+  override parameter; their setpoints and motor commands reach a default-QoS subscriber. Without
+  the override the best-effort publisher is incompatible: the node says so on /diagnostics as
+  ERROR, naming the topic, the policy and the other node.
+- Outside junk (``test/outside_publisher.py``, its own process) on six contract topics while
+  ``hover`` flies in processes mode, the outside node starting before, at and after the start of
+  time: the bag equals the direct loop's byte for byte, no lockstep timeout, no message missing,
+  and the junk is counted by every node that reads the topic and by the recorder. Free-running,
+  the junk is dropped and counted and the vehicle keeps flying.
+- The launcher prints the ERROR a node reports on /diagnostics (incompatible QoS).
+- A clean stop: every node, the recorder and the player stopped with SIGINT print no error.
+"""
+
+from __future__ import annotations
+
+import ast
+import json
+import math
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import Transform, Twist, Vector3Stamped, WrenchStamped
+from graph_helpers import QUADSIM, payloads, run_cli
+from nav_msgs.msg import Odometry
+from rclpy.context import Context
+from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+
+from quadsim.launch import DomainLease, run_graph
+from quadsim.record import BagSink, open_bag
+from quadsim.scenario import load_scenario
+
+HERE = Path(__file__).resolve().parent
+NS = 1_000_000_000
+JUNK_TOPICS = ("odom", "imu", "reference", "attitude_setpoint", "thrust_setpoint", "motor_cmd")
+
+
+def _env(domain: int) -> dict[str, str]:
+    env = dict(os.environ)
+    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
+    return env
+
+
+def _start_outside(domain: int, qos: str = "contract") -> subprocess.Popen:
+    proc = subprocess.Popen(
+        [sys.executable, str(HERE / "outside_publisher.py"), "--qos", qos],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=_env(domain),
+    )
+    assert proc.stdout is not None and proc.stdout.readline().strip() == "ready"
+    return proc
+
+
+def _stop_outside(proc: subprocess.Popen) -> dict[str, int]:
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0, err
+    return json.loads(out.strip().splitlines()[-1])["sent"]
+
+
+def _rejected(log: Path) -> dict[str, dict[str, int]]:
+    """The ``input messages rejected`` of a node's last log line (topic -> reason -> count)."""
+    line = [x for x in log.read_text().splitlines() if "steps computed" in x][-1]
+    m = re.search(r"input messages rejected: (\{.*\})", line)
+    return {} if m is None else ast.literal_eval(m.group(1))
+
+
+# --- outside junk during a run -----------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def direct_hover(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from quadsim.flight import fly
+
+    path = tmp_path_factory.mktemp("direct") / "hover"
+    scenario = load_scenario("hover", duration=3.0)
+    with BagSink(path, scenario) as sink:
+        fly(scenario, sink)
+    return path
+
+
+def _fly_with_outside(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, when: str, *, lockstep: bool = True
+) -> tuple[Any, dict[str, int]]:
+    """Fly 3 s of hover in processes mode with the outside publisher starting ``when`` (``before``
+    the graph, ``at start`` of time, ``mid-run`` at 1 s); return the run and what it sent."""
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    scenario = load_scenario("hover", duration=3.0)
+    outside: list[subprocess.Popen] = []
+    with DomainLease() as lease:
+        if when == "before":
+            outside.append(_start_outside(lease.domain_id))
+
+        def on_start(run: Any) -> None:
+            if when == "at start":
+                outside.append(_start_outside(lease.domain_id))
+
+        def progress(info: dict[str, Any]) -> None:
+            if when == "mid-run" and not outside and info["t"] >= 1.0:
+                outside.append(_start_outside(lease.domain_id))
+
+        writer = open_bag(tmp_path / "bag", scenario, mode="processes")
+        try:
+            run = run_graph(
+                scenario,
+                writer,
+                mode="processes",
+                domain_id=lease.domain_id,
+                lockstep=lockstep,
+                # Free-running, the plant does not wait for the controllers: at half real time
+                # they keep up on this shared 2-core machine with the junk's deliveries besides.
+                realtime_factor=0.5,
+                log_dir=tmp_path / "logs",
+                on_start=on_start,
+                progress=progress,
+            )
+        finally:
+            writer.close()
+            sent = _stop_outside(outside[0]) if outside else {}
+    return run, sent
+
+
+@pytest.mark.parametrize("when", ["before", "at start", "mid-run"])
+def test_an_outside_publisher_cannot_stall_or_change_a_lockstep_run(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, direct_hover: Path, when: str
+) -> None:
+    run, sent = _fly_with_outside(tmp_path, monkeypatch, when)
+    assert (run.exit_code, run.status, run.timeouts, run.missing) == (0, "completed", 0, {}), run.reason
+    assert set(sent) == {f"/quad/{t}" for t in JUNK_TOPICS} and min(sent.values()) > 0
+    # Nothing of it is in the bag, and nothing of the flight is lost or changed.
+    assert payloads(tmp_path / "bag") == payloads(direct_hover)
+    # The recorder left out the junk of every topic it heard, never more than was sent.
+    assert set(run.foreign) == set(sent)
+    for topic, by_reason in run.foreign.items():
+        assert 0 < sum(by_reason.values()) <= sent[topic], (topic, by_reason)
+    # ... and every node that reads a junk topic dropped and counted it.
+    reads = {
+        "position_ctrl_node": ("odom", "reference"),
+        "attitude_ctrl_node": ("odom", "attitude_setpoint", "thrust_setpoint"),
+        "dynamics_node": ("motor_cmd",),
+    }
+    for node, topics in reads.items():
+        rejected = _rejected(tmp_path / "logs" / f"{node}.log")
+        for topic in topics:
+            n = sum(rejected.get(topic, {}).values())
+            assert 0 < n <= sent[f"/quad/{topic}"], (node, topic, rejected)
+
+
+def test_free_running_drops_and_counts_outside_junk_and_keeps_flying(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    run, sent = _fly_with_outside(tmp_path, monkeypatch, "before", lockstep=False)
+    assert (run.exit_code, run.status, run.timeouts) == (0, "completed", 0), run.reason
+    truth = payloads(tmp_path / "bag")["/quad/ground_truth/odom"]
+    from rclpy.serialization import deserialize_message
+
+    last = deserialize_message(truth[-1][1], Odometry).pose.pose.position
+    assert math.dist((last.x, last.y, last.z), (0.0, 0.0, 1.0)) < 0.1  # still hovering at 1 m
+    for node, topic in (("position_ctrl_node", "odom"), ("attitude_ctrl_node", "thrust_setpoint")):
+        rejected = _rejected(tmp_path / "logs" / f"{node}.log")
+        assert 0 < sum(rejected[topic].values()) <= sent[f"/quad/{topic}"], (node, rejected)
+    assert set(run.foreign) == set(sent)  # ... and left out of the bag
+
+
+# --- the controllers on an outside publisher, free-running ---------------------------------------
+
+
+@pytest.fixture()
+def domain() -> Iterator[int]:
+    with DomainLease() as lease:
+        yield lease.domain_id
+
+
+def _controllers(
+    tmp_path: Path, domain: int, extra: list[str], overrides: dict[str, list[str]] | None = None
+) -> dict[str, subprocess.Popen]:
+    """The two controller nodes started by hand, free-running, from ``quadsim params --rtf 1``, with
+    ``extra`` ROS arguments for both and ``overrides[name]`` for one (a node refuses an override of
+    a topic it does not have, as it refuses any parameter it does not declare)."""
+    params = tmp_path / "free.yaml"
+    done = run_cli("params", "hover", "--rtf", "1", "--out", str(params))
+    assert done.returncode == 0, done.stderr
+    procs = {}
+    for name, module in (
+        ("position_ctrl_node", "quad_position_ctrl.position_ctrl_node"),
+        ("attitude_ctrl_node", "quad_attitude_ctrl.attitude_ctrl_node"),
+    ):
+        procs[name] = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                module,
+                "--ros-args",
+                "--params-file",
+                str(params),
+                "-r",
+                "__ns:=/quad",
+                *extra,
+                *(overrides or {}).get(name, []),
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            env=_env(domain),
+        )
+    return procs
+
+
+def _stop(procs: dict[str, subprocess.Popen]) -> dict[str, str]:
+    out = {}
+    for proc in procs.values():
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+    for name, proc in procs.items():
+        out[name] = proc.communicate(timeout=30)[0]
+    return out
+
+
+class _Outside:
+    """The outside rclpy node of the test: it plays the plant and the reference (``/clock`` with
+    rclpy's default QoS, ``odom`` and ``reference`` with ``qos``) and listens to the controllers with
+    rclpy's default QoS, and to /diagnostics."""
+
+    def __init__(self, domain: int, qos: QoSProfile) -> None:
+        self.ctx = Context()
+        saved = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # read when the context starts
+        try:
+            rclpy.init(context=self.ctx, domain_id=domain)
+        finally:
+            os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = saved or "OFF"
+        self.node = rclpy.create_node("outside_sim", namespace="quad", context=self.ctx)
+        n = self.node
+        self.clock = n.create_publisher(Clock, "/clock", 10)
+        self.odom = n.create_publisher(Odometry, "odom", qos)
+        self.ref = n.create_publisher(MultiDOFJointTrajectory, "reference", qos)
+        self.got: dict[str, list[Any]] = {"attitude_setpoint": [], "thrust_setpoint": [], "motor_cmd": []}
+        for topic, cls in (
+            ("attitude_setpoint", Vector3Stamped),
+            ("thrust_setpoint", WrenchStamped),
+            ("motor_cmd", JointState),
+        ):
+            n.create_subscription(cls, topic, self.got[topic].append, 10)
+        self.diagnostics: list[DiagnosticStatus] = []
+        n.create_subscription(
+            DiagnosticArray, "/diagnostics", lambda m: self.diagnostics.extend(m.status), 100
+        )
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(n)
+
+    def step(self, k: int) -> None:
+        """Publish the clock, the vehicle 0.1 m below its 1 m reference, and the reference, at step k."""
+        ns = k * 1_000_000
+        c = Clock()
+        c.clock.sec, c.clock.nanosec = divmod(ns, NS)
+        self.clock.publish(c)
+        o = Odometry()
+        o.header.stamp = c.clock
+        o.header.frame_id, o.child_frame_id = "world", "base_link"
+        o.pose.pose.position.z = 0.9
+        o.pose.pose.orientation.w = 1.0
+        self.odom.publish(o)
+        if k % 10 == 0:
+            r = MultiDOFJointTrajectory()
+            r.header.stamp, r.header.frame_id = c.clock, "world"
+            t = Transform()
+            t.translation.z = 1.0
+            t.rotation.w = 1.0
+            r.points = [
+                MultiDOFJointTrajectoryPoint(transforms=[t], velocities=[Twist()], accelerations=[Twist()])
+            ]
+            self.ref.publish(r)
+
+    def fly_until(self, done: Any, timeout: float = 60.0) -> None:
+        deadline = time.monotonic() + timeout
+        k = 0
+        while not done():
+            assert time.monotonic() < deadline, {t: len(v) for t, v in self.got.items()}
+            self.step(k)
+            k += 1
+            self.executor.spin_once(timeout_sec=0.002)
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        self.ctx.try_shutdown()
+
+
+@pytest.mark.parametrize("qos", ["default", "sensor data + override"])
+def test_the_controllers_fly_on_an_outside_publisher(tmp_path: Path, domain: int, qos: str) -> None:
+    overrides: dict[str, list[str]] = {}
+    if qos == "default":
+        profile = QoSProfile(depth=10)
+    else:
+        profile = qos_profile_sensor_data
+        odom = ["-p", "qos_overrides./quad/odom.subscription.reliability:=best_effort"]
+        ref = ["-p", "qos_overrides./quad/reference.subscription.reliability:=best_effort"]
+        overrides = {"position_ctrl_node": odom + ref, "attitude_ctrl_node": odom}
+    procs = _controllers(tmp_path, domain, [], overrides)
+    outside = _Outside(domain, profile)
+    got = outside.got
+
+    def lifting() -> list[JointState]:
+        """The motor commands from the first that spins every rotor on (before the first setpoint
+        reaches the attitude loop, free-running, that loop has no setpoint and idles)."""
+        for i, m in enumerate(got["motor_cmd"]):
+            if all(w > 0 for w in m.velocity):
+                return got["motor_cmd"][i:]
+        return []
+
+    try:
+        outside.fly_until(lambda: len(got["attitude_setpoint"]) >= 20 and len(lifting()) >= 20)
+    finally:
+        outside.close()
+        logs = _stop(procs)
+    thrust = [m.wrench.force.z for m in got["thrust_setpoint"]]
+    speeds = [w for m in lifting() for w in m.velocity]
+    # 0.1 m below the reference, at rest, level: the position law asks for more than the weight.
+    mass = load_scenario("hover").controller.effective().nominal.mass
+    assert all(math.isfinite(u) and u > mass * 9.81 for u in thrust), thrust[:3]
+    assert all(math.isfinite(w) and w > 0 for w in speeds), speeds[:8]
+    assert all(abs(m.vector.x) < 1e-9 and abs(m.vector.y) < 1e-9 for m in got["attitude_setpoint"])
+    for name, text in logs.items():
+        assert "incompatible QoS" not in text, (name, text)
+
+
+def test_an_incompatible_publisher_is_an_error_on_diagnostics_naming_topic_and_policy(
+    tmp_path: Path, domain: int
+) -> None:
+    procs = _controllers(tmp_path, domain, ["-p", "diagnostics_period:=0.2"])
+    outside = _Outside(domain, qos_profile_sensor_data)  # best effort, no override on the nodes
+
+    def reported() -> bool:
+        return any(
+            s.level == DiagnosticStatus.ERROR and s.name == "/quad/position_ctrl_node"
+            for s in outside.diagnostics
+        )
+
+    try:
+        outside.fly_until(reported)
+    finally:
+        outside.close()
+        logs = _stop(procs)
+    errors = [s.message for s in outside.diagnostics if s.level == DiagnosticStatus.ERROR]
+    text = next(e for e in errors if "/quad/odom" in e)
+    assert "incompatible QoS on /quad/odom" in text and "RELIABILITY" in text and "/quad/outside_sim" in text
+    assert "qos_overrides./quad/odom.subscription.reliability" in text  # how to accept it
+    assert not outside.got["thrust_setpoint"]  # nothing can flow
+    assert "incompatible QoS on /quad/odom" in logs["position_ctrl_node"]
+
+
+def test_the_launcher_prints_the_errors_the_nodes_report(tmp_path: Path, domain: int) -> None:
+    outside = _start_outside(domain, qos="sensor")  # best effort: incompatible with every input
+    try:
+        done = subprocess.run(
+            [*QUADSIM, "run", "hover", "--duration", "3", "--domain-id", str(domain), "--quiet",
+             "--bag", str(tmp_path / "bag")],
+            capture_output=True, text=True, timeout=240, env=_env(domain), check=False,
+        )  # fmt: skip
+    finally:
+        _stop_outside(outside)
+    assert done.returncode == 0, done.stderr
+    lines = [x for x in done.stderr.splitlines() if "ERROR: incompatible QoS on /quad/odom" in x]
+    assert lines and "RELIABILITY" in lines[0] and "/quad/outside_publisher" in lines[0], done.stderr
+
+
+# --- a clean stop ----------------------------------------------------------------------------------
+
+
+def test_nodes_recorder_and_player_stop_on_sigint_without_an_error_line(tmp_path: Path, domain: int) -> None:
+    params = tmp_path / "hover.yaml"
+    assert run_cli("params", "hover", "--out", str(params)).returncode == 0
+    bag = tmp_path / "played"  # under another vehicle's namespace: the player feeds nobody here
+    sink_scenario = load_scenario("hover", duration=0.2)
+    from quadsim.flight import fly
+
+    with BagSink(bag, sink_scenario, namespace="/elsewhere") as sink:
+        fly(sink_scenario, sink)
+    ros = ["--ros-args", "--params-file", str(params), "-r", "__ns:=/quad"]
+    commands = {
+        "dynamics_node": [sys.executable, "-m", "quad_dynamics.dynamics_node", *ros],
+        "sensors_node": [sys.executable, "-m", "quad_sensors.sensors_node", *ros],
+        "reference_node": [sys.executable, "-m", "quad_reference.reference_node", *ros],
+        "position_ctrl_node": [sys.executable, "-m", "quad_position_ctrl.position_ctrl_node", *ros],
+        "attitude_ctrl_node": [sys.executable, "-m", "quad_attitude_ctrl.attitude_ctrl_node", *ros],
+        "recorder": [
+            sys.executable,
+            "-m",
+            "quadsim.recorder",
+            "--ros-args",
+            "-p",
+            f"bag:={tmp_path / 'rec'}",
+        ],
+        "player": [
+            sys.executable,
+            "-m",
+            "quadsim.player",
+            "--ros-args",
+            "-p",
+            f"bag:={bag}",
+            "-p",
+            "loop:=true",
+            "-p",
+            "topics:=[/elsewhere/odom]",
+        ],
+    }
+    # Missing nodes keep the plant from starting time: each waits, idle, until stopped.
+    commands.pop("attitude_ctrl_node")
+    procs = {
+        name: subprocess.Popen(
+            cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env(domain)
+        )
+        for name, cmd in commands.items()
+    }
+    ctx = Context()
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    try:
+        rclpy.init(context=ctx, domain_id=domain)
+    finally:
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "OFF"
+    probe = rclpy.create_node("probe", context=ctx)
+    try:
+        deadline = time.monotonic() + 60
+        want = {n for n in commands}
+        while not want <= {n for n, _ns in probe.get_node_names_and_namespaces()}:
+            assert time.monotonic() < deadline, probe.get_node_names_and_namespaces()
+            time.sleep(0.05)  # polling the graph for the nodes to appear, not a synchronisation
+    finally:
+        probe.destroy_node()
+        ctx.try_shutdown()
+    for proc in procs.values():
+        proc.send_signal(signal.SIGINT)
+    for name, proc in procs.items():
+        out, err = proc.communicate(timeout=30)
+        assert proc.returncode == 0, (name, proc.returncode, out, err)
+        text = out + err
+        for bad in ("Failed to publish", "Traceback", "[ERROR]", "Exception", "context is invalid"):
+            assert bad not in text, (name, text)
