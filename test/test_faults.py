@@ -38,6 +38,7 @@ from quad_common.validate import FIELDS, Reason
 from quad_common.wire import AttitudeSetpoint, Odom, ThrustSetpoint
 from quad_dynamics.core import Status
 from quad_dynamics.dynamics_node import DynamicsNode
+from quad_position_ctrl.config import PositionCtrlConfig
 from quad_position_ctrl.position_ctrl_node import PositionCtrlNode
 from quad_reference.reference_node import ReferenceNode
 from quad_sensors.sensors_node import SensorsNode
@@ -223,13 +224,17 @@ def test_an_input_with_only_invalid_messages_makes_the_level_error(
     node = PositionCtrlNode(context=ctx)
     try:
         feed = _feeders(node)
-        feed["odom"](cdr.ENCODE["odom"](_odom(0)._replace(position=(math.inf, 0.0, 0.0))))
+        n = PositionCtrlConfig().odom_decimation  # the producer's period, steps
+        feed["odom"](cdr.ENCODE["odom"](_odom(0)))
+        assert node.diagnostic_status().level == DiagnosticStatus.OK
+        # From the producer's next stamp on, only invalid messages:
+        feed["odom"](cdr.ENCODE["odom"](_odom(n)._replace(position=(math.inf, 0.0, 0.0))))
         st = node.diagnostic_status()
         assert st.level == DiagnosticStatus.WARN  # within rosnode.STARVED_AFTER = 1 s of wall time
         monkeypatch.setattr(rosnode, "STARVED_AFTER", -1.0)  # "more than 1 s" has passed
         st = node.diagnostic_status()
         assert st.level == DiagnosticStatus.ERROR and st.message.startswith("odom: only invalid messages")
-        feed["odom"](cdr.ENCODE["odom"](_odom(0)))  # a valid one: no longer starved
+        feed["odom"](cdr.ENCODE["odom"](_odom(2 * n)))  # a valid one: no longer starved
         assert node.diagnostic_status().level == DiagnosticStatus.OK
         assert _values(node.diagnostic_status())["tilt clamps"] == "0"
     finally:

@@ -98,10 +98,16 @@ def direct_hover(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def _fly_with_outside(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, when: str, *, lockstep: bool = True
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    when: str,
+    *,
+    lockstep: bool = True,
+    mode: str = "processes",
 ) -> tuple[Any, dict[str, int]]:
-    """Fly 3 s of hover in processes mode with the outside publisher starting ``when`` (``before``
-    the graph, ``at start`` of time, ``mid-run`` at 1 s); return the run and what it sent."""
+    """Fly 3 s of hover in ``mode`` with the outside publisher (its own process) starting ``when``
+    (``before`` the graph, ``at start`` of time, ``mid-run`` at 1 s); return the run and what it
+    sent."""
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     scenario = load_scenario("hover", duration=3.0)
     outside: list[subprocess.Popen] = []
@@ -122,7 +128,7 @@ def _fly_with_outside(
             run = run_graph(
                 scenario,
                 writer,
-                mode="processes",
+                mode=mode,
                 domain_id=lease.domain_id,
                 lockstep=lockstep,
                 # Free-running, the plant does not wait for the controllers: at half real time
@@ -138,11 +144,14 @@ def _fly_with_outside(
     return run, sent
 
 
-@pytest.mark.parametrize("when", ["before", "at start", "mid-run"])
+@pytest.mark.parametrize(
+    ("mode", "when"),
+    [("processes", "before"), ("processes", "at start"), ("processes", "mid-run"), ("single", "before")],
+)
 def test_an_outside_publisher_cannot_stall_or_change_a_lockstep_run(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, direct_hover: Path, when: str
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, direct_hover: Path, mode: str, when: str
 ) -> None:
-    run, sent = _fly_with_outside(tmp_path, monkeypatch, when)
+    run, sent = _fly_with_outside(tmp_path, monkeypatch, when, mode=mode)
     assert (run.exit_code, run.status, run.timeouts, run.missing) == (0, "completed", 0, {}), run.reason
     assert set(sent) == {f"/quad/{t}" for t in JUNK_TOPICS} and min(sent.values()) > 0
     # Nothing of it is in the bag, and nothing of the flight is lost or changed.
@@ -157,6 +166,8 @@ def test_an_outside_publisher_cannot_stall_or_change_a_lockstep_run(
         "attitude_ctrl_node": ("odom", "attitude_setpoint", "thrust_setpoint"),
         "dynamics_node": ("motor_cmd",),
     }
+    if mode == "single":  # one process: the nodes' logs are this process's; their counts are here
+        return
     for node, topics in reads.items():
         rejected = _rejected(tmp_path / "logs" / f"{node}.log")
         for topic in topics:
@@ -455,3 +466,66 @@ def test_nodes_recorder_and_player_stop_on_sigint_without_an_error_line(tmp_path
         text = out + err
         for bad in ("Failed to publish", "Traceback", "[ERROR]", "Exception", "context is invalid"):
             assert bad not in text, (name, text)
+
+
+# --- the params file of a free-running graph, and an incompatible subscriber -------------------------
+
+
+def test_params_rtf_writes_the_free_running_file_that_run_rtf_uses(tmp_path: Path) -> None:
+    import yaml
+
+    from quadsim.launch import node_parameters
+
+    out = tmp_path / "free.yaml"
+    assert run_cli("params", "hover", "--rtf", "2", "--out", str(out)).returncode == 0
+    doc = yaml.safe_load(out.read_text())
+    params = {name.rsplit("/", 1)[1]: v["ros__parameters"] for name, v in doc.items()}
+    assert {n: p["lockstep"] for n, p in params.items()} == dict.fromkeys(params, False)
+    assert params["dynamics_node"]["realtime_factor"] == 2.0
+    # The same values as the launcher's for `quadsim run hover --rtf 2`, but for what a graph by hand
+    # lacks (a recorder to wait for, the launcher to stop the nodes).
+    launcher = node_parameters(load_scenario("hover"), lockstep=False, realtime_factor=2.0)
+    by_hand = {"wait_for_recorder", "exit_when_done", "wait_for_nodes", "recorder_window"}
+    for name, values in launcher.items():
+        assert {k: v for k, v in values.items() if k not in by_hand} == {
+            k: v for k, v in params[name].items() if k not in by_hand
+        }, name
+    bad = run_cli("params", "hover", "--rtf", "0")
+    assert bad.returncode == 2 and "--rtf" in bad.stderr
+
+
+def test_an_incompatible_subscriber_is_an_error_naming_topic_and_policy() -> None:
+    """One process: a subscription that asks a deadline the reference node's publisher does not offer."""
+    from rclpy.duration import Duration
+    from rclpy.executors import SingleThreadedExecutor
+
+    from quad_reference.reference_node import ReferenceNode
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=79)
+    node = ReferenceNode(context=ctx)
+    other = rclpy.create_node("strict_viewer", namespace="quad", context=ctx)
+    executor = SingleThreadedExecutor(context=ctx)
+    try:
+        other.create_subscription(
+            MultiDOFJointTrajectory,
+            "reference",
+            lambda m: None,
+            QoSProfile(depth=1, deadline=Duration(seconds=0.01)),
+        )
+        executor.add_node(node)
+        executor.add_node(other)
+        deadline = time.monotonic() + 20.0
+        while not node.incompatible:
+            assert time.monotonic() < deadline, "no incompatible-QoS event"
+            executor.spin_once(timeout_sec=0.05)
+        assert node.incompatible == {("/quad/reference", "publisher"): "DEADLINE"}
+        st = node.diagnostic_status()
+        assert st.level == DiagnosticStatus.ERROR
+        assert "incompatible QoS on /quad/reference: /quad/strict_viewer requests" in st.message
+        assert "(DEADLINE)" in st.message
+    finally:
+        executor.shutdown()
+        other.destroy_node()
+        node.destroy_node()
+        ctx.try_shutdown()

@@ -7,10 +7,13 @@ is dropped before the lockstep gate or the handler, counted and reported (``quad
 The rules, in the order they are tried (the first failure is reported, with the field named as in
 the :mod:`quad_common.wire` tuple, ``position[2]``, ``orientation``, ``stamp_ns``, ``frame_id``):
 
-1. ``stamp_ns``: >= 0 (else :attr:`Reason.OUT_OF_RANGE`); not older than ``max_age`` behind the
-   newest stamp accepted on that topic (:attr:`Reason.STAMP_PAST`: with the default 0 s a topic's
-   stamps may repeat but never go back -- one publisher, reliable QoS, delivers in order); not more
-   than ``max_ahead`` ahead of the node's current time (:attr:`Reason.STAMP_FUTURE`);
+1. ``stamp_ns``: >= 0 (else :attr:`Reason.OUT_OF_RANGE`); when the caller gives them (a
+   free-running node), not older than ``max_age`` behind the newest stamp accepted on that topic
+   (:attr:`Reason.STAMP_PAST`: with the default 0 s a topic's stamps may repeat but never go back --
+   one publisher, reliable QoS, delivers in order) and not more than ``max_ahead`` ahead of the
+   node's current time (:attr:`Reason.STAMP_FUTURE`). In lockstep the node judges the stamp by its
+   producer's sequence instead (``quad_common.lockstep.StampSequence``: :attr:`Reason.STAMP_PAST`,
+   :attr:`Reason.STAMP_AHEAD`, :attr:`Reason.STAMP_CONFLICT`, in ``quad_common.rosnode``);
 2. ``frame_id``: the contract's (:data:`quad_common.topics.CONTRACT`) (:attr:`Reason.WRONG_FRAME`);
 3. every numeric field, in message order: each component finite (:attr:`Reason.NOT_FINITE`,
    naming the component), then the field's physical range (:class:`Limits`; positions per

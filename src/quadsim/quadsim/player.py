@@ -116,6 +116,8 @@ def play(
     from rclpy.serialization import serialize_message
     from rosgraph_msgs.msg import Clock
 
+    from quad_common.rosnode import create_publisher
+
     stats = PlayStats()
     with BagReader(bag) as reader:
         infos = {t.name: t for t in reader.topics()}
@@ -129,7 +131,8 @@ def play(
         for name in sorted(wanted):
             info = infos[name]
             out = options.remaps.get(name, name)
-            pubs[name] = (out, node.create_publisher(schemas.message_class(info.type), out, _qos(info.qos)))
+            pub = create_publisher(node, schemas.message_class(info.type), out, _qos(info.qos))
+            pubs[name] = (out, pub)
             stats.counts[out] = 0
         clock_pub = None
         if options.clock and "/clock" not in wanted:
