@@ -479,7 +479,14 @@ def test_params_rtf_writes_the_free_running_file_that_run_rtf_uses(tmp_path: Pat
     out = tmp_path / "free.yaml"
     assert run_cli("params", "hover", "--rtf", "2", "--out", str(out)).returncode == 0
     doc = yaml.safe_load(out.read_text())
-    params = {name.rsplit("/", 1)[1]: v["ros__parameters"] for name, v in doc.items()}
+
+    def flat(d: dict, prefix: str = "") -> dict:
+        out: dict = {}
+        for k, v in d.items():
+            out.update(flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v})
+        return out
+
+    params = {name.rsplit("/", 1)[1]: flat(v["ros__parameters"]) for name, v in doc.items()}
     assert {n: p["lockstep"] for n, p in params.items()} == dict.fromkeys(params, False)
     assert params["dynamics_node"]["realtime_factor"] == 2.0
     # The same values as the launcher's for `quadsim run hover --rtf 2`, but for what a graph by hand
