@@ -157,9 +157,13 @@ class PaperParams(Params):
     """Y: final value of the yaw step, rad."""
     yaw_tau: float = 1.0
     """tau: time constant of the yaw filter 1 / (tau s + 1)^6, s (> 0; the paper has 1)."""
+    lateral_delay: float = 0.0
+    """t_l: the horizontal circle (envelope and phase) starts t_l s late, s (>= 0; the paper: 0)."""
+    lateral_rate: float = 0.0
+    """c of the horizontal envelope, s^-3 (> 0), or 0: the same as ``rate`` (the paper)."""
 
     def validate(self) -> None:
-        check_nonneg(self, "amplitude", "height")
+        check_nonneg(self, "amplitude", "height", "lateral_delay", "lateral_rate")
         check_positive(self, "rate", "yaw_tau")
 
 
@@ -342,6 +346,9 @@ def _smooth_move(t: float, t0: float, duration: float, a: float, b: float) -> _D
     return (a + d * s[0], k1 * s[1], k2 * s[2], k3 * s[3], k4 * s[4])
 
 
+_ZERO5: _Derivs = (0.0, 0.0, 0.0, 0.0, 0.0)
+
+
 def _envelope(c: float, t: float) -> _Derivs:
     """E(t) = 1 - exp(-u), u = c t^3, and its first four derivatives.
 
@@ -488,21 +495,28 @@ class PaperReference(Reference):
         self._h = params.height
         self._yf = params.yaw_final
         self._tau = params.yaw_tau
+        self._tl = params.lateral_delay
+        self._cl = params.lateral_rate if params.lateral_rate > 0.0 else params.rate
+        self._same = self._tl == 0.0 and self._cl == self._c
 
     def sample(self, t: float) -> RefSample:
         _check_time(t)
         env = _envelope(self._c, t)
+        tl = t - self._tl
+        lat = env if self._same else (_envelope(self._cl, tl) if tl > 0.0 else _ZERO5)
         w = self._w
         a = self._a
-        sn = math.sin(w * t)
-        cs = math.cos(w * t)
+        if tl < 0.0:
+            tl = 0.0
+        sn = math.sin(w * tl)
+        cs = math.cos(w * tl)
         w2 = w * w
         aw = a * w
         aw2 = a * w2
         aw3 = aw2 * w
         aw4 = aw2 * w2
-        x = _leibniz(env, (a * sn, aw * cs, -aw2 * sn, -aw3 * cs, aw4 * sn))
-        y = _leibniz(env, (a * cs, -aw * sn, -aw2 * cs, aw3 * sn, aw4 * cs))
+        x = _leibniz(lat, (a * sn, aw * cs, -aw2 * sn, -aw3 * cs, aw4 * sn))
+        y = _leibniz(lat, (a * cs, -aw * sn, -aw2 * cs, aw3 * sn, aw4 * cs))
         h = self._h
         psi, dpsi, ddpsi = _yaw_step(t, self._yf, self._tau)
         return RefSample(
