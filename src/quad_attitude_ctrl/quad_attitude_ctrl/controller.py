@@ -140,14 +140,14 @@ class AttitudeController:
         )
 
     def set_gains(self, kp: Vec3, kd: Vec3) -> None:
-        """Change gains in flight (the adaptive estimate is kept)."""
+        """Change gains in flight (the adaptive estimate and integral term are kept)."""
         self.params = dataclasses.replace(self.params, kp=kp, kd=kd)
         self.bound.set_gains(kp, kd)
 
     def reconfigure(self, params: AttitudeCtrlParams, nominal: VehicleParams | None = None) -> None:
         """Take a new parameter set in flight (gains, limits, adaptation, filter, nominal model).
 
-        The adaptive estimate is kept, projected onto the new interval (it restarts from
+        The adaptive estimate and integral term are kept, projected onto the new intervals (they restart from
         ``adaptive.initial`` when adaptation is switched on); the command filter keeps its state
         unless its frequency or damping changed (then it restarts from the current setpoint).
         The rate is fixed: a different one raises ParameterError.
@@ -156,8 +156,9 @@ class AttitudeController:
             raise ParameterError("rate", f"is fixed while running ({self.params.rate} Hz)")
         old = self.params
         estimate, was_on, filt = self.bound.estimate, self.bound.on, self.filter
+        integral = self.bound.integral
         AttitudeController.__init__(self, params, self.nominal if nominal is None else nominal)
-        self.bound.keep(estimate, was_on)
+        self.bound.keep(estimate, was_on, integral)
         if (old.filter_frequency, old.filter_damping) == (params.filter_frequency, params.filter_damping):
             self.filter = filt
 

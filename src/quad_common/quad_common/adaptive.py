@@ -15,10 +15,26 @@ Adaptation: ``d theta_hat / dt = Gamma |S|`` (per axis), or ``Gamma sum_i |S_i|`
 axes (the paper's scalar form ``Gamma sign(S) S^T``), integrated with forward Euler at the
 loop rate and projected onto [theta_min, theta_max] (the paper's Proj). ``boundary_layer``
 eps > 0 replaces sign(S) by sat(S / eps); eps = 0 is the paper's sign.
+
+Not in the paper (off by default; the law ``adaptive_integral`` of quadsim.scenario turns them on,
+docs/paper-departures.md gives the stability argument):
+
+- ``integral_gain`` gamma_I > 0 adds the integral term d_hat, ``d d_hat / dt = gamma_I S`` (per axis,
+  projected onto [-integral_limit, integral_limit]), to the robust term: ``theta_hat sat(S/eps) + d_hat``.
+  d_hat is the estimate of the constant part of the uncertainty; with V = e^T P e + d~^2 / gamma_I it
+  cancels the cross term 2 S d~, so a constant uncertainty leaves no steady error whatever eps is.
+  Inside the layer the term is (theta_hat / eps) sigma with the integral sliding variable
+  sigma = S + (eps gamma_I / theta_hat) int S dt (Slotine & Li 1991, ch. 7).
+- ``dead_zone``: theta_hat adapts only while |S| > eps (outside the layer), so that the part of |S|
+  the layer leaves on purpose does not drive it to its bound.
+- ``robust_term: super_twisting`` (a second-order sliding term, Levant 1993, measured and not used):
+  ``theta_hat sign(S) min(1, |S|/eps)^(1/2) + d_hat`` with ``d d_hat / dt = gamma_I sign(S)``.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -28,7 +44,7 @@ from scipy.linalg import solve_continuous_lyapunov
 from quad_common.frames import Vec3
 from quad_common.params import ParameterError, Params, check_len, check_nonneg, check_positive
 
-__all__ = ["AdaptiveBound", "AdaptiveParams", "lyapunov_matrix", "sliding_weights"]
+__all__ = ["AdaptiveBound", "AdaptiveParams", "IntegralTerms", "lyapunov_matrix", "sliding_weights"]
 
 
 def lyapunov_matrix(kp: float, kd: float, weight: float = 1.0) -> np.ndarray:
@@ -72,12 +88,23 @@ class AdaptiveParams(Params):
     """Lower projection bound."""
     maximum: Vec3 = (35.0, 35.0, 35.0)
     """Upper projection bound."""
+    integral_gain: float = 0.0
+    """gamma_I of the integral term ``d d_hat / dt = gamma_I S`` added to the robust term (units of the
+    estimate per unit of S per s); 0: none, as printed."""
+    integral_limit: Vec3 = (0.0, 0.0, 0.0)
+    """d_hat is projected onto [-integral_limit, integral_limit] per axis (units of the estimate;
+    0 switches the term off on that axis)."""
+    dead_zone: bool = False
+    """True: theta_hat adapts only while |S| > ``boundary_layer``; False: always, as printed."""
+    robust_term: Literal["sat", "super_twisting"] = "sat"
+    """``sat``: theta_hat sat(S/eps) (sign(S) at eps = 0), as printed with the optional layer;
+    ``super_twisting``: theta_hat sign(S) min(1, |S|/eps)^(1/2), d_hat driven by gamma_I sign(S)."""
 
     def validate(self) -> None:
-        for name in ("initial", "minimum", "maximum"):
+        for name in ("initial", "minimum", "maximum", "integral_limit"):
             check_len(self, name, 3)
         check_positive(self, "lyapunov_weight")
-        check_nonneg(self, "gamma", "boundary_layer", "minimum")
+        check_nonneg(self, "gamma", "boundary_layer", "minimum", "integral_gain", "integral_limit")
         for i in range(3):
             if not self.minimum[i] <= self.initial[i] <= self.maximum[i]:
                 raise ParameterError(
@@ -87,10 +114,42 @@ class AdaptiveParams(Params):
                 )
 
 
+@dataclass(frozen=True)
+class IntegralTerms(Params):
+    """What the law ``adaptive_integral`` sets in one loop's :class:`AdaptiveParams` (the integral
+    sliding variant, not in the paper; every other setting stays the loop's own)."""
+
+    boundary_layer: float = 0.01
+    """eps of sat(S/eps), units of S."""
+    integral_gain: float = 1000.0
+    """gamma_I of ``d d_hat / dt = gamma_I S``."""
+    integral_limit: Vec3 = (15.0, 15.0, 40.0)
+    """Projection bound of d_hat per axis, units of the estimate."""
+    dead_zone: bool = True
+    """theta_hat adapts only outside the layer."""
+
+    def validate(self) -> None:
+        check_len(self, "integral_limit", 3)
+        check_nonneg(self, "boundary_layer", "integral_gain", "integral_limit")
+
+    def apply(self, adaptive: AdaptiveParams) -> AdaptiveParams:
+        """``adaptive`` with these settings."""
+        return dataclasses.replace(
+            adaptive,
+            boundary_layer=self.boundary_layer,
+            integral_gain=self.integral_gain,
+            integral_limit=self.integral_limit,
+            dead_zone=self.dead_zone,
+        )
+
+
 class AdaptiveBound:
     """State and law of one loop's robust adaptive term (plain floats)."""
 
-    __slots__ = ("_eps", "_gamma", "_hi", "_lo", "_scalar", "_sgn", "estimate", "on", "p12", "p22", "params")
+    __slots__ = (
+        "_dz", "_eps", "_gamma", "_gi", "_hi", "_il", "_lo", "_scalar", "_sgn", "_st",
+        "estimate", "integral", "on", "p12", "p22", "params",
+    )  # fmt: skip
 
     def __init__(self, params: AdaptiveParams, kp: Vec3, kd: Vec3) -> None:
         self.params = params
@@ -103,6 +162,12 @@ class AdaptiveBound:
         self._lo = params.minimum
         self._hi = params.maximum
         self._sgn = 1.0 if params.robust_sign == "stabilising" else -1.0
+        self.integral: Vec3 = (0.0, 0.0, 0.0)
+        """d_hat, the integral term (units of the estimate)."""
+        self._gi = params.integral_gain if params.enabled and any(params.integral_limit) else 0.0
+        self._il = params.integral_limit
+        self._dz = params.dead_zone
+        self._st = params.robust_term == "super_twisting"
 
     def sliding(self, e1: Vec3, e2: Vec3) -> Vec3:
         """S per axis."""
@@ -118,7 +183,9 @@ class AdaptiveBound:
         s0, s1, s2 = s
         eps = self._eps
         sgn = self._sgn
-        if eps > 0.0:
+        if self._st:
+            w0, w1, w2 = (_root_sat(v, eps) for v in s)
+        elif eps > 0.0:
             z = s0 / eps
             w0 = 1.0 if z > 1.0 else (-1.0 if z < -1.0 else z)
             z = s1 / eps
@@ -129,10 +196,14 @@ class AdaptiveBound:
             w0 = 1.0 if s0 > 0.0 else (-1.0 if s0 < 0.0 else 0.0)
             w1 = 1.0 if s1 > 0.0 else (-1.0 if s1 < 0.0 else 0.0)
             w2 = 1.0 if s2 > 0.0 else (-1.0 if s2 < 0.0 else 0.0)
+        if self._gi > 0.0:
+            d0, d1, d2 = self.integral
+            return (sgn * th0 * w0 + d0, sgn * th1 * w1 + d1, sgn * th2 * w2 + d2)
         return (sgn * th0 * w0, sgn * th1 * w1, sgn * th2 * w2)
 
     def update(self, s: Vec3, dt: float) -> None:
-        """theta_hat += Gamma |S| dt, projected onto [minimum, maximum]."""
+        """theta_hat += Gamma |S| dt (not inside the layer with ``dead_zone``), projected onto
+        [minimum, maximum]; d_hat += gamma_I S dt (sign(S) for super-twisting), projected."""
         if not self.on:
             return
         g = self._gamma * dt
@@ -141,6 +212,13 @@ class AdaptiveBound:
         a0 = -s0 if s0 < 0.0 else s0 + 0.0
         a1 = -s1 if s1 < 0.0 else s1 + 0.0
         a2 = -s2 if s2 < 0.0 else s2 + 0.0
+        if self._gi > 0.0:
+            self._integrate(s, dt)
+        if self._dz:  # the part of |S| inside the layer does not drive the estimate
+            eps = self._eps
+            a0 = a0 if a0 > eps else 0.0
+            a1 = a1 if a1 > eps else 0.0
+            a2 = a2 if a2 > eps else 0.0
         if self._scalar:
             i0 = i1 = i2 = g * (a0 + a1 + a2)
         else:
@@ -155,14 +233,34 @@ class AdaptiveBound:
             lo2 if v2 < lo2 else (hi2 if v2 > hi2 else v2),
         )
 
+    def _integrate(self, s: Vec3, dt: float) -> None:
+        g = self._gi * dt
+        out = []
+        for d, v, lim in zip(self.integral, s, self._il, strict=True):
+            if self._st:
+                v = 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
+            d = d + g * v
+            out.append(-lim if d < -lim else (lim if d > lim else d))
+        self.integral = (out[0], out[1], out[2])
+
     def set_gains(self, kp: Vec3, kd: Vec3) -> None:
         """Recompute the sliding weights after a gain change (estimate kept)."""
         self.p12, self.p22 = sliding_weights(kp, kd, self.params.lyapunov_weight)
 
-    def keep(self, estimate: Vec3, was_on: bool) -> None:
-        """After a reconfiguration: carry ``estimate`` over (projected onto [minimum, maximum])
-        when adaptation was and is on."""
+    def keep(self, estimate: Vec3, was_on: bool, integral: Vec3 = (0.0, 0.0, 0.0)) -> None:
+        """After a reconfiguration: carry ``estimate`` over (projected onto [minimum, maximum]) and
+        the integral term (projected onto its new interval) when adaptation was and is on."""
         if not (self.on and was_on):
             return
         lo, hi = self._lo, self._hi
         self.estimate = tuple(min(max(e, lo[i]), hi[i]) for i, e in enumerate(estimate))  # type: ignore[assignment]
+        if self._gi > 0.0:
+            il = self._il
+            self.integral = tuple(min(max(d, -il[i]), il[i]) for i, d in enumerate(integral))  # type: ignore[assignment]
+
+
+def _root_sat(s: float, eps: float) -> float:
+    """sign(s) min(1, |s|/eps)^(1/2) (sign(s) at eps = 0)."""
+    a = -s if s < 0.0 else s
+    w = 1.0 if eps <= 0.0 or a >= eps else math.sqrt(a / eps)
+    return -w if s < 0.0 else (w if s > 0.0 else 0.0)

@@ -173,22 +173,22 @@ class PositionController:
         self._measured_yaw = params.mapping_yaw == "measured"
 
     def set_gains(self, kp: Vec3, kd: Vec3, k1: Vec3) -> None:
-        """Change gains in flight (the adaptive estimate is kept)."""
+        """Change gains in flight (the adaptive estimate and integral term are kept)."""
         self.params = dataclasses.replace(self.params, kp=kp, kd=kd, k1=k1)
         self.bound.set_gains(kp, kd)
 
     def reconfigure(self, params: PositionCtrlParams, nominal: VehicleParams | None = None) -> None:
         """Take a new parameter set in flight (gains, limits, adaptation, nominal model).
 
-        The adaptive estimate is kept, projected onto the new interval (it restarts from
+        The adaptive estimate and integral term are kept, projected onto the new intervals (they restart from
         ``adaptive.initial`` when adaptation is switched on). The rate is fixed: a different
         one raises ParameterError.
         """
         if params.rate != self.params.rate:
             raise ParameterError("rate", f"is fixed while running ({self.params.rate} Hz)")
-        estimate, was_on = self.bound.estimate, self.bound.on
+        estimate, was_on, integral = self.bound.estimate, self.bound.on, self.bound.integral
         PositionController.__init__(self, params, self.nominal if nominal is None else nominal)
-        self.bound.keep(estimate, was_on)
+        self.bound.keep(estimate, was_on, integral)
 
     def update(self, stamp_ns: int, odom: Odom, ref: ReferencePoint) -> PositionOutput:
         """One outer-loop step at ``stamp_ns`` from the latest measured state and reference."""

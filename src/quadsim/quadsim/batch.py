@@ -65,6 +65,7 @@ from quad_reference.trajectories import make_reference, to_wire
 from quad_sensors.measured import MeasuredParams
 from quadsim.flight import FlightLog, FlightResult
 from quadsim.graph import graph_config
+from quadsim.highband import HighBandBatch
 from quadsim.scenario import ControllerParams, Scenario
 
 __all__ = ["BatchError", "fly_batch", "structure", "unsupported"]
@@ -79,6 +80,8 @@ class BatchError(ValueError):
 # What can be batched
 # --------------------------------------------------------------------------------------------
 
+_BATCHED_TYPES = ("adaptive", "adaptive_integral", "pd")
+"""Controller types the batched path flies."""
 _TERMS = (ConstantTerm, StepTerm, ImpulseTerm, RampTerm, SineTerm)
 """Schedule term kinds the batched path evaluates."""
 
@@ -109,11 +112,12 @@ _KNOWN_FIELDS: dict[type, frozenset[str]] = {
     EnvelopeParams: _names("max_distance max_speed max_body_rate"),
     MeasuredParams: _names("enabled rate_hz source velocity_source velocity_noise_std velocity_tau"),
     # se3: the gains of ``type: se3`` (being added), unused by the adaptive and pd laws
-    ControllerParams: _names("type nominal position attitude se3"),
+    ControllerParams: _names("type nominal position attitude se3 integral"),
     PositionCtrlParams: _names("rate kp kd k1 adaptive max_tilt min_vertical_force mapping_yaw"),
     AttitudeCtrlParams: _names("rate kp kd adaptive filter_frequency filter_damping mixer_limits"),
     AdaptiveParams: _names(
         "enabled gamma lyapunov_weight shape boundary_layer robust_sign initial minimum maximum"
+        " integral_gain integral_limit dead_zone"
     ),
     ConstantTerm: _names("axis kind value"),
     StepTerm: _names("axis kind t0 value"),
@@ -157,7 +161,7 @@ def unsupported(scenario: Scenario) -> str | None:
     starts with the scenario key (e.g. ``sensors.measured.source: mocap is not batched``)."""
     sc = scenario
     ctype = sc.controller.type
-    if ctype not in ("adaptive", "pd"):
+    if ctype not in _BATCHED_TYPES:
         return f"controller.type: {ctype} is not batched"
     m = sc.sensors.measured
     if not m.enabled:
@@ -173,6 +177,7 @@ def unsupported(scenario: Scenario) -> str | None:
                 kind = getattr(term, "kind", type(term).__name__)
                 return f"{key}.terms[{i}].kind: {kind} terms are not batched"
     c = sc.controller
+    eff = c.effective()
     p = sc.plant
     checks: list[tuple[Any, str]] = [
         (sc, "scenario"),
@@ -192,6 +197,8 @@ def unsupported(scenario: Scenario) -> str | None:
         (c.position.adaptive, "controller.position.adaptive"),
         (c.attitude, "controller.attitude"),
         (c.attitude.adaptive, "controller.attitude.adaptive"),
+        (eff.position.adaptive, "controller.position.adaptive (as flown)"),
+        (eff.attitude.adaptive, "controller.attitude.adaptive (as flown)"),
     ]
     for key, sched in _schedules(sc):
         checks.append((sched, key))
@@ -205,6 +212,10 @@ def unsupported(scenario: Scenario) -> str | None:
 
 def _layer(eps: float) -> str:
     return "sat(S/eps)" if eps > 0.0 else "sign(S)"
+
+
+def _integral(a: AdaptiveParams) -> str:
+    return "on" if a.enabled and a.integral_gain > 0.0 and any(a.integral_limit) else "off"
 
 
 def structure(scenario: Scenario) -> Hashable:
@@ -222,7 +233,7 @@ def structure(scenario: Scenario) -> Hashable:
     sc = scenario
     r = sc.rates()
     c = sc.controller
-    ctrl = c.effective() if c.type in ("adaptive", "pd") else c
+    ctrl = c.effective() if c.type in _BATCHED_TYPES else c
     pa, aa = ctrl.position.adaptive, ctrl.attitude.adaptive
     p = sc.plant
     m = sc.sensors.measured
@@ -238,10 +249,14 @@ def structure(scenario: Scenario) -> Hashable:
         ("controller.position.adaptive.enabled", pa.enabled),
         ("controller.position.adaptive.shape", pa.shape),
         ("controller.position.adaptive.boundary_layer", _layer(pa.boundary_layer)),
+        ("controller.position.adaptive.integral", _integral(pa)),
+        ("controller.position.adaptive.dead_zone", pa.dead_zone),
         ("controller.position.mapping_yaw", ctrl.position.mapping_yaw),
         ("controller.attitude.adaptive.enabled", aa.enabled),
         ("controller.attitude.adaptive.shape", aa.shape),
         ("controller.attitude.adaptive.boundary_layer", _layer(aa.boundary_layer)),
+        ("controller.attitude.adaptive.integral", _integral(aa)),
+        ("controller.attitude.adaptive.dead_zone", aa.dead_zone),
         ("controller.attitude.filter_frequency", "on" if ctrl.attitude.filter_frequency > 0.0 else "off"),
         ("controller.attitude.mixer_limits", ctrl.attitude.mixer_limits),
         ("plant.motor.lag_enabled", p.motor.lag_enabled),
@@ -359,8 +374,13 @@ class _Adaptive:
         self.hi = _cols([b._hi for b in bounds])
         self.sgn = _col([b._sgn for b in bounds])
         self.estimate = _cols([b.estimate for b in bounds])
+        self.integral_on = b0._gi > 0.0
+        self.dead_zone = b0._dz
+        self.gidt = _col([b._gi * dt for b, dt in zip(bounds, dts, strict=True)])
+        self.il = _cols([b._il for b in bounds])
+        self.integral = _cols([b.integral for b in bounds])
 
-    fields = ("p12", "p22", "eps", "gdt", "lo", "hi", "sgn", "estimate")
+    fields = ("p12", "p22", "eps", "gdt", "lo", "hi", "sgn", "estimate", "gidt", "il", "integral")
 
     def compact(self, keep: np.ndarray) -> None:
         for name in self.fields:
@@ -374,13 +394,18 @@ class _Adaptive:
             w = _clip(s / self.eps, -1.0, 1.0)
         else:
             w = np.where(s > 0.0, 1.0, np.where(s < 0.0, -1.0, 0.0))
-        return self.sgn * self.estimate * w
+        r = self.sgn * self.estimate * w
+        return r + self.integral if self.integral_on else r
 
     def update(self, s: np.ndarray) -> None:
-        """``AdaptiveBound.update`` (estimate += Gamma |S| dt, projected)."""
+        """``AdaptiveBound.update`` (estimate += Gamma |S| dt, projected; the integral term)."""
         if not self.on:
             return
         a = np.abs(s)
+        if self.integral_on:
+            self.integral = _clip(self.integral + self.gidt * s, -self.il, self.il)
+        if self.dead_zone:
+            a = np.where(a > self.eps, a, 0.0)
         inc = self.gdt * (a[0] + a[1] + a[2]) if self.scalar else self.gdt * a
         self.estimate = _clip(self.estimate + inc, self.lo, self.hi)
 
@@ -441,6 +466,9 @@ class _Batch:
         self.tilt_clamps = np.zeros(n, dtype=np.int64)
         self.mixer_saturations = np.zeros(n, dtype=np.int64)
         self.attitude_updates = np.zeros(n, dtype=np.int64)
+        self.log_saturated = np.zeros((n, self.n_updates), dtype=np.int64)
+        self.log_updates = np.zeros((n, self.n_updates), dtype=np.int64)
+        self.highband = HighBandBatch(dt, n, self.n_updates)
         # Outcome per original vehicle.
         self.status = [Status.COMPLETED] * n
         self.end_step = np.full(n, self.steps, dtype=np.int64)
@@ -759,6 +787,9 @@ class _Batch:
         ls[sel, j, :] = self.sp.T
         self.log_thrust[sel, j] = u1
         self.tilt_clamps[sel] += clamped
+        self.log_saturated[sel, j] = self.mixer_saturations[sel]
+        self.log_updates[sel, j] = self.attitude_updates[sel]
+        self.highband.mark(j)
 
     def _attitude_update(self) -> None:
         """AttitudeController.update (filter, law (14), mixer) for every vehicle -> self.cmd."""
@@ -1041,6 +1072,7 @@ class _Batch:
             setattr(self, name, getattr(self, name)[..., keep])
         self.pos_bound.compact(keep)
         self.att_bound.compact(keep)
+        self.highband.compact(keep)
         ep = self.exo_params
         for key in ep:
             ep[key] = ep[key][..., keep]
@@ -1054,9 +1086,12 @@ class _Batch:
         steps = self.steps
         n_pos, n_att, n_meas = self.n_pos, self.n_att, self.n_meas
         j = 0
+        hb = self.highband
         for k in range(steps):
             if k - self.exo_start >= self.exo_len:
                 self._fill_exogenous(k)
+            if hb.push(self.S[13:17]):
+                hb.flush(self.ids)
             if n_meas > 1 and k % n_meas == 0:
                 np.copyto(self.odom, self.S[0:13])
             if k % n_pos == 0:
@@ -1068,11 +1103,13 @@ class _Batch:
             code = self._check()
             if code is not None:
                 stop = code != 0
+                hb.flush(self.ids)
                 self._finish(np.flatnonzero(stop), k + 1, code, j)
                 if stop.all():
                     self.ids = self.ids[:0]
                     return
                 self._compact(~stop)
+        hb.flush(self.ids)
         self._finish(np.arange(self.ids.size), steps, None, j)
 
     def results(self, wall: float) -> list[FlightResult]:
@@ -1090,6 +1127,9 @@ class _Batch:
                 tilt_clamps=int(self.tilt_clamps[i]),
                 mixer_saturations=int(self.mixer_saturations[i]),
                 attitude_updates=int(self.attitude_updates[i]),
+                saturated=self.log_saturated[i, :n].tolist(),
+                updates=self.log_updates[i, :n].tolist(),
+                rotor_hf=self.highband.energy[i, :n].tolist(),
             )
             if n:
                 log.pos_estimate = self.final_pos_est[i]

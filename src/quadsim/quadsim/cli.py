@@ -2,7 +2,7 @@
 
     quadsim scenarios
     quadsim run SCENARIO [--mode processes|single|direct] [--bag PATH] [--overwrite]
-                         [--duration S] [--seed N] [--controller adaptive|pd|se3]
+                         [--duration S] [--seed N] [--controller adaptive|adaptive_integral|pd|se3]
                          [--set KEY=VALUE ...] [--domain-id N] [--rtf R] [--timeout S] [--quiet]
     quadsim params SCENARIO [--out FILE] [...the same scenario options]
     quadsim info BAG
@@ -149,7 +149,9 @@ def _scenario_args(r: argparse.ArgumentParser) -> None:
     r.add_argument("--duration", type=float, metavar="S", help="simulated seconds (overrides the scenario)")
     r.add_argument("--seed", type=int, metavar="N", help="random seed (overrides the scenario)")
     r.add_argument(
-        "--controller", choices=["adaptive", "pd", "se3"], help="controller type (overrides the scenario)"
+        "--controller",
+        choices=["adaptive", "adaptive_integral", "pd", "se3"],
+        help="controller type (overrides the scenario)",
     )
     r.add_argument(
         "--set",

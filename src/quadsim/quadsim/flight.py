@@ -32,6 +32,7 @@ from quad_dynamics.core import DynamicsCore, Status
 from quad_reference.trajectories import make_reference, to_wire
 from quad_sensors.sensors import SensorSuite
 from quadsim.graph import graph_config
+from quadsim.highband import BLOCK, HighBand
 from quadsim.scenario import Scenario
 
 __all__ = ["FlightLog", "FlightResult", "Sink", "Stages", "fly"]
@@ -84,6 +85,14 @@ class FlightLog:
     att_estimate: tuple = (0.0, 0.0, 0.0)
     modes: list[tuple[float, str, str]] = field(default_factory=list)
     """Failsafe mode changes: (t s, loop ``position`` | ``attitude``, new mode)."""
+    saturated: list[int] = field(default_factory=list)
+    """At each position-loop update: inner-loop updates with the mixer saturated so far (before
+    this step's inner-loop update)."""
+    updates: list[int] = field(default_factory=list)
+    """At each position-loop update: inner-loop updates so far (before this step's)."""
+    rotor_hf: list[float] = field(default_factory=list)
+    """At each position-loop update: the running high-band energy of the true rotor speeds through
+    this step's sample, (rad/s)^2 (quadsim.highband)."""
 
 
 @dataclass
@@ -138,11 +147,15 @@ def fly(
     status = Status.RUNNING
     n = scenario.steps
     imu_n = sens.decimations.get("imu", 0)
+    hb = HighBand(dt)
+    hb_buf = hb.buf
+    plant = dyn.plant
     k = 0
     wall0 = time.perf_counter()
     for k in range(n):
         stamp = k * step_ns
         truth = dyn.truth()
+        hb_buf.extend(plant.x[13:17])
         accel_due = imu_n and k % imu_n == 0
         acc = dyn.acceleration() if accel_due else _ZERO
         out = sens.step(k, truth, acc)
@@ -177,6 +190,9 @@ def fly(
             log.euler.append(euler_from_quat(truth.orientation))
             log.setpoint.append(att_sp.angles)
             log.thrust.append(thrust_sp.thrust)
+            log.saturated.append(log.mixer_saturations)
+            log.updates.append(log.attitude_updates)
+            hb.mark()
             log.pos_estimate = po.adaptation.estimate
             if po.mode != pos_mode:
                 pos_mode = po.mode
@@ -209,12 +225,16 @@ def fly(
                 if write is not None:
                     write("motor_cmd", stamp, RotorSpeeds(stamp, _REST))
         status = dyn.step(cmd)
+        if k % BLOCK == BLOCK - 1:
+            hb.flush()
         if progress is not None and k % progress_every == 0:
             progress(k, log)
         if status is not Status.RUNNING:
             break
     else:
         status = Status.COMPLETED
+    hb.flush()
+    log.rotor_hf = hb.energy
     wall = time.perf_counter() - wall0
     steps = dyn.k
     return FlightResult(scenario, status, steps, steps * dt, wall, log)

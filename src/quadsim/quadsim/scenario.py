@@ -29,6 +29,7 @@ import yaml
 
 from quad_attitude_ctrl.controller import AttitudeCtrlParams
 from quad_attitude_ctrl.se3 import Se3AttitudeParams
+from quad_common.adaptive import IntegralTerms
 from quad_common.params import ParameterError, Params, check_range, from_mapping, replace_path
 from quad_common.schedule import decimation, dt_ns
 from quad_common.vehicle import VehicleParams
@@ -41,6 +42,7 @@ from quad_sensors.sensors import SensorSuite, SensorSuiteParams
 
 __all__ = [
     "ControllerParams",
+    "IntegralVariant",
     "Rates",
     "Scenario",
     "ScenarioError",
@@ -82,19 +84,38 @@ class Se3Gains(Params):
 
 
 @dataclass(frozen=True)
+class IntegralVariant(Params):
+    """What ``type: adaptive_integral`` sets in the robust adaptive terms of both loops: the integral
+    sliding term, the dead zone of the adaptation and their boundary layer (docs/paper-departures.md).
+    Every other setting of ``position.adaptive`` and ``attitude.adaptive`` is kept."""
+
+    position: IntegralTerms = field(default_factory=IntegralTerms)
+    """The position loop's (units of S: m/s-weighted, estimate m/s^2)."""
+    attitude: IntegralTerms = field(
+        default_factory=lambda: IntegralTerms(
+            boundary_layer=0.02, integral_gain=0.0, integral_limit=(0.0, 0.0, 0.0), dead_zone=False
+        )
+    )
+    """The attitude loop's (estimate rad/s^2)."""
+
+
+@dataclass(frozen=True)
 class ControllerParams(Params):
     """The controller pair and its nominal model (separate from the plant: model error is explicit)."""
 
-    type: Literal["adaptive", "pd", "se3"] = "adaptive"
-    """``adaptive``: the paper's laws (13), (14); ``pd``: the PD-like terms alone (adaptation off);
-    ``se3``: the geometric tracking controller of Lee et al. (gains in ``se3``; the loops' rates,
-    tilt clamp, command filter and mixer limits are those of ``position`` and ``attitude``)."""
+    type: Literal["adaptive", "adaptive_integral", "pd", "se3"] = "adaptive"
+    """``adaptive``: the paper's laws (13), (14); ``adaptive_integral``: the same laws with the integral
+    sliding term of ``integral`` (not in the paper); ``pd``: the PD-like terms alone (adaptation
+    off); ``se3``: the geometric tracking controller of Lee et al. (gains in ``se3``; the loops'
+    rates, tilt clamp, command filter and mixer limits are those of ``position`` and ``attitude``)."""
     nominal: VehicleParams = field(default_factory=VehicleParams)
     """What the controllers believe the vehicle is."""
     position: PositionCtrlParams = field(default_factory=PositionCtrlParams)
     attitude: AttitudeCtrlParams = field(default_factory=AttitudeCtrlParams)
     se3: Se3Gains = field(default_factory=Se3Gains)
     """Gains of ``type: se3``."""
+    integral: IntegralVariant = field(default_factory=IntegralVariant)
+    """What ``type: adaptive_integral`` sets in ``position.adaptive`` and ``attitude.adaptive``."""
 
     def validate(self) -> None:
         if self.position.ground_idle and not self.attitude.idle_at_zero_thrust:
@@ -110,9 +131,15 @@ class ControllerParams(Params):
         return "se3" if self.type == "se3" else "paper"
 
     def effective(self) -> ControllerParams:
-        """With ``type: pd`` (or ``se3``, which has none) the adaptive terms of both loops switched off."""
+        """The loops as the nodes run them: with ``type: pd`` (or ``se3``, which has none) the adaptive
+        terms of both loops switched off; with ``adaptive_integral`` the settings of ``integral`` in them."""
         if self.type == "adaptive":
             return self
+        if self.type == "adaptive_integral":
+            v = self.integral
+            pos = dataclasses.replace(self.position, adaptive=v.position.apply(self.position.adaptive))
+            att = dataclasses.replace(self.attitude, adaptive=v.attitude.apply(self.attitude.adaptive))
+            return dataclasses.replace(self, position=pos, attitude=att)
         pos = dataclasses.replace(
             self.position, adaptive=dataclasses.replace(self.position.adaptive, enabled=False)
         )

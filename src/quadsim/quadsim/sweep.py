@@ -86,6 +86,12 @@ METRIC_KEYS = (
     "rmse_y",
     "rmse_z",
     "rmse_after",
+    "rmse_after_x",
+    "rmse_after_y",
+    "rmse_after_z",
+    "steady_error_x",
+    "steady_error_y",
+    "steady_error_z",
     "max_error",
     "max_error_after",
     "attitude_rmse_roll",
@@ -94,6 +100,8 @@ METRIC_KEYS = (
     "peak_tilt",
     "peak_thrust",
     "saturation_fraction",
+    "saturation_after",
+    "rotor_hf_power",
     "tilt_clamp_fraction",
     "pos_estimate_x",
     "pos_estimate_y",
@@ -113,6 +121,9 @@ SUMMARY_METRICS = (
     "peak_tilt",
     "peak_thrust",
     "saturation_fraction",
+    "saturation_after",
+    "rotor_hf_power",
+    "steady_error_z",
     "end_time",
 )
 """Metrics given summary statistics and a distribution figure."""
@@ -380,13 +391,17 @@ def run_metrics(result: FlightResult, transient: float | None = None, fail_dista
     """The table row of one flight (position-loop samples; e = reference - true position).
 
     ``rmse*``/``max_error*`` in m (``rmse`` = sqrt(mean |e|^2), ``max_error`` = max |e|; ``_after``:
-    samples at or after the transient), ``attitude_rmse_*`` rad (setpoint - true, yaw wrapped),
-    ``peak_tilt`` rad, ``peak_thrust`` N, ``saturation_fraction`` of inner-loop updates with the
-    mixer saturated, ``tilt_clamp_fraction`` of outer-loop updates clamped, the final adaptive
-    estimates, ``end_time`` s, ``completed`` (flew its whole duration) and ``failed`` (not
+    samples at or after the transient; ``rmse_after_x`` etc. per axis), ``steady_error_*`` m (the
+    mean of e per axis after the transient: the steady offset), ``attitude_rmse_*`` rad (setpoint -
+    true, yaw wrapped), ``peak_tilt`` rad, ``peak_thrust`` N, ``saturation_fraction`` of inner-loop
+    updates with the mixer saturated (``saturation_after``: of those after the transient),
+    ``rotor_hf_power`` (rad/s)^2 (the true rotor speeds' mean power above 20 Hz after the transient,
+    :mod:`quadsim.highband`), ``tilt_clamp_fraction`` of outer-loop updates clamped, the final
+    adaptive estimates, ``end_time`` s, ``completed`` (flew its whole duration) and ``failed`` (not
     completed, or ``max_error_after`` > ``fail_distance`` m).
     """
     from quad_dynamics.core import Status
+    from quadsim.highband import window_power
     from quadsim.summary import summarize
 
     s = summarize(result)
@@ -394,16 +409,26 @@ def run_metrics(result: FlightResult, transient: float | None = None, fail_dista
     tr = default_transient(result.scenario.duration) if transient is None else transient
     nan = math.nan
     rmse = rmse_after = max_err = max_after = nan
+    axes_after = steady = (nan, nan, nan)
+    sat_after = hf = nan
     if log.t:
         t = np.asarray(log.t)
         e = np.asarray(log.reference) - np.asarray(log.position)
         n2 = np.einsum("ij,ij->i", e, e)
         rmse = float(np.sqrt(np.mean(n2)))
         max_err = float(np.sqrt(np.max(n2)))
-        after = n2[t >= tr - 1e-12]
+        late = t >= tr - 1e-12
+        after = n2[late]
         if after.size:
             rmse_after = float(np.sqrt(np.mean(after)))
             max_after = float(np.sqrt(np.max(after)))
+            axes_after = tuple(float(v) for v in np.sqrt(np.mean(e[late] ** 2, axis=0)))
+            steady = tuple(float(v) for v in np.mean(e[late], axis=0))
+            i0 = int(np.argmax(late))
+            if len(log.updates) == len(log.t):
+                n_after = log.attitude_updates - log.updates[i0]
+                sat_after = (log.mixer_saturations - log.saturated[i0]) / n_after if n_after else nan
+            hf = window_power(log.t, log.rotor_hf, result.scenario.dt, tr)
     completed = result.status is Status.COMPLETED
     failed = (not completed) or not (max_after <= fail_distance)
     n_pos = len(log.t)
@@ -417,6 +442,12 @@ def run_metrics(result: FlightResult, transient: float | None = None, fail_dista
         "rmse_y": s.position_rmse[1],
         "rmse_z": s.position_rmse[2],
         "rmse_after": rmse_after,
+        "rmse_after_x": axes_after[0],
+        "rmse_after_y": axes_after[1],
+        "rmse_after_z": axes_after[2],
+        "steady_error_x": steady[0],
+        "steady_error_y": steady[1],
+        "steady_error_z": steady[2],
         "max_error": max_err,
         "max_error_after": max_after,
         "attitude_rmse_roll": s.attitude_rmse[0],
@@ -425,6 +456,8 @@ def run_metrics(result: FlightResult, transient: float | None = None, fail_dista
         "peak_tilt": s.peak_tilt,
         "peak_thrust": s.peak_thrust,
         "saturation_fraction": s.mixer_saturations / s.attitude_updates if s.attitude_updates else nan,
+        "saturation_after": sat_after,
+        "rotor_hf_power": hf,
         "tilt_clamp_fraction": s.tilt_clamps / n_pos if n_pos else nan,
     }
     for prefix, est in (("pos_estimate", s.position_estimate), ("att_estimate", s.attitude_estimate)):
