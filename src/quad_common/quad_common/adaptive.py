@@ -88,9 +88,9 @@ class AdaptiveParams(Params):
     """Lower projection bound."""
     maximum: Vec3 = (35.0, 35.0, 35.0)
     """Upper projection bound."""
-    integral_gain: float = 0.0
-    """gamma_I of the integral term ``d d_hat / dt = gamma_I S`` added to the robust term (units of the
-    estimate per unit of S per s); 0: none, as printed."""
+    integral_gain: Vec3 = (0.0, 0.0, 0.0)
+    """gamma_I per axis of the integral term ``d d_hat / dt = gamma_I S`` added to the robust term
+    (units of the estimate per unit of S per s); 0: none, as printed."""
     integral_limit: Vec3 = (0.0, 0.0, 0.0)
     """d_hat is projected onto [-integral_limit, integral_limit] per axis (units of the estimate;
     0 switches the term off on that axis)."""
@@ -101,7 +101,7 @@ class AdaptiveParams(Params):
     ``super_twisting``: theta_hat sign(S) min(1, |S|/eps)^(1/2), d_hat driven by gamma_I sign(S)."""
 
     def validate(self) -> None:
-        for name in ("initial", "minimum", "maximum", "integral_limit"):
+        for name in ("initial", "minimum", "maximum", "integral_gain", "integral_limit"):
             check_len(self, name, 3)
         check_positive(self, "lyapunov_weight")
         check_nonneg(self, "gamma", "boundary_layer", "minimum", "integral_gain", "integral_limit")
@@ -121,14 +121,15 @@ class IntegralTerms(Params):
 
     boundary_layer: float = 0.01
     """eps of sat(S/eps), units of S."""
-    integral_gain: float = 1000.0
-    """gamma_I of ``d d_hat / dt = gamma_I S``."""
+    integral_gain: Vec3 = (1000.0, 1000.0, 1000.0)
+    """gamma_I per axis of ``d d_hat / dt = gamma_I S``."""
     integral_limit: Vec3 = (15.0, 15.0, 40.0)
     """Projection bound of d_hat per axis, units of the estimate."""
     dead_zone: bool = True
     """theta_hat adapts only outside the layer."""
 
     def validate(self) -> None:
+        check_len(self, "integral_gain", 3)
         check_len(self, "integral_limit", 3)
         check_nonneg(self, "boundary_layer", "integral_gain", "integral_limit")
 
@@ -147,7 +148,7 @@ class AdaptiveBound:
     """State and law of one loop's robust adaptive term (plain floats)."""
 
     __slots__ = (
-        "_dz", "_eps", "_gamma", "_gi", "_hi", "_il", "_lo", "_scalar", "_sgn", "_st",
+        "_dz", "_eps", "_gamma", "_gi", "_hi", "_il", "_integral_on", "_lo", "_scalar", "_sgn", "_st",
         "estimate", "integral", "on", "p12", "p22", "params",
     )  # fmt: skip
 
@@ -164,7 +165,11 @@ class AdaptiveBound:
         self._sgn = 1.0 if params.robust_sign == "stabilising" else -1.0
         self.integral: Vec3 = (0.0, 0.0, 0.0)
         """d_hat, the integral term (units of the estimate)."""
-        self._gi = params.integral_gain if params.enabled and any(params.integral_limit) else 0.0
+        on = params.enabled and any(
+            g > 0.0 and lim > 0.0 for g, lim in zip(params.integral_gain, params.integral_limit, strict=True)
+        )
+        self._gi = params.integral_gain if on else (0.0, 0.0, 0.0)
+        self._integral_on = on
         self._il = params.integral_limit
         self._dz = params.dead_zone
         self._st = params.robust_term == "super_twisting"
@@ -196,7 +201,7 @@ class AdaptiveBound:
             w0 = 1.0 if s0 > 0.0 else (-1.0 if s0 < 0.0 else 0.0)
             w1 = 1.0 if s1 > 0.0 else (-1.0 if s1 < 0.0 else 0.0)
             w2 = 1.0 if s2 > 0.0 else (-1.0 if s2 < 0.0 else 0.0)
-        if self._gi > 0.0:
+        if self._integral_on:
             d0, d1, d2 = self.integral
             return (sgn * th0 * w0 + d0, sgn * th1 * w1 + d1, sgn * th2 * w2 + d2)
         return (sgn * th0 * w0, sgn * th1 * w1, sgn * th2 * w2)
@@ -212,7 +217,7 @@ class AdaptiveBound:
         a0 = -s0 if s0 < 0.0 else s0 + 0.0
         a1 = -s1 if s1 < 0.0 else s1 + 0.0
         a2 = -s2 if s2 < 0.0 else s2 + 0.0
-        if self._gi > 0.0:
+        if self._integral_on:
             self._integrate(s, dt)
         if self._dz:  # the part of |S| inside the layer does not drive the estimate
             eps = self._eps
@@ -234,12 +239,11 @@ class AdaptiveBound:
         )
 
     def _integrate(self, s: Vec3, dt: float) -> None:
-        g = self._gi * dt
         out = []
-        for d, v, lim in zip(self.integral, s, self._il, strict=True):
+        for d, v, gi, lim in zip(self.integral, s, self._gi, self._il, strict=True):
             if self._st:
                 v = 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
-            d = d + g * v
+            d = d + gi * dt * v
             out.append(-lim if d < -lim else (lim if d > lim else d))
         self.integral = (out[0], out[1], out[2])
 
@@ -254,7 +258,7 @@ class AdaptiveBound:
             return
         lo, hi = self._lo, self._hi
         self.estimate = tuple(min(max(e, lo[i]), hi[i]) for i, e in enumerate(estimate))  # type: ignore[assignment]
-        if self._gi > 0.0:
+        if self._integral_on:
             il = self._il
             self.integral = tuple(min(max(d, -il[i]), il[i]) for i, d in enumerate(integral))  # type: ignore[assignment]
 

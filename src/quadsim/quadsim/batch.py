@@ -215,7 +215,8 @@ def _layer(eps: float) -> str:
 
 
 def _integral(a: AdaptiveParams) -> str:
-    return "on" if a.enabled and a.integral_gain > 0.0 and any(a.integral_limit) else "off"
+    on = any(g > 0.0 and lim > 0.0 for g, lim in zip(a.integral_gain, a.integral_limit, strict=True))
+    return "on" if a.enabled and on else "off"
 
 
 def structure(scenario: Scenario) -> Hashable:
@@ -374,9 +375,9 @@ class _Adaptive:
         self.hi = _cols([b._hi for b in bounds])
         self.sgn = _col([b._sgn for b in bounds])
         self.estimate = _cols([b.estimate for b in bounds])
-        self.integral_on = b0._gi > 0.0
+        self.integral_on = b0._integral_on
         self.dead_zone = b0._dz
-        self.gidt = _col([b._gi * dt for b, dt in zip(bounds, dts, strict=True)])
+        self.gidt = _cols([tuple(g * dt for g in b._gi) for b, dt in zip(bounds, dts, strict=True)])
         self.il = _cols([b._il for b in bounds])
         self.integral = _cols([b.integral for b in bounds])
 

@@ -10,7 +10,7 @@
     quadsim play BAG [--rate R] [--topics T ...] [--start S] [--duration D] [--loop] [--clock]
                      [--domain-id N] [--remap FROM:=TO ...]
     quadsim replay-check BAG [--nodes position,attitude] [--set KEY=VALUE ...] [--tolerance X]
-    quadsim sweep SCENARIO --runs N [--vary KEY=DIST ...] [--workers W] [--address ADDR]
+    quadsim sweep (SCENARIO --runs N | --spec FILE) [--vary KEY=DIST ...] [--workers W] [--address ADDR]
                            [--out DIR] [--overwrite] [--transient S] [--fail-distance M]
                            [...the scenario options]
     quadsim rerun SWEEP_DIR INDEX [--mode processes|single|direct] [--bag PATH] [--overwrite]
@@ -101,8 +101,16 @@ def _parser() -> argparse.ArgumentParser:
     rc.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="change the scenario")
     rc.add_argument("--tolerance", type=float, default=0.0, help="largest accepted |difference| (default 0)")
     sw = sub.add_parser("sweep", help="Monte Carlo: fly N samples of a scenario's uncertainty set (ROS-free)")
-    _scenario_args(sw)
-    sw.add_argument("--runs", type=int, required=True, metavar="N", help="number of runs")
+    _scenario_args(sw, optional=True)
+    sw.add_argument(
+        "--spec",
+        metavar="FILE",
+        help="sweep spec file (YAML: scenario, runs, vary, grid, set, ...; quadsim.sweep); the options "
+        "given here override it (--set and --vary add to it)",
+    )
+    sw.add_argument(
+        "--runs", type=int, metavar="N", help="number of runs (per grid point with a spec's grid)"
+    )
     sw.add_argument(
         "--vary",
         action="append",
@@ -111,7 +119,7 @@ def _parser() -> argparse.ArgumentParser:
         help="sample KEY (dotted, [i] for list entries) from uniform(lo,hi), normal(mean,std) or "
         "choice(a,b,...); KEY*=DIST scales and KEY+=DIST offsets the scenario's value",
     )
-    sw.add_argument("--sample-seed", type=int, default=0, metavar="N", help="seed of the sampler (default 0)")
+    sw.add_argument("--sample-seed", type=int, metavar="N", help="seed of the sampler (default 0)")
     sw.add_argument("--workers", type=int, metavar="W", help="local worker processes (default: the CPUs)")
     sw.add_argument("--address", metavar="ADDR", help="Dask distributed scheduler, e.g. tcp://host:8786")
     sw.add_argument("--out", metavar="DIR", help="output directory (default: out/sweep-SCENARIO)")
@@ -122,9 +130,8 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument(
         "--fail-distance",
         type=float,
-        default=1.0,
         metavar="M",
-        help="failure: |e| above M m after the transient",
+        help="failure: |e| above M m after the transient (default 1)",
     )
     sw.add_argument("--no-figures", action="store_true", help="table and statistics only")
     sw.add_argument("--quiet", action="store_true", help="no progress line")
@@ -144,8 +151,12 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _scenario_args(r: argparse.ArgumentParser) -> None:
-    r.add_argument("scenario", help="shipped scenario name or path to a YAML file")
+def _scenario_args(r: argparse.ArgumentParser, optional: bool = False) -> None:
+    helptext = "shipped scenario name or path to a YAML file"
+    if optional:
+        r.add_argument("scenario", nargs="?", help=helptext + " (or --spec)")
+    else:
+        r.add_argument("scenario", help=helptext)
     r.add_argument("--duration", type=float, metavar="S", help="simulated seconds (overrides the scenario)")
     r.add_argument("--seed", type=int, metavar="N", help="random seed (overrides the scenario)")
     r.add_argument(
@@ -324,20 +335,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     import dataclasses
     import shutil
 
-    from quadsim.sweep import SweepError, SweepPlan, cpu_workers, parse_vary, run_sweep, write_sweep
+    from quadsim.sweep import SweepError, cpu_workers, run_sweep, write_sweep
 
     try:
-        plan = SweepPlan(
-            scenario=args.scenario,
-            runs=args.runs,
-            varies=tuple(parse_vary(v) for v in args.vary),
-            overrides=tuple(args.set),
-            controller=args.controller,
-            duration=args.duration,
-            seed=args.sample_seed,
-            transient=args.transient,
-            fail_distance=args.fail_distance,
-        )
+        plan = _sweep_plan(args)
         if args.seed is not None:
             plan = dataclasses.replace(plan, overrides=(*plan.overrides, f"seed={args.seed}"))
         base, _, _ = plan.base()
@@ -373,6 +374,41 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _sweep_plan(args: argparse.Namespace):  # -> quadsim.sweep.SweepPlan
+    """The plan of ``quadsim sweep``: the spec file's, with the options given on top, or the options'."""
+    import dataclasses
+
+    from quadsim.sweep import SweepError, SweepPlan, load_spec, parse_vary
+
+    varies = tuple(parse_vary(v) for v in args.vary)
+    if args.spec is None:
+        if args.scenario is None or args.runs is None:
+            raise SweepError("quadsim sweep: needs SCENARIO and --runs N, or --spec FILE")
+        return SweepPlan(
+            scenario=args.scenario,
+            runs=args.runs,
+            varies=varies,
+            overrides=tuple(args.set),
+            controller=args.controller,
+            duration=args.duration,
+            seed=args.sample_seed if args.sample_seed is not None else 0,
+            transient=args.transient,
+            fail_distance=args.fail_distance if args.fail_distance is not None else 1.0,
+        )
+    plan = load_spec(args.spec)
+    given = {
+        "scenario": args.scenario,
+        "runs": args.runs,
+        "controller": args.controller,
+        "duration": args.duration,
+        "seed": args.sample_seed,
+        "transient": args.transient,
+        "fail_distance": args.fail_distance,
+    }
+    plan = dataclasses.replace(plan, **{k: v for k, v in given.items() if v is not None})
+    return dataclasses.replace(plan, varies=plan.varies + varies, overrides=plan.overrides + tuple(args.set))
+
+
 def _format_sweep(summary_path: Path) -> str:
     import json
 
@@ -383,6 +419,7 @@ def _format_sweep(summary_path: Path) -> str:
         f"{s['wall_time_s']:.2f} s on {s['engine']} ({s['runs_per_second']:.1f} runs/s, "
         f"{s['vehicle_steps_per_second']:.3g} vehicle-steps/s)",
         f"varied: {', '.join(s['varies']) or 'nothing'}; seeds: {s['seeds']}",
+        *(f"grid: {', '.join(g['keys'])} in {g['values']}" for g in s.get("grid", [])),
         f"failed {s['failed']} of {s['runs']} = {fr['rate']:.1%} (95 % CI {fr['low']:.1%}-{fr['high']:.1%}); "
         f"{s['failure_criterion']}",
         f"{'metric':22}{'mean':>10}{'p5':>10}{'p50':>10}{'p95':>10}{'max':>10}",
@@ -401,8 +438,8 @@ def _cmd_rerun(args: argparse.Namespace) -> int:
 
     try:
         plan, samples, table = load_sweep(args.sweep)
-        if not 0 <= args.index < plan.runs:
-            raise SweepError(f"INDEX: must lie in 0..{plan.runs - 1}, got {args.index}")
+        if not 0 <= args.index < plan.total:
+            raise SweepError(f"INDEX: must lie in 0..{plan.total - 1}, got {args.index}")
         scenario = plan.scenarios(samples)[args.index]
     except (SweepError, ScenarioError) as exc:
         print(f"quadsim: {exc}", file=sys.stderr)

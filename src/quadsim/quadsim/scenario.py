@@ -93,7 +93,10 @@ class IntegralVariant(Params):
     """The position loop's (units of S: m/s-weighted, estimate m/s^2)."""
     attitude: IntegralTerms = field(
         default_factory=lambda: IntegralTerms(
-            boundary_layer=0.02, integral_gain=0.0, integral_limit=(0.0, 0.0, 0.0), dead_zone=False
+            boundary_layer=0.02,
+            integral_gain=(0.0, 0.0, 0.0),
+            integral_limit=(0.0, 0.0, 0.0),
+            dead_zone=False,
         )
     )
     """The attitude loop's (estimate rad/s^2)."""

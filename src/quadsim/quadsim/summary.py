@@ -125,12 +125,14 @@ def result_from_bag(path: str | Path, scenario: Scenario, status: Status, wall_t
     Tracking samples are taken at the position-loop stamps (as the direct loop logs them).
     Mixer saturations are recounted by mixing each recorded ``wrench_cmd`` again with the
     controller's nominal model (the mixer is a pure function); tilt-clamp activations are the
-    attitude setpoints whose tilt ``acos(cos phi_d cos theta_d)`` is at ``max_tilt``.
+    attitude setpoints whose tilt ``acos(cos phi_d cos theta_d)`` is at ``max_tilt``; the rotor
+    speeds' high-band energy is filtered again from ``ground_truth/rotor_speeds`` (quadsim.highband).
     """
     from quad_common.frames import euler_from_quat
     from quad_common.mixer import Mixer
     from quadsim.bag import BagReader
     from quadsim.graph import graph_config
+    from quadsim.highband import BLOCK, HighBand
 
     g = graph_config(scenario)
     ns = "/quad"
@@ -144,12 +146,15 @@ def result_from_bag(path: str | Path, scenario: Scenario, status: Status, wall_t
             ("pos_adapt", "position_ctrl/adaptation"),
             ("att_adapt", "attitude_ctrl/adaptation"),
             ("wrench_cmd", "wrench_cmd"),
+            ("gt_rotors", "ground_truth/rotor_speeds"),
         )
     }
     key_of = {v: k for k, v in names.items()}
     mixer = Mixer(g.attitude.nominal, g.attitude.controller.mixer_limits)
     max_tilt = g.position.controller.max_tilt
     truth: dict[int, tuple] = {}
+    rotors: dict[int, tuple] = {}
+    saturated: dict[int, bool] = {}
     per_stamp: dict[int, dict[str, object]] = {}
     log = FlightLog()
     last_clock = -1
@@ -165,18 +170,26 @@ def result_from_bag(path: str | Path, scenario: Scenario, status: Status, wall_t
                 truth[stamp] = ((p.x, p.y, p.z), euler_from_quat((o.w, o.x, o.y, o.z)))
             elif key == "wrench_cmd":
                 f, t = msg.wrench.force, msg.wrench.torque
-                log.attitude_updates += 1
-                if mixer.mix(f.z, t.x, t.y, t.z).saturated:
-                    log.mixer_saturations += 1
+                saturated[stamp] = mixer.mix(f.z, t.x, t.y, t.z).saturated
+            elif key == "gt_rotors":
+                rotors[stamp] = tuple(msg.velocity)
             elif key == "att_adapt":
                 v = msg.vector
                 log.att_estimate = (v.x, v.y, v.z)
             else:
                 per_stamp.setdefault(stamp, {})[key] = msg
+    hb = HighBand(scenario.dt)
+    updates = sorted(saturated)
+    u = 0  # inner-loop updates before the current stamp
     for stamp in sorted(per_stamp):
         item = per_stamp[stamp]
         if stamp not in truth or not {"reference", "attitude_sp", "thrust_sp"} <= item.keys():
             continue
+        while u < len(updates) and updates[u] < stamp:
+            log.mixer_saturations += saturated[updates[u]]
+            u += 1
+        log.saturated.append(log.mixer_saturations)
+        log.updates.append(u)
         ref = item["reference"].points[0].transforms[0].translation
         sp = item["attitude_sp"].vector
         log.t.append(stamp * 1e-9)
@@ -190,6 +203,17 @@ def result_from_bag(path: str | Path, scenario: Scenario, status: Status, wall_t
         if "pos_adapt" in item:
             v = item["pos_adapt"].vector
             log.pos_estimate = (v.x, v.y, v.z)
+    log.mixer_saturations = sum(saturated.values())
+    log.attitude_updates = len(saturated)
+    marks = set(round(t / scenario.dt) for t in log.t)
+    for n, stamp in enumerate(sorted(rotors)):
+        hb.buf.extend(rotors[stamp])
+        if round(stamp * 1e-9 / scenario.dt) in marks:
+            hb.mark()
+        if n % BLOCK == BLOCK - 1:
+            hb.flush()
+    hb.flush()
+    log.rotor_hf = hb.energy if len(hb.energy) == len(log.t) else []
     # The plant's last step: its ground truth is published every step (/clock only at a decimation).
     last_step = max(truth) if truth else last_clock
     steps = (last_step // round(scenario.dt * 1e9)) + 1 if last_step >= 0 else 0

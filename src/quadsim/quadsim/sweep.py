@@ -9,10 +9,19 @@ A sweep is a scenario, a number of runs and a list of *vary* specifications, eac
   On a vector key (``plant.vehicle.inertia``) every component gets its own independent draw.
 * ``DIST``: ``uniform(lo, hi)``, ``normal(mean, std)`` or ``choice(a, b, ...)`` (any YAML values).
 
+A *grid* (``GridAxis``: one or more keys set together to each of a list of values) makes a study:
+the runs fly the cartesian product of the axes (the last axis varying fastest), ``runs`` samples
+of the *vary* specifications at each point. A sweep can be written down as a *spec file*
+(:func:`load_spec`, ``quadsim sweep --spec FILE``): YAML with ``scenario`` and optionally
+``runs`` (per grid point, default 1), ``vary`` (list of ``KEY OP DIST``), ``grid`` (list of
+``{keys: [KEY, ...], values: [V, ...]}``), ``set`` (list of ``KEY=VALUE``), ``controller``,
+``duration``, ``seed`` (the sampler's), ``transient`` and ``fail_distance``.
+
 Sampling is reproducible and stable: specification ``j`` draws from
 ``numpy.random.default_rng([seed, j])``, so adding a specification never changes the samples
 of the others. Unless ``seed`` itself is varied, run ``i`` flies with scenario seed
-``base seed + i`` (so noise and turbulence differ between runs). Every sampled scenario is
+``base seed + i % runs`` (so noise and turbulence differ between the samples of a point and are
+the same at every grid point; without a grid, ``base seed + i``). Every sampled scenario is
 built and validated before anything flies; a sample outside a key's range is an error naming
 the run, the key and the distribution (truncate the distribution instead).
 
@@ -51,16 +60,25 @@ import yaml
 from quad_common.params import to_mapping
 from quadsim.analysis import default_transient
 from quadsim.flight import FlightResult, fly
-from quadsim.scenario import Scenario, ScenarioError, apply_overrides, load_raw, scenario_from_mapping
+from quadsim.scenario import (
+    Scenario,
+    ScenarioError,
+    apply_overrides,
+    load_raw,
+    scenario_from_mapping,
+    shipped_scenarios,
+)
 
 __all__ = [
     "Distribution",
+    "GridAxis",
     "Op",
     "SweepError",
     "SweepPlan",
     "SweepResult",
     "Vary",
     "failure_rate",
+    "load_spec",
     "load_sweep",
     "parse_vary",
     "run_metrics",
@@ -224,6 +242,38 @@ def parse_vary(text: str) -> Vary:
     return Vary(key, op, distribution)
 
 
+@dataclass(frozen=True)
+class GridAxis:
+    """One axis of a study grid: ``keys`` (dotted scenario keys) all set to each of ``values``."""
+
+    keys: tuple[str, ...]
+    values: tuple[Any, ...]
+
+    def __post_init__(self) -> None:
+        if not self.keys:
+            raise SweepError("grid axis: needs at least one key")
+        if not self.values:
+            raise SweepError(f"grid axis {', '.join(self.keys)}: needs at least one value")
+        for key in self.keys:
+            _path_tokens(key)
+
+    def to_json(self) -> dict[str, Any]:
+        return {"keys": list(self.keys), "values": list(self.values)}
+
+    @staticmethod
+    def from_json(d: Any) -> GridAxis:
+        if not isinstance(d, Mapping) or set(d) != {"keys", "values"}:
+            raise SweepError(f"grid axis {d!r}: must be a mapping with exactly keys and values")
+        keys, values = d["keys"], d["values"]
+        if isinstance(keys, str):
+            keys = [keys]
+        if not isinstance(keys, list) or not all(isinstance(k, str) for k in keys):
+            raise SweepError(f"grid axis {d!r}: keys must be a list of dotted keys")
+        if not isinstance(values, list):
+            raise SweepError(f"grid axis {d!r}: values must be a list")
+        return GridAxis(tuple(keys), tuple(values))
+
+
 # --------------------------------------------------------------------------------------------
 # Dotted keys with list indices on plain mappings
 # --------------------------------------------------------------------------------------------
@@ -286,16 +336,39 @@ class SweepPlan:
     """Start transient excluded from the ``*_after`` metrics, s (default: analysis' rule)."""
     fail_distance: float = 1.0
     """Largest position error after the transient before a run counts as failed, m."""
+    grid: tuple[GridAxis, ...] = ()
+    """Study axes: ``runs`` runs fly at every point of their cartesian product."""
 
     def __post_init__(self) -> None:
         if not 1 <= self.runs <= 10_000_000:
             raise SweepError(f"--runs: must lie in 1..10000000, got {self.runs}")
+        if not self.total <= 10_000_000:
+            raise SweepError(f"{self.total} runs (runs x grid points): must be at most 10000000")
         if self.seed < 0:
             raise SweepError(f"--seed: must be >= 0, got {self.seed}")
         if not (self.fail_distance > 0 and math.isfinite(self.fail_distance)):
             raise SweepError(f"--fail-distance: must be a finite number > 0 m, got {self.fail_distance}")
         if self.transient is not None and not (self.transient >= 0 and math.isfinite(self.transient)):
             raise SweepError(f"--transient: must be a finite number >= 0 s, got {self.transient}")
+
+    @property
+    def points(self) -> int:
+        """Grid points (1 without a grid)."""
+        return math.prod(len(a.values) for a in self.grid)
+
+    @property
+    def total(self) -> int:
+        """Runs flown: ``runs`` at every grid point."""
+        return self.runs * self.points
+
+    def grid_values(self, point: int) -> dict[str, Any]:
+        """The value of every grid key at grid point ``point`` (the last axis varies fastest)."""
+        out: dict[str, Any] = {}
+        for axis in reversed(self.grid):
+            point, i = divmod(point, len(axis.values))
+            for key in axis.keys:
+                out[key] = copy.deepcopy(axis.values[i])
+        return {k: out[k] for a in self.grid for k in a.keys}
 
     def base(self) -> tuple[Scenario, dict[str, Any], str]:
         """The scenario before sampling, its complete mapping and its source."""
@@ -309,7 +382,14 @@ class SweepPlan:
     def samples(self) -> list[dict[str, Any]]:
         """Per run, the final value of every varied key (plain YAML values), in spec order."""
         _, mapping, _ = self.base()
-        out: list[dict[str, Any]] = [{} for _ in range(self.runs)]
+        total = self.total
+        out: list[dict[str, Any]] = [{} for _ in range(total)]
+        for axis in self.grid:
+            for key in axis.keys:
+                _get(mapping, key)  # exists
+        if self.grid:
+            for i in range(total):
+                out[i].update(self.grid_values(i // self.runs))
         for j, v in enumerate(self.varies):
             base = _get(mapping, v.key)
             vector = isinstance(base, list)
@@ -318,9 +398,9 @@ class SweepPlan:
             if not vector and v.op is not Op.SET and not _is_number(base):
                 raise SweepError(f"--vary {v}: {v.key} is {base!r}, not a number")
             per_component = vector and v.dist.kind != "choice"
-            size = (self.runs, len(base)) if per_component else (self.runs,)
+            size = (total, len(base)) if per_component else (total,)
             draws = v.dist.sample(np.random.default_rng([self.seed, j]), size)
-            for i in range(self.runs):
+            for i in range(total):
                 d = draws[i]
                 if per_component:
                     value = [_apply(v.op, b, float(x)) for b, x in zip(base, d, strict=True)]
@@ -331,8 +411,8 @@ class SweepPlan:
                 out[i][v.key] = value
         if not any(v.key == "seed" for v in self.varies):
             base_seed = int(mapping["seed"])
-            for i in range(self.runs):
-                out[i]["seed"] = base_seed + i
+            for i in range(total):
+                out[i]["seed"] = base_seed + i % self.runs
         return out
 
     def scenarios(self, samples: list[dict[str, Any]] | None = None) -> list[Scenario]:
@@ -358,6 +438,7 @@ class SweepPlan:
         d = dataclasses.asdict(self)
         d["varies"] = [str(v) for v in self.varies]
         d["overrides"] = list(self.overrides)
+        d["grid"] = [a.to_json() for a in self.grid]
         return d
 
     @staticmethod
@@ -365,6 +446,7 @@ class SweepPlan:
         d = dict(d)
         d["varies"] = tuple(parse_vary(v) for v in d.get("varies", ()))
         d["overrides"] = tuple(d.get("overrides", ()))
+        d["grid"] = tuple(GridAxis.from_json(a) for a in d.get("grid", ()))
         return SweepPlan(**d)
 
 
@@ -581,8 +663,8 @@ def run_sweep(
     samples = plan.samples()
     if scenarios is None:
         scenarios = plan.scenarios(samples)
-    elif len(scenarios) != plan.runs:
-        raise SweepError(f"{len(scenarios)} scenarios given for {plan.runs} runs")
+    elif len(scenarios) != plan.total:
+        raise SweepError(f"{len(scenarios)} scenarios given for {plan.total} runs")
     tasks, reasons = plan_tasks(scenarios, workers, max_batch, plan.transient, plan.fail_distance, min_batch)
     rows: list[dict | None] = [None] * len(scenarios)
     done = 0
@@ -729,6 +811,7 @@ def write_sweep(result: SweepResult, out: Path, *, figures: bool = True) -> dict
         "controller": base.controller.type,
         "runs": n,
         "varies": [str(v) for v in plan.varies],
+        "grid": [a.to_json() for a in plan.grid],
         "seeds": "varied" if any(v.key == "seed" for v in plan.varies) else "base seed + run index",
         "failure_criterion": failure_criterion(plan, base.duration),
         "failed": failed,
@@ -791,8 +874,8 @@ def load_sweep(directory: str | Path) -> tuple[SweepPlan, list[dict[str, Any]], 
         samples = list(data["samples"])
     except (KeyError, TypeError) as exc:
         raise SweepError(f"{d / 'sweep.json'}: malformed: {exc}") from None
-    if len(samples) != plan.runs or len(table) != plan.runs:
-        raise SweepError(f"{d}: {plan.runs} runs planned, {len(samples)} samples, {len(table)} table rows")
+    if len(samples) != plan.total or len(table) != plan.total:
+        raise SweepError(f"{d}: {plan.total} runs planned, {len(samples)} samples, {len(table)} table rows")
     return plan, samples, table
 
 
@@ -806,7 +889,10 @@ def compare_row(row: Mapping[str, Any], table_row: Mapping[str, str]) -> dict[st
             out[key] = 0.0 if str(a) == b else math.inf
             continue
         fa, fb = float(a), float(b)
-        out[key] = 0.0 if (math.isnan(fa) and math.isnan(fb)) or fa == fb else abs(fa - fb)
+        if math.isnan(fa) or math.isnan(fb):
+            out[key] = 0.0 if math.isnan(fa) and math.isnan(fb) else math.inf  # NaN against a number
+        else:
+            out[key] = 0.0 if fa == fb else abs(fa - fb)
     return out
 
 
@@ -816,3 +902,58 @@ def cpu_workers() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # pragma: no cover - not Linux
         return max(1, os.cpu_count() or 1)
+
+
+_SPEC_KEYS = {
+    "scenario", "runs", "vary", "grid", "set", "controller", "duration", "seed", "transient", "fail_distance",
+}  # fmt: skip
+
+
+def scenario_is_shipped(name: str) -> bool:
+    return name in shipped_scenarios()
+
+
+def load_spec(path: str | Path) -> SweepPlan:
+    """The sweep of a spec file (see the module docstring); SweepError naming the file and key."""
+    p = Path(path)
+    try:
+        data = yaml.safe_load(p.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise SweepError(f"{p}: cannot read the sweep spec: {exc.strerror or exc}") from None
+    except yaml.YAMLError as exc:
+        raise SweepError(f"{p}: not valid YAML: {' '.join(str(exc).split())}") from None
+    if not isinstance(data, Mapping):
+        raise SweepError(f"{p}: a sweep spec must be a mapping")
+    unknown = sorted(set(data) - _SPEC_KEYS)
+    if unknown:
+        raise SweepError(f"{p}: {unknown[0]}: not a sweep spec key ({', '.join(sorted(_SPEC_KEYS))})")
+    if "scenario" not in data or not isinstance(data["scenario"], str):
+        raise SweepError(f"{p}: scenario: required, a shipped scenario name or a path")
+    scenario = data["scenario"]
+    if not scenario_is_shipped(scenario) and not Path(scenario).is_absolute():
+        scenario = str((p.parent / scenario).resolve())
+
+    def strings(key: str) -> tuple[str, ...]:
+        v = data.get(key) or []
+        if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
+            raise SweepError(f"{p}: {key}: must be a list of strings")
+        return tuple(v)
+
+    grid = data.get("grid") or []
+    if not isinstance(grid, list):
+        raise SweepError(f"{p}: grid: must be a list of {{keys, values}}")
+    try:
+        return SweepPlan(
+            scenario=scenario,
+            runs=int(data.get("runs", 1)),
+            varies=tuple(parse_vary(v) for v in strings("vary")),
+            overrides=strings("set"),
+            controller=data.get("controller"),
+            duration=data.get("duration"),
+            seed=int(data.get("seed", 0)),
+            transient=data.get("transient"),
+            fail_distance=float(data.get("fail_distance", 1.0)),
+            grid=tuple(GridAxis.from_json(a) for a in grid),
+        )
+    except (SweepError, TypeError, ValueError) as exc:
+        raise SweepError(f"{p}: {exc}") from None

@@ -26,7 +26,9 @@ from quadsim.summary import summarize
 
 FEASIBLE = "paper-sim-feasible"
 TOL = 1e-9
-_FIELDS = ("t", "position", "reference", "euler", "setpoint", "thrust")
+_FIELDS = ("t", "position", "reference", "euler", "setpoint", "thrust", "saturated", "updates", "rotor_hf")
+PRINTED_START = {"reference.lateral_delay": 0.0, "reference.lateral_rate": 0.0}
+"""The circle opening with the climb, as printed: the vehicles go far within 3 s."""
 
 
 def _assert_same(a: FlightResult, b: FlightResult, exact: bool = False) -> None:
@@ -145,7 +147,7 @@ def test_vehicles_stopping_at_different_steps() -> None:
     """Vehicles that leave their envelope stop there with their own status; the others fly on."""
     rng = np.random.default_rng(3)
     limits = [0.9, None, 1.05, None, 1.2, None, 0.95, 1.3]
-    scs = [_sample(rng, i, 3.0, envelope=d) for i, d in enumerate(limits)]
+    scs = [_sample(rng, i, 3.0, envelope=d, overrides=PRINTED_START) for i, d in enumerate(limits)]
     results = fly_batch(scs)
     stopped = [r.steps for r in results if r.status is Status.FLYAWAY]
     assert len(set(stopped)) >= 3 and all(s < 3000 for s in stopped)
@@ -159,7 +161,10 @@ def test_vehicles_stopping_at_different_steps() -> None:
 def test_one_mixed_batch_equals_each_sample_batched_alone() -> None:
     """No cross-talk: a vehicle's numbers do not depend on its companions (or on their stops)."""
     rng = np.random.default_rng(5)
-    scs = [_sample(rng, i, 1.5, payload=True, envelope=(0.6 if i == 1 else None)) for i in range(4)]
+    scs = [
+        _sample(rng, i, 1.5, payload=True, envelope=(0.6 if i == 1 else None), overrides=PRINTED_START)
+        for i in range(4)
+    ]
     together = fly_batch(scs)
     assert together[1].status is Status.FLYAWAY
     for sc, b in zip(scs, together, strict=True):
@@ -168,6 +173,28 @@ def test_one_mixed_batch_equals_each_sample_batched_alone() -> None:
         for name in _FIELDS:
             assert getattr(alone.log, name) == getattr(b.log, name)
         assert alone.log.pos_estimate == b.log.pos_estimate
+
+
+def test_integral_variant_batches_bit_for_bit_with_stops() -> None:
+    """``adaptive_integral`` (integral term, dead zone) on perturbed vehicles, some of which leave
+    their envelope mid-run (the high-band filter state and the integral are compacted with them):
+    every log, counter and final estimate equals fly's, bit for bit; the integral term acts."""
+    rng = np.random.default_rng(21)
+    limits = [None, 0.9, None, 1.1, None, None]
+    over = {**PRINTED_START, "controller.type": "adaptive_integral"}
+    scs = [_sample(rng, i, 2.5, envelope=d, overrides=over) for i, d in enumerate(limits)]
+    assert all(unsupported(s) is None for s in scs) and len({structure(s) for s in scs}) == 1
+    assert dict(structure(scs[0]))["controller.position.adaptive.integral"] == "on"
+    results = fly_batch(scs)
+    assert any(r.status is Status.FLYAWAY for r in results)
+    for sc, b in zip(scs, results, strict=True):
+        a = fly(sc)
+        _assert_same(a, b, exact=True)
+        assert b.log.rotor_hf[-1] > 0.0
+    plain = fly(
+        dataclasses.replace(scs[0], controller=dataclasses.replace(scs[0].controller, type="adaptive"))
+    )
+    assert plain.log.position != results[0].log.position
 
 
 VARIANTS = {

@@ -14,6 +14,14 @@
 #   rotor authority; the translational wind [2, 2, 2] m/s is kept.
 # - motor lag (20 ms) and rotor-speed limits [100, 950] rad/s on (~2.6x hover thrust), with the
 #   prioritising mixer; starts on the ground.
+# - the horizontal circle starts at t = 2 s (reference.lateral_delay) and opens with c = 1 s^-3 instead
+#   of 5 (reference.lateral_rate; the climb keeps c = 5): the vehicle lifts off in ~1 s, and opened at
+#   once with c = 5 the circle asked for up to 6 m/s^2 of radial acceleration while the vehicle was
+#   still leaving the ground, so rotors and tilt saturated for the first 3 s with every controller and
+#   x overshot to 2.2 m (against a 1 m circle): the saturation figures measured the start, not the
+#   controller. Opened with c = 5 at t = 2 s it still saturated (PD 24 %, adaptive 28 % of the whole
+#   run, x overshooting 1.3 m at 8 s); with c = 1 (peak radial acceleration ~2 m/s^2) the mixer is
+#   saturated in 0.5-0.7 % of the updates after 5 s (PD, adaptive).
 # - adaptation: per-axis bound estimates with projection to [0, 15] (x, y) and [0, 35] (z) m/s^2 and
 #   [0, 2] rad/s^2 (attitude), Gamma 1000 / 100 and a boundary layer eps = 0.02; the printed scalar
 #   estimate with Gamma = 1 grows too slowly to matter in 20 s and chatters (paper-notes). Inside the
@@ -64,6 +72,8 @@ reference:
   rate: 5.0
   height: 1.0
   yaw_final: 1.0
+  lateral_delay: 2.0
+  lateral_rate: 1.0
 sensors:
   measured: {source: truth, velocity_noise_std: 0.0, rate_hz: 1000.0}
 controller:
@@ -84,3 +94,19 @@ controller:
     kd: [50.0, 50.0, 50.0]
     mixer_limits: true
     adaptive: {gamma: 100.0, shape: per_axis, boundary_layer: 0.02, maximum: [2.0, 2.0, 2.0]}
+  # --controller adaptive_integral (not in the paper; docs/paper-departures.md, the study in
+  # studies/boundary-layer.yaml): the position loop's robust term gets the integral term
+  # d_hat' = gamma_I S (projected onto +-integral_limit), theta_hat adapts only outside the layer and the
+  # layer is 0.01. The integral carries the constant part of the uncertainty (29.4 m/s^2 in z from the
+  # mass error, the wind drag), so the layer no longer costs a steady error and theta_hat stays below
+  # its bound. Chosen by measurement (this file's scenario, 5-20 s): eps 0.01 with gamma_I 1000 gives
+  # RMSE 0.044 / 0.049 / 0.024 m and a mean e_z of 1 cm; eps 0.005-0.0075 with gamma_I 1000 or gamma_I
+  # 2000 rang (mixer saturated 12-86 %); eps 0.015-0.03 left 6-9 cm in x, y. Measured and not used:
+  # super-twisting (robust_term: super_twisting) saturated the mixer in 47-97 % of the updates for
+  # every gain tried; a layer set in position units (eps = p12 eps_x, eps_x 2-10 cm) in 49-77 %.
+  # The attitude loop keeps the paper's term (an integral there changed no position RMSE by 1 mm).
+  integral:
+    position: {boundary_layer: 0.01, integral_gain: [1000.0, 1000.0, 1000.0],
+               integral_limit: [15.0, 15.0, 40.0], dead_zone: true}
+    attitude: {boundary_layer: 0.02, integral_gain: [0.0, 0.0, 0.0], integral_limit: [0.0, 0.0, 0.0],
+               dead_zone: false}

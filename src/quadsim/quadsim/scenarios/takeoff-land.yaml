@@ -61,6 +61,17 @@ controller:
     mixer_limits: true
     idle_at_zero_thrust: true
     adaptive: {gamma: 1000.0, shape: per_axis, boundary_layer: 0.01, maximum: [25.0, 25.0, 25.0]}
+  # --controller adaptive_integral (not in the paper; docs/paper-departures.md): the same laws with the
+  # integral term d_hat' = gamma_I S on every axis of the position loop, theta_hat adapting only outside
+  # the layer. gamma_I per axis puts the same integral action on e as in paper-sim-feasible: the lateral
+  # S weights p12 = 0.08 (kp = 6.25) are 4x those of z (0.02), so gamma_I is 100 laterally, 1000 in z
+  # (lateral 1000 saturated the mixer in 82-85 % of the updates in hover-disturbed and payload-step).
+  # The attitude loop keeps the paper's term.
+  integral:
+    position: {boundary_layer: 0.01, integral_gain: [100.0, 100.0, 1000.0], integral_limit: [3.0, 3.0, 10.0],
+               dead_zone: true}
+    attitude: {boundary_layer: 0.01, integral_gain: [0.0, 0.0, 0.0], integral_limit: [0.0, 0.0, 0.0],
+               dead_zone: false}
   # --controller se3: the same closed-loop poles per axis as the paper loop's gains above.
   se3:
     position: {kx: [6.25, 6.25, 25.0], kv: [6.25, 6.25, 25.0]}
