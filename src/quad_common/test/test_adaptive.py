@@ -4,6 +4,7 @@ the scalar shape and the PD-only mode."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -233,3 +234,87 @@ def test_robust_and_update_are_the_loop_form(shape: str, eps: float, sign: str) 
         assert b.estimate == tuple(th)
         assert [math.copysign(1.0, x) for x in b.estimate] == [math.copysign(1.0, x) for x in th]
     assert b.estimate[2] == prm.maximum[2]  # the projection was reached
+
+
+# --------------------------------------------------------------------------------------------
+# Not in the paper: the integral term, the dead zone, the super-twisting form
+# --------------------------------------------------------------------------------------------
+
+
+def simulate_layer(t_end: float = 30.0, dt: float = 1e-3, **opts):
+    """The closed loop of ``simulate`` with a boundary layer eps = 0.02 and the stabilising sign;
+    ``opts`` go to AdaptiveParams. Returns (mean e1 over the last second, bound)."""
+    bound = AdaptiveBound(
+        AdaptiveParams(gamma=1000.0, boundary_layer=0.02, maximum=(35.0,) * 3, **opts), KP, KD
+    )
+    e1, e2 = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
+    n = round(t_end / dt)
+    last = round(1.0 / dt)
+    acc = [0.0, 0.0, 0.0]
+    for k in range(n):
+        s = bound.sliding((e1[0], e1[1], e1[2]), (e2[0], e2[1], e2[2]))
+        r = bound.robust(s)
+        bound.update(s, dt)
+        for i in range(3):
+            de2 = -KP[i] * e1[i] - KD[i] * e2[i] + DIST[i] - r[i]
+            e1[i] += dt * e2[i]
+            e2[i] += dt * de2
+            if k >= n - last:
+                acc[i] += e1[i] / last
+    return acc, bound
+
+
+def test_the_boundary_layer_leaves_its_closed_form_offset() -> None:
+    """Inside the layer theta_hat sat(S/eps) is the gain theta_hat / eps on S; theta_hat grows until
+    its bound (|S| > 0 for ever), so e1 settles at d / (kp + theta_max p12 / eps)."""
+    e1, bound = simulate_layer()
+    assert bound.estimate == (35.0, 35.0, 35.0)
+    p12 = bound.p12[0]
+    np.testing.assert_allclose(e1, [d / (KP[0] + 35.0 * p12 / 0.02) for d in DIST], rtol=1e-3)
+
+
+def test_the_integral_term_removes_the_layers_offset_and_learns_the_disturbance() -> None:
+    """With d_hat' = gamma_I S the constant disturbance is carried by d_hat (-> d per axis) and e1 -> 0
+    whatever the layer; with the dead zone theta_hat stops once |S| stays inside the layer, far
+    below its bound."""
+    e1, bound = simulate_layer(integral_gain=(1000.0,) * 3, integral_limit=(40.0,) * 3, dead_zone=True)
+    assert max(abs(v) for v in e1) < 1e-5  # against 0.16 m without it (the test above)
+    np.testing.assert_allclose(bound.integral, DIST, rtol=1e-4)
+    assert max(bound.estimate) < 5.0
+    # Without the dead zone too: S -> 0 exponentially, so integral |S| dt converges and theta_hat stops
+    # (in flight, with disturbances that vary, |S| does not vanish and theta_hat reaches its bound).
+    e1, bound = simulate_layer(integral_gain=(1000.0,) * 3, integral_limit=(40.0,) * 3)
+    assert max(abs(v) for v in e1) < 1e-5 and max(bound.estimate) < 35.0
+    # The projection of d_hat: bounded at 5, the rest is left to the layer's gain.
+    e1, bound = simulate_layer(integral_gain=(1000.0,) * 3, integral_limit=(5.0,) * 3)
+    assert bound.integral[:2] == (5.0, -5.0) and bound.integral[2] == pytest.approx(3.0, rel=1e-6)
+    assert e1[0] == pytest.approx((DIST[0] - 5.0) / (KP[0] + 35.0 * bound.p12[0] / 0.02), rel=1e-4)
+
+
+def test_integral_dead_zone_and_super_twisting_are_the_written_forms() -> None:
+    prm = AdaptiveParams(
+        gamma=10.0,
+        boundary_layer=0.1,
+        initial=(2.0, 2.0, 2.0),
+        integral_gain=(100.0, 0.0, 50.0),
+        integral_limit=(1.0, 1.0, 0.02),
+        dead_zone=True,
+    )
+    b = AdaptiveBound(prm, KP, KD)
+    assert b.robust((0.05, 0.2, -0.05)) == (1.0, 2.0, -1.0)  # d_hat = 0 at first
+    b.update((0.05, 0.2, -0.05), 0.01)
+    # theta_hat: only the axis outside the layer adapts; d_hat += gamma_I S dt, projected.
+    assert b.estimate == (2.0, 2.0 + 10.0 * 0.01 * 0.2, 2.0)
+    assert b.integral == (100.0 * 0.01 * 0.05, 0.0, -0.02)
+    assert b.robust((0.05, 0.2, -0.05)) == (1.0 + 0.05, 2.02, -1.0 - 0.02)
+    st = AdaptiveBound(dataclasses.replace(prm, robust_term="super_twisting", dead_zone=False), KP, KD)
+    np.testing.assert_allclose(st.robust((0.025, -0.4, 0.0)), (2.0 * 0.5, -2.0, 0.0), rtol=1e-15)
+    st.update((0.025, -0.4, -1e-9), 0.01)  # super-twisting: d_hat driven by gamma_I sign(S)
+    assert st.integral == (100.0 * 0.01, 0.0, -0.02)
+    # Carried over a reconfiguration, projected onto the new interval.
+    again = AdaptiveBound(dataclasses.replace(prm, integral_limit=(0.5, 1.0, 1.0)), KP, KD)
+    again.keep(b.estimate, True, (0.7, 0.0, -0.02))
+    assert again.integral == (0.5, 0.0, -0.02)
+    with pytest.raises(ParameterError) as exc:
+        AdaptiveParams(integral_limit=(1.0, -1.0, 0.0))
+    assert exc.value.key == "integral_limit[1]"

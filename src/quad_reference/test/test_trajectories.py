@@ -82,6 +82,7 @@ def _times(
 CASES = {
     "paper": (PaperParams(), 20.0, ()),
     "paper_feasible": (PaperParams(omega=1.0, yaw_final=-2.0, yaw_tau=0.5), 20.0, ()),
+    "paper_late_circle": (PaperParams(omega=1.0, lateral_delay=2.0, lateral_rate=1.0), 20.0, (2.0,)),
     "takeoff_land": (
         TakeoffLandParams(
             x0=0.3,
@@ -242,6 +243,27 @@ def test_paper_position_matches_the_printed_formula() -> None:
         env = 1.0 - math.exp(-5.0 * t**3)
         s = ref.sample(t)
         assert s.position == pytest.approx((env * math.sin(10 * t), env * math.cos(10 * t), env), abs=1e-14)
+
+
+def test_paper_circle_starts_late_and_opens_at_its_own_rate() -> None:
+    """lateral_delay t_l, lateral_rate c_l: x = A E_l(t - t_l) sin(w (t - t_l)), y likewise with cos,
+    zero before t_l; z and yaw as printed."""
+    ref = make_reference(PaperParams(omega=1.0, lateral_delay=2.0, lateral_rate=1.0))
+    printed = make_reference(PaperParams(omega=1.0))
+    for t in np.linspace(0.0, 20.0, 401):
+        t = float(t)
+        s, p = ref.sample(t), printed.sample(t)
+        tl = max(t - 2.0, 0.0)
+        env = 1.0 - math.exp(-1.0 * tl**3)
+        assert s.position[:2] == pytest.approx((env * math.sin(tl), env * math.cos(tl)), abs=1e-14)
+        assert (s.position[2], s.velocity[2], s.yaw, s.yaw_rate) == (
+            p.position[2], p.velocity[2], p.yaw, p.yaw_rate
+        )  # fmt: skip
+        if t <= 2.0:
+            assert s.velocity[:2] == (0.0, 0.0) and s.acceleration[:2] == (0.0, 0.0)
+    assert make_reference(PaperParams(lateral_rate=5.0)).sample(0.7) == make_reference(PaperParams()).sample(
+        0.7
+    )
 
 
 def test_paper_initial_state_closed_form() -> None:

@@ -310,3 +310,46 @@ def test_a_run_of_the_sweep_flown_again_through_the_node_graph_gives_its_row(tmp
     changed = _quadsim("rerun", str(out), "2", "--mode", "direct", cwd=tmp_path)
     assert changed.returncode == 1 and "DIFFERS" in changed.stdout and "rmse" in changed.stdout
     assert _quadsim("rerun", str(out), "3", "--mode", "direct", cwd=tmp_path).returncode == 2
+
+
+# ------------------------------------------------------------------ grids and spec files
+
+
+def test_a_grid_flies_the_product_of_its_axes_with_common_seeds(tmp_path) -> None:
+    from quadsim.sweep import GridAxis, load_spec
+
+    spec = tmp_path / "study.yaml"
+    spec.write_text(
+        "scenario: paper-sim-feasible\nruns: 2\nduration: 0.5\n"
+        "vary: ['plant.vehicle.mass*=uniform(0.9, 1.1)']\n"
+        "grid:\n"
+        "  - {keys: [controller.type], values: [adaptive, pd]}\n"
+        "  - {keys: [controller.position.adaptive.boundary_layer, controller.integral.position.boundary_layer],\n"
+        "     values: [0.0, 0.01, 0.02]}\n"
+    )
+    plan = load_spec(spec)
+    assert plan.points == 6 and plan.total == 12 and plan.runs == 2
+    samples = plan.samples()
+    assert [s["controller.type"] for s in samples[::2]] == ["adaptive"] * 3 + ["pd"] * 3
+    assert [s["controller.position.adaptive.boundary_layer"] for s in samples[:6:2]] == [0.0, 0.01, 0.02]
+    assert all(
+        s["controller.integral.position.boundary_layer"] == s["controller.position.adaptive.boundary_layer"]
+        for s in samples
+    )
+    assert [s["seed"] for s in samples[:4]] == [1, 2, 1, 2]  # seed + sample index at every point
+    scs = plan.scenarios(samples)
+    assert scs[7].controller.type == "pd" and scs[7].controller.position.adaptive.boundary_layer == 0.0
+    result = run_sweep(plan, workers=1)
+    write_sweep(result, tmp_path / "out", figures=False)
+    plan2, samples2, table = load_sweep(tmp_path / "out")
+    assert plan2 == plan and samples2 == samples and len(table) == 12
+    assert GridAxis.from_json(plan.grid[0].to_json()) == plan.grid[0]
+    for bad, needle in (
+        ("runs: 2\n", "scenario: required"),
+        ("scenario: hover\nfoo: 1\n", "foo: not a sweep spec key"),
+        ("scenario: hover\ngrid: [{keys: [seed]}]\n", "exactly keys and values"),
+        ("scenario: hover\ngrid: [{keys: [nope.key], values: [1]}]\n", "no such scenario key"),
+    ):
+        spec.write_text(bad)
+        with pytest.raises(SweepError, match=needle):
+            load_spec(spec).samples()
