@@ -324,8 +324,9 @@ def test_a_grid_flies_the_product_of_its_axes_with_common_seeds(tmp_path) -> Non
         "vary: ['plant.vehicle.mass*=uniform(0.9, 1.1)']\n"
         "grid:\n"
         "  - {keys: [controller.type], values: [adaptive, pd]}\n"
-        "  - {keys: [controller.position.adaptive.boundary_layer, controller.integral.position.boundary_layer],\n"
-        "     values: [0.0, 0.01, 0.02]}\n"
+        "  - keys: [controller.position.adaptive.boundary_layer,\n"
+        "           controller.integral.position.boundary_layer]\n"
+        "    values: [0.0, 0.01, 0.02]\n"
     )
     plan = load_spec(spec)
     assert plan.points == 6 and plan.total == 12 and plan.runs == 2
