@@ -23,7 +23,7 @@ from quadsim.record import BagSink
 from quadsim.scenario import ScenarioError, load_scenario, shipped_scenarios
 from quadsim.summary import summarize
 
-CONTROLLERS = ("adaptive", "pd")
+CONTROLLERS = ("adaptive", "adaptive_integral", "pd")
 DIVERGES = {"paper-sim"}
 """Shipped scenarios that are expected to leave the envelope (the printed study, paper-notes)."""
 
@@ -104,6 +104,29 @@ def test_single_mode_graph_reproduces_the_direct_loop(tmp_path: Path, name: str)
     direct = payloads(tmp_path / "direct")
     assert len(direct["/quad/ground_truth/odom"]) == sc.steps
     assert payloads(tmp_path / "single") == direct
+
+
+@pytest.mark.parametrize("name", ["paper-sim-feasible", "hover-disturbed"])
+def test_single_mode_graph_reproduces_the_direct_loop_with_the_integral_variant(
+    tmp_path: Path, name: str
+) -> None:
+    """adaptive_integral's settings reach the controller nodes through their ROS parameters
+    (integral gain and limit, dead zone, layer): 1 s of the graph in one process writes the direct
+    loop's bag, message for message, and the integral term has acted (it differs from adaptive)."""
+    duration = 1.0
+    sc = load_scenario(name, duration=duration, controller="adaptive_integral")
+    with BagSink(tmp_path / "direct", sc) as sink:
+        result = fly(sc, sink=sink)
+    assert max(abs(v) for v in result.log.pos_integral) > 0.0
+    bag = str(tmp_path / "single")
+    args = ("run", name, "--duration", str(duration), "--controller", "adaptive_integral")
+    out = run_cli(*args, "--mode", "single", "--quiet", "--bag", bag)
+    assert out.returncode == 0, out.stdout + out.stderr
+    direct = payloads(tmp_path / "direct")
+    assert payloads(tmp_path / "single") == direct
+    with BagSink(tmp_path / "plain", load_scenario(name, duration=duration)) as sink:
+        fly(load_scenario(name, duration=duration), sink=sink)
+    assert payloads(tmp_path / "plain")["/quad/motor_cmd"] != direct["/quad/motor_cmd"]
 
 
 # ------------------------------------------------------------------------------ figs. 8-10
@@ -246,6 +269,74 @@ def test_paper_sim_feasible_adaptive_tracks_better_than_pd_on_every_axis():
         t, e, _, _ = _series(result)
         late.append(np.sqrt(np.mean(e[t > 5.0] ** 2, axis=0)))
     assert np.all(late[0] < 0.7 * late[1]), late
+
+
+# ------------------------------------------------------------------ the integral variant (not in the paper)
+
+
+def _metrics(name: str, controller: str) -> dict:
+    from quadsim.sweep import run_metrics
+
+    return run_metrics(_flight(name, controller))
+
+
+def test_paper_sim_feasible_integral_variant_meets_the_goals():
+    """adaptive_integral after the transient (5 s): steady altitude error (mean e_z) within 2 cm, RMSE
+    within 5 cm on each axis, the mixer saturated in under 5 % of the updates and the rotor speeds'
+    power above 20 Hz no more than PD's; the paper's law as tuned sags 0.32 m and PD 0.78 m."""
+    m = _metrics("paper-sim-feasible", "adaptive_integral")
+    pd, ad = _metrics("paper-sim-feasible", "pd"), _metrics("paper-sim-feasible", "adaptive")
+    assert abs(m["steady_error_z"]) <= 0.02, m["steady_error_z"]
+    assert ad["steady_error_z"] > 0.25 and pd["steady_error_z"] > 0.7
+    assert max(m["rmse_after_x"], m["rmse_after_y"], m["rmse_after_z"]) <= 0.05
+    assert m["saturation_after"] < 0.05
+    assert m["rotor_hf_power"] <= pd["rotor_hf_power"], (m["rotor_hf_power"], pd["rotor_hf_power"])
+
+
+def test_paper_sim_feasible_integral_term_carries_the_mass_error():
+    """The z integral term ends at the vertical balance's closed form (m g - L_z w_z - mean F_z) / m_nom
+    - g = 19.4 m/s^2 (4x mass error less the updraft's drag) to 3 % (1.4 % measured: the rest of the
+    balance is not in this closed form), and the z bound estimate stays below its bound (35), where the
+    paper's law pins it (the dead zone: it adapts only outside the layer)."""
+    sc = load_scenario("paper-sim-feasible")
+    v, c = sc.plant.vehicle, sc.controller
+    needed = (
+        v.mass * v.gravity - sc.plant.linear_drag[2] * sc.environment.wind.mean[2] - 0.5
+    ) / c.nominal.mass
+    needed -= c.nominal.gravity
+    log = _flight("paper-sim-feasible", "adaptive_integral").log
+    assert log.pos_integral[2] == pytest.approx(needed, rel=0.03)
+    assert log.pos_estimate[2] < 0.5 * c.position.adaptive.maximum[2]
+    assert _flight("paper-sim-feasible", "adaptive").log.pos_estimate == c.position.adaptive.maximum
+
+
+def test_hover_disturbed_and_payload_step_offsets_close_with_the_integral_variant():
+    """In the windows of the closed-form tests above (every disturbance acting; after the payload),
+    adaptive_integral holds every axis within 1 cm (mean and max, against PD's 4.9 / 7.7 cm and
+    adaptive's 3.2 / 4.7 cm offsets), and its z integral term is the force it carries: the 3 N step
+    over m_nom, the payload's dm g over m_nom (to 5 % and 2 %)."""
+    for name, t0, force in (("hover-disturbed", 20.0, 3.0), ("payload-step", 15.0, None)):
+        sc = load_scenario(name)
+        m_nom = sc.controller.nominal.mass
+        if force is None:
+            force = sc.plant.payload.mass * sc.plant.vehicle.gravity
+        result = _flight(name, "adaptive_integral")
+        t, e, _, _ = _series(result)
+        w = t >= t0
+        assert np.abs(e[w].mean(axis=0)).max() < 0.01 and np.abs(e[w]).max() < 0.01, name
+        pd_t, pd_e, _, _ = _series(_flight(name, "pd"))
+        assert abs(pd_e[pd_t >= t0, 2].mean()) > 0.04, name
+        rel = 0.05 if name == "hover-disturbed" else 0.02
+        assert result.log.pos_integral[2] == pytest.approx(force / m_nom, rel=rel), name
+
+
+def test_outdoor_wind_drift_closes_with_the_integral_variant():
+    """Under the 5.4 m/s mean wind PD drifts 0.24 m in x and 7 cm in y (the mean error after the
+    transient; adaptive 0.21 m and 6 cm); adaptive_integral's mean offsets are within 2 cm on every
+    axis (GPS and barometer noise and the gusts are in the samples, not in the mean)."""
+    m, pd = _metrics("outdoor-wind", "adaptive_integral"), _metrics("outdoor-wind", "pd")
+    assert abs(pd["steady_error_x"]) > 0.2 and abs(pd["steady_error_y"]) > 0.05
+    assert max(abs(m["steady_error_x"]), abs(m["steady_error_y"]), abs(m["steady_error_z"])) < 0.02
 
 
 def test_ground_idle_without_the_attitude_idle_is_refused_naming_the_key():

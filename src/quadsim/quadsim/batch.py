@@ -476,6 +476,8 @@ class _Batch:
         self.n_logged = np.zeros(n, dtype=np.int64)
         self.final_pos_est: list[tuple] = [(0.0, 0.0, 0.0)] * n
         self.final_att_est: list[tuple] = [(0.0, 0.0, 0.0)] * n
+        self.final_pos_int: list[tuple] = [(0.0, 0.0, 0.0)] * n
+        self.final_att_int: list[tuple] = [(0.0, 0.0, 0.0)] * n
 
     # ---------------------------------------------------------------------------- set-up
 
@@ -1060,6 +1062,8 @@ class _Batch:
         """Record the outcome of the active vehicles at positions ``rows``."""
         pe = self.pos_bound.estimate[:, rows].T.tolist()
         ae = self.att_bound.estimate[:, rows].T.tolist()
+        pi = self.pos_bound.integral[:, rows].T.tolist()
+        ai = self.att_bound.integral[:, rows].T.tolist()
         for n_row, row in enumerate(rows.tolist()):
             i = int(self.ids[row])
             self.status[i] = _STATUS[int(codes[row])] if codes is not None else Status.COMPLETED
@@ -1067,6 +1071,8 @@ class _Batch:
             self.n_logged[i] = logged
             self.final_pos_est[i] = tuple(pe[n_row])
             self.final_att_est[i] = tuple(ae[n_row])
+            self.final_pos_int[i] = tuple(pi[n_row])
+            self.final_att_int[i] = tuple(ai[n_row])
 
     def _compact(self, keep: np.ndarray) -> None:
         for name in self._per_vehicle:
@@ -1131,6 +1137,8 @@ class _Batch:
                 saturated=self.log_saturated[i, :n].tolist(),
                 updates=self.log_updates[i, :n].tolist(),
                 rotor_hf=self.highband.energy[i, :n].tolist(),
+                pos_integral=self.final_pos_int[i],
+                att_integral=self.final_att_int[i],
             )
             if n:
                 log.pos_estimate = self.final_pos_est[i]

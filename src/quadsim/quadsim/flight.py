@@ -83,6 +83,10 @@ class FlightLog:
     attitude_updates: int = 0
     pos_estimate: tuple = (0.0, 0.0, 0.0)
     att_estimate: tuple = (0.0, 0.0, 0.0)
+    pos_integral: tuple = (0.0, 0.0, 0.0)
+    """The position loop's integral term d_hat at the end, m/s^2 (quad_common.adaptive)."""
+    att_integral: tuple = (0.0, 0.0, 0.0)
+    """The attitude loop's integral term d_hat at the end, rad/s^2."""
     modes: list[tuple[float, str, str]] = field(default_factory=list)
     """Failsafe mode changes: (t s, loop ``position`` | ``attitude``, new mode)."""
     saturated: list[int] = field(default_factory=list)
@@ -235,6 +239,10 @@ def fly(
         status = Status.COMPLETED
     hb.flush()
     log.rotor_hf = hb.energy
+    for name, ctrl in (("pos_integral", pos), ("att_integral", att)):
+        bound = getattr(ctrl, "bound", None)  # the SE(3) laws have none
+        if bound is not None:
+            setattr(log, name, bound.integral)
     wall = time.perf_counter() - wall0
     steps = dyn.k
     return FlightResult(scenario, status, steps, steps * dt, wall, log)
