@@ -2,12 +2,19 @@
 
     .venv/bin/python scripts/results_table.py [--figures docs/figures] [--json out/results.json]
 
-Per scenario and controller (pd, adaptive, se3): how far it flew, the position RMSE and largest
-|e| after the start transient (analysis' rule: min(5 s, 25 % of the run)), the attitude RMSE
+Per scenario and controller (pd, adaptive, adaptive_integral, se3): how far it flew, the position
+RMSE and largest |e| after the start transient (analysis' rule: min(5 s, 25 % of the run)), the attitude RMSE
 (largest axis), the peak tilt and the share of inner-loop updates with the mixer saturated
 (`quadsim.sweep.run_metrics`, the metrics a sweep tabulates). Prints a Markdown table.
 ``--figures DIR`` also flies each scenario with its own controller into a bag, runs
-`quadsim analyze` on it and copies its overview figure to DIR/<scenario>.png.
+`quadsim analyze` on it and copies its overview figure to DIR/<scenario>.png; for paper-sim-feasible
+also the variant's (DIR/paper-sim-feasible-integral.png) and z of every controller
+(DIR/paper-sim-feasible-z-controllers.png).
+
+A second table gives the issue-14 goals where the uncertainty is a steady force (paper-sim-feasible,
+outdoor-wind, hover-disturbed, payload-step): per-axis RMSE and the steady offset (mean e) after the
+transient, the saturated share after the transient and the rotor speeds' power above 20 Hz; for
+paper-sim-feasible also the printed sign (adaptive with eps = 0).
 """
 
 from __future__ import annotations
@@ -25,11 +32,14 @@ from quadsim.flight import fly
 from quadsim.scenario import load_scenario, shipped_scenarios
 from quadsim.sweep import run_metrics
 
-CONTROLLERS = ("pd", "adaptive", "se3")
+CONTROLLERS = ("pd", "adaptive", "adaptive_integral", "se3")
+GOALS = ("paper-sim-feasible", "outdoor-wind", "hover-disturbed", "payload-step")
+PRINTED = "controller.position.adaptive.boundary_layer=0.0"
+"""The printed law: sign(S), no layer."""
 
 
-def _row(name: str, controller: str) -> dict:
-    sc = load_scenario(name, controller=controller)
+def _row(name: str, controller: str, overrides: tuple[str, ...] = ()) -> dict:
+    sc = load_scenario(name, list(overrides), controller=controller)
     m = run_metrics(fly(sc))
     m["duration"] = sc.duration
     return m
@@ -51,19 +61,46 @@ def _fmt(name: str, controller: str, m: dict) -> str:
     return "| " + " | ".join(cells) + " |"
 
 
-def _figure(name: str, out: Path) -> None:
-    from quadsim.analysis import analyze
+def _goal_row(name: str, label: str, m: dict) -> str:
+    cells = [
+        f"`{name}`",
+        label,
+        " / ".join(f"{m[f'rmse_after_{a}']:.3f}" for a in "xyz"),
+        " / ".join(f"{m[f'steady_error_{a}']:+.3f}" for a in "xyz"),
+        f"{100 * m['saturation_after']:.1f}",
+        f"{m['rotor_hf_power']:.3g}",
+    ]
+    return "| " + " | ".join(cells) + " |"
+
+
+def _bag(name: str, controller: str | None, tmp: Path) -> Path:
     from quadsim.record import BagSink
 
-    sc = load_scenario(name)
+    sc = load_scenario(name, controller=controller)
+    bag = tmp / (controller or sc.controller.type)
+    with BagSink(bag, sc) as sink:
+        fly(sc, sink=sink)
+    return bag
+
+
+def _figure(name: str, out: Path) -> None:
+    from quadsim.analysis import analyze
+
+    out.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
-        bag = Path(tmp) / name
-        with BagSink(bag, sc) as sink:
-            fly(sc, sink=sink)
+        t = Path(tmp)
+        bag = _bag(name, None, t)
         with contextlib.redirect_stdout(io.StringIO()):
-            analyze([bag], Path(tmp) / "analysis", False, None)
-        out.mkdir(parents=True, exist_ok=True)
-        shutil.copy(Path(tmp) / "analysis" / "overview.png", out / f"{name}.png")
+            analyze([bag], t / "analysis", False, None)
+        shutil.copy(t / "analysis" / "overview.png", out / f"{name}.png")
+        if name != "paper-sim-feasible":
+            return
+        bags = [bag if c == "adaptive" else _bag(name, c, t) for c in CONTROLLERS]
+        with contextlib.redirect_stdout(io.StringIO()):
+            analyze([bags[2]], t / "integral", False, None)
+            analyze(bags, t / "all", False, None)
+        shutil.copy(t / "integral" / "overview.png", out / f"{name}-integral.png")
+        shutil.copy(t / "all" / "overlay_z.png", out / f"{name}-z-controllers.png")
 
 
 def main() -> None:
@@ -84,6 +121,19 @@ def main() -> None:
             print(_fmt(name, controller, m), flush=True)
         if a.figures:
             _figure(name, a.figures)
+    print()
+    print(
+        "| scenario | controller | RMSE x / y / z after transient (m) | steady offset x / y / z (m) "
+        "| mixer saturated after transient (%) | rotor power > 20 Hz ((rad/s)^2) |"
+    )
+    print("|---|---|---|---|---|---|")
+    for name in GOALS:
+        for controller in CONTROLLERS:
+            print(_goal_row(name, controller, table[f"{name}/{controller}"]), flush=True)
+        if name == "paper-sim-feasible":
+            m = _row(name, "adaptive", (PRINTED,))
+            table[f"{name}/adaptive-printed-sign"] = m
+            print(_goal_row(name, "adaptive, eps = 0 (printed sign)", m), flush=True)
     if a.json:
         a.json.parent.mkdir(parents=True, exist_ok=True)
         a.json.write_text(json.dumps(table, indent=1))
