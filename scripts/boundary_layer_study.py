@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.ticker import NullLocator
 
 from quadsim.sweep import load_sweep
 
@@ -66,6 +67,7 @@ def main() -> None:
             ax.set_xscale("log")
             if log:
                 ax.set_yscale("log")
+            ax.xaxis.set_minor_locator(NullLocator())
             ax.set_xticks(shown)
             ax.set_xticklabels(["sign" if e == 0 else f"{e:g}" for e in eps], fontsize=7)
             ax.tick_params(labelsize=7)

@@ -808,11 +808,15 @@ def write_sweep(result: SweepResult, out: Path, *, figures: bool = True) -> dict
     failed = sum(bool(r["failed"]) for r in result.rows)
     summary = {
         "scenario": base.name,
-        "controller": base.controller.type,
+        "controller": "by the grid"
+        if any("controller.type" in a.keys for a in plan.grid)
+        else base.controller.type,
         "runs": n,
         "varies": [str(v) for v in plan.varies],
         "grid": [a.to_json() for a in plan.grid],
-        "seeds": "varied" if any(v.key == "seed" for v in plan.varies) else "base seed + run index",
+        "seeds": "varied"
+        if any(v.key == "seed" for v in plan.varies)
+        else ("base seed + sample index, at every grid point" if plan.grid else "base seed + run index"),
         "failure_criterion": failure_criterion(plan, base.duration),
         "failed": failed,
         "failure_rate": failure_rate(failed, n),
