@@ -25,16 +25,17 @@
 # - adaptation: per-axis bound estimates with projection to [0, 15] (x, y) and [0, 35] (z) m/s^2 and
 #   [0, 2] rad/s^2 (attitude), Gamma 1000 / 100 and a boundary layer eps = 0.02; the printed scalar
 #   estimate with Gamma = 1 grows too slowly to matter in 20 s and chatters (paper-notes). Inside the
-#   layer the robust term is a gain theta/eps on S: with the 20 ms motor lag, eps below ~0.015 makes
-#   the altitude loop ring (the price: a residual altitude error of eps (needed/theta_max) / p12).
+#   layer the robust term is a gain theta/eps on S: with the 20 ms motor lag, eps below 0.01 makes
+#   the loop ring (eps 0.005: the mixer saturated in 60 % of the updates after 5 s, the study
+#   studies/boundary-layer.yaml); the price: the steady altitude error d / (kp + theta_max p12 / eps),
+#   0.32 m at 0.02 (0.21 m at 0.01), which adaptive_integral below removes.
 #   The x, y bounds are sized to what those axes must absorb, in the nominal model's m/s^2: the mass
 #   error (m - m_nom)/m_nom |a_d| = 3 x 1 m/s^2, the force disturbance 4 N / 1.25 kg = 3.2 and the
 #   wind drag L w / m_nom = 3.2 (x) and 8 (y), i.e. 9.4 (x) and 14.2 (y): 15 for both. Bounds of 3
 #   (before) saturated within seconds and left adaptive no better than PD in x after the transient
-#   (RMSE t > 5 s 0.21 m against PD's 0.19). Measured now (adaptive / PD): RMSE 0.40 / 0.44,
-#   0.54 / 0.61, 0.31 / 0.73 m (x, y, z) over the whole run, 0.12 / 0.19, 0.22 / 0.36, 0.32 / 0.78
-#   m after 5 s; the first 3 s (lift-off while the reference circle opens) are rotor- and tilt-
-#   saturated alike for both controllers, so x over the whole run improves only ~10 %.
+#   (RMSE t > 5 s 0.21 m against PD's 0.19). Measured now (adaptive / PD, the circle from 2 s): RMSE
+#   0.13 / 0.19, 0.24 / 0.36, 0.33 / 0.74 m (x, y, z) over the whole run, 0.12 / 0.19, 0.21 / 0.34,
+#   0.32 / 0.78 m after 5 s.
 # - the arcsin mapping uses the measured yaw: with real yaw authority the 1 rad yaw step takes ~2 s,
 #   and mapping with psi_d would point the thrust the wrong way meanwhile.
 # - k1 = L/m_nom: the printed 25 leaves the position loop almost undamped (kd - (k1 - L/m) = 0.4).
