@@ -14,19 +14,28 @@
 #   rotor authority; the translational wind [2, 2, 2] m/s is kept.
 # - motor lag (20 ms) and rotor-speed limits [100, 950] rad/s on (~2.6x hover thrust), with the
 #   prioritising mixer; starts on the ground.
+# - the horizontal circle starts at t = 2 s (reference.lateral_delay) and opens with c = 1 s^-3 instead
+#   of 5 (reference.lateral_rate; the climb keeps c = 5): the vehicle lifts off in ~1 s, and opened at
+#   once with c = 5 the circle asked for up to 6 m/s^2 of radial acceleration while the vehicle was
+#   still leaving the ground, so rotors and tilt saturated for the first 3 s with every controller and
+#   x overshot to 2.2 m (against a 1 m circle): the saturation figures measured the start, not the
+#   controller. Opened with c = 5 at t = 2 s it still saturated (PD 24 %, adaptive 28 % of the whole
+#   run, x overshooting 1.3 m at 8 s); with c = 1 (peak radial acceleration ~2 m/s^2) the mixer is
+#   saturated in 0.5-0.7 % of the updates after 5 s (PD, adaptive).
 # - adaptation: per-axis bound estimates with projection to [0, 15] (x, y) and [0, 35] (z) m/s^2 and
 #   [0, 2] rad/s^2 (attitude), Gamma 1000 / 100 and a boundary layer eps = 0.02; the printed scalar
 #   estimate with Gamma = 1 grows too slowly to matter in 20 s and chatters (paper-notes). Inside the
-#   layer the robust term is a gain theta/eps on S: with the 20 ms motor lag, eps below ~0.015 makes
-#   the altitude loop ring (the price: a residual altitude error of eps (needed/theta_max) / p12).
+#   layer the robust term is a gain theta/eps on S: with the 20 ms motor lag, eps below 0.01 makes
+#   the loop ring (eps 0.005: the mixer saturated in 60 % of the updates after 5 s, the study
+#   studies/boundary-layer.yaml); the price: the steady altitude error d / (kp + theta_max p12 / eps),
+#   0.32 m at 0.02 (0.21 m at 0.01), which adaptive_integral below removes.
 #   The x, y bounds are sized to what those axes must absorb, in the nominal model's m/s^2: the mass
 #   error (m - m_nom)/m_nom |a_d| = 3 x 1 m/s^2, the force disturbance 4 N / 1.25 kg = 3.2 and the
 #   wind drag L w / m_nom = 3.2 (x) and 8 (y), i.e. 9.4 (x) and 14.2 (y): 15 for both. Bounds of 3
 #   (before) saturated within seconds and left adaptive no better than PD in x after the transient
-#   (RMSE t > 5 s 0.21 m against PD's 0.19). Measured now (adaptive / PD): RMSE 0.40 / 0.44,
-#   0.54 / 0.61, 0.31 / 0.73 m (x, y, z) over the whole run, 0.12 / 0.19, 0.22 / 0.36, 0.32 / 0.78
-#   m after 5 s; the first 3 s (lift-off while the reference circle opens) are rotor- and tilt-
-#   saturated alike for both controllers, so x over the whole run improves only ~10 %.
+#   (RMSE t > 5 s 0.21 m against PD's 0.19). Measured now (adaptive / PD, the circle from 2 s): RMSE
+#   0.13 / 0.19, 0.24 / 0.36, 0.33 / 0.74 m (x, y, z) over the whole run, 0.12 / 0.19, 0.21 / 0.34,
+#   0.32 / 0.78 m after 5 s.
 # - the arcsin mapping uses the measured yaw: with real yaw authority the 1 rad yaw step takes ~2 s,
 #   and mapping with psi_d would point the thrust the wrong way meanwhile.
 # - k1 = L/m_nom: the printed 25 leaves the position loop almost undamped (kd - (k1 - L/m) = 0.4).
@@ -64,6 +73,8 @@ reference:
   rate: 5.0
   height: 1.0
   yaw_final: 1.0
+  lateral_delay: 2.0
+  lateral_rate: 1.0
 sensors:
   measured: {source: truth, velocity_noise_std: 0.0, rate_hz: 1000.0}
 controller:
@@ -84,3 +95,19 @@ controller:
     kd: [50.0, 50.0, 50.0]
     mixer_limits: true
     adaptive: {gamma: 100.0, shape: per_axis, boundary_layer: 0.02, maximum: [2.0, 2.0, 2.0]}
+  # --controller adaptive_integral (not in the paper; docs/paper-departures.md, the study in
+  # studies/boundary-layer.yaml): the position loop's robust term gets the integral term
+  # d_hat' = gamma_I S (projected onto +-integral_limit), theta_hat adapts only outside the layer and the
+  # layer is 0.01. The integral carries the constant part of the uncertainty (29.4 m/s^2 in z from the
+  # mass error, the wind drag), so the layer no longer costs a steady error and theta_hat stays below
+  # its bound. Chosen by measurement (this file's scenario, 5-20 s): eps 0.01 with gamma_I 1000 gives
+  # RMSE 0.044 / 0.049 / 0.024 m and a mean e_z of 1 cm; eps 0.005-0.0075 with gamma_I 1000 or gamma_I
+  # 2000 rang (mixer saturated 12-86 %); eps 0.015-0.03 left 6-9 cm in x, y. Measured and not used:
+  # super-twisting (robust_term: super_twisting) saturated the mixer in 47-97 % of the updates for
+  # every gain tried; a layer set in position units (eps = p12 eps_x, eps_x 2-10 cm) in 49-77 %.
+  # The attitude loop keeps the paper's term (an integral there changed no position RMSE by 1 mm).
+  integral:
+    position: {boundary_layer: 0.01, integral_gain: [1000.0, 1000.0, 1000.0],
+               integral_limit: [15.0, 15.0, 40.0], dead_zone: true}
+    attitude: {boundary_layer: 0.02, integral_gain: [0.0, 0.0, 0.0], integral_limit: [0.0, 0.0, 0.0],
+               dead_zone: false}
