@@ -58,12 +58,17 @@ def _env(domain: int) -> dict[str, str]:
 
 
 def _start_outside(domain: int, qos: str = "contract") -> subprocess.Popen:
+    """The outside publisher in its own process; it dies with this one (PR_SET_PDEATHSIG), so a test
+    that fails or is killed cannot leave it publishing on a domain the next test leases."""
+    from quadsim.launch import _pdeathsig
+
     proc = subprocess.Popen(
         [sys.executable, str(HERE / "outside_publisher.py"), "--qos", qos],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
         env=_env(domain),
+        preexec_fn=_pdeathsig,
     )
     assert proc.stdout is not None and proc.stdout.readline().strip() == "ready"
     return proc
