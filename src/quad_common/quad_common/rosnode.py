@@ -494,7 +494,7 @@ class GraphNode(Node):
           sequence is dropped whatever its content. A stamp ahead on the producer's grid resumes
           the sequence (the producer's messages in between were lost) when the contract's
           producer is the topic's only publisher (:func:`sole_producer`), or after a lockstep
-          timeout that lost this input if it lies within ``max_ahead`` of the node's time. An
+          timeout that lost this input if it lies within ``max_stamp_ahead`` of its next step. An
           invalid message at the next stamp is evidence that its producer reached that step:
           ``on_unusable(stamp_ns)`` is called (the gate holds the previous value) and the sequence
           moves on; for an input's first message only when the contract's producer is the only
@@ -544,7 +544,7 @@ class GraphNode(Node):
 
         newest: list[int | None] = [None]
         gate = self.gate
-        ahead_ns = round(self.limits.max_ahead * 1e9)
+        ahead_ns = round(self.max_stamp_ahead * 1e9)
 
         def on_lockstep(data: bytes) -> None:
             assert sequence is not None and gate is not None
