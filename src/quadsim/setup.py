@@ -20,8 +20,13 @@ setup(
     maintainer_email="quadsim@example.org",
     description="The quadsim command: direct loop, launcher, bag recorder and reader, analysis.",
     license="Apache-2.0",
-    # `quadsim sweep --address` submits to a Dask distributed cluster (optional).
-    extras_require={"test": ["pytest"], "distributed": ["distributed"]},
+    # `quadsim sweep --address` submits to a Dask distributed cluster (optional); the live view
+    # (`--foxglove`, `quadsim view`) needs the Foxglove SDK.
+    extras_require={
+        "test": ["pytest", "websockets", "protobuf"],
+        "distributed": ["distributed"],
+        "live": ["foxglove-sdk"],
+    },
     entry_points={
         "console_scripts": [
             "quadsim = quadsim.cli:main",

@@ -4,11 +4,13 @@
     quadsim run SCENARIO [--mode processes|single|direct] [--bag PATH] [--overwrite]
                          [--duration S] [--seed N] [--controller adaptive|pd|se3]
                          [--set KEY=VALUE ...] [--domain-id N] [--rtf R] [--timeout S] [--quiet]
+                         [--foxglove [HOST:]PORT] [--foxglove-rate HZ] [--foxglove-wait S]
     quadsim params SCENARIO [--out FILE] [...the same scenario options]
     quadsim info BAG
     quadsim analyze BAG [BAG ...] [--out DIR] [--json] [--transient S]
     quadsim play BAG [--rate R] [--topics T ...] [--start S] [--duration D] [--loop] [--clock]
-                     [--domain-id N] [--remap FROM:=TO ...]
+                     [--domain-id N] [--remap FROM:=TO ...] [--foxglove [HOST:]PORT]
+    quadsim view [--domain-id N] [--namespace NS] [--scenario NAME] [--foxglove HOST:PORT]
     quadsim replay-check BAG [--nodes position,attitude] [--set KEY=VALUE ...] [--tolerance X]
     quadsim sweep SCENARIO --runs N [--vary KEY=DIST ...] [--workers W] [--address ADDR]
                            [--out DIR] [--overwrite] [--transient S] [--fail-distance M]
@@ -67,6 +69,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--log-dir", metavar="DIR", help="keep the params file and node logs here")
     r.add_argument("--quiet", action="store_true", help="no progress line")
+    _foxglove_args(r)
     i = sub.add_parser("info", help="what a bag holds: topics, counts, rates, gaps, scenario, recovery")
     i.add_argument("bag", help="bag directory or .mcap file")
     an = sub.add_parser("analyze", help="metrics, the paper's figures and an HTML report of one or more bags")
@@ -93,6 +96,12 @@ def _parser() -> argparse.ArgumentParser:
         metavar="S",
         help="wait up to S seconds until every topic has a subscriber before playing",
     )
+    _foxglove_args(pl)
+    v = sub.add_parser("view", help="serve the graph running on a ROS domain to Foxglove (until Ctrl-C)")
+    v.add_argument("--domain-id", type=int, metavar="N", help="ROS domain to watch (default: ROS_DOMAIN_ID)")
+    v.add_argument("--namespace", default="/quad", metavar="NS", help="vehicle namespace (default /quad)")
+    v.add_argument("--scenario", metavar="NAME", help="draw this scenario's vehicle and planned path")
+    _foxglove_args(v, required=True)
     rc = sub.add_parser(
         "replay-check", help="feed a bag's recorded controller inputs to fresh controller nodes and compare"
     )
@@ -160,6 +169,55 @@ def _scenario_args(r: argparse.ArgumentParser) -> None:
     )
 
 
+def _foxglove_args(p: argparse.ArgumentParser, required: bool = False) -> None:
+    from quadsim.live import DEFAULT_ADDRESS, DEFAULT_MAX_RATE_HZ
+
+    p.add_argument(
+        "--foxglove",
+        nargs=None if required else "?",
+        const=None if required else DEFAULT_ADDRESS,
+        default=DEFAULT_ADDRESS if required else None,
+        metavar="[HOST:]PORT",
+        help=f"serve the flight live on the Foxglove WebSocket protocol (default {DEFAULT_ADDRESS}; port 0: "
+        "a free one)",
+    )
+    p.add_argument(
+        "--foxglove-rate",
+        type=float,
+        default=DEFAULT_MAX_RATE_HZ,
+        metavar="HZ",
+        help=f"at most HZ messages per topic to Foxglove (default {DEFAULT_MAX_RATE_HZ:g}; 0: every message)",
+    )
+    if not required:
+        p.add_argument(
+            "--foxglove-wait",
+            type=float,
+            default=0.0,
+            metavar="S",
+            help="before starting, wait up to S seconds for a Foxglove client to subscribe",
+        )
+
+
+def _open_live(args: argparse.Namespace, scene, **kw):
+    """The live view asked for by --foxglove, or None; prints one line and returns EXIT_USAGE
+    (an int) when it cannot serve."""
+    if getattr(args, "foxglove", None) is None:
+        return None
+    from quadsim.live import LiveError, open_live
+
+    try:
+        live = open_live(args.foxglove, scene, max_rate_hz=args.foxglove_rate, **kw)
+    except LiveError as exc:
+        print(f"quadsim: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    print(f"foxglove: serving {live.server.url} (open it in Foxglove: Open connection, Foxglove WebSocket)",
+          flush=True)  # fmt: skip
+    wait = getattr(args, "foxglove_wait", 0.0)
+    if wait > 0 and not live.wait_for_subscriber(wait):
+        print(f"foxglove: no client subscribed within {wait:g} s; starting anyway", flush=True)
+    return live
+
+
 def _cmd_scenarios() -> int:
     for name in shipped_scenarios():
         try:
@@ -217,19 +275,33 @@ def _cmd_play(args: argparse.Namespace) -> int:
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         print(f"quadsim: --domain-id: must lie in 0..232, got {args.domain_id}", file=sys.stderr)
         return EXIT_USAGE
+    live = None
+    if args.foxglove is not None:
+        from quadsim.live import bag_live
+
+        with BagReader(args.bag) as reader:
+            scene, channels, namespace, note = bag_live(reader, args.topics or None)
+        if note:
+            print(f"foxglove: {note}", flush=True)
+        live = _open_live(args, scene, namespace=namespace, channels=channels, fixers={})
+        if isinstance(live, int):
+            return live
     stop = []
     old = {s: signal.signal(s, lambda *_: stop.append(1)) for s in (signal.SIGINT, signal.SIGTERM)}
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=args.domain_id, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("player", context=ctx)
     try:
-        stats = play(args.bag, options, node, should_stop=lambda: bool(stop))
+        tap = live.tap if live is not None else None
+        stats = play(args.bag, options, node, should_stop=lambda: bool(stop), on_message=tap)
     except (ValueError, BagError) as exc:
         print(f"quadsim: {exc}", file=sys.stderr)
         return EXIT_USAGE
     finally:
         node.destroy_node()
         ctx.try_shutdown()
+        if live is not None:
+            live.close()
         for s, h in old.items():
             signal.signal(s, h)
     state = "stopped" if stats.interrupted else "done"
@@ -296,9 +368,20 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.rtf is not None and not 1e-3 <= args.rtf <= 1e3:
         print(f"quadsim: --rtf: must lie in [0.001, 1000], got {args.rtf}", file=sys.stderr)
         return EXIT_USAGE
-    if args.mode == "direct":
-        return _run_direct(args, scenario)
-    return _run_graph(args, scenario)
+    live = None
+    if args.foxglove is not None:
+        from quadsim.live import scene_for
+
+        live = _open_live(args, scene_for(scenario))
+        if isinstance(live, int):
+            return live
+    try:
+        if args.mode == "direct":
+            return _run_direct(args, scenario, live=live)
+        return _run_graph(args, scenario, live=live)
+    finally:
+        if live is not None:
+            live.close()
 
 
 def _progress_printer(args: argparse.Namespace):
@@ -432,7 +515,7 @@ def _cmd_rerun(args: argparse.Namespace) -> int:
     return EXIT_FAIL
 
 
-def _run_direct(args: argparse.Namespace, scenario, on_result=None) -> int:
+def _run_direct(args: argparse.Namespace, scenario, on_result=None, live=None) -> int:
     from quadsim.flight import fly
     from quadsim.summary import format_summary, summarize
 
@@ -446,6 +529,14 @@ def _run_direct(args: argparse.Namespace, scenario, on_result=None) -> int:
         except (BagError, OSError) as exc:
             print(f"quadsim: cannot write bag: {exc}", file=sys.stderr)
             return EXIT_USAGE
+    flight_sink = sink
+    if live is not None:
+        from quadsim.live.feed import LiveSink
+
+        if sink is not None:
+            sink.writer = live.tapped(sink.writer)
+        else:
+            flight_sink = LiveSink(live.tap)
 
     progress = None
     if not args.quiet and sys.stderr.isatty():
@@ -457,7 +548,7 @@ def _run_direct(args: argparse.Namespace, scenario, on_result=None) -> int:
 
     try:
         try:
-            result = fly(scenario, sink=sink, progress=progress)
+            result = fly(scenario, sink=flight_sink, progress=progress)
             if sink is not None:
                 modes = sorted((round(t, 3), loop, mode) for t, loop, mode in result.log.modes)
                 sink.writer.set_custom_data("quadsim.failsafe_modes", _modes_text(modes))
@@ -484,7 +575,7 @@ def _run_direct(args: argparse.Namespace, scenario, on_result=None) -> int:
     return EXIT_OK
 
 
-def _run_graph(args: argparse.Namespace, scenario, on_result=None) -> int:
+def _run_graph(args: argparse.Namespace, scenario, on_result=None, live=None) -> int:
     import shutil
     import tempfile
 
@@ -509,7 +600,7 @@ def _run_graph(args: argparse.Namespace, scenario, on_result=None) -> int:
         try:
             run = run_graph(
                 scenario,
-                writer,
+                writer if live is None else live.tapped(writer),
                 mode=args.mode,
                 domain_id=args.domain_id,
                 lockstep=args.rtf is None,
@@ -609,6 +700,10 @@ def _dispatch(args: argparse.Namespace) -> int:
         return _cmd_replay(args)
     if args.command == "play":
         return _cmd_play(args)
+    if args.command == "view":
+        from quadsim.live.view import run_view
+
+        return run_view(args)
     if args.command == "sweep":
         return _cmd_sweep(args)
     if args.command == "rerun":

@@ -106,8 +106,11 @@ def play(
     node: Any,
     *,
     should_stop: Callable[[], bool] = lambda: False,
+    on_message: Callable[[str, int, bytes], None] | None = None,
 ) -> PlayStats:
-    """Play ``bag`` through ``node`` (an rclpy node that owns the publishers).
+    """Play ``bag`` through ``node`` (an rclpy node that owns the publishers). ``on_message`` is
+    given each message as it is published, ``(topic as in the bag, log time ns, CDR bytes)``
+    (the live view of ``quadsim play --foxglove``).
 
     Raises:
         quadsim.bag.BagError: the bag is missing or unreadable.
@@ -170,8 +173,11 @@ def play(
                     stats.clock += 1
                     last_clock = stamp
                 out, pub = pubs[topic]
-                pub.publish(bytes(data))
+                data = bytes(data)
+                pub.publish(data)
                 stats.counts[out] += 1
+                if on_message is not None:
+                    on_message(topic, stamp, data)
             if not options.loop:
                 _flush(pub for _out, pub in pubs.values())
                 return stats
