@@ -212,6 +212,7 @@ class LiveFeed:
         self._last_slot.clear()
         self._last_wall.clear()
         self._next_pose = self._next_scene = 0
+        self._last_scene_wall = -1e9
         self.outlet.restart()
 
 

@@ -1,5 +1,5 @@
 """The 3D scene of a flight, as plain values: the vehicle to scale, its setpoint ghost, the
-reference, the flown trail and the world -> base_link transform.
+reference, the flown trail and the frame transforms.
 
 Pure code: no socket, no rclpy, no Foxglove import (``quadsim.live.server`` turns these values
 into the SDK's ``foxglove.SceneUpdate`` and ``foxglove.FrameTransforms``). Frames are REP 103/105:
@@ -9,22 +9,32 @@ time, quaternions ``(w, x, y, z)`` body to world as everywhere in the project.
 What is drawn (sizes from the scenario's :class:`quad_common.vehicle.VehicleParams`, arm length
 ``d``; the scenario gives no propeller or frame size, so those are fixed fractions of ``d``):
 
-- entity ``vehicle`` (frame ``base_link``, frame-locked): a body box ``0.5 d x 0.5 d x 0.2 d``,
-  four arms from the centre to the rotor axes (rotor 1, the front, in red: the heading), four
-  rotor discs of diameter ``d`` at the rotor positions of :mod:`quad_common.mixer` whose colour
-  goes from blue (stopped) through green to red (at ``max_rotor_speed`` and above), and the
-  thrust vector along body +z, ``2 d`` long at hover thrust (``alpha sum w|w|`` of the true
-  rotor speeds; pointing down when the rotors push down).
-- entity ``setpoint`` (frame ``world``): the body and arms again, translucent, at the vehicle's
-  position with the commanded attitude (``attitude_setpoint``: phi_d, theta_d, psi_d, ZYX).
-- entity ``reference`` (frame ``world``): a sphere at the current reference position.
+- frames: ``world`` -> ``base_link`` (the true pose), ``world`` -> ``setpoint`` (at the vehicle's
+  position, with the commanded attitude of ``attitude_setpoint``: phi_d, theta_d, psi_d, ZYX) and
+  ``world`` -> ``reference`` (at the reference position), sent with every update;
+- entity ``vehicle`` (frame ``base_link``, frame-locked): a body box ``0.5 d x 0.5 d x 0.2 d`` and
+  four arms from the centre to the rotor axes (rotor 1, the front, in red: the heading);
+- entity ``rotors`` (``base_link``, frame-locked; sent with every update): four rotor discs of
+  diameter ``d`` at the rotor positions of :mod:`quad_common.mixer` whose colour goes from blue
+  (stopped) through green to red (at ``max_rotor_speed`` and above), and the thrust vector along
+  body +z, ``2 d`` long at hover thrust (``alpha sum w|w|`` of the true rotor speeds; pointing
+  down when the rotors push down);
+- entity ``setpoint`` (frame ``setpoint``, frame-locked): the body and arms again, translucent:
+  the attitude the controller asks for, beside the one it has;
+- entity ``reference`` (frame ``reference``, frame-locked): a sphere;
 - entity ``reference_path`` (frame ``world``): the planned path (the scenario's reference
   sampled every :data:`PATH_PERIOD_S`) when the scenario is known, else the reference positions
-  received so far (chunked like the trail).
+  received so far (chunked like the trail);
 - entities ``trail/N`` (frame ``world``): the flown path, one point every
   :data:`TRAIL_PERIOD_NS` of simulation time, in chunks of :data:`CHUNK_POINTS` points (each
   chunk starts at the previous one's last point, so the line is unbroken): a chunk once full is
   sent once, only the open one again as it grows.
+
+What moves, moves by its frame: the entities that do not change (everything but ``rotors`` and
+the open trail chunk) are sent once, and again when a viewer subscribes (``Scene.resend``); each
+update is then one small entity and three transforms (building the SDK's messages costs about
+5 us per primitive here, so resending the whole vehicle 50 times a second would cost more than
+the rest of the live view).
 """
 
 from __future__ import annotations
@@ -33,7 +43,7 @@ import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
-from quad_common.frames import Quat, Vec3, euler_from_quat, quat_from_euler, quat_rotate
+from quad_common.frames import Quat, Vec3, euler_from_quat, quat_from_euler
 from quad_common.vehicle import VehicleParams
 
 __all__ = [
@@ -197,22 +207,23 @@ class VehicleShape:
         # quad_common.mixer: 1 front (+x), 2 right (-y), 3 rear (-x), 4 left (+y).
         self.rotors: tuple[Vec3, ...] = ((d, 0.0, 0.0), (0.0, -d, 0.0), (-d, 0.0, 0.0), (0.0, d, 0.0))
 
-    def frame(self, orientation: Quat = _IDENTITY, position: Vec3 = (0.0, 0.0, 0.0), ghost: bool = False):
-        """Body and four arms (boxes) of the vehicle at ``position`` with ``orientation``."""
+    def frame(self, ghost: bool = False) -> tuple[Box, ...]:
+        """Body and four arms (boxes) in the vehicle's own frame."""
         d, w = self.arm_length, self.arm_width
-        px, py, pz = position
-        boxes = [Box(position, orientation, self.body, GHOST if ghost else BODY)]
+        boxes = [Box((0.0, 0.0, 0.0), _IDENTITY, self.body, GHOST if ghost else BODY)]
         for i, (rx, ry, _rz) in enumerate(self.rotors):
-            along_x = rx != 0.0
-            size = (d, w, w) if along_x else (w, d, w)
-            cx, cy, cz = quat_rotate(orientation, (0.5 * rx, 0.5 * ry, 0.0))
+            size = (d, w, w) if rx != 0.0 else (w, d, w)
             colour = GHOST if ghost else (FRONT_ARM if i == 0 else ARM)
-            boxes.append(Box((px + cx, py + cy, pz + cz), orientation, size, colour))
+            boxes.append(Box((0.5 * rx, 0.5 * ry, 0.0), _IDENTITY, size, colour))
         return tuple(boxes)
 
-    def vehicle(self, stamp_ns: int, speeds: Sequence[float]) -> Entity:
-        """Entity ``vehicle`` in ``base_link``: frame, rotor discs coloured by ``speeds`` (rad/s,
-        rotors 1..4), thrust arrow."""
+    def vehicle(self, stamp_ns: int) -> Entity:
+        """Entity ``vehicle`` in ``base_link`` (frame-locked): body and arms."""
+        return Entity("vehicle", "base_link", stamp_ns, boxes=self.frame(), frame_locked=True)
+
+    def rotors_entity(self, stamp_ns: int, speeds: Sequence[float]) -> Entity:
+        """Entity ``rotors`` in ``base_link`` (frame-locked): the rotor discs coloured by ``speeds``
+        (rad/s, rotors 1..4) and the thrust arrow."""
         discs = tuple(
             Cylinder(
                 (rx, ry, self.rotor_z),
@@ -228,26 +239,15 @@ class VehicleShape:
         if thrust != 0.0:
             length = 2.0 * self.arm_length * abs(thrust) / self.hover_thrust
             d = self.arm_length
+            up = (0.0, 0.0, 1.0 if thrust > 0 else -1.0)
             arrows = (
-                Arrow(
-                    (0.0, 0.0, 0.0),
-                    (0.0, 0.0, 1.0 if thrust > 0 else -1.0),
-                    length,
-                    0.06 * d,
-                    min(0.3 * d, 0.5 * length),
-                    0.15 * d,
-                    THRUST,
-                ),
+                Arrow((0.0, 0.0, 0.0), up, length, 0.06 * d, min(0.3 * d, 0.5 * length), 0.15 * d, THRUST),
             )
-        return Entity(
-            "vehicle", "base_link", stamp_ns, boxes=self.frame(), cylinders=discs, arrows=arrows,
-            frame_locked=True,
-        )  # fmt: skip
+        return Entity("rotors", "base_link", stamp_ns, cylinders=discs, arrows=arrows, frame_locked=True)
 
-    def ghost(self, stamp_ns: int, position: Vec3, angles: Vec3) -> Entity:
-        """Entity ``setpoint`` in ``world``: the frame at ``position`` with ZYX ``angles`` (rad)."""
-        q = quat_from_euler(*angles)
-        return Entity("setpoint", "world", stamp_ns, boxes=self.frame(q, position, ghost=True))
+    def ghost(self, stamp_ns: int) -> Entity:
+        """Entity ``setpoint`` in frame ``setpoint`` (frame-locked): the body and arms, translucent."""
+        return Entity("setpoint", "setpoint", stamp_ns, boxes=self.frame(ghost=True), frame_locked=True)
 
 
 def planned_path(sample, duration: float, period: float = PATH_PERIOD_S) -> tuple[Vec3, ...]:
@@ -347,20 +347,27 @@ class Scene:
         """The update for the newest pose (call after at least one :meth:`pose`)."""
         t = self.stamp_ns
         shape = self.shape
-        entities = [shape.vehicle(t, self.speeds)]
-        if self.setpoint is not None:
-            entities.append(shape.ghost(t, self.position, self.setpoint))
         d = shape.arm_length
-        if self.reference is not None:
-            ball = Sphere(self.reference, 0.3 * d, REFERENCE)
-            entities.append(Entity("reference", "world", t, spheres=(ball,)))
+        entities = [shape.rotors_entity(t, self.speeds)]
         everything, self.resend = self.resend, False
-        if self.planned is not None:
-            if everything and len(self.planned) >= 2:
+        if everything:
+            ball = Sphere((0.0, 0.0, 0.0), 0.3 * d, REFERENCE)
+            entities += [
+                shape.vehicle(t),
+                shape.ghost(t),
+                Entity("reference", "reference", t, spheres=(ball,), frame_locked=True),
+            ]
+            if self.planned is not None and len(self.planned) >= 2:
                 line = Polyline(self.planned, 0.07 * d, REFERENCE_PATH)
                 entities.append(Entity("reference_path", "world", t, lines=(line,)))
-        else:
+        if self.planned is None:
             entities.extend(self.received_path.take(t, everything))
         entities.extend(self.trail.take(t, everything))
-        tf = Transform("world", "base_link", t, self.position, self.orientation)
-        return Update(t, tuple(entities), (tf,), euler_from_quat(self.orientation))
+        transforms = [Transform("world", "base_link", t, self.position, self.orientation)]
+        if self.setpoint is not None:
+            transforms.append(
+                Transform("world", "setpoint", t, self.position, quat_from_euler(*self.setpoint))
+            )
+        if self.reference is not None:
+            transforms.append(Transform("world", "reference", t, self.reference, _IDENTITY))
+        return Update(t, tuple(entities), tuple(transforms), euler_from_quat(self.orientation))
