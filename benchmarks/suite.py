@@ -12,7 +12,9 @@ Sections, in this order (each a module of this folder with a ``measure`` functio
   its memory on a 20 s against a 200 s flight;
 - ``memory``   (run_memory.py)   peak resident memory of every node and of the launcher;
 - ``scaling``  (scaling.py)      how cost grows with the inner-loop rate, the duration and the
-  number of Monte Carlo runs (PNG plots).
+  number of Monte Carlo runs (PNG plots);
+- ``live``     (run_live.py)     the live view: processes-mode speed with one Foxglove client
+  connected against none (and served with none), and the CPU the view and its client add.
 
 Prints each section's table when it is done and, at the end, all figures in one table (figure,
 our median with min-max, target, the anchor measured in this invocation, the ratio, met); writes
@@ -40,7 +42,7 @@ sys.path.insert(0, str(ROOT))
 
 from benchmarks.figures import Figure, format_markdown, format_table, to_json  # noqa: E402
 
-SECTIONS = ("direct", "graph", "sweep", "recorder", "memory", "scaling")
+SECTIONS = ("direct", "graph", "sweep", "recorder", "memory", "scaling", "live")
 
 
 def _section(name: str, args: argparse.Namespace) -> Callable[[], list[Figure]]:
@@ -73,6 +75,10 @@ def _section(name: str, args: argparse.Namespace) -> Callable[[], list[Figure]]:
         from benchmarks import scaling
 
         return lambda: scaling.measure(out_dir=args.figures_dir, quick=quick, repeat=repeat)[0]
+    if name == "live":
+        from benchmarks import run_live
+
+        return lambda: run_live.measure(repeat=repeat, duration=2.0 if quick else None)
     raise ValueError(f"unknown section {name!r}; choose from {', '.join(SECTIONS)}")
 
 

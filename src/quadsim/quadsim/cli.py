@@ -38,6 +38,7 @@ __all__ = ["main"]
 EXIT_OK = 0
 EXIT_USAGE = 2
 EXIT_FAIL = 1
+EXIT_INTERRUPTED = 130
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -101,7 +102,7 @@ def _parser() -> argparse.ArgumentParser:
     v.add_argument("--domain-id", type=int, metavar="N", help="ROS domain to watch (default: ROS_DOMAIN_ID)")
     v.add_argument("--namespace", default="/quad", metavar="NS", help="vehicle namespace (default /quad)")
     v.add_argument("--scenario", metavar="NAME", help="draw this scenario's vehicle and planned path")
-    _foxglove_args(v, required=True)
+    _foxglove_args(v, always=True)
     rc = sub.add_parser(
         "replay-check", help="feed a bag's recorded controller inputs to fresh controller nodes and compare"
     )
@@ -169,14 +170,15 @@ def _scenario_args(r: argparse.ArgumentParser) -> None:
     )
 
 
-def _foxglove_args(p: argparse.ArgumentParser, required: bool = False) -> None:
+def _foxglove_args(p: argparse.ArgumentParser, always: bool = False) -> None:
+    """--foxglove and its options (``always``: the command serves in any case, the flag only moves it)."""
     from quadsim.live import DEFAULT_ADDRESS, DEFAULT_MAX_RATE_HZ
 
     p.add_argument(
         "--foxglove",
-        nargs=None if required else "?",
-        const=None if required else DEFAULT_ADDRESS,
-        default=DEFAULT_ADDRESS if required else None,
+        nargs=None if always else "?",
+        const=None if always else DEFAULT_ADDRESS,
+        default=DEFAULT_ADDRESS if always else None,
         metavar="[HOST:]PORT",
         help=f"serve the flight live on the Foxglove WebSocket protocol (default {DEFAULT_ADDRESS}; port 0: "
         "a free one)",
@@ -188,7 +190,7 @@ def _foxglove_args(p: argparse.ArgumentParser, required: bool = False) -> None:
         metavar="HZ",
         help=f"at most HZ messages per topic to Foxglove (default {DEFAULT_MAX_RATE_HZ:g}; 0: every message)",
     )
-    if not required:
+    if not always:
         p.add_argument(
             "--foxglove-wait",
             type=float,
@@ -199,8 +201,8 @@ def _foxglove_args(p: argparse.ArgumentParser, required: bool = False) -> None:
 
 
 def _open_live(args: argparse.Namespace, scene, **kw):
-    """The live view asked for by --foxglove, or None; prints one line and returns EXIT_USAGE
-    (an int) when it cannot serve."""
+    """The live view asked for by --foxglove, or None; an exit code instead (an int) when it
+    cannot serve (one line printed: EXIT_USAGE) or Ctrl-C came while waiting for a client."""
     if getattr(args, "foxglove", None) is None:
         return None
     from quadsim.live import LiveError, open_live
@@ -213,8 +215,12 @@ def _open_live(args: argparse.Namespace, scene, **kw):
     print(f"foxglove: serving {live.server.url} (open it in Foxglove: Open connection, Foxglove WebSocket)",
           flush=True)  # fmt: skip
     wait = getattr(args, "foxglove_wait", 0.0)
-    if wait > 0 and not live.wait_for_subscriber(wait):
-        print(f"foxglove: no client subscribed within {wait:g} s; starting anyway", flush=True)
+    try:
+        if wait > 0 and not live.wait_for_subscriber(wait):
+            print(f"foxglove: no client subscribed within {wait:g} s; starting anyway", flush=True)
+    except KeyboardInterrupt:  # Ctrl-C while waiting: nothing flew, nothing was written
+        live.close()
+        return EXIT_INTERRUPTED
     return live
 
 

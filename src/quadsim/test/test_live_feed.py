@@ -9,8 +9,8 @@ from quad_common import cdr, msgs
 from quad_common.vehicle import VehicleParams
 from quad_common.wire import AttitudeSetpoint, Odom, RotorSpeeds
 from quadsim.bag import BagReader, BagWriter
-from quadsim.live.feed import ATTITUDE_TOPIC, LiveFeed, LiveSink, TappedWriter
-from quadsim.live.scene import Scene, VehicleShape
+from quadsim.live.feed import ATTITUDE_TOPIC, MAX_SCENE_HZ, LiveFeed, LiveSink, TappedWriter
+from quadsim.live.scene import SCENE_PERIOD_NS, Scene, VehicleShape
 from quadsim.live.server import contract_fixers
 from quadsim.record import CONTRACT_QOS_PROFILE
 
@@ -108,7 +108,7 @@ def test_faster_than_real_time_the_wall_clock_caps_raw_messages_and_scene_update
     fly(new_feed(outlet, clock, max_rate_hz=100.0), clock, 4.0)  # 0.1 s of wall time
     # At most twice the cap per wall second for raw topics, MAX_SCENE_HZ for the scene.
     assert len(outlet.raws) <= 2 * 100 * 0.1 + 1
-    assert 1 <= len(outlet.scenes) <= 60 * 0.1 + 1
+    assert 1 <= len(outlet.scenes) <= MAX_SCENE_HZ * 0.1 + 1
 
 
 def test_forwarded_bytes_are_the_bytes_the_bag_holds(tmp_path) -> None:
@@ -127,14 +127,15 @@ def test_forwarded_bytes_are_the_bytes_the_bag_holds(tmp_path) -> None:
     assert outlet.raws == [(ROTORS, 0, bytes(in_bag))]
 
 
-def test_scene_updates_come_every_20_ms_of_simulation_time_with_the_attitude_channel() -> None:
+def test_scene_updates_and_the_server_time_come_every_30_ms_of_simulation_time() -> None:
     outlet, clock = Outlet({"/foxglove/scene", ATTITUDE_TOPIC}), Clock()
-    fly(new_feed(outlet, clock), clock, 0.2)
+    fly(new_feed(outlet, clock), clock, 0.3)
     stamps = [u.stamp_ns for u, _ in outlet.scenes]
-    assert stamps == [k * 20_000_000 for k in range(10)]
-    assert outlet.times == [k * 10_000_000 for k in range(20)]  # the server time, from the stamps
+    assert stamps == [k * SCENE_PERIOD_NS for k in range(10)]
+    assert outlet.times == stamps  # the server time, from the stamps, at the same moments
     update, attitude = outlet.scenes[-1]
-    assert [e.id for e in update.entities] == ["rotors"]  # the rest moves by its frame
+    # Once everything was sent, the rotors (and the trail as it grows): the rest moves by its frame.
+    assert all(e.id in ("rotors", "trail/0") for u, _ in outlet.scenes[1:] for e in u.entities)
     assert {t.child for t in update.transforms} == {"base_link", "setpoint"}
     sent = {e.id for u, _ in outlet.scenes for e in u.entities}
     assert {"vehicle", "setpoint", "trail/0"} <= sent  # once, and when it grew

@@ -89,7 +89,7 @@ def test_only_the_rotors_are_sent_again_unless_everything_is_asked_for() -> None
     scene.reference_position(0, (0.0, 0.0, 0.5))
     first = {e.id for e in scene.update().entities}
     assert first == {"rotors", "vehicle", "setpoint", "reference", "reference_path"}
-    scene.pose(20_000_000, (0.0, 0.0, 0.01), (1.0, 0.0, 0.0, 0.0))
+    scene.pose(SCENE_PERIOD_NS, (0.0, 0.0, 0.01), (1.0, 0.0, 0.0, 0.0))
     update = scene.update()
     assert [e.id for e in update.entities] == ["rotors"]
     tf = {t.child: t for t in update.transforms}

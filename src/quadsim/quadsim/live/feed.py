@@ -13,7 +13,8 @@ thread, beside ~8300 messages/s:
 - the trail is kept whether or not a viewer is connected (a late viewer sees the whole flight);
   scene updates are built only while someone subscribes to a scene channel, every
   :data:`quadsim.live.scene.SCENE_PERIOD_NS` of simulation time and at most
-  :data:`MAX_SCENE_HZ` per wall second (a run faster than real time is not sent faster);
+  :data:`MAX_SCENE_HZ` per wall second (a run faster than real time is not sent faster); the
+  server time goes out at the same moments while anyone subscribes to anything;
 - a raw message goes out only on a channel someone subscribed to, as the bag holds it (the bag
   writer's CDR fixer: payload cut at its end, padding zeroed), at most ``max_rate_hz`` per topic
   (the first message of each 1/max_rate_hz slot of simulation time, and at most twice that many
@@ -53,12 +54,12 @@ ATTITUDE_TOPIC = "/foxglove/attitude"
 (x = phi, y = theta, z = psi, rad), at the scene rate: the contract carries the attitude only as
 a quaternion, the setpoint (``attitude_setpoint``) as these three angles."""
 SCENE_TOPICS = (SCENE_TOPIC, TRANSFORMS_TOPIC, ATTITUDE_TOPIC)
-DEFAULT_MAX_RATE_HZ = 100.0
+DEFAULT_MAX_RATE_HZ = 50.0
 """Default cap on the raw messages forwarded per topic (see the module docstring)."""
-MAX_SCENE_HZ = 60.0
-"""Scene updates per wall second at most."""
+MAX_SCENE_HZ = 45.0
+"""Scene updates (and server time messages) per wall second at most."""
 _POSE_GRID_NS = 10_000_000
-"""ground_truth/odom is decoded on this grid of simulation time (divides the scene's 20 ms and
+"""ground_truth/odom is decoded on this grid of simulation time (divides the scene's 30 ms and
 the trail's 50 ms)."""
 
 
@@ -177,16 +178,16 @@ class LiveFeed:
             if ref is not None:
                 scene.reference_position(ref.stamp_ns, ref.position)
         subscribed = self.outlet.subscribed
-        if not subscribed:
-            return
-        self.outlet.time(stamp_ns)
-        if stamp_ns < self._next_scene or subscribed.isdisjoint(SCENE_TOPICS):
+        if not subscribed or stamp_ns < self._next_scene:
             return
         now = self.clock()
         if now - self._last_scene_wall < 1.0 / MAX_SCENE_HZ:
             return
         self._last_scene_wall = now
         self._next_scene = (stamp_ns // SCENE_PERIOD_NS + 1) * SCENE_PERIOD_NS
+        self.outlet.time(stamp_ns)
+        if subscribed.isdisjoint(SCENE_TOPICS):
+            return
         rotors = self._take("motor_cmd", self._rotors)  # the JointState reader of quad_common.cdr
         if rotors is not None:
             scene.rotor_speeds(rotors.speeds)

@@ -32,8 +32,8 @@ What is drawn (sizes from the scenario's :class:`quad_common.vehicle.VehiclePara
 
 What moves, moves by its frame: the entities that do not change (everything but ``rotors`` and
 the open trail chunk) are sent once, and again when a viewer subscribes (``Scene.resend``); each
-update is then one small entity and three transforms (building the SDK's messages costs about
-5 us per primitive here, so resending the whole vehicle 50 times a second would cost more than
+update is then one small entity and three transforms (building the SDK's messages costs some
+25 us per primitive here, so resending the whole vehicle 50 times a second would cost more than
 the rest of the live view).
 """
 
@@ -66,8 +66,8 @@ __all__ = [
     "rotor_colour",
 ]
 
-SCENE_PERIOD_NS = 20_000_000
-"""Simulation time between two scene updates (50 Hz at real time), ns."""
+SCENE_PERIOD_NS = 30_000_000
+"""Simulation time between two scene updates (33 Hz at real time), ns."""
 TRAIL_PERIOD_NS = 50_000_000
 """Simulation time between two points of the trail (and of a received reference path), ns."""
 CHUNK_POINTS = 200

@@ -1,0 +1,182 @@
+"""Live view cost: processes-mode speed with one Foxglove client connected against none, measured
+in the same invocation.
+
+    .venv/bin/python benchmarks/run_live.py [--scenario paper-sim] [--duration S] [--repeat 3]
+                                            [--rate HZ] [--json out/bench-live.json]
+
+Three configurations alternate, run after run, so that all three see the same load: ``plain``
+(no live view), ``served`` (``--foxglove``, nobody connected) and ``client`` (``--foxglove`` with
+one client, in its own process, subscribed to every topic the shipped layout reads,
+docs/foxglove-layout.json: the scene, the transforms, the attitude and six contract topics). The
+client is the tests' own protocol client (test/foxglove_client.py): it receives every frame and
+decodes nothing, the least any viewer does; a Foxglove app drawing on the same machine costs more
+and is not ours to measure. Real-time factor = simulated s / wall s from the first to the last
+step (the graph's own measure, quadsim.launch.GraphRun). Target (issue 16): ``client`` and
+``served`` within 5 % of ``plain`` (ratio >= 0.95).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))
+
+from benchmarks.figures import Figure, emit  # noqa: E402
+from benchmarks.run_graph import scenario_for  # noqa: E402
+from quadsim.launch import run_graph  # noqa: E402
+from quadsim.live import DEFAULT_MAX_RATE_HZ, open_live, scene_for  # noqa: E402
+from quadsim.live.layout import layout_topics  # noqa: E402
+from quadsim.record import open_bag  # noqa: E402
+
+RATIO_TARGET = 0.95
+CONFIGS = ("plain", "served", "client")
+
+_CLIENT = """
+import json, sys
+sys.path.insert(0, sys.argv[1])
+from foxglove_client import FoxgloveClient
+with FoxgloveClient(sys.argv[2]) as c:
+    c.subscribe(sys.argv[3:])
+    n = size = 0
+    for _topic, _t, data in c.messages(timeout=120):
+        n += 1
+        size += len(data)
+print(json.dumps({"messages": n, "bytes": size}))
+"""
+
+
+def _cpu(who: int) -> float:
+    r = resource.getrusage(who)
+    return r.ru_utime + r.ru_stime
+
+
+def _one(scenario, config: str, rate: float) -> tuple[float, dict]:
+    """(real-time factor, facts) of one run: CPU s of this process (the launcher: recorder,
+    live feed, the SDK's server threads), of the five node processes and of the client, and what
+    the client received."""
+    live = client = None
+    self0, children0 = _cpu(resource.RUSAGE_SELF), _cpu(resource.RUSAGE_CHILDREN)
+    with tempfile.TemporaryDirectory() as tmp:
+        writer = open_bag(Path(tmp) / "bag", scenario, mode="processes")
+        try:
+            if config != "plain":
+                live = open_live("127.0.0.1:0", scene_for(scenario), max_rate_hz=rate)
+            if config == "client":
+                client = subprocess.Popen(
+                    [sys.executable, "-c", _CLIENT, str(HERE.parent / "test"), live.server.url,
+                     *sorted(layout_topics())],
+                    stdout=subprocess.PIPE,
+                    text=True,
+                )  # fmt: skip
+                if not live.wait_for_subscriber(60.0):
+                    raise RuntimeError("the benchmark client did not subscribe within 60 s")
+            run = run_graph(scenario, writer if live is None else live.tapped(writer), mode="processes")
+        finally:
+            writer.close()
+            if live is not None:
+                live.close()
+        got = {"launcher_cpu": _cpu(resource.RUSAGE_SELF) - self0}
+        children1 = _cpu(resource.RUSAGE_CHILDREN)
+        got["nodes_cpu"] = children1 - children0
+        if client is not None:
+            out, _ = client.communicate(timeout=60)
+            got |= json.loads(out.strip().splitlines()[-1])
+            got["client_cpu"] = _cpu(resource.RUSAGE_CHILDREN) - children1
+    if run.exit_code != 0:
+        raise RuntimeError(f"{config}: {run.status} {run.reason}")
+    return run.real_time_factor, got
+
+
+def measure(
+    *,
+    repeat: int = 3,
+    scenario: str = "paper-sim",
+    duration: float | None = None,
+    rate: float = DEFAULT_MAX_RATE_HZ,
+) -> list[Figure]:
+    """RTF of the three configurations, alternating; two figures against ``plain``."""
+    sc = scenario_for(scenario, duration)
+    rtf: dict[str, list[float]] = {c: [] for c in CONFIGS}
+    facts: dict[str, list[dict]] = {c: [] for c in CONFIGS}
+    for _ in range(repeat):
+        for config in CONFIGS:
+            value, got = _one(sc, config, rate)
+            rtf[config].append(value)
+            facts[config].append(got)
+    plain = statistics.median(rtf["plain"])
+    received = [f["messages"] / sc.duration for f in facts["client"]]
+
+    def cpu(config: str, *keys: str) -> list[float]:
+        return [sum(f.get(k, 0.0) for k in keys) for f in facts[config]]
+
+    graph_cpu = statistics.median(cpu("plain", "launcher_cpu", "nodes_cpu"))
+    launcher_plain = statistics.median(cpu("plain", "launcher_cpu"))
+    extra = [
+        100.0 * (launcher + client - launcher_plain) / graph_cpu
+        for launcher, client in zip(cpu("client", "launcher_cpu"), cpu("client", "client_cpu"), strict=True)
+    ]
+    extra_served = [100.0 * (x - launcher_plain) / graph_cpu for x in cpu("served", "launcher_cpu")]
+    launcher_extra = statistics.median(
+        100.0 * (x - launcher_plain) / graph_cpu for x in cpu("client", "launcher_cpu")
+    )
+    client_share = statistics.median(100.0 * x / graph_cpu for x in cpu("client", "client_cpu"))
+    label = f"{sc.name}, {sc.duration:g} s, processes"
+    note = f"plain {min(rtf['plain']):.2f}-{max(rtf['plain']):.2f}x real time"
+    return [
+        Figure(
+            f"live view, one Foxglove client (layout topics, <= {rate:g} Hz each): {label}",
+            "x real time",
+            tuple(rtf["client"]),
+            anchor_name="same run, no live view",
+            anchor=plain,
+            ratio_target=RATIO_TARGET,
+            note=f"{note}; the client received {statistics.median(received):.0f} msg per simulated s",
+        ),
+        Figure(
+            f"live view served, no client: {label}",
+            "x real time",
+            tuple(rtf["served"]),
+            anchor_name="same run, no live view",
+            anchor=plain,
+            ratio_target=RATIO_TARGET,
+            note=note,
+        ),
+        Figure(
+            f"live view CPU, one client (launcher's extra + the client's): {label}",
+            "% of the run's CPU",
+            tuple(extra),
+            target=5.0,
+            higher_is_better=False,
+            note=f"launcher {launcher_extra:+.1f} %, client {client_share:.1f} %, of the plain run's "
+            f"{graph_cpu:.1f} s of CPU (launcher {launcher_plain:.1f} s, the rest the five nodes); served "
+            f"without a client: launcher {statistics.median(extra_served):+.1f} %",
+        ),
+    ]
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--scenario", default="paper-sim")
+    ap.add_argument("--duration", type=float, default=None, help="simulated s (default: the scenario's)")
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument(
+        "--rate", type=float, default=DEFAULT_MAX_RATE_HZ, help="--foxglove-rate (0: every message)"
+    )
+    ap.add_argument("--json", type=Path)
+    args = ap.parse_args()
+    emit(
+        measure(repeat=args.repeat, scenario=args.scenario, duration=args.duration, rate=args.rate), args.json
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
