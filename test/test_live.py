@@ -89,34 +89,37 @@ def test_a_client_watches_hover_climb_while_twins_come_and_go_and_the_bag_is_unc
         assert a.channels[SCENE]["schemaName"] == "foxglove.SceneUpdate"
         assert a.channels[TRANSFORMS]["schemaName"] == "foxglove.FrameTransforms"
         a.subscribe([ODOM, SCENE, TRANSFORMS])  # the run starts now (--foxglove-wait)
-        zs, scene, transforms, b = [], None, None, None
-        for topic, log_time, data in a.messages():
+        zs, by_id, transforms, b = [], {}, None, None
+        for topic, _log_time, data in a.messages():
             if topic == ODOM:
                 zs.append(_odom_z(data))
                 if b is None and zs[-1] > 0.3:  # a twin connects late, mid-climb
                     b = FoxgloveClient(url)
                     b.subscribe([ODOM, SCENE])
-            elif topic == SCENE and scene is None and log_time > 100_000_000:
-                scene = decode_scene(a.channels[SCENE], data)
-            elif topic == TRANSFORMS and transforms is None:
+            elif topic == SCENE:  # as a viewer keeps them: the newest entity of each id
+                by_id |= {e.id: e for e in decode_scene(a.channels[SCENE], data).entities}
+            elif topic == TRANSFORMS:
                 transforms = decode_scene(a.channels[TRANSFORMS], data)
-            if zs and zs[-1] >= 0.99 and scene is not None and transforms is not None:
+            if zs and zs[-1] >= 0.99 and "trail/0" in by_id and transforms is not None:
                 break
         a.close()  # the first client leaves mid-flight
         assert zs[0] == pytest.approx(0.0, abs=1e-6) and max(zs) == pytest.approx(1.0, abs=0.01)
-        by_id = {e.id: e for e in scene.entities}
-        assert {"vehicle", "setpoint", "reference_path", "trail/0"} <= set(by_id)
-        vehicle = by_id["vehicle"]
-        assert vehicle.frame_id == "base_link" and len(vehicle.cylinders) == 4 and len(vehicle.cubes) == 5
-        assert sorted(abs(c.pose.position.x) + abs(c.pose.position.y) for c in vehicle.cylinders) == (
+        assert {"vehicle", "rotors", "setpoint", "reference", "reference_path", "trail/0"} <= set(by_id)
+        vehicle, rotors = by_id["vehicle"], by_id["rotors"]
+        assert vehicle.frame_id == rotors.frame_id == "base_link" and vehicle.frame_locked
+        assert len(vehicle.cubes) == 5 and len(rotors.cylinders) == 4 and len(rotors.arrows) == 1
+        assert sorted(abs(c.pose.position.x) + abs(c.pose.position.y) for c in rotors.cylinders) == (
             pytest.approx([ARM] * 4)
         )  # metres, to scale
+        assert by_id["setpoint"].frame_id == "setpoint"
         path = [(p.x, p.y, p.z) for p in by_id["reference_path"].lines[0].points]
         assert path[0] == pytest.approx((0, 0, 0)) and path[-1] == pytest.approx((0, 0, 1))
         trail = [p.z for p in by_id["trail/0"].lines[0].points]
         assert trail[0] == pytest.approx(0.0, abs=1e-6) and all(0.0 <= z <= 1.05 for z in trail)
-        (tf,) = transforms.transforms
-        assert (tf.parent_frame_id, tf.child_frame_id) == ("world", "base_link")
+        frames = {t.child_frame_id: t for t in transforms.transforms}
+        assert set(frames) == {"base_link", "setpoint", "reference"}
+        assert {t.parent_frame_id for t in frames.values()} == {"world"}
+        assert frames["base_link"].translation.z == pytest.approx(zs[-1], abs=0.01)  # metres, ENU
         assert b is not None
         b_stamps, b_trail = [], None
         for topic, log_time, data in b.messages():  # until the run ends and the server closes
@@ -124,7 +127,8 @@ def test_a_client_watches_hover_climb_while_twins_come_and_go_and_the_bag_is_unc
                 b_stamps.append(log_time)
             elif b_trail is None:
                 ids = {e.id: e for e in decode_scene(b.channels[SCENE], data).entities}
-                if "trail/0" in ids:
+                if "trail/0" in ids:  # sent whole to a viewer that subscribed late, with the rest
+                    assert {"vehicle", "setpoint", "reference_path"} <= set(ids)
                     b_trail = [p.z for p in ids["trail/0"].lines[0].points]
         b.close()
         assert b_stamps[0] > 0 and b_stamps[-1] >= 4_900_000_000  # late, and served to the end
@@ -162,7 +166,8 @@ def test_a_single_mode_bag_is_byte_equal_with_a_client_taking_every_message(tmp_
     finally:
         out = _finish(proc)
     assert proc.returncode == 0, out
-    assert got > 2000 * 17 * 0.5  # the view was busy: most of every message of 2 s at 1 kHz
+    with BagReader(tmp_path / "b" / "bag") as reader:
+        assert got > reader.message_count  # the view was busy: every message of the bag, and the scene
     assert (tmp_path / "a" / "bag" / "bag_0.mcap").read_bytes() == (
         tmp_path / "b" / "bag" / "bag_0.mcap"
     ).read_bytes()
@@ -181,22 +186,21 @@ def test_play_rebuilds_the_scene_from_the_bag_with_the_bags_time(plain_bag: Path
     try:
         with FoxgloveClient(url) as c:
             c.subscribe([ODOM, SCENE, TRANSFORMS])
-            zs, scene = [], None
+            zs, by_id = [], {}
             for topic, log_time, data in c.messages():
                 if topic == ODOM:
                     assert data == bytes(recorded[log_time])  # the bag's bytes at the bag's time
                     zs.append(_odom_z(data))
-                elif topic == SCENE and log_time > 100_000_000 and scene is None:
-                    scene = decode_scene(c.channels[SCENE], data)
-                if zs and zs[-1] >= 0.99 and scene is not None:
+                elif topic == SCENE:
+                    by_id |= {e.id: e for e in decode_scene(c.channels[SCENE], data).entities}
+                if zs and zs[-1] >= 0.99 and "trail/0" in by_id:
                     break
             assert c.time_ns is not None and start <= c.time_ns <= end
     finally:
         out = _finish(proc)
     assert proc.returncode == 0, out
     assert max(zs) == pytest.approx(1.0, abs=0.01)
-    by_id = {e.id: e for e in scene.entities}
-    assert {"vehicle", "setpoint", "reference_path", "trail/0"} <= set(by_id)  # the bag's scenario: the plan
+    assert {"vehicle", "rotors", "setpoint", "reference_path", "trail/0"} <= set(by_id)  # the bag's plan
     assert by_id["reference_path"].lines[0].points[-1].z == pytest.approx(1.0)
 
 
