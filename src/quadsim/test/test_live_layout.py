@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 from quadsim.live.feed import SCENE_TOPICS
-from quadsim.live.layout import layout_json, layout_topics
+from quadsim.live.layout import layout_json, layout_topics, panels
 from quadsim.live.server import contract_channels
 
 DOCS = Path(__file__).resolve().parents[3] / "docs"
@@ -29,18 +29,5 @@ def test_every_topic_of_the_layout_is_served() -> None:
 
 
 def test_the_layout_has_the_3d_panel_and_four_plots() -> None:
-    doc = json.loads(layout_json())
-    panels = []
-
-    def walk(node) -> None:
-        if isinstance(node, dict):
-            if node.get("type") == "panel":
-                panels.append(node["panelType"])
-            for v in node.values():
-                walk(v)
-        elif isinstance(node, list):
-            for v in node:
-                walk(v)
-
-    walk(doc)
-    assert sorted(panels) == ["Plot", "Plot", "Plot", "Plot", "ThreeDee"]
+    kinds = sorted(p["panelType"] for p in panels(json.loads(layout_json())))
+    assert kinds == ["Plot", "Plot", "Plot", "Plot", "ThreeDee"]

@@ -14,11 +14,13 @@ from __future__ import annotations
 import json
 import re
 import sys
+from collections.abc import Iterator
+from typing import Any
 
 from quad_common.topics import by_key, resolve
 from quadsim.live.feed import ATTITUDE_TOPIC, SCENE_TOPIC, TRANSFORMS_TOPIC
 
-__all__ = ["layout", "layout_json", "layout_topics"]
+__all__ = ["layout", "layout_json", "layout_topics", "panels"]
 
 _AXES = ("x", "y", "z")
 _COLOURS = ("#e6194b", "#3cb44b", "#4363d8", "#f58231")
@@ -134,24 +136,25 @@ def layout_json(namespace: str = "/quad") -> str:
 _TOPIC_RE = re.compile(r"^(/[A-Za-z0-9_/]+?)\.")
 
 
+def panels(node: Any) -> Iterator[dict[str, Any]]:
+    """Every panel of a layout document (its JSON, parsed), depth first."""
+    if isinstance(node, dict):
+        if node.get("type") == "panel":
+            yield node
+        for v in node.values():
+            yield from panels(v)
+    elif isinstance(node, list):
+        for v in node:
+            yield from panels(v)
+
+
 def layout_topics(namespace: str = "/quad") -> set[str]:
     """The topics the layout's panels read (what the Foxglove app subscribes to with it): the
     plots' topics, the 3D panel's scene, and the transforms it needs."""
-    doc = json.loads(layout(namespace).to_json())
     topics = {SCENE_TOPIC, TRANSFORMS_TOPIC}
-
-    def walk(node) -> None:
-        if isinstance(node, dict):
-            if node.get("panelType") == "Plot":
-                for p in node["config"]["paths"]:
-                    topics.add(_TOPIC_RE.match(p["value"]).group(1))
-            for v in node.values():
-                walk(v)
-        elif isinstance(node, list):
-            for v in node:
-                walk(v)
-
-    walk(doc)
+    for panel in panels(json.loads(layout(namespace).to_json())):
+        if panel["panelType"] == "Plot":
+            topics |= {_TOPIC_RE.match(p["value"]).group(1) for p in panel["config"]["paths"]}
     return topics
 
 
