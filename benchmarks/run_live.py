@@ -13,17 +13,24 @@ decodes nothing, the least any viewer does; a Foxglove app drawing on the same m
 and is not ours to measure. Real-time factor = simulated s / wall s from the first to the last
 step (the graph's own measure, quadsim.launch.GraphRun). Target (issue 16): ``client`` and
 ``served`` within 5 % of ``plain`` (ratio >= 0.95).
+
+Wall time on this shared 2-core machine moves more than 5 % from run to run, so a third figure
+gives what the live view costs in CPU, which load moves much less: the recorder thread's time in
+the feed (measured around each call), the SDK's own threads (``tokio-*``, from /proc) and the
+client process, as a share of the plain run's CPU (launcher and five nodes); target <= 5 %.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import resource
 import statistics
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -33,6 +40,7 @@ from benchmarks.figures import Figure, emit  # noqa: E402
 from benchmarks.run_graph import scenario_for  # noqa: E402
 from quadsim.launch import run_graph  # noqa: E402
 from quadsim.live import DEFAULT_MAX_RATE_HZ, open_live, scene_for  # noqa: E402
+from quadsim.live.feed import TappedWriter  # noqa: E402
 from quadsim.live.layout import layout_topics  # noqa: E402
 from quadsim.record import open_bag  # noqa: E402
 
@@ -58,6 +66,34 @@ def _cpu(who: int) -> float:
     return r.ru_utime + r.ru_stime
 
 
+def _sdk_threads_cpu() -> float:
+    """CPU s of this process's threads that are not Python's (the Foxglove SDK's runtime)."""
+    total, tick = 0.0, os.sysconf("SC_CLK_TCK")
+    for tid in os.listdir("/proc/self/task"):
+        try:
+            name = Path(f"/proc/self/task/{tid}/comm").read_text().strip()
+            fields = Path(f"/proc/self/task/{tid}/stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:  # the thread ended
+            continue
+        if name.startswith("tokio"):
+            total += (int(fields[11]) + int(fields[12])) / tick
+    return total
+
+
+class _TimedTap:
+    """The live feed, with the CPU time the recorder thread spends in it added up (the two clock
+    reads per message are counted in it: the figure errs high)."""
+
+    def __init__(self, feed) -> None:
+        self.feed = feed
+        self.ns = 0
+
+    def __call__(self, topic: str, stamp_ns: int, data: bytes) -> None:
+        t = time.thread_time_ns()
+        self.feed(topic, stamp_ns, data)
+        self.ns += time.thread_time_ns() - t
+
+
 def _one(scenario, config: str, rate: float) -> tuple[float, dict]:
     """(real-time factor, facts) of one run: CPU s of this process (the launcher: recorder,
     live feed, the SDK's server threads), of the five node processes and of the client, and what
@@ -78,12 +114,17 @@ def _one(scenario, config: str, rate: float) -> tuple[float, dict]:
                 )  # fmt: skip
                 if not live.wait_for_subscriber(60.0):
                     raise RuntimeError("the benchmark client did not subscribe within 60 s")
-            run = run_graph(scenario, writer if live is None else live.tapped(writer), mode="processes")
+            tap = sdk0 = None
+            if live is not None:
+                tap, sdk0 = _TimedTap(live.feed), _sdk_threads_cpu()
+            run = run_graph(scenario, writer if tap is None else TappedWriter(writer, tap), mode="processes")
+            if tap is not None:
+                live_cpu = tap.ns * 1e-9 + _sdk_threads_cpu() - sdk0
         finally:
             writer.close()
             if live is not None:
                 live.close()
-        got = {"launcher_cpu": _cpu(resource.RUSAGE_SELF) - self0}
+        got = {"launcher_cpu": _cpu(resource.RUSAGE_SELF) - self0, "live_cpu": live_cpu if live else 0.0}
         children1 = _cpu(resource.RUSAGE_CHILDREN)
         got["nodes_cpu"] = children1 - children0
         if client is not None:
@@ -118,16 +159,10 @@ def measure(
         return [sum(f.get(k, 0.0) for k in keys) for f in facts[config]]
 
     graph_cpu = statistics.median(cpu("plain", "launcher_cpu", "nodes_cpu"))
-    launcher_plain = statistics.median(cpu("plain", "launcher_cpu"))
-    extra = [
-        100.0 * (launcher + client - launcher_plain) / graph_cpu
-        for launcher, client in zip(cpu("client", "launcher_cpu"), cpu("client", "client_cpu"), strict=True)
-    ]
-    extra_served = [100.0 * (x - launcher_plain) / graph_cpu for x in cpu("served", "launcher_cpu")]
-    launcher_extra = statistics.median(
-        100.0 * (x - launcher_plain) / graph_cpu for x in cpu("client", "launcher_cpu")
-    )
+    extra = [100.0 * x / graph_cpu for x in cpu("client", "live_cpu", "client_cpu")]
+    live_share = statistics.median(100.0 * x / graph_cpu for x in cpu("client", "live_cpu"))
     client_share = statistics.median(100.0 * x / graph_cpu for x in cpu("client", "client_cpu"))
+    served_share = statistics.median(100.0 * x / graph_cpu for x in cpu("served", "live_cpu"))
     label = f"{sc.name}, {sc.duration:g} s, processes"
     note = f"plain {min(rtf['plain']):.2f}-{max(rtf['plain']):.2f}x real time"
     return [
@@ -150,14 +185,14 @@ def measure(
             note=note,
         ),
         Figure(
-            f"live view CPU, one client (launcher's extra + the client's): {label}",
+            f"live view CPU, one client (the feed, the SDK's threads, the client): {label}",
             "% of the run's CPU",
             tuple(extra),
             target=5.0,
             higher_is_better=False,
-            note=f"launcher {launcher_extra:+.1f} %, client {client_share:.1f} %, of the plain run's "
-            f"{graph_cpu:.1f} s of CPU (launcher {launcher_plain:.1f} s, the rest the five nodes); served "
-            f"without a client: launcher {statistics.median(extra_served):+.1f} %",
+            note=f"feed and SDK {live_share:.1f} %, client {client_share:.1f} %, of the plain run's "
+            f"{graph_cpu:.1f} s of CPU (launcher and five nodes); served without a client: "
+            f"{served_share:.2f} %",
         ),
     ]
 

@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Render a `quadsim analyze` report.html in headless Chromium and check that the screenshot is
 # there and not blank (a page whose figures or styles failed to load shows as near-white).
+# By hand, for a screenshot to look at; the test suite's check of the report in a browser (every
+# figure decoded, every table, no console error) is test/test_report_browser.py.
 #
 #   scripts/check_report_chromium.sh REPORT.html [SCREENSHOT.png]
 #
@@ -34,7 +36,8 @@ url="file://$(cd "$(dirname "$report")" && pwd)/$(basename "$report")"
 
 # --no-sandbox: the sandbox refuses to run as root (containers); no network is needed (the
 # report is self-contained), so every request other than the file itself is blocked.
-timeout 120 "$chromium" --headless --no-sandbox --disable-gpu --disable-dev-shm-usage \
+timeout 120 "$chromium" --headless --no-sandbox --disable-gpu --disable-dev-shm-usage --disable-quic \
+    --no-first-run --disable-background-networking --disable-component-update --disable-sync \
     --hide-scrollbars --user-data-dir="$work/profile" --window-size="$window" \
     --host-resolver-rules="MAP * ~NOTFOUND" --screenshot="$shot" "$url" \
     >"$work/chromium.log" 2>&1 || {
