@@ -130,8 +130,10 @@ def test_setup_py(pkg: str, monkeypatch: pytest.MonkeyPatch) -> None:
     assert kw["zip_safe"] is True
     assert (kw["maintainer"], kw["maintainer_email"]) == MAINTAINER
     assert kw["description"] == (root.findtext("description") or "").strip()
-    optional = {"quadsim": {"distributed": ["distributed"]}}  # quadsim sweep --address (Dask)
-    assert kw["extras_require"] == {"test": ["pytest"], **optional.get(pkg, {})}
+    # quadsim sweep --address (Dask); the live view (--foxglove) and its tests' own client.
+    optional = {"quadsim": {"distributed": ["distributed"], "live": ["foxglove-sdk"]}}
+    tests = {"quadsim": ["pytest", "websockets", "protobuf"]}.get(pkg, ["pytest"])
+    assert kw["extras_require"] == {"test": tests, **optional.get(pkg, {})}
     # The package and its subpackages, never the test directory.
     packages = kw["packages"]
     assert pkg in packages
