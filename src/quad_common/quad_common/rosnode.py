@@ -521,6 +521,10 @@ class GraphNode(Node):
         publishers[name] = 0
         resolved = self.resolve_topic_name(name)
         producer = by_key(key).publisher
+        newest: list[int | None] = [None]
+        """Free-running: the newest stamp taken."""
+        gate = self.gate
+        ahead_ns = round(self.max_stamp_ahead * 1e9)
 
         def on_free(data: bytes) -> None:
             try:
@@ -541,10 +545,6 @@ class GraphNode(Node):
                 return
             detail = f"{fault.field} in {value!r} (frame {frame_id!r})"
             reject(name, fault.reason, detail, producer=fault.stamp_usable)
-
-        newest: list[int | None] = [None]
-        gate = self.gate
-        ahead_ns = round(self.max_stamp_ahead * 1e9)
 
         def on_lockstep(data: bytes) -> None:
             assert sequence is not None and gate is not None
