@@ -57,13 +57,13 @@ def _env(domain: int) -> dict[str, str]:
     return env
 
 
-def _start_outside(domain: int, qos: str = "contract") -> subprocess.Popen:
+def _start_outside(domain: int, qos: str = "contract", rate: float = 50.0) -> subprocess.Popen:
     """The outside publisher in its own process; it dies with this one (PR_SET_PDEATHSIG), so a test
     that fails or is killed cannot leave it publishing on a domain the next test leases."""
     from quadsim.launch import _pdeathsig
 
     proc = subprocess.Popen(
-        [sys.executable, str(HERE / "outside_publisher.py"), "--qos", qos],
+        [sys.executable, str(HERE / "outside_publisher.py"), "--qos", qos, "--rate", str(rate)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

@@ -1010,11 +1010,17 @@ def spin_nodes(
     which is never idle: quadsim.launch keeps ``spin_once`` there).
     """
     ctx = nodes[0].context
-    future = wake if wake is not None else Future()
-    while ctx.ok() and not until():
-        if _STOP.is_set():
-            raise KeyboardInterrupt
-        executor.spin_until_future_complete(future, timeout_sec=period)
+    future = Future()
+    if wake is not None:
+        wake.add_done_callback(lambda _f: future.done() or future.set_result(True))
+    _WAKERS.append(future)
+    try:
+        while ctx.ok() and not until():
+            if _STOP.is_set():
+                raise KeyboardInterrupt
+            executor.spin_until_future_complete(future, timeout_sec=period)
+    finally:
+        _WAKERS.remove(future)
 
 
 def make_executor(context: Any = None) -> Any:
@@ -1044,10 +1050,17 @@ def make_executor(context: Any = None) -> Any:
 
 
 _STOP = threading.Event()
+_WAKERS: list[Future] = []
+"""The futures the spin loops wait on (:func:`spin_nodes`): a stop request completes them, so an
+executor that is never idle (the EventsExecutor looks at its timeout only when idle) still returns
+at once."""
 
 
 def _request_stop(signum: int, frame: object) -> None:
     _STOP.set()
+    for future in _WAKERS:
+        if not future.done():
+            future.set_result(False)
 
 
 def stop_requested() -> bool:

@@ -426,9 +426,12 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
     executor.add_node(watch)
     spinning = threading.Event()
     spinning.set()
+    from rclpy.task import Future
+
+    stop_spinning = Future()  # wakes the spin loop even while messages never stop coming
 
     def spin() -> None:
-        spin_nodes([recorder], executor, lambda: not spinning.is_set(), period=0.05)
+        spin_nodes([recorder], executor, lambda: not spinning.is_set(), wake=stop_spinning, period=0.05)
 
     spinner = threading.Thread(target=spin, name="recorder", daemon=True)
     spinner.start()
@@ -498,6 +501,7 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
     finally:
         _stop_children(children)
         spinning.clear()
+        stop_spinning.set_result(True)
         spinner.join(timeout=5.0)
         for log in log_files:
             log.close()
