@@ -33,6 +33,7 @@ _READ_ONLY = (
     "controller.rate",
     "odom_decimation",
     "setpoint_decimation",
+    "telemetry_decimation",
     "controller.failsafe.enabled",
 )
 _REST = (0.0, 0.0, 0.0, 0.0)
@@ -51,6 +52,7 @@ class AttitudeCtrlNode(GraphNode):
         n = decimation(cfg.controller.rate, self.dt, "controller.rate")
         for key in ("motor_cmd", "wrench_cmd", "att_adapt"):
             self.publisher(key)
+        self.telemetry_n = cfg.telemetry_decimation
         self.saturations = 0
         self.mode = "nominal"
         """The failsafe mode of the latest update (quad_common.failsafe)."""
@@ -85,8 +87,9 @@ class AttitudeCtrlNode(GraphNode):
             self.mode = out.mode
             self.log_mode(out.mode, step.stamp_ns)
         self.publish("motor_cmd", out.motor)
-        self.publish("wrench_cmd", out.wrench)
-        self.publish("att_adapt", out.adaptation)
+        if step.k % self.telemetry_n == 0:
+            self.publish("wrench_cmd", out.wrench)
+            self.publish("att_adapt", out.adaptation)
 
 
 def main(args: list[str] | None = None) -> int:

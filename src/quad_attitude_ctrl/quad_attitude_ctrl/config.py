@@ -30,10 +30,14 @@ class AttitudeCtrlConfig(Params):
     """Decimation of the measured state's producer, steps."""
     setpoint_decimation: int = 10
     """Decimation of the setpoints' producer (the position loop), steps."""
+    telemetry_decimation: int = 1
+    """Steps between ``wrench_cmd`` and ``attitude_ctrl/adaptation`` messages (a multiple of the
+    loop's own decimation; 1: at every step of the loop)."""
 
     def validate(self) -> None:
         check_range(self, "odom_decimation", 1, 1_000_000)
         check_range(self, "setpoint_decimation", 1, 1_000_000)
+        check_range(self, "telemetry_decimation", 1, 1_000_000)
 
     def make_controller(self) -> AttitudeController | Se3AttitudeController | AttitudeFailsafe:
         """The core of the configured law (what the node and the direct loop run), wrapped in

@@ -34,9 +34,12 @@ class DynamicsConfig(Params):
     clock_decimation: int = 1
     """Steps between /clock messages (the launcher and the direct loop use the position-loop
     decimation: in lockstep nothing needs the clock faster, see docs/topics.md)."""
+    telemetry_decimation: int = 1
+    """Steps between ``ground_truth/rotor_speeds`` and ``ground_truth/disturbance`` messages."""
 
     def validate(self) -> None:
         check_range(self, "seed", 0, 2**63 - 1)
         check_range(self, "motor_cmd_decimation", 1, 1_000_000)
         check_range(self, "accel_decimation", 0, 1_000_000)
         check_range(self, "clock_decimation", 1, 1_000_000)
+        check_range(self, "telemetry_decimation", 1, 1_000_000)

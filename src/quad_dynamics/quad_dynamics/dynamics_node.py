@@ -89,6 +89,7 @@ class DynamicsNode(GraphNode):
         )
         self.accel_n = cfg.accel_decimation
         self.clock_n = cfg.clock_decimation if self.lockstep else 1
+        self.telemetry_n = cfg.telemetry_decimation
         for key in ("clock", "gt_odom", "gt_rotors", "gt_disturbance"):
             self.publisher(key)
         if self.accel_n:
@@ -170,8 +171,9 @@ class DynamicsNode(GraphNode):
         self.publish("gt_odom", core.truth())
         if self.accel_n and k % self.accel_n == 0:
             self.publish("gt_accel", Accel(stamp, core.acceleration()))
-        self.publish("gt_rotors", core.rotor_speeds())
-        self.publish("gt_disturbance", core.disturbance())
+        if k % self.telemetry_n == 0:
+            self.publish("gt_rotors", core.rotor_speeds())
+            self.publish("gt_disturbance", core.disturbance())
         self.last_published_ns = stamp
 
     def _on_progress(self, msg: Clock) -> None:

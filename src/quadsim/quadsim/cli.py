@@ -66,6 +66,20 @@ def _parser() -> argparse.ArgumentParser:
         "--timeout", type=float, default=10.0, metavar="S", help="lockstep wait for a missing input, s"
     )
     r.add_argument("--log-dir", metavar="DIR", help="keep the params file and node logs here")
+    r.add_argument(
+        "--plant",
+        choices=["quadsim", "rotorpy"],
+        default="quadsim",
+        help="the simulator behind the ground-truth topics: quadsim (ours, default) or rotorpy "
+        "(RotorPy 3.0.0; processes and single mode)",
+    )
+    r.add_argument(
+        "--telemetry-rate",
+        type=float,
+        metavar="HZ",
+        help="publish the four per-step telemetry topics at HZ (scenario key telemetry_rate; "
+        "default: every step)",
+    )
     r.add_argument("--quiet", action="store_true", help="no progress line")
     i = sub.add_parser("info", help="what a bag holds: topics, counts, rates, gaps, scenario, recovery")
     i.add_argument("bag", help="bag directory or .mcap file")
@@ -172,8 +186,11 @@ def _cmd_scenarios() -> int:
 
 
 def _load(args: argparse.Namespace):
+    overrides = list(args.set)
+    if getattr(args, "telemetry_rate", None) is not None:
+        overrides.append(f"telemetry_rate={args.telemetry_rate!r}")
     return load_scenario(
-        args.scenario, args.set, duration=args.duration, seed=args.seed, controller=args.controller
+        args.scenario, overrides, duration=args.duration, seed=args.seed, controller=args.controller
     )
 
 
@@ -297,6 +314,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"quadsim: --rtf: must lie in [0.001, 1000], got {args.rtf}", file=sys.stderr)
         return EXIT_USAGE
     if args.mode == "direct":
+        if args.plant != "quadsim":
+            print(f"quadsim: --plant {args.plant}: runs in processes or single mode", file=sys.stderr)
+            return EXIT_USAGE
         return _run_direct(args, scenario)
     return _run_graph(args, scenario)
 
@@ -494,6 +514,11 @@ def _run_graph(args: argparse.Namespace, scenario, on_result=None) -> int:
     from quadsim.record import open_bag
     from quadsim.summary import format_summary, result_from_bag, summarize
 
+    from quadsim.plants import plant_choice
+
+    plant = plant_choice(getattr(args, "plant", "quadsim"), scenario)
+    if plant.mapping is not None:
+        print(plant.mapping.line(), flush=True)
     tmp = None
     bag_path = args.bag
     if not bag_path:
@@ -504,6 +529,8 @@ def _run_graph(args: argparse.Namespace, scenario, on_result=None) -> int:
     except (BagError, OSError) as exc:
         print(f"quadsim: cannot write bag: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    for key, value in plant.custom_data().items():
+        writer.set_custom_data(key, value)
     progress = _progress_printer(args)
     try:
         try:
@@ -518,6 +545,7 @@ def _run_graph(args: argparse.Namespace, scenario, on_result=None) -> int:
                 progress=progress,
                 log_dir=Path(args.log_dir) if args.log_dir else None,
                 on_start=_say_started,
+                plant=plant.name,
             )
         except LaunchError as exc:
             print(f"quadsim: {exc}", file=sys.stderr)

@@ -122,6 +122,7 @@ def fly(
     rates = scenario.rates()
     n_pos, n_att = rates.position, rates.attitude
     n_clock = st.config.dynamics.clock_decimation
+    n_tel = rates.telemetry
     dyn, sens, refr, pos, att = st.dynamics, st.sensors, st.reference, st.position, st.attitude
     step_ns = dyn.step_ns
     dt = scenario.dt
@@ -160,8 +161,9 @@ def fly(
             if k % n_clock == 0:
                 write("clock", stamp, stamp)
             write("gt_odom", stamp, truth)
-            write("gt_rotors", stamp, dyn.rotor_speeds())
-            write("gt_disturbance", stamp, dyn.disturbance())
+            if k % n_tel == 0:
+                write("gt_rotors", stamp, dyn.rotor_speeds())
+                write("gt_disturbance", stamp, dyn.disturbance())
             if accel_due:
                 write("gt_accel", stamp, Accel(stamp, acc))
             for key, value in zip(_SENSOR_KEYS, out[1:], strict=False):
@@ -201,8 +203,9 @@ def fly(
                     log.mixer_saturations += 1
                 if write is not None:
                     write("motor_cmd", stamp, ao.motor)
-                    write("wrench_cmd", stamp, ao.wrench)
-                    write("att_adapt", stamp, ao.adaptation)
+                    if k % n_tel == 0:
+                        write("wrench_cmd", stamp, ao.wrench)
+                        write("att_adapt", stamp, ao.adaptation)
             else:
                 # No measured state or setpoint yet: rotors at rest (the node does the same).
                 cmd = _REST

@@ -64,6 +64,7 @@ def graph_config(scenario: Scenario) -> GraphConfig:
             motor_cmd_decimation=rates.attitude,
             accel_decimation=rates.imu,
             clock_decimation=rates.position,
+            telemetry_decimation=rates.telemetry,
         ),
         sensors=SensorsConfig(
             sensors=sc.sensors, seed=sc.seed, gravity=sc.plant.vehicle.gravity, accel_decimation=rates.imu
@@ -85,6 +86,7 @@ def graph_config(scenario: Scenario) -> GraphConfig:
             nominal=ctrl.nominal,
             odom_decimation=max(rates.measured, 1),
             setpoint_decimation=rates.position,
+            telemetry_decimation=rates.telemetry,
         ),
     )
 
@@ -99,10 +101,12 @@ def topic_decimations(scenario: Scenario) -> dict[str, int]:
         p = getattr(s, name)
         return decimation(p.rate_hz, sc.dt, f"sensors.{name}.rate_hz") if p.enabled else 0
 
-    out = {"clock": r.position, "gt_odom": 1, "gt_rotors": 1, "gt_disturbance": 1, "gt_accel": r.imu}
+    out = {"clock": r.position, "gt_odom": 1, "gt_rotors": r.telemetry, "gt_disturbance": r.telemetry}
+    out["gt_accel"] = r.imu
     out.update(imu=r.imu, baro=sensor("baro"), gps=sensor("gps"), mocap=sensor("mocap"), odom=r.measured)
     for key in ("reference", "attitude_sp", "thrust_sp", "pos_adapt"):
         out[key] = r.position
-    for key in ("motor_cmd", "wrench_cmd", "att_adapt"):
-        out[key] = r.attitude
+    out["motor_cmd"] = r.attitude
+    for key in ("wrench_cmd", "att_adapt"):
+        out[key] = max(r.attitude, r.telemetry)
     return out

@@ -58,6 +58,7 @@ MODULES = {
     "reference_node": "quad_reference.reference_node",
     "position_ctrl_node": "quad_position_ctrl.position_ctrl_node",
     "attitude_ctrl_node": "quad_attitude_ctrl.attitude_ctrl_node",
+    "rotorpy_plant_node": "quad_rotorpy.rotorpy_plant_node",
 }
 """Node name -> the module whose ``main`` runs it (the console_scripts of each package)."""
 
@@ -244,16 +245,21 @@ def run_graph(
     on_start: Callable[[GraphRun], None] | None = None,
     modules: dict[str, list[str]] | None = None,
     classes: dict[str, Any] | None = None,
+    plant: str = "quadsim",
 ) -> GraphRun:
     """Fly ``scenario`` through the node graph, recording into ``writer`` (an open BagWriter;
     the caller closes it). ``on_start`` is called once when simulated time has started (the
     recorder saw the first /clock). ``modules`` (processes: node name -> ``python -m`` arguments)
     and ``classes`` (single: node name -> node class) replace the nodes, e.g. by the bare twins of
-    benchmarks/bare_graph.py. See the module docstring."""
-    argv = {n: [MODULES[n]] for n in NODE_NAMES} | (modules or {})
+    benchmarks/bare_graph.py. ``plant`` (quadsim.plants.PLANTS) is the simulator behind the
+    ground-truth topics. See the module docstring."""
+    from quadsim.plants import plant_choice, with_plant
+
     if mode not in ("processes", "single"):
         raise ValueError(f"mode must be processes or single, got {mode!r}")
     params = node_parameters(scenario, lockstep=lockstep, timeout=timeout, realtime_factor=realtime_factor)
+    params = with_plant(params, plant_choice(plant, scenario))
+    argv = {n: [MODULES[n]] for n in params} | (modules or {})
     decimations = topic_decimations(scenario)
     step_ns = round(scenario.dt * 1e9)
     final_expected = (scenario.steps - 1) * step_ns
@@ -276,7 +282,7 @@ def run_graph(
             if mode == "processes":
                 _run_processes(run, plan, argv)
             else:
-                _run_single(run, plan, classes)
+                _run_single(run, plan, classes, plant=next(iter(params)))
     finally:
         for key, value in saved_env.items():
             if value is None:
@@ -420,8 +426,9 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
     children: dict[str, subprocess.Popen] = {}
     log_files = []
     assert run.log_dir is not None
+    plant = next(iter(argv))  # the plant node comes first (quadsim.plants.with_plant)
     try:
-        for name in NODE_NAMES:
+        for name in argv:
             log = open(run.log_dir / f"{name}.log", "wb")  # noqa: SIM115 - closed below
             log_files.append(log)
             children[name] = subprocess.Popen(
@@ -444,7 +451,7 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
         (run.log_dir / "pids.json").write_text(
             json.dumps({"launcher": os.getpid(), **{n: p.pid for n, p in children.items()}})
         )
-        dyn = children["dynamics_node"]
+        dyn = children[plant]
         while not plan.interrupted(run) and not plan.bag_failed(run, recorder):
             code = dyn.poll()
             if code is not None:
@@ -452,16 +459,16 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
                     run.status = "completed"
                 elif code == EXIT_DIVERGED:
                     run.status = "left the envelope"
-                    run.reason = _last_line(run.log_dir / "dynamics_node.log", "left the envelope")
+                    run.reason = _last_line(run.log_dir / f"{plant}.log", "left the envelope")
                 else:
                     run.status, run.exit_code = "failed", 1
-                    last = _last_line(run.log_dir / "dynamics_node.log")
-                    run.reason = f"dynamics_node exited with code {code}: {last}"
+                    last = _last_line(run.log_dir / f"{plant}.log")
+                    run.reason = f"{plant} exited with code {code}: {last}"
                 break
             dead = [
                 (n, p.returncode)
                 for n, p in children.items()
-                if n != "dynamics_node" and p.poll() not in (None, 0)
+                if n != plant and p.poll() not in (None, 0)
             ]
             if dead:
                 name, code = dead[0]
@@ -483,7 +490,7 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
         for log in log_files:
             log.close()
         run.timeouts = sum(
-            _count_in(run.log_dir / f"{n}.log", "lockstep timeout at step") for n in NODE_NAMES
+            _count_in(run.log_dir / f"{n}.log", "lockstep timeout at step") for n in argv
         )
         run.modes = sorted(
             (float(t), loop, mode)
@@ -562,7 +569,9 @@ def _count_in(path: Path, needle: str) -> int:
     return _read(path).count(needle)
 
 
-def _run_single(run: GraphRun, plan: _Plan, classes: dict[str, Any] | None) -> None:
+def _run_single(
+    run: GraphRun, plan: _Plan, classes: dict[str, Any] | None, plant: str = "dynamics_node"
+) -> None:
     from quad_attitude_ctrl.attitude_ctrl_node import AttitudeCtrlNode
     from quad_common.memory import peak_rss_mib
     from quad_common.rosnode import make_executor
@@ -578,6 +587,10 @@ def _run_single(run: GraphRun, plan: _Plan, classes: dict[str, Any] | None) -> N
         recorder = plan.recorder(ctx)
         nodes.append(recorder)
         order = (SensorsNode, ReferenceNode, PositionCtrlNode, AttitudeCtrlNode, DynamicsNode)
+        if plant == "rotorpy_plant_node":
+            from quad_rotorpy.rotorpy_plant_node import RotorPyPlantNode
+
+            order = (*order[:-1], RotorPyPlantNode)
         if classes is not None:
             order = tuple(classes[n] for n in NODE_NAMES[1:] + NODE_NAMES[:1])
         try:
@@ -600,7 +613,8 @@ def _run_single(run: GraphRun, plan: _Plan, classes: dict[str, Any] | None) -> N
         if dyn.done:
             run.status = "completed" if dyn.exit_code == 0 else "left the envelope"
             if dyn.exit_code:
-                run.reason = f"{dyn.status.value} at t = {dyn.core.k * dyn.dt:.3f} s"
+                k = dyn.core.k if hasattr(dyn, "core") else dyn.plant.k
+                run.reason = f"{dyn.status.value} at t = {k * dyn.dt:.3f} s"
             plan.drain(recorder, final_ns, lambda: executor.spin_once(timeout_sec=0.02))
         run.timeouts = sum(getattr(n, "timeouts", 0) for n in nodes)
         run.modes = sorted(

@@ -31,6 +31,7 @@ def open_bag(path: Path | str, scenario: Scenario, *, mode: str, overwrite: bool
         "quadsim.scenario_name": scenario.name,
         "quadsim.controller": scenario.controller.type,
         "quadsim.mode": mode,
+        "quadsim.plant": "quadsim",  # the plant that flew (quadsim.plants; --plant rotorpy replaces it)
     }
     return BagWriter(path, overwrite=overwrite, custom_data=custom)
 

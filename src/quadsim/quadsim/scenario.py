@@ -9,6 +9,9 @@ Top-level keys (all optional but ``name``; defaults are the paper's values)::
     sensors:      quad_sensors.suite.SensorSuiteParams
     reference:    one of quad_reference.trajectories' kinds, selected by ``kind``
     controller:   ControllerParams (type adaptive | pd | se3, nominal model, loops, se3 gains)
+    telemetry_rate: Hz of the four per-step telemetry topics (null: every step)
+    rotorpy:      quad_rotorpy.config.RotorPyScenario (RotorPy's aerodynamics and integrator,
+                  used by ``--plant rotorpy``)
 
 Loading rejects unknown keys, wrong types, NaN and out-of-range values, and rates that are not
 integer decimations of ``dt``, with one :class:`ScenarioError` line naming the file and the
@@ -37,6 +40,7 @@ from quad_dynamics.plant import PlantParams
 from quad_position_ctrl.controller import PositionCtrlParams
 from quad_position_ctrl.se3 import Se3PositionParams
 from quad_reference.trajectories import HoverParams, ReferenceParams, reference_from_mapping
+from quad_rotorpy.config import RotorPyScenario
 from quad_sensors.sensors import SensorSuite, SensorSuiteParams
 
 __all__ = [
@@ -134,6 +138,9 @@ class Rates:
     """IMU samples and the plant's ground-truth acceleration (0: IMU disabled)."""
     measured: int = 0
     """Measured state ``odom`` (0: disabled)."""
+    telemetry: int = 1
+    """The telemetry topics ``ground_truth/rotor_speeds``, ``ground_truth/disturbance``,
+    ``wrench_cmd`` and ``attitude_ctrl/adaptation`` (a multiple of ``attitude``; 1: every step)."""
 
 
 @dataclass(frozen=True)
@@ -156,6 +163,12 @@ class Scenario(Params):
         default_factory=HoverParams, metadata={"loader": reference_from_mapping}
     )
     controller: ControllerParams = field(default_factory=ControllerParams)
+    telemetry_rate: float | None = None
+    """Rate of the four telemetry topics (``ground_truth/rotor_speeds``, ``ground_truth/disturbance``,
+    ``wrench_cmd``, ``attitude_ctrl/adaptation``), Hz; None: every step (and every attitude
+    update), the full scientific record. An integer decimation of the attitude loop's rate."""
+    rotorpy: RotorPyScenario = field(default_factory=RotorPyScenario)
+    """How RotorPy simulates this scenario when it is the plant (``--plant rotorpy``)."""
 
     def validate(self) -> None:
         check_range(self, "duration", 0.0, 1e6, lo_open=True)
@@ -177,11 +190,21 @@ class Scenario(Params):
         meas_rate = s.measured.rate_hz if s.measured.rate_hz is not None else s.imu.rate_hz
         key = "sensors.measured.rate_hz" if s.measured.rate_hz is not None else "sensors.imu.rate_hz"
         measured = decimation(meas_rate, self.dt, key) if s.measured.enabled else 0
+        attitude = decimation(c.attitude.rate, self.dt, "controller.attitude.rate")
+        telemetry = 1
+        if self.telemetry_rate is not None:
+            telemetry = decimation(self.telemetry_rate, self.dt, "telemetry_rate")
+            if telemetry % attitude:
+                raise ParameterError(
+                    "telemetry_rate",
+                    f"must divide the attitude loop's rate {c.attitude.rate:g} Hz, got {self.telemetry_rate:g} Hz",
+                )
         return Rates(
             decimation(c.position.rate, self.dt, "controller.position.rate"),
-            decimation(c.attitude.rate, self.dt, "controller.attitude.rate"),
+            attitude,
             imu,
             measured,
+            telemetry,
         )
 
     @property
