@@ -1,4 +1,4 @@
-"""The seven ament_python packages: metadata, layout rules, the .venv install and a colcon build.
+"""The eight ament_python packages: metadata, layout rules, the .venv install and a colcon build.
 
 Metadata tests parse package.xml, setup.py (run with ``setuptools.setup`` replaced by a recorder:
 nothing is built or installed) and setup.cfg. The install tests check the project's ``.venv`` as
@@ -28,7 +28,14 @@ import setuptools
 
 REPO = Path(__file__).resolve().parents[1]
 SRC = REPO / "src"
-NODE_PKGS = ("quad_dynamics", "quad_sensors", "quad_reference", "quad_position_ctrl", "quad_attitude_ctrl")
+NODE_PKGS = (
+    "quad_dynamics",
+    "quad_sensors",
+    "quad_reference",
+    "quad_position_ctrl",
+    "quad_attitude_ctrl",
+    "quad_rotorpy",
+)
 PKGS = ("quad_common", *NODE_PKGS, "quadsim")
 MSG_PKGS = {
     "builtin_interfaces",
@@ -65,7 +72,7 @@ def _setup_kwargs(pkg: str, monkeypatch: pytest.MonkeyPatch) -> dict[str, Any]:
     return recorded[0]
 
 
-def test_src_holds_exactly_the_seven_packages() -> None:
+def test_src_holds_exactly_the_eight_packages() -> None:
     found = sorted(p.parent.name for p in SRC.glob("*/package.xml"))
     assert found == sorted(PKGS)
 
@@ -168,6 +175,7 @@ EXECUTABLES = {
     "quad_reference": {"reference_node": "quad_reference.reference_node:main"},
     "quad_position_ctrl": {"position_ctrl_node": "quad_position_ctrl.position_ctrl_node:main"},
     "quad_attitude_ctrl": {"attitude_ctrl_node": "quad_attitude_ctrl.attitude_ctrl_node:main"},
+    "quad_rotorpy": {"rotorpy_plant_node": "quad_rotorpy.rotorpy_plant_node:main"},
     "quadsim": {
         "quadsim": "quadsim.cli:main",
         "recorder": "quadsim.recorder:main",
@@ -183,6 +191,7 @@ IMPORT_KEYS = {
     "yaml": "python3-yaml",
     "matplotlib": "python3-matplotlib",
     "mcap": "mcap",
+    "rotorpy": "rotorpy",
 }
 # docs/conventions.md: pure cores never import rclpy or a message package; node modules
 # (``*_node.py``), quadsim, the one conversion module quad_common.msgs and the node support
@@ -191,6 +200,7 @@ ROS_MODULES_ALLOWED = {
     "quad_common/quad_common/msgs.py",
     "quad_common/quad_common/rosnode.py",
     "quad_common/quad_common/rosparams.py",
+    "quad_rotorpy/quad_rotorpy/start.py",  # the RotorPy plant node's start handshake (rclpy services)
 }
 
 
@@ -281,6 +291,7 @@ def test_requirements_are_exact_pins_of_what_the_project_needs() -> None:
         "colcon-ros",
         "colcon-python-setup-py",
         "setuptools",
+        "rotorpy",
     }
     assert needed <= set(pins), needed - set(pins)
     # colcon-core 0.21 declares setuptools<80.

@@ -13,6 +13,7 @@
   <exec_depend>quad_reference</exec_depend>
   <exec_depend>quad_position_ctrl</exec_depend>
   <exec_depend>quad_attitude_ctrl</exec_depend>
+  <exec_depend>quad_rotorpy</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>

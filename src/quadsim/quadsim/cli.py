@@ -511,10 +511,9 @@ def _run_graph(args: argparse.Namespace, scenario, on_result=None) -> int:
     from quad_dynamics.core import Status
     from quadsim.bag import BagError
     from quadsim.launch import LaunchError, run_graph
+    from quadsim.plants import plant_choice
     from quadsim.record import open_bag
     from quadsim.summary import format_summary, result_from_bag, summarize
-
-    from quadsim.plants import plant_choice
 
     plant = plant_choice(getattr(args, "plant", "quadsim"), scenario)
     if plant.mapping is not None:

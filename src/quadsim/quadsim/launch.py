@@ -466,9 +466,7 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
                     run.reason = f"{plant} exited with code {code}: {last}"
                 break
             dead = [
-                (n, p.returncode)
-                for n, p in children.items()
-                if n != plant and p.poll() not in (None, 0)
+                (n, p.returncode) for n, p in children.items() if n != plant and p.poll() not in (None, 0)
             ]
             if dead:
                 name, code = dead[0]
@@ -489,9 +487,7 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
         spinner.join(timeout=5.0)
         for log in log_files:
             log.close()
-        run.timeouts = sum(
-            _count_in(run.log_dir / f"{n}.log", "lockstep timeout at step") for n in argv
-        )
+        run.timeouts = sum(_count_in(run.log_dir / f"{n}.log", "lockstep timeout at step") for n in argv)
         run.modes = sorted(
             (float(t), loop, mode)
             for node, loop in _LOOP_OF.items()

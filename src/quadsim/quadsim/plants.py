@@ -28,7 +28,6 @@ from quad_rotorpy.config import (
     RotorPyWind,
     plus_layout,
 )
-
 from quadsim.graph import graph_config
 from quadsim.scenario import Scenario
 

@@ -197,7 +197,8 @@ class Scenario(Params):
             if telemetry % attitude:
                 raise ParameterError(
                     "telemetry_rate",
-                    f"must divide the attitude loop's rate {c.attitude.rate:g} Hz, got {self.telemetry_rate:g} Hz",
+                    f"must divide the attitude loop's rate {c.attitude.rate:g} Hz, "
+                    f"got {self.telemetry_rate:g} Hz",
                 )
         return Rates(
             decimation(c.position.rate, self.dt, "controller.position.rate"),

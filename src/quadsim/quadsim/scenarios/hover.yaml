@@ -26,3 +26,10 @@ controller:
   attitude:
     rate: 1000.0
     adaptive: {gamma: 100.0, boundary_layer: 0.01, maximum: [20.0, 20.0, 20.0]}
+# With --plant rotorpy: RotorPy 3.0.0's aerodynamics for this 5 kg vehicle, scaled from RotorPy's
+# AscTec Hummingbird (0.5 kg; rotorpy.vehicles.hummingbird_params): parasitic drag with the frontal
+# area (mass^(2/3): x 4.64), rotor drag and induced inflow in the Hummingbird's ratio to the thrust
+# coefficient (k_d = 21.4 k_eta, k_z = 41.7 k_eta), translational lift with the hover thrust per
+# rotor (x 10). Our linear drag, aerodynamic moment and gyroscopic term do not exist there.
+rotorpy:
+  aero: {enabled: true, c_Dx: 0.023, c_Dy: 0.023, c_Dz: 0.046, k_d: 7.5e-4, k_z: 1.46e-3, k_h: 0.034, k_flap: 0.0}

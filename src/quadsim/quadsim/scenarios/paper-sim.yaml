@@ -65,3 +65,10 @@ controller:
     mixer_limits: false
     adaptive: {gamma: 1.0, shape: scalar, boundary_layer: 0.0, maximum: [1.0e+6, 1.0e+6, 1.0e+6]}
 envelope: {max_distance: 100.0, max_speed: 50.0, max_body_rate: 50.0}
+# With --plant rotorpy: RotorPy 3.0.0's aerodynamics for this 5 kg vehicle, scaled from RotorPy's
+# AscTec Hummingbird (0.5 kg; rotorpy.vehicles.hummingbird_params): parasitic drag with the frontal
+# area (mass^(2/3): x 4.64), rotor drag and induced inflow in the Hummingbird's ratio to the thrust
+# coefficient (k_d = 21.4 k_eta, k_z = 41.7 k_eta), translational lift with the hover thrust per
+# rotor (x 10). Our linear drag, aerodynamic moment and gyroscopic term do not exist there.
+rotorpy:
+  aero: {enabled: true, c_Dx: 0.023, c_Dy: 0.023, c_Dz: 0.046, k_d: 7.5e-4, k_z: 1.46e-3, k_h: 0.034, k_flap: 0.0}

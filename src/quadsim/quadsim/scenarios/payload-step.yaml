@@ -58,3 +58,10 @@ controller:
   se3:
     position: {kx: [6.25, 6.25, 25.0], kv: [6.25, 6.25, 25.0]}
     attitude: {kR: [50.0, 50.0, 50.0], kOm: [50.0, 50.0, 50.0]}
+# With --plant rotorpy: RotorPy 3.0.0's aerodynamics for this 1.5 kg vehicle, scaled from RotorPy's
+# AscTec Hummingbird (0.5 kg; rotorpy.vehicles.hummingbird_params): parasitic drag with the frontal
+# area (mass^(2/3): x 2.08), rotor drag and induced inflow in the Hummingbird's ratio to the thrust
+# coefficient (k_d = 21.4 k_eta, k_z = 41.7 k_eta), translational lift with the hover thrust per
+# rotor (x 3). Our linear drag, aerodynamic moment and gyroscopic term do not exist there.
+rotorpy:
+  aero: {enabled: true, c_Dx: 0.0104, c_Dy: 0.0104, c_Dz: 0.0208, k_d: 2.57e-4, k_z: 5.0e-4, k_h: 0.0102, k_flap: 0.0}
