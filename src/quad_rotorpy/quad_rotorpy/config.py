@@ -129,21 +129,14 @@ class RotorPyVehicle(Params):
 class RotorPyWind(Params):
     """One of RotorPy's wind profiles (``rotorpy.wind``), world frame."""
 
-    kind: Literal["none", "constant", "dryden"] = "none"
-    """``none`` (NoWind), ``constant`` (ConstantWind(mean)), ``dryden`` (DrydenGust: mean +
-    Dryden turbulence of intensity ``sigma`` at ``altitude``)."""
+    kind: Literal["none", "constant"] = "none"
+    """``none`` (NoWind) or ``constant`` (ConstantWind(mean)). (RotorPy 3.0.0's DrydenGust
+    imports torch, which this project does not install.)"""
     mean: Vec3 = (0.0, 0.0, 0.0)
     """m/s."""
-    sigma: Vec3 = (0.0, 0.0, 0.0)
-    """Turbulence intensity per axis, m/s (dryden)."""
-    altitude: float = 2.0
-    """Altitude of the Dryden scale lengths, m (dryden)."""
 
     def validate(self) -> None:
         check_len(self, "mean", 3)
-        check_len(self, "sigma", 3)
-        check_nonneg(self, "sigma")
-        check_positive(self, "altitude")
 
 
 @dataclass(frozen=True)
@@ -182,7 +175,7 @@ class RotorPyPlantConfig(Params):
     atol: float = 1e-6
     """solve_ivp absolute tolerance (scipy's default)."""
     seed: int = 0
-    """Seed of numpy's global generator, which RotorPy's Dryden gusts draw from."""
+    """Seed of numpy's global generator (RotorPy's random models draw from it)."""
     motor_cmd_decimation: int = 1
     """Decimation of the motor command's producer (the attitude loop), steps."""
     accel_decimation: int = 3

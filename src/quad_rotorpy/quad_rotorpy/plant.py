@@ -73,16 +73,12 @@ def quad_params(cfg: RotorPyPlantConfig) -> dict:
     }
 
 
-def _wind_profile(w: RotorPyWind, dt: float) -> object:
+def _wind_profile(w: RotorPyWind) -> object:
     from rotorpy.wind.default_winds import ConstantWind, NoWind
 
-    if w.kind == "none":
-        return NoWind()
     if w.kind == "constant":
         return ConstantWind(*w.mean)
-    from rotorpy.wind.dryden_winds import DrydenGust
-
-    return DrydenGust(dt=dt, avg_wind=np.array(w.mean), sig_wind=np.array(w.sigma), altitude=w.altitude)
+    return NoWind()
 
 
 class RotorPyPlant:
@@ -100,7 +96,7 @@ class RotorPyPlant:
         self.cfg = cfg
         self.dt = dt
         self.step_ns = round(dt * 1e9)
-        np.random.seed(cfg.seed)  # RotorPy's Dryden gusts draw from numpy's global generator
+        np.random.seed(cfg.seed)  # RotorPy's random models (motor noise, here 0) draw from it
         v = cfg.vehicle
         yaw = cfg.initial_yaw
         self.state = {
@@ -124,7 +120,7 @@ class RotorPyPlant:
         self.vehicle.weight = np.array([0.0, 0.0, -v.mass * v.gravity])
         self._lo, self._hi = v.rotor_speed_min, v.rotor_speed_max
         self._instant = v.instant_motors
-        self.wind = _wind_profile(cfg.wind, dt)
+        self.wind = _wind_profile(cfg.wind)
         e = cfg.envelope
         self._limits = (e.max_distance**2, e.max_speed**2, e.max_body_rate**2)
         self.k = 0

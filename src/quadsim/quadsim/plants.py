@@ -12,7 +12,10 @@ directions [1, -1, 1, -1] (``quad_common.mixer``: rotors 1, 3 clockwise), k_eta 
 coefficient, k_m = drag-torque coefficient, gravity, the motor lag (tau_m) or instantaneous
 motors, rotor-speed limits, the initial position and yaw, the envelope, the seed; the mean wind
 (a RotorPy ``ConstantWind``). Mapped onto RotorPy's own models: ground contact
-(``enable_ground``), Dryden turbulence (RotorPy's ``DrydenGust``). The scenario's ``rotorpy``
+(``enable_ground``). Not mapped, named: the linear drag, the aerodynamic moment, the rotor
+gyroscopic term, the inertia drift and payload step, the disturbance schedules, the gust schedule
+and Dryden turbulence (RotorPy 3.0.0 has no external wrench input; its ``DrydenGust`` imports
+torch, which is not installed), and the wind when RotorPy's aerodynamics are off. The scenario's ``rotorpy``
 section holds RotorPy's aerodynamics (on or off, with its coefficients) and integrator.
 """
 
@@ -124,16 +127,10 @@ def rotorpy_mapping(scenario: Scenario) -> RotorPyMapping:
     w = env.wind
     turb = w.turbulence
     if turb.enabled:
-        sigma = (turb.sigma_u, turb.sigma_v, turb.sigma_w)
-        wind = RotorPyWind(kind="dryden", mean=tuple(w.mean), sigma=sigma, altitude=turb.L_w)
-        differently.append(
-            "Dryden turbulence (RotorPy's DrydenGust: same mean and intensities, scale lengths of "
-            f"altitude {turb.L_w:g} m, its own noise; not our sample path)"
-        )
-    elif _nonzero(tuple(w.mean)):
-        wind = RotorPyWind(kind="constant", mean=tuple(w.mean))
-    else:
-        wind = RotorPyWind()
+        # RotorPy 3.0.0's DrydenGust (rotorpy.wind.dryden_utils) imports torch, which the project
+        # does not install: the turbulence is named, the mean wind still maps.
+        missing.append("Dryden turbulence (RotorPy 3.0.0's DrydenGust needs torch)")
+    wind = RotorPyWind(kind="constant", mean=tuple(w.mean)) if _nonzero(tuple(w.mean)) else RotorPyWind()
     if w.gusts.terms:
         missing.append("gust schedule")
     if (turb.enabled or _nonzero(tuple(w.mean))) and not aero.enabled:
