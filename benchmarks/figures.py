@@ -30,10 +30,14 @@ class Figure:
         unit: unit of the samples (``"x real time"``, ``"s"``, ``"MiB"``, ``"msg/s"``).
         samples: one value per repeat (at least one).
         target: the target on the median, or None (a figure reported, not judged).
-        higher_is_better: whether the target is a minimum (True) or a maximum (False).
+        higher_is_better: whether the targets are minima (True) or maxima (False).
         anchor_name: what the anchor is (``"RotorPy 3.0.0"``, ``"bare rclpy graph"``), or None.
         anchor: the anchor's median in the same unit, measured in the same invocation, or None.
-        ratio_target: the target on median / anchor (a minimum), or None.
+        ratio_target: the target on median / anchor (a minimum, or a maximum when not
+            ``higher_is_better``), or None.
+        context_target: ``target`` is shown as context and not judged: on this shared machine the
+            same code moves 2.5-3x from day to day, so a speed figure is judged by its ratio to
+            an anchor measured in the same invocation, not by its absolute value.
         note: one short line shown under the table (conditions, what was left out).
     """
 
@@ -46,6 +50,7 @@ class Figure:
     anchor: float | None = None
     ratio_target: float | None = None
     note: str = ""
+    context_target: bool = False
 
     def __post_init__(self) -> None:
         if not self.samples:
@@ -75,12 +80,13 @@ class Figure:
     def met(self) -> bool | None:
         """Whether every target given is met by the median (None: no target)."""
         verdicts = []
-        if self.target is not None:
+        if self.target is not None and not self.context_target:
             m = self.median
             verdicts.append(m >= self.target if self.higher_is_better else m <= self.target)
         if self.ratio_target is not None:
             r = self.ratio
-            verdicts.append(r is not None and r >= self.ratio_target)
+            rt = self.ratio_target
+            verdicts.append(r is not None and (r >= rt if self.higher_is_better else r <= rt))
         return all(verdicts) if verdicts else None
 
     def as_dict(self) -> dict[str, Any]:
@@ -110,8 +116,10 @@ def format_table(figures: Sequence[Figure]) -> str:
     for f in figures:
         op = ">=" if f.higher_is_better else "<="
         target = f"{op} {_num(f.target)}" if f.target is not None else ""
+        if target and f.context_target:
+            target = f"({target}, context)"
         if f.ratio_target is not None:
-            target = (target + "; " if target else "") + f"ratio >= {_num(f.ratio_target)}"
+            target = (target + "; " if target else "") + f"ratio {op} {_num(f.ratio_target)}"
         anchor = f"{f.anchor_name} {_num(f.anchor)}" if f.anchor_name and f.anchor is not None else ""
         ratio = f"{f.ratio:.2f}" if f.ratio is not None else ""
         met = {True: "yes", False: "NO", None: ""}[f.met]
@@ -139,8 +147,10 @@ def format_markdown(figures: Sequence[Figure]) -> str:
     for f in figures:
         op = ">=" if f.higher_is_better else "<="
         target = [f"{op} {_num(f.target)} {f.unit}"] if f.target is not None else []
+        if target and f.context_target:
+            target = [f"({target[0]}, context)"]
         if f.ratio_target is not None:
-            target.append(f"ratio >= {_num(f.ratio_target)}")
+            target.append(f"ratio {op} {_num(f.ratio_target)}")
         anchor = f"{f.anchor_name}: {_num(f.anchor)}" if f.anchor_name and f.anchor is not None else "-"
         lines.append(
             f"| {f.name} | {_num(f.median)} {f.unit} ({_num(f.min)}-{_num(f.max)}, {len(f.samples)}) "

@@ -110,6 +110,7 @@ def measure(*, repeat: int = 3, with_anchor: bool = True, with_bag: bool = True)
                 anchor=rp_rtf,
                 ratio_target=TARGET_X_ROTORPY if judged and rp_rtf else None,
                 note=note,
+                context_target=True,
             )
         )
     if rp:

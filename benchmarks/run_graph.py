@@ -31,6 +31,10 @@ from quadsim.record import open_bag  # noqa: E402
 from quadsim.scenario import load_scenario  # noqa: E402
 
 TARGETS = {"processes": 1.0, "single": 2.0}
+"""Issues 3 and 7's absolute real-time factors: context only (the machine moves 2.5-3x day to day)."""
+RATIO_TARGETS = {"processes": 0.85, "single": 0.70}
+"""RTF / the bare graph's RTF of the same invocation, at least: what the targets above were
+against the bare ceiling measured with them (processes 0.90-0.91, single 0.75-0.79, 2026-12-13)."""
 
 
 def _one(scenario, mode: str, bare: bool) -> tuple[float, float, float]:
@@ -66,26 +70,40 @@ def scenario_for(name: str = "paper-sim", duration: float | None = None):
     return load_scenario(name, overrides, duration=duration)
 
 
+TELEMETRY_HZ = 100.0
+"""The reduced telemetry rate processes mode is also measured at (``--telemetry-rate``)."""
+
+
 def measure(*, repeat: int = 3, scenario: str = "paper-sim", duration: float | None = None) -> list[Figure]:
-    """RTF of each mode beside its bare ceiling, runs alternating real and bare."""
+    """RTF of each mode beside its bare ceiling, runs alternating real and bare; processes mode
+    both with the telemetry at every step (the default) and at TELEMETRY_HZ."""
+    import dataclasses
+
     sc = scenario_for(scenario, duration)
+    reduced = dataclasses.replace(sc, telemetry_rate=TELEMETRY_HZ)
     label = f"{sc.name}, {sc.duration:g} s at {1 / sc.dt:g} Hz, recorded"
     figures = []
-    for mode in ("processes", "single"):
+    for mode, scen, what in (
+        ("processes", sc, ""),
+        ("processes", reduced, f", telemetry at {TELEMETRY_HZ:g} Hz"),
+        ("single", sc, ""),
+    ):
         real, bare, overhead = [], [], []
         for _ in range(repeat):
-            rtf, wall, total = _one(sc, mode, False)
+            rtf, wall, total = _one(scen, mode, False)
             real.append(rtf)
             overhead.append(total - wall)
             bare.append(_one(sc, mode, True)[0])
         figures.append(
             Figure(
-                f"graph {mode}: {label}",
+                f"graph {mode}: {label}{what}",
                 "x real time",
                 tuple(real),
                 target=TARGETS[mode],
                 anchor_name="bare rclpy graph",
                 anchor=statistics.median(bare),
+                ratio_target=RATIO_TARGETS[mode],
+                context_target=True,
                 note=f"bare ceiling {min(bare):.2f}-{max(bare):.2f}; start-up and shutdown "
                 f"{statistics.median(overhead):.1f} s, not counted",
             )

@@ -56,6 +56,7 @@ def measure(
             tuple(walls),
             target=TARGET_S if full else None,
             higher_is_better=False,
+            context_target=True,  # no anchor: reported, not judged (a wall time of a shared machine)
             note=f"{runs / med:.1f} runs/s, {steps / med:.3g} vehicle-steps/s; flying "
             f"{statistics.median(flying):.1f} s, the rest sampling and validating"
             + (f"; not batched: {result.unbatched}" if result.unbatched else ""),

@@ -6,7 +6,10 @@
 Sections, in this order (each a module of this folder with a ``measure`` function):
 
 - ``direct``   (run_direct.py)   the direct loop beside RotorPy 3.0.0 (its own venv);
-- ``graph``    (run_graph.py)    the node graph, processes and single, beside the bare rclpy graph;
+- ``graph``    (run_graph.py)    the node graph, processes (telemetry every step and at 100 Hz) and
+  single, beside the bare rclpy graph;
+- ``startup``  (run_startup.py)  from ``quadsim run --mode processes`` to the first step, beside
+  five bare rclpy processes starting and discovering each other;
 - ``sweep``    (run_sweep.py)    Monte Carlo, 1000 x 20 s of paper-sim-feasible;
 - ``recorder`` (run_recorder.py) the recorder's zero-loss message rate, bag bytes per simulated s,
   its memory on a 20 s against a 200 s flight;
@@ -15,7 +18,8 @@ Sections, in this order (each a module of this folder with a ``measure`` functio
   number of Monte Carlo runs (PNG plots).
 
 Prints each section's table when it is done and, at the end, all figures in one table (figure,
-our median with min-max, target, the anchor measured in this invocation, the ratio, met); writes
+our median with min-max, target, the anchor measured in this invocation, the ratio, met: speed
+figures are judged by their ratio to the anchor, their absolute targets shown as context); writes
 ``OUT/bench.json`` (the figures, their samples, the machine, the commit) and ``OUT/bench.md``
 (the table in Markdown, for the README). Exit code 0 when every
 section ran and every target was met, 1 otherwise (the table says which). ``--quick`` is a smoke
@@ -40,7 +44,7 @@ sys.path.insert(0, str(ROOT))
 
 from benchmarks.figures import Figure, format_markdown, format_table, to_json  # noqa: E402
 
-SECTIONS = ("direct", "graph", "sweep", "recorder", "memory", "scaling")
+SECTIONS = ("direct", "graph", "startup", "sweep", "recorder", "memory", "scaling")
 
 
 def _section(name: str, args: argparse.Namespace) -> Callable[[], list[Figure]]:
@@ -54,6 +58,10 @@ def _section(name: str, args: argparse.Namespace) -> Callable[[], list[Figure]]:
         from benchmarks import run_graph
 
         return lambda: run_graph.measure(repeat=repeat, duration=2.0 if quick else None)
+    if name == "startup":
+        from benchmarks import run_startup
+
+        return lambda: run_startup.measure(repeat=repeat)
     if name == "sweep":
         from benchmarks import run_sweep
 

@@ -46,6 +46,17 @@ def test_the_ratio_is_median_over_anchor_and_has_its_own_target() -> None:
     assert Figure("x", "x", (1.0,), anchor=0.0, ratio_target=1.0).met is False  # no usable anchor
 
 
+def test_a_context_target_is_shown_and_not_judged_and_a_maximum_ratio_is_judged_as_one() -> None:
+    slow_day = Figure("rtf", "x", (0.7,), target=1.0, anchor_name="bare", anchor=0.8, ratio_target=0.85,
+                      context_target=True)  # fmt: skip
+    assert slow_day.met is True  # 0.7 < 1.0 is context; 0.875 >= 0.85 is the verdict
+    assert "(>= 1.00, context); ratio >= 0.85" in format_table([slow_day])
+    start = Figure("start", "s", (9.0,), higher_is_better=False, anchor=5.0, ratio_target=1.5)
+    assert start.met is False  # 1.8 > 1.5
+    assert Figure("start", "s", (7.0,), higher_is_better=False, anchor=5.0, ratio_target=1.5).met is True
+    assert "ratio <= 1.50" in format_table([start])
+
+
 def test_a_figure_without_samples_is_refused() -> None:
     with pytest.raises(ValueError, match="at least one sample"):
         Figure("empty", "s", ())
@@ -89,10 +100,10 @@ def test_the_suite_runs_a_section_and_writes_its_figures(tmp_path: Path) -> None
     names = [f["name"] for f in doc["figures"]]
     assert names[0] == "direct paper-sim, 20 s at 1 kHz (envelope widened)"
     assert "direct paper-sim-feasible, 20 s at 1 kHz" in names
-    judged = [f for f in doc["figures"] if f["target"] is not None]
-    assert judged and all(f["target"] == 30.0 for f in judged)
-    # quick: no RotorPy, so no ratio; the exit code follows the RTF verdicts alone
-    assert all(f["anchor"] is None for f in doc["figures"])
-    assert code == (0 if all(f["met"] for f in judged) else 1)
+    with_target = [f for f in doc["figures"] if f["target"] is not None]
+    assert with_target and all(f["target"] == 30.0 and f["context_target"] for f in with_target)
+    # quick: no RotorPy, so no ratio; the absolute RTF targets are context: nothing is judged
+    assert all(f["anchor"] is None and f["met"] is None for f in doc["figures"])
+    assert code == 0
     # every figure is a real-time factor of a flight that ran: positive and finite
     assert all(0.0 < f["median"] < 1e4 for f in doc["figures"])

@@ -1,0 +1,84 @@
+"""The README's plants table: each controller flying a scenario on our plant and on RotorPy's.
+
+    .venv/bin/python scripts/plants_table.py [--scenario paper-sim-feasible] [--json out/plants.json]
+
+Per controller (pd, adaptive, se3): the scenario on our plant (the direct loop, which gives the
+node graph's bag) and on RotorPy 3.0.0 with its aerodynamics on (``--plant rotorpy``, the node
+graph in one process, lockstep), with the metrics of scripts/results_table.py. RotorPy does not
+model what the launcher names at the start of its run (printed above the table): on RotorPy the
+controllers meet someone else's physics, with none of our disturbances.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import tempfile
+from pathlib import Path
+
+from quad_dynamics.core import Status
+from quadsim.flight import fly
+from quadsim.launch import run_graph
+from quadsim.plants import rotorpy_mapping
+from quadsim.record import open_bag
+from quadsim.scenario import load_scenario
+from quadsim.summary import result_from_bag
+from quadsim.sweep import run_metrics
+
+CONTROLLERS = ("pd", "adaptive", "se3")
+
+
+def _rotorpy(sc) -> dict:
+    with tempfile.TemporaryDirectory() as tmp:
+        bag = Path(tmp) / "bag"
+        writer = open_bag(bag, sc, mode="single")
+        try:
+            run = run_graph(sc, writer, mode="single", plant="rotorpy")
+        finally:
+            writer.close()
+        if run.exit_code != 0:
+            raise RuntimeError(f"{sc.name}/{sc.controller.type} on RotorPy: {run.status} {run.reason}")
+        status = Status.COMPLETED if run.status == "completed" else Status.OVERSPIN
+        m = run_metrics(result_from_bag(bag, sc, status, run.wall_time))
+    m["rtf"] = run.real_time_factor
+    return m
+
+
+def _cells(m: dict, duration: float) -> list[str]:
+    att = max(m["attitude_rmse_roll"], m["attitude_rmse_pitch"], m["attitude_rmse_yaw"])
+    flew = "all" if m["completed"] else f"stops at {m['end_time']:.1f} s ({m['status']})"
+    return [
+        f"{flew} of {duration:g} s",
+        f"{m['rmse_after']:.3f}",
+        f"{m['max_error_after']:.3f}",
+        f"{att:.3f}",
+        f"{math.degrees(m['peak_tilt']):.1f}",
+        f"{100 * m['saturation_fraction']:.0f}",
+    ]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="paper-sim-feasible")
+    ap.add_argument("--json", type=Path)
+    a = ap.parse_args()
+    print(rotorpy_mapping(load_scenario(a.scenario)).line())
+    print(
+        "| controller | plant | flew | position RMSE after transient (m) | max \\|e\\| after (m) "
+        "| attitude RMSE, worst axis (rad) | peak tilt (deg) | mixer saturated (%) |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
+    table = {}
+    for controller in CONTROLLERS:
+        sc = load_scenario(a.scenario, controller=controller)
+        for plant, m in (("ours", run_metrics(fly(sc))), ("RotorPy, aero on", _rotorpy(sc))):
+            table[f"{controller}/{plant}"] = m
+            print("| " + " | ".join([controller, plant, *_cells(m, sc.duration)]) + " |", flush=True)
+    if a.json:
+        a.json.parent.mkdir(parents=True, exist_ok=True)
+        a.json.write_text(json.dumps(table, indent=1, default=str))
+
+
+if __name__ == "__main__":
+    main()
