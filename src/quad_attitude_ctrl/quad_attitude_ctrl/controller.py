@@ -24,7 +24,6 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
-from scipy.linalg import expm
 
 from quad_common.adaptive import AdaptiveBound, AdaptiveParams
 from quad_common.failsafe import FailsafeParams
@@ -77,6 +76,8 @@ class CommandFilter:
     __slots__ = ("_c", "_gam", "_phi", "_wn2", "started", "x", "xd")
 
     def __init__(self, wn: float, zeta: float, dt: float) -> None:
+        from scipy.linalg import expm  # here, not at import: start-up (issue 15)
+
         a = np.array([[0.0, 1.0], [-wn * wn, -2.0 * zeta * wn]])
         b = np.array([[0.0], [wn * wn]])
         m = np.zeros((3, 3))

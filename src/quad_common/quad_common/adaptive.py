@@ -23,7 +23,6 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-from scipy.linalg import solve_continuous_lyapunov
 
 from quad_common.frames import Vec3
 from quad_common.params import ParameterError, Params, check_len, check_nonneg, check_positive
@@ -33,6 +32,8 @@ __all__ = ["AdaptiveBound", "AdaptiveParams", "lyapunov_matrix", "sliding_weight
 
 def lyapunov_matrix(kp: float, kd: float, weight: float = 1.0) -> np.ndarray:
     """P (2x2, symmetric positive definite) solving A^T P + P A = -weight I for one axis."""
+    from scipy.linalg import solve_continuous_lyapunov  # here, not at import: start-up (issue 15)
+
     a = np.array([[0.0, 1.0], [-kp, -kd]])
     p = solve_continuous_lyapunov(a.T, -weight * np.eye(2))
     return 0.5 * (p + p.T)

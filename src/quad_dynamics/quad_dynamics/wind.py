@@ -53,7 +53,6 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
-import scipy.linalg
 
 from quad_common.frames import Vec3
 from quad_common.params import ParameterError, Params, check_nonneg, check_positive, from_mapping
@@ -220,6 +219,8 @@ def discretize_white_noise(
 
     Returns (Ad, Qd): x_{k+1} = Ad x_k + e_k, e_k ~ N(0, Qd), for step ``dt`` (s).
     """
+    import scipy.linalg  # here, not at import (only turbulence needs it): start-up (issue 15)
+
     n = a.shape[0]
     m = np.zeros((2 * n, 2 * n))
     m[:n, :n] = -a
@@ -233,6 +234,8 @@ def discretize_white_noise(
 
 def stationary_covariance(ad: np.ndarray, qd: np.ndarray) -> np.ndarray:
     """P with Ad P Ad^T + Qd = P (the stationary state covariance)."""
+    import scipy.linalg
+
     p = scipy.linalg.solve_discrete_lyapunov(ad, qd)
     return 0.5 * (p + p.T)
 

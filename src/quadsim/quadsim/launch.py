@@ -405,20 +405,10 @@ class _Plan:
 
 def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> None:
     from quad_common.memory import peak_rss_mib
-    from quad_common.rosnode import make_executor, spin_nodes
 
-    ctx = _init_context()
-    recorder = plan.recorder(ctx)
-    executor = make_executor(context=ctx)
-    executor.add_node(recorder)
+    recorder = executor = ctx = spinner = None
     spinning = threading.Event()
     spinning.set()
-
-    def spin() -> None:
-        spin_nodes([recorder], executor, lambda: not spinning.is_set(), period=0.05)
-
-    spinner = threading.Thread(target=spin, name="recorder", daemon=True)
-    spinner.start()
     env = dict(os.environ)
     env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
     env["PYTHONUNBUFFERED"] = "1"
@@ -451,6 +441,21 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
         (run.log_dir / "pids.json").write_text(
             json.dumps({"launcher": os.getpid(), **{n: p.pid for n, p in children.items()}})
         )
+        # The recorder (the launcher's own rclpy context) is made once the nodes are starting: its
+        # set-up overlaps their imports and discovery instead of delaying them (issue 15). The
+        # plant waits for it (wait_for_nodes) before time starts.
+        from quad_common.rosnode import make_executor, spin_nodes
+
+        ctx = _init_context()
+        recorder = plan.recorder(ctx)
+        executor = make_executor(context=ctx)
+        executor.add_node(recorder)
+
+        def spin() -> None:
+            spin_nodes([recorder], executor, lambda: not spinning.is_set(), period=0.05)
+
+        spinner = threading.Thread(target=spin, name="recorder", daemon=True)
+        spinner.start()
         dyn = children[plant]
         while not plan.interrupted(run) and not plan.bag_failed(run, recorder):
             code = dyn.poll()
@@ -484,7 +489,8 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
     finally:
         _stop_children(children)
         spinning.clear()
-        spinner.join(timeout=5.0)
+        if spinner is not None:
+            spinner.join(timeout=5.0)
         for log in log_files:
             log.close()
         run.timeouts = sum(_count_in(run.log_dir / f"{n}.log", "lockstep timeout at step") for n in argv)
@@ -493,13 +499,16 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
             for node, loop in _LOOP_OF.items()
             for mode, t in _MODE_RE.findall(_read(run.log_dir / f"{node}.log"))
         )
-        _finish_recording(run, recorder, recorder.clock_ns)
+        if recorder is not None:
+            _finish_recording(run, recorder, recorder.clock_ns)
         run.peak_rss_mib = peak_rss_mib()
         _event(run.log_dir, f"bag closed: peak RSS {run.peak_rss_mib:.1f} MiB")
-        if hasattr(executor, "shutdown"):
+        if executor is not None and hasattr(executor, "shutdown"):
             executor.shutdown()
-        recorder.destroy_node()
-        ctx.try_shutdown()
+        if recorder is not None:
+            recorder.destroy_node()
+        if ctx is not None:
+            ctx.try_shutdown()
     plan.verdict(run)
 
 
