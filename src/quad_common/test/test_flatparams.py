@@ -258,6 +258,7 @@ def test_scenario_yaml_kinds_are_exactly_the_non_flat_fields():
         "sensors.measured.timeout",
         "sensors.faults",
         "reference",
+        "telemetry_rate",  # optional (None: every step)
     }
     assert flat["seed"].kind is Kind.INTEGER
     assert flat["controller.type"].kind is Kind.STRING
