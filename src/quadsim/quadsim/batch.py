@@ -90,6 +90,8 @@ def _names(text: str) -> frozenset[str]:
 _KNOWN_FIELDS: dict[type, frozenset[str]] = {
     Scenario: _names(
         "name description duration dt seed plant environment envelope sensors reference controller"
+        # telemetry_rate changes what a bag holds, not the flight; rotorpy is for --plant rotorpy
+        " telemetry_rate rotorpy"
     ),
     PlantParams: _names(
         "vehicle linear_drag angular_drag rotor_inertia air_angular_velocity motor ground"
