@@ -63,7 +63,17 @@ QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
-"""The contract's QoS (docs/topics.md): reliable, keep last 1000, transient local."""
+"""What the contract's publishers offer (docs/topics.md): reliable, keep last 1000, transient local."""
+SUB_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+"""What its subscriptions request: reliable, keep last 1000, volatile (any reliable publisher)."""
+READERS = {"clock": 1, "odom": 1, "accel": 1, "rotors": 0, "disturbance": 0}
+"""Lockstep readers of each publisher in the graph (quad_common.topics.LOCKSTEP_READERS: the
+reference node reads /clock, the sensors node ground_truth/odom and ground_truth/accel)."""
 ROTOR_NAMES = ["rotor_1", "rotor_2", "rotor_3", "rotor_4"]
 STARTUP_TIMEOUT = 30.0
 """Wall time to wait for the first motor command before going on without it, s."""
@@ -93,6 +103,12 @@ class RotorPyPlantNode(Node):
         self.realtime_factor: float = self._ro("realtime_factor", 1.0, "Free-running pace, sim s per wall s")
         self.recorder_window: int = self._ro(
             "recorder_window", 0, "Steps the plant may run ahead of recorder/progress (0: none)"
+        )
+        self.wait_for_readers: bool = self._ro(
+            "wait_for_readers", True, "Lockstep: start time only once every endpoint has matched its peers"
+        )
+        self.wait_for_recorder: bool = self._ro(
+            "wait_for_recorder", False, "Count one more reader (the recorder) on every publisher"
         )
         start = self._ro("start", "graph", "When time starts: graph | service | now")
         wait_for = self._ro("wait_for_nodes", _DEFAULT_WAIT, "Nodes that must be up before time starts")
@@ -155,10 +171,12 @@ class RotorPyPlantNode(Node):
             self._timeout_timer = self.create_timer(
                 max(0.005, self.lockstep_timeout / 4.0), self._check_timeout, clock=self._steady
             )
-        self.create_subscription(JointState, "motor_cmd", self._on_cmd, QOS)
+        self._cmd_sub = self.create_subscription(JointState, "motor_cmd", self._on_cmd, SUB_QOS)
         if self.recorder_window:
-            self.create_subscription(Clock, "recorder/progress", self._on_progress, QOS)
-        self.start = StartHandshake(self, start, wait_for, self._begin, self._steady)
+            self.create_subscription(Clock, "recorder/progress", self._on_progress, SUB_QOS)
+        self._created = time.monotonic()
+        self._matched = not (self.lockstep and self.wait_for_readers)
+        self.start = StartHandshake(self, start, wait_for, self._begin, self._steady, self.endpoints_matched)
 
     def _ro(self, name: str, default: Any, description: str) -> Any:
         from rcl_interfaces.msg import ParameterDescriptor
@@ -174,6 +192,35 @@ class RotorPyPlantNode(Node):
             raise ValueError(f"{self.get_fully_qualified_name()}: unknown parameter(s) {', '.join(unknown)}")
 
     # -- start -------------------------------------------------------------------------------------
+
+    def unmatched(self) -> list[str]:
+        """Publishers with fewer matched subscriptions than their lockstep readers (plus the
+        recorder with ``wait_for_recorder``), and motor_cmd without a publisher."""
+        extra = 1 if self.wait_for_recorder else 0
+        out = [
+            f"{pub.topic_name} ({pub.get_subscription_count()} of {READERS[key] + extra} readers)"
+            for key, pub in self._pubs.items()
+            if pub.get_subscription_count() < READERS[key] + extra
+        ]
+        if self._cmd_sub.get_publisher_count() < 1:
+            out.append("motor_cmd (no publisher)")
+        return out
+
+    def endpoints_matched(self) -> bool:
+        """True once :meth:`unmatched` is empty, or STARTUP_TIMEOUT s after the node started
+        (logged, naming what is missing: the graph never waits for ever)."""
+        if self._matched:
+            return True
+        missing = self.unmatched()
+        if missing and time.monotonic() - self._created < STARTUP_TIMEOUT:
+            return False
+        if missing:
+            self.get_logger().warning(
+                f"went on after {STARTUP_TIMEOUT:g} s without the readers of {', '.join(missing)}: "
+                "their first messages may be lost"
+            )
+        self._matched = True
+        return True
 
     def _begin(self) -> None:
         self._running = True
@@ -204,6 +251,9 @@ class RotorPyPlantNode(Node):
 
     def _on_cmd(self, msg: JointState) -> None:
         ns = msg.header.stamp.sec * _NS + msg.header.stamp.nanosec
+        if not self._running:  # no motor command of the run exists before time starts
+            self._reject("before time started", f"stamp {ns} ns")
+            return
         if ns < self._newest_cmd_ns:
             self._reject("stamp in the past", f"stamp {ns} ns after {self._newest_cmd_ns} ns")
             return

@@ -9,8 +9,10 @@ changes. Parameter ``start``:
 - ``service``: at a call of ``~/start`` (std_srvs/srv/Trigger; also accepted in ``graph`` mode);
 - ``now``: at once.
 
-The contract's publishers are transient local, so a subscriber that matches a moment after time
-started still receives the first messages.
+and in every mode only once every endpoint has matched its peers (``endpoints_matched``, the
+node's: each publisher has its lockstep readers and the recorder, each input a publisher), as
+dynamics_node does since subscriptions are volatile: no first message is published before its
+reader is there to take it.
 """
 
 from __future__ import annotations
@@ -46,6 +48,7 @@ class StartHandshake:
         wait_for: Sequence[str],
         on_start: Callable[[], None],
         steady: Clock,
+        endpoints_matched: Callable[[], bool] = lambda: True,
         topics: Sequence[str] = LOCKSTEP_TOPICS,
     ) -> None:
         if mode not in START_MODES:
@@ -55,7 +58,9 @@ class StartHandshake:
         self.wait_for = tuple(wait_for)
         self.topics = tuple(topics)
         self.started = False
+        self._requested = False
         self._on_start = on_start
+        self._matched = endpoints_matched
         self._srv = node.create_service(Trigger, "~/start", self._on_service)
         self._timer = node.create_timer(0.02, self._poll, clock=steady)
 
@@ -76,15 +81,19 @@ class StartHandshake:
     def _poll(self) -> None:
         if self.started:
             self._timer.cancel()
-        elif self.mode == "now" or (self.mode == "graph" and self.graph_complete()):
+            return
+        wanted = self._requested or self.mode == "now" or (self.mode == "graph" and self.graph_complete())
+        if wanted and self._matched():
             self._start()
 
     def _on_service(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        if self.started:
+        if self.started or self._requested:
             response.success, response.message = False, "already running"
         else:
-            self._start()
-            response.success, response.message = True, "time started"
+            self._requested = True
+            response.success = True
+            response.message = "time starts once every endpoint has matched its peers"
+            self._poll()
         return response
 
     def _start(self) -> None:

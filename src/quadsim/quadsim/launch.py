@@ -138,6 +138,8 @@ def node_parameters(
         # The launcher stops the nodes once the recorder holds everything: a node that exited at
         # its last step could take unacknowledged messages with it.
         "exit_when_done": False,
+        # The launcher's recorder reads every topic: no node publishes before it has matched it.
+        "wait_for_recorder": True,
     }
     out: dict[str, dict[str, Any]] = {}
     for name, cfg in g.by_node().items():
@@ -192,6 +194,11 @@ class GraphRun:
     modes: list[tuple[float, str, str]] = field(default_factory=list)
     """Failsafe mode changes of the controllers: (t s, ``position`` | ``attitude``, mode), by time."""
     log_dir: Path | None = None
+    foreign: dict[str, dict[str, int]] = field(default_factory=dict)
+    """Topic -> reason -> messages the recorder left out of the bag as not the flight's (another
+    publisher's: quadsim.recorder)."""
+    diagnostics: list[str] = field(default_factory=list)
+    """Each distinct ERROR the nodes reported on /diagnostics (printed as it came)."""
     peak_rss_mib: float = 0.0
     """This process's peak resident memory when the bag was closed (the recorder's share of it
     included; what the summary reads afterwards is not), MiB."""
@@ -261,6 +268,8 @@ def run_graph(
     params = with_plant(params, plant_choice(plant, scenario))
     argv = {n: [MODULES[n]] for n in params} | (modules or {})
     decimations = topic_decimations(scenario)
+    if not lockstep:
+        decimations["clock"] = 1  # free-running, the plant publishes /clock at every step
     step_ns = round(scenario.dt * 1e9)
     final_expected = (scenario.steps - 1) * step_ns
     own_logs = log_dir is None
@@ -318,6 +327,7 @@ def _finish_recording(run: GraphRun, recorder: Any, final_ns: int) -> None:
     run.counts = recorder.counts()
     run.missing = recorder.missing(final_ns)
     run.beyond_end = recorder.beyond_end
+    run.foreign = {t: dict(by) for t, by in recorder.rejected.items()}
 
 
 @dataclass
@@ -339,6 +349,12 @@ class _Plan:
     """time.monotonic() when simulated time started."""
     last_progress: float = 0.0
 
+    def watch(self, ctx: Any, run: GraphRun) -> Any:
+        """The ear on /diagnostics (quadsim.watch): prints the nodes' errors as they come."""
+        from quadsim.watch import DiagnosticsWatch
+
+        return DiagnosticsWatch(on_error=run.diagnostics.append, context=ctx)
+
     def recorder(self, ctx: Any) -> Any:
         from quadsim.recorder import Recorder
 
@@ -348,6 +364,7 @@ class _Plan:
             decimations=self.decimations,
             step_ns=self.step_ns,
             ack_every=RECORDER_ACK_EVERY,
+            free_running=not self.lockstep,
             context=ctx,
         )
 
@@ -406,7 +423,7 @@ class _Plan:
 def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> None:
     from quad_common.memory import peak_rss_mib
 
-    recorder = executor = ctx = spinner = None
+    recorder = watch = executor = ctx = spinner = None
     spinning = threading.Event()
     spinning.set()
     env = dict(os.environ)
@@ -448,8 +465,10 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
 
         ctx = _init_context()
         recorder = plan.recorder(ctx)
+        watch = plan.watch(ctx, run)
         executor = make_executor(context=ctx)
         executor.add_node(recorder)
+        executor.add_node(watch)
 
         def spin() -> None:
             spin_nodes([recorder], executor, lambda: not spinning.is_set(), period=0.05)
@@ -507,6 +526,8 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
             executor.shutdown()
         if recorder is not None:
             recorder.destroy_node()
+        if watch is not None:
+            watch.destroy_node()
         if ctx is not None:
             ctx.try_shutdown()
     plan.verdict(run)
@@ -591,6 +612,7 @@ def _run_single(
     try:
         recorder = plan.recorder(ctx)
         nodes.append(recorder)
+        nodes.append(plan.watch(ctx, run))
         order = (SensorsNode, ReferenceNode, PositionCtrlNode, AttitudeCtrlNode, DynamicsNode)
         if plant == "rotorpy_plant_node":
             from quad_rotorpy.rotorpy_plant_node import RotorPyPlantNode

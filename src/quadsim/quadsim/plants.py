@@ -215,6 +215,8 @@ _LAUNCH_KEYS = (
     "wait_for_nodes",
     "recorder_window",
     "realtime_factor",
+    "wait_for_readers",
+    "wait_for_recorder",
 )
 """The parameters of the plant's section that come from the launcher, not from the scenario."""
 
