@@ -18,6 +18,11 @@ from __future__ import annotations
 
 import sys
 
+# The law's set-up (the Lyapunov solve, the command filter's expm) needs scipy.linalg, which the
+# cores import only where it is used: import it here, before the node joins the graph, so that
+# the node is not half built for the time of that import when it is visible (a Ctrl-C then).
+import scipy.linalg  # noqa: F401
+
 from quad_attitude_ctrl.config import AttitudeCtrlConfig
 from quad_common.lockstep import InputSpec, Step
 from quad_common.rosnode import GraphNode, main_for
@@ -33,6 +38,7 @@ _READ_ONLY = (
     "controller.rate",
     "odom_decimation",
     "setpoint_decimation",
+    "telemetry_decimation",
     "controller.failsafe.enabled",
 )
 _REST = (0.0, 0.0, 0.0, 0.0)
@@ -51,6 +57,7 @@ class AttitudeCtrlNode(GraphNode):
         n = decimation(cfg.controller.rate, self.dt, "controller.rate")
         for key in ("motor_cmd", "wrench_cmd", "att_adapt"):
             self.publisher(key)
+        self.telemetry_n = cfg.telemetry_decimation
         self.saturations = 0
         self.mode = "nominal"
         """The failsafe mode of the latest update (quad_common.failsafe)."""
@@ -85,8 +92,9 @@ class AttitudeCtrlNode(GraphNode):
             self.mode = out.mode
             self.log_mode(out.mode, step.stamp_ns)
         self.publish("motor_cmd", out.motor)
-        self.publish("wrench_cmd", out.wrench)
-        self.publish("att_adapt", out.adaptation)
+        if step.k % self.telemetry_n == 0:
+            self.publish("wrench_cmd", out.wrench)
+            self.publish("att_adapt", out.adaptation)
 
 
 def main(args: list[str] | None = None) -> int:

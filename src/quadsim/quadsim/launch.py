@@ -58,6 +58,7 @@ MODULES = {
     "reference_node": "quad_reference.reference_node",
     "position_ctrl_node": "quad_position_ctrl.position_ctrl_node",
     "attitude_ctrl_node": "quad_attitude_ctrl.attitude_ctrl_node",
+    "rotorpy_plant_node": "quad_rotorpy.rotorpy_plant_node",
 }
 """Node name -> the module whose ``main`` runs it (the console_scripts of each package)."""
 
@@ -251,16 +252,21 @@ def run_graph(
     on_start: Callable[[GraphRun], None] | None = None,
     modules: dict[str, list[str]] | None = None,
     classes: dict[str, Any] | None = None,
+    plant: str = "quadsim",
 ) -> GraphRun:
     """Fly ``scenario`` through the node graph, recording into ``writer`` (an open BagWriter;
     the caller closes it). ``on_start`` is called once when simulated time has started (the
     recorder saw the first /clock). ``modules`` (processes: node name -> ``python -m`` arguments)
     and ``classes`` (single: node name -> node class) replace the nodes, e.g. by the bare twins of
-    benchmarks/bare_graph.py. See the module docstring."""
-    argv = {n: [MODULES[n]] for n in NODE_NAMES} | (modules or {})
+    benchmarks/bare_graph.py. ``plant`` (quadsim.plants.PLANTS) is the simulator behind the
+    ground-truth topics. See the module docstring."""
+    from quadsim.plants import plant_choice, with_plant
+
     if mode not in ("processes", "single"):
         raise ValueError(f"mode must be processes or single, got {mode!r}")
     params = node_parameters(scenario, lockstep=lockstep, timeout=timeout, realtime_factor=realtime_factor)
+    params = with_plant(params, plant_choice(plant, scenario))
+    argv = {n: [MODULES[n]] for n in params} | (modules or {})
     decimations = topic_decimations(scenario)
     if not lockstep:
         decimations["clock"] = 1  # free-running, the plant publishes /clock at every step
@@ -285,7 +291,7 @@ def run_graph(
             if mode == "processes":
                 _run_processes(run, plan, argv)
             else:
-                _run_single(run, plan, classes)
+                _run_single(run, plan, classes, plant=next(iter(params)))
     finally:
         for key, value in saved_env.items():
             if value is None:
@@ -416,25 +422,13 @@ class _Plan:
 
 def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> None:
     from quad_common.memory import peak_rss_mib
-    from quad_common.rosnode import make_executor, spin_nodes
 
-    ctx = _init_context()
-    recorder = plan.recorder(ctx)
-    watch = plan.watch(ctx, run)
-    executor = make_executor(context=ctx)
-    executor.add_node(recorder)
-    executor.add_node(watch)
+    recorder = watch = executor = ctx = spinner = None
     spinning = threading.Event()
     spinning.set()
     from rclpy.task import Future
 
     stop_spinning = Future()  # wakes the spin loop even while messages never stop coming
-
-    def spin() -> None:
-        spin_nodes([recorder], executor, lambda: not spinning.is_set(), wake=stop_spinning, period=0.05)
-
-    spinner = threading.Thread(target=spin, name="recorder", daemon=True)
-    spinner.start()
     env = dict(os.environ)
     env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
     env["PYTHONUNBUFFERED"] = "1"
@@ -442,8 +436,9 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
     children: dict[str, subprocess.Popen] = {}
     log_files = []
     assert run.log_dir is not None
+    plant = next(iter(argv))  # the plant node comes first (quadsim.plants.with_plant)
     try:
-        for name in NODE_NAMES:
+        for name in argv:
             log = open(run.log_dir / f"{name}.log", "wb")  # noqa: SIM115 - closed below
             log_files.append(log)
             children[name] = subprocess.Popen(
@@ -466,7 +461,24 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
         (run.log_dir / "pids.json").write_text(
             json.dumps({"launcher": os.getpid(), **{n: p.pid for n, p in children.items()}})
         )
-        dyn = children["dynamics_node"]
+        # The recorder (the launcher's own rclpy context) is made once the nodes are starting: its
+        # set-up overlaps their imports and discovery instead of delaying them (issue 15). The
+        # plant waits for it (wait_for_nodes) before time starts.
+        from quad_common.rosnode import make_executor, spin_nodes
+
+        ctx = _init_context()
+        recorder = plan.recorder(ctx)
+        watch = plan.watch(ctx, run)
+        executor = make_executor(context=ctx)
+        executor.add_node(recorder)
+        executor.add_node(watch)
+
+        def spin() -> None:
+            spin_nodes([recorder], executor, lambda: not spinning.is_set(), wake=stop_spinning, period=0.05)
+
+        spinner = threading.Thread(target=spin, name="recorder", daemon=True)
+        spinner.start()
+        dyn = children[plant]
         while not plan.interrupted(run) and not plan.bag_failed(run, recorder):
             code = dyn.poll()
             if code is not None:
@@ -474,16 +486,14 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
                     run.status = "completed"
                 elif code == EXIT_DIVERGED:
                     run.status = "left the envelope"
-                    run.reason = _last_line(run.log_dir / "dynamics_node.log", "left the envelope")
+                    run.reason = _last_line(run.log_dir / f"{plant}.log", "left the envelope")
                 else:
                     run.status, run.exit_code = "failed", 1
-                    last = _last_line(run.log_dir / "dynamics_node.log")
-                    run.reason = f"dynamics_node exited with code {code}: {last}"
+                    last = _last_line(run.log_dir / f"{plant}.log")
+                    run.reason = f"{plant} exited with code {code}: {last}"
                 break
             dead = [
-                (n, p.returncode)
-                for n, p in children.items()
-                if n != "dynamics_node" and p.poll() not in (None, 0)
+                (n, p.returncode) for n, p in children.items() if n != plant and p.poll() not in (None, 0)
             ]
             if dead:
                 name, code = dead[0]
@@ -502,25 +512,28 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
         _stop_children(children)
         spinning.clear()
         stop_spinning.set_result(True)
-        spinner.join(timeout=5.0)
+        if spinner is not None:
+            spinner.join(timeout=5.0)
         for log in log_files:
             log.close()
-        run.timeouts = sum(
-            _count_in(run.log_dir / f"{n}.log", "lockstep timeout at step") for n in NODE_NAMES
-        )
+        run.timeouts = sum(_count_in(run.log_dir / f"{n}.log", "lockstep timeout at step") for n in argv)
         run.modes = sorted(
             (float(t), loop, mode)
             for node, loop in _LOOP_OF.items()
             for mode, t in _MODE_RE.findall(_read(run.log_dir / f"{node}.log"))
         )
-        _finish_recording(run, recorder, recorder.clock_ns)
+        if recorder is not None:
+            _finish_recording(run, recorder, recorder.clock_ns)
         run.peak_rss_mib = peak_rss_mib()
         _event(run.log_dir, f"bag closed: peak RSS {run.peak_rss_mib:.1f} MiB")
-        if hasattr(executor, "shutdown"):
+        if executor is not None and hasattr(executor, "shutdown"):
             executor.shutdown()
-        recorder.destroy_node()
-        watch.destroy_node()
-        ctx.try_shutdown()
+        if recorder is not None:
+            recorder.destroy_node()
+        if watch is not None:
+            watch.destroy_node()
+        if ctx is not None:
+            ctx.try_shutdown()
     plan.verdict(run)
 
 
@@ -586,7 +599,9 @@ def _count_in(path: Path, needle: str) -> int:
     return _read(path).count(needle)
 
 
-def _run_single(run: GraphRun, plan: _Plan, classes: dict[str, Any] | None) -> None:
+def _run_single(
+    run: GraphRun, plan: _Plan, classes: dict[str, Any] | None, plant: str = "dynamics_node"
+) -> None:
     from quad_attitude_ctrl.attitude_ctrl_node import AttitudeCtrlNode
     from quad_common.memory import peak_rss_mib
     from quad_common.rosnode import make_executor
@@ -603,6 +618,10 @@ def _run_single(run: GraphRun, plan: _Plan, classes: dict[str, Any] | None) -> N
         nodes.append(recorder)
         nodes.append(plan.watch(ctx, run))
         order = (SensorsNode, ReferenceNode, PositionCtrlNode, AttitudeCtrlNode, DynamicsNode)
+        if plant == "rotorpy_plant_node":
+            from quad_rotorpy.rotorpy_plant_node import RotorPyPlantNode
+
+            order = (*order[:-1], RotorPyPlantNode)
         if classes is not None:
             order = tuple(classes[n] for n in NODE_NAMES[1:] + NODE_NAMES[:1])
         try:
@@ -625,7 +644,8 @@ def _run_single(run: GraphRun, plan: _Plan, classes: dict[str, Any] | None) -> N
         if dyn.done:
             run.status = "completed" if dyn.exit_code == 0 else "left the envelope"
             if dyn.exit_code:
-                run.reason = f"{dyn.status.value} at t = {dyn.core.k * dyn.dt:.3f} s"
+                k = dyn.core.k if hasattr(dyn, "core") else dyn.plant.k
+                run.reason = f"{dyn.status.value} at t = {k * dyn.dt:.3f} s"
             plan.drain(recorder, final_ns, lambda: executor.spin_once(timeout_sec=0.02))
         run.timeouts = sum(getattr(n, "timeouts", 0) for n in nodes)
         run.modes = sorted(
