@@ -365,9 +365,11 @@ def test_an_incompatible_publisher_is_an_error_on_diagnostics_naming_topic_and_p
     procs = _controllers(tmp_path, domain, ["-p", "diagnostics_period:=0.2"])
     outside = _Outside(domain, qos_profile_sensor_data)  # best effort, no override on the nodes
 
-    def reported() -> bool:
+    def reported() -> bool:  # (the first report may come before the graph has this node's name)
         return any(
-            s.level == DiagnosticStatus.ERROR and s.name == "/quad/position_ctrl_node"
+            s.level == DiagnosticStatus.ERROR
+            and s.name == "/quad/position_ctrl_node"
+            and "/quad/outside_sim" in s.message
             for s in outside.diagnostics
         )
 
@@ -377,7 +379,7 @@ def test_an_incompatible_publisher_is_an_error_on_diagnostics_naming_topic_and_p
         outside.close()
         logs = _stop(procs)
     errors = [s.message for s in outside.diagnostics if s.level == DiagnosticStatus.ERROR]
-    text = next(e for e in errors if "/quad/odom" in e)
+    text = next(e for e in errors if "/quad/odom" in e and "/quad/outside_sim" in e)
     assert "incompatible QoS on /quad/odom" in text and "RELIABILITY" in text and "/quad/outside_sim" in text
     assert "qos_overrides./quad/odom.subscription.reliability" in text  # how to accept it
     assert not outside.got["thrust_setpoint"]  # nothing can flow
@@ -396,7 +398,7 @@ def test_the_launcher_prints_the_errors_the_nodes_report(tmp_path: Path, domain:
         _stop_outside(outside)
     assert done.returncode == 0, done.stderr
     lines = [x for x in done.stderr.splitlines() if "ERROR: incompatible QoS on /quad/odom" in x]
-    assert lines and "RELIABILITY" in lines[0] and "/quad/outside_publisher" in lines[0], done.stderr
+    assert any("RELIABILITY" in x and "/quad/outside_publisher" in x for x in lines), done.stderr
 
 
 # --- a clean stop ----------------------------------------------------------------------------------

@@ -255,7 +255,9 @@ def incompatible_peers(node: Node, topic: str, side: str, qos: QoSProfile) -> li
     out = []
     for offered, requested, e in pairs:
         if qos_check_compatible(offered, requested)[0] == QoSCompatibility.ERROR:
-            out.append(f"{e.node_namespace.rstrip('/')}/{e.node_name}")
+            # An endpoint is discovered before its node's name (ros_discovery_info) arrives.
+            known = e.node_name != "_NODE_NAME_UNKNOWN_"
+            out.append(f"{e.node_namespace.rstrip('/')}/{e.node_name}" if known else "a node not yet named")
     return sorted(set(out))
 
 
