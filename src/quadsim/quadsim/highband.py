@@ -22,7 +22,6 @@ import array
 from collections.abc import Sequence
 
 import numpy as np
-from scipy import signal
 
 __all__ = ["CORNER_HZ", "ORDER", "HighBand", "highpass", "window_power"]
 
@@ -40,7 +39,15 @@ def highpass(dt: float) -> np.ndarray | None:
     fs = 1.0 / dt
     if fs <= 2.0 * CORNER_HZ:
         return None
+    from scipy import signal  # here, not at import: scipy.signal costs ~0.5 s, on quadsim run's start-up path
+
     return signal.butter(ORDER, CORNER_HZ, "highpass", fs=fs, output="sos")
+
+
+def _sosfilt(sos: np.ndarray, x: np.ndarray, zi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    from scipy import signal  # imported once highpass() has been called: a dictionary look-up
+
+    return signal.sosfilt(sos, x, axis=0, zi=zi)
 
 
 def energies(y: np.ndarray) -> np.ndarray:
@@ -90,7 +97,7 @@ class HighBand:
             return
         if m:
             x = np.frombuffer(self.buf, dtype=np.float64).reshape(m, 4).copy()
-            y, self._zi = signal.sosfilt(self._sos, x, axis=0, zi=self._zi)
+            y, self._zi = _sosfilt(self._sos, x, self._zi)
             run = prefix(self._total, energies(y))
         else:
             run = np.zeros(0)
@@ -149,7 +156,7 @@ class HighBandBatch:
         sel = ids if ids.size != self.energy.shape[0] else slice(None)
         if self._sos is not None:
             if m:
-                y, self._zi = signal.sosfilt(self._sos, self._buf[:m], axis=0, zi=self._zi)
+                y, self._zi = _sosfilt(self._sos, self._buf[:m], self._zi)
                 run = prefix(self._total, energies(y))
             n0 = self._n
             for j, c in self._marks:
