@@ -8,52 +8,56 @@ Jazzy, so that ``ros2 bag play``/``info``, Foxglove Studio, PlotJuggler, ``rosba
       metadata.yaml              rosbag2_bagfile_information, version 9, ros_distro jazzy
       <basename>_0.mcap          MCAP, profile "ros2"
 
-The MCAP file holds one Schema record per message type (encoding ``ros2msg``, the text built
-by :func:`quadsim.schemas.message_definition` exactly as rosbag2's MCAP plugin builds it), one
-Channel per topic (message encoding ``cdr``, metadata ``offered_qos_profiles`` -- the QoS list as
-YAML text -- and ``topic_type_hash`` -- the RIHS01 hash), the messages in zstd-compressed chunks
-each followed by its Message Index records, the ``rosbag2`` Metadata record
+The MCAP records are written by ``mcap.writer.Writer`` (mcap 1.6.0): one Schema record per message
+type (encoding ``ros2msg``, the text built by :func:`quadsim.schemas.message_definition` exactly
+as rosbag2's MCAP plugin builds it), one Channel per topic (message encoding ``cdr``, metadata
+``offered_qos_profiles`` -- the QoS list as YAML text -- and ``topic_type_hash`` -- the RIHS01
+hash), both inside the chunk that is open when the topic is added; the messages in
+zstd-compressed chunks each followed by its Message Index records; the ``rosbag2`` Metadata record
 (``serialized_metadata``: the same YAML as ``metadata.yaml`` without its top key, as the Jazzy
 plugin's ``update_metadata`` writes it) and a summary section: Schemas, Channels, Statistics,
-Chunk Indexes, Metadata Indexes and Summary Offsets, with the summary CRC and the data-section
-CRC filled in (rosbag2 leaves both 0; readers verify them when non-zero).
+Chunk Indexes, Metadata Indexes and Summary Offsets, with the chunk CRCs, the summary CRC and the
+data-section CRC filled in (rosbag2 leaves the last two 0; readers verify them when non-zero).
+This module decides what goes in them and when a chunk ends (by the size of its messages or
+their span of log time, below): mcap's writer alone ends a chunk by size only.
 
 Differences from ``ros2 bag record``, all allowed by the formats: MCAP message ``sequence``
-numbers count per channel from 1 (Jazzy's recorder writes 0, "not used"), chunk CRCs are set,
-and message payloads are cut to their true CDR length with zeroed padding (see
-:mod:`quadsim.schemas` for the ``serialize_message`` length bug this repairs).
+numbers count per channel from 1 (Jazzy's recorder writes 0, "not used"), and message payloads
+are cut to their true CDR length with zeroed padding (see :mod:`quadsim.schemas` for the
+``serialize_message`` length bug this repairs).
 
-Crash safety: the file is written unbuffered; every finished chunk (with its message indexes)
-reaches the operating system in one write, so a crash of the process loses at most the pending
-chunk: ``chunk_size`` bytes of uncompressed records (default 256 KiB, about 0.2 s of the
+Crash safety: the file is unbuffered and mcap's writer hands each finished chunk to it in one
+write (its Message Index records in the next), so a crash of the process loses at most the
+pending chunk: ``chunk_size`` bytes of Message records (default 256 KiB, about 0.2 s of the
 simulation's 1 kHz topic mix) or ``chunk_interval_ns`` of log time (default 1 s), whichever comes
 first. :class:`BagReader` reads such a truncated bag (no summary, no ``metadata.yaml``) by
 scanning it (``recovered`` is then true).
+
+Byte-equal bags: the same messages give the same file, in any process (no clock, no random, no
+host name goes into it; zstd is deterministic).
 
 Times: ``log_time = publish_time = stamp_ns`` (ns, the simulation clock). Not thread-safe.
 """
 
 from __future__ import annotations
 
-import array
 import contextlib
 import errno
 import heapq
 import operator
 import os
 import re
-import struct
-import sys
-import zlib
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal, NamedTuple
 
 import yaml
+from mcap.exceptions import UnsupportedCompressionError
 from mcap.reader import make_reader
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
+from mcap.writer import CompressionType, IndexType, Writer
 from rclpy.serialization import deserialize_message, serialize_message
 
 from quad_common.params import ParameterError, Params
@@ -311,83 +315,19 @@ def qos_profiles_yaml(profiles: Sequence[QosProfile]) -> str:
 
 
 # --------------------------------------------------------------------------------------------
-# MCAP records
+# Writer
 # --------------------------------------------------------------------------------------------
 
-_MAGIC = b"\x89MCAP0\r\n"
-_OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE = 0x01, 0x02, 0x03, 0x04, 0x05
-_OP_CHUNK, _OP_MESSAGE_INDEX, _OP_CHUNK_INDEX = 0x06, 0x07, 0x08
-_OP_STATISTICS, _OP_METADATA, _OP_METADATA_INDEX, _OP_SUMMARY_OFFSET, _OP_DATA_END = (
-    0x0B,
-    0x0C,
-    0x0D,
-    0x0E,
-    0x0F,
-)
-_MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # opcode, length, channel id, sequence, log time, publish time
 _U64_MAX = (1 << 64) - 1
-_LITTLE = sys.byteorder == "little"
-
-
-def _u16(v: int) -> bytes:
-    return struct.pack("<H", v)
-
-
-def _u32(v: int) -> bytes:
-    return struct.pack("<I", v)
-
-
-def _u64(v: int) -> bytes:
-    return struct.pack("<Q", v)
-
-
-def _string(s: str) -> bytes:
-    raw = s.encode("utf-8")
-    return _u32(len(raw)) + raw
-
-
-def _string_map(m: Mapping[str, str]) -> bytes:
-    body = b"".join(_string(k) + _string(v) for k, v in m.items())
-    return _u32(len(body)) + body
-
-
-def _record(opcode: int, body: bytes) -> bytes:
-    return struct.pack("<BQ", opcode, len(body)) + body
-
-
-def _index_bytes(entries: array.array) -> bytes:
-    if not _LITTLE:
-        entries = array.array("Q", entries)
-        entries.byteswap()
-    return entries.tobytes()
-
-
-class _Compressor:
-    def __init__(self, compression: str, level: int) -> None:
-        self.name = compression
-        if compression == "zstd":
-            try:
-                import zstandard
-            except ImportError:  # pragma: no cover - zstandard is pinned in requirements.txt
-                raise ValueError("compression 'zstd' needs the zstandard package") from None
-            self._compress = zstandard.ZstdCompressor(level=level).compress
-        elif compression == "lz4":
-            try:
-                import lz4.frame
-            except ImportError:
-                raise ValueError("compression 'lz4' needs the lz4 package") from None
-            self._compress = lz4.frame.compress
-        elif compression == "":
-            self._compress = bytes
-        else:
-            raise ValueError(f"compression must be 'zstd', 'lz4' or '', got {compression!r}")
-
-    def __call__(self, data: bytearray) -> bytes:
-        return self._compress(bytes(data)) if self.name == "lz4" else self._compress(data)
+_NEVER = 1 << 62
+"""The ``chunk_size`` handed to mcap's writer: it never closes a chunk by itself (see _finish_chunk)."""
+_MESSAGE_RECORD = 31
+"""Bytes of a Message record besides its data (opcode, length, channel, sequence, two times)."""
+_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "": CompressionType.NONE}
 
 
 class _Topic:
-    __slots__ = ("cls", "count", "fix", "id", "index", "name", "qos", "schema_id", "seq", "type_name")
+    __slots__ = ("cls", "count", "fix", "id", "name", "qos", "schema_id", "seq", "type_name")
 
     def __init__(self, name: str, type_name: str, qos: tuple[QosProfile, ...], cid: int, sid: int) -> None:
         self.name = name
@@ -399,16 +339,41 @@ class _Topic:
         self.fix: Any = None
         self.seq = 0
         self.count = 0
-        self.index = array.array("Q")
+
+
+class _Output:
+    """The bag file as mcap's writer sees it: every ``write`` reaches the operating system whole
+    (the file is unbuffered), ``tell`` counts the bytes written, ``flush`` has nothing to do."""
+
+    __slots__ = ("file", "on_error", "position")
+
+    def __init__(self, file: Any, on_error: Callable[[OSError], None]) -> None:
+        self.file = file
+        self.on_error = on_error
+        self.position = 0
+
+    def write(self, data: bytes | bytearray | memoryview) -> int:
+        view = memoryview(data)
+        try:
+            while view:
+                n = self.file.write(view)
+                if n is None:  # pragma: no cover - non-blocking files only
+                    continue
+                view = view[n:]
+        except OSError as exc:
+            self.on_error(exc)
+        self.position += len(data)
+        return len(data)
+
+    def tell(self) -> int:
+        return self.position
+
+    def flush(self) -> None:
+        pass
 
 
 _TOPIC_RE = re.compile(r"^(/[A-Za-z_][A-Za-z0-9_]*)+$")
 _BAG_FILE_RE = re.compile(r".*\.(mcap|db3)(\.zstd)?$|^metadata\.yaml$")
-
-
-# --------------------------------------------------------------------------------------------
-# Writer
-# --------------------------------------------------------------------------------------------
 
 
 class BagWriter:
@@ -419,10 +384,11 @@ class BagWriter:
             with ``name`` the directory's base name.
         overwrite: replace an existing bag directory (one holding only ``metadata.yaml`` and
             ``.mcap``/``.db3`` files); a directory with anything else is never removed.
-        chunk_size: uncompressed size at which a chunk is finished and written, bytes (> 0).
+        chunk_size: uncompressed bytes of Message records at which a chunk is finished and
+            written (> 0).
         chunk_interval_ns: log-time span at which a chunk is finished and written, ns (> 0).
-        compression: chunk compression, ``"zstd"`` (default), ``"lz4"`` or ``""``.
-        compression_level: zstd level (default 3).
+        compression: chunk compression, ``"zstd"`` (default, zstandard's level 3), ``"lz4"``
+            (needs the lz4 package) or ``""``.
         custom_data: ``str -> str`` pairs for ``metadata.yaml``'s ``custom_data`` and the MCAP
             ``rosbag2`` metadata (e.g. the scenario); more can be set before :meth:`close`.
         zero_padding: cut every payload to its true CDR length and zero its padding (default;
@@ -446,7 +412,6 @@ class BagWriter:
         chunk_size: int = DEFAULT_CHUNK_SIZE,
         chunk_interval_ns: int = 1_000_000_000,
         compression: str = "zstd",
-        compression_level: int = 3,
         custom_data: Mapping[str, str] | None = None,
         zero_padding: bool = True,
     ) -> None:
@@ -454,10 +419,11 @@ class BagWriter:
         for name, value in (("chunk_size", chunk_size), ("chunk_interval_ns", chunk_interval_ns)):
             if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        if compression not in _COMPRESSION:
+            raise ValueError(f"compression must be 'zstd', 'lz4' or '', got {compression!r}")
         self._custom: dict[str, str] = {}
         for key, value in (custom_data or {}).items():
             self.set_custom_data(key, value)
-        self._compress = _Compressor(compression, compression_level)
         self._chunk_size = chunk_size
         self._chunk_interval = chunk_interval_ns
         self._zero_padding = bool(zero_padding)
@@ -465,6 +431,16 @@ class BagWriter:
         self.path = Path(os.fspath(path))
         self.mcap_path = self.path / f"{self.path.name}_0.mcap"
         """The MCAP file, ``<path>/<basename>_0.mcap``."""
+        self.failed: BagWriteError | None = None
+        """Set when a write failed (the writer is then closed)."""
+        self._file: Any = None
+        self._output = _Output(None, self._fail)
+        try:
+            self._open_records(_COMPRESSION[compression])  # before the directory: nothing made
+        except UnsupportedCompressionError as exc:
+            raise ValueError(
+                f"compression {compression!r} needs a package that is not installed ({exc})"
+            ) from None
         self._prepare_directory(overwrite)
         try:
             fd = os.open(
@@ -476,30 +452,59 @@ class BagWriter:
                 exc.errno, f"cannot create bag file: {exc.strerror}", str(self.mcap_path)
             ) from None
         self._file = open(fd, "wb", buffering=0)  # noqa: SIM115 - closed in close()
-        self.failed: BagWriteError | None = None
-        """Set when a write failed (the writer is then closed)."""
-        self._pos = 0
-        self._crc = 0
+        self._output.file = self._file
 
         self._topics: dict[str, _Topic] = {}
         self._schemas: dict[str, int] = {}
-        self._schema_records: list[bytes] = []
-        self._channel_records: list[bytes] = []
-        self._chunk = bytearray()
+        self._pending = 0  # bytes of Message records in the unfinished chunk
         self._chunk_start = _U64_MAX
         self._chunk_end = 0
-        self._chunk_indexes: list[bytes] = []
         self._start = _U64_MAX
         self._end = 0
-        self._monotonic = True
-        self._write(_MAGIC + _record(_OP_HEADER, _string("ros2") + _string(_LIBRARY)))
         # The custom data known at open (e.g. the scenario) also goes first, in its own metadata
         # record "quadsim": a bag whose writer never closed it still says where it came from.
-        self._early_metadata: tuple[int, int] | None = None
-        if self._custom:
-            record = _record(_OP_METADATA, _string("quadsim") + _string_map(self._custom))
-            self._early_metadata = (self._pos, len(record))
-            self._write(record)
+        self._start_records(dict(self._custom))
+
+    # -- the MCAP records: mcap's writer ------------------------------------------------------
+
+    def _open_records(self, compression: CompressionType) -> None:
+        """Make the record writer (no I/O yet); ``self._add(channel, log_time, data, publish_time,
+        sequence)`` appends a Message to the unfinished chunk."""
+        self._mcap = Writer(
+            self._output,
+            chunk_size=_NEVER,
+            compression=compression,
+            index_types=IndexType.ALL,
+            repeat_channels=True,
+            repeat_schemas=True,
+            use_chunking=True,
+            use_statistics=True,
+            use_summary_offsets=True,
+            enable_crcs=True,
+            enable_data_crcs=True,
+        )
+        self._add = self._mcap.add_message
+
+    def _start_records(self, early: dict[str, str]) -> None:
+        """Magic, Header and, with ``early`` custom data, the ``quadsim`` Metadata record."""
+        self._mcap.start(profile="ros2", library=_LIBRARY)
+        if early:
+            self._mcap.add_metadata("quadsim", early)
+
+    def _schema_record(self, type_name: str, encoding: str, text: bytes) -> int:
+        return self._mcap.register_schema(type_name, encoding, text)
+
+    def _channel_record(self, topic: str, schema_id: int, metadata: dict[str, str]) -> int:
+        return self._mcap.register_channel(topic, "cdr", schema_id, metadata)
+
+    def _chunk_records(self) -> None:
+        """The unfinished chunk (compressed, CRC) and its Message Index records, written."""
+        self._mcap.flush()
+
+    def _end_records(self, serialized_metadata: str) -> None:
+        """The ``rosbag2`` Metadata record, Data End (CRC) and the summary section, written."""
+        self._mcap.add_metadata("rosbag2", {"serialized_metadata": serialized_metadata})
+        self._mcap.finish()
 
     # -- set-up ------------------------------------------------------------------------------
 
@@ -543,25 +548,14 @@ class BagWriter:
             with contextlib.suppress(OSError):
                 self.path.rmdir()  # only the empty directory this writer made
 
-    def _write(self, data: bytes | bytearray) -> None:
-        view = memoryview(data)
-        try:
-            while view:
-                n = self._file.write(view)
-                if n is None:  # pragma: no cover - non-blocking files only
-                    continue
-                view = view[n:]
-        except OSError as exc:
-            self._fail(exc)
-        self._crc = zlib.crc32(data, self._crc)
-        self._pos += len(data)
-
     def _fail(self, exc: OSError) -> None:
         """A write failed: close the file (what is on disk stays readable up to its last complete
         chunk), refuse everything from now on, raise :class:`BagWriteError`."""
         self._closed = True
         self.failed = BagWriteError(
-            exc.errno, f"cannot write the bag: {exc.strerror} after {self._pos} bytes", str(self.mcap_path)
+            exc.errno,
+            f"cannot write the bag: {exc.strerror} after {self._output.position} bytes",
+            str(self.mcap_path),
         )
         with contextlib.suppress(OSError):
             self._file.close()
@@ -614,22 +608,12 @@ class BagWriter:
 
         sid = self._schemas.get(type_name)
         if sid is None:
-            sid = len(self._schemas) + 1
-            body = _u16(sid) + _string(type_name) + _string(definition.encoding)
-            body += _u32(len(definition.text.encode("utf-8"))) + definition.text.encode("utf-8")
-            record = _record(_OP_SCHEMA, body)
-            self._write(record)
+            sid = self._schema_record(type_name, definition.encoding, definition.text.encode("utf-8"))
             self._schemas[type_name] = sid
-            self._schema_records.append(record)
-        topic = _Topic(name, type_name, profiles, len(self._topics) + 1, sid)
+        metadata = {"offered_qos_profiles": qos_profiles_yaml(profiles), "topic_type_hash": rihs}
+        topic = _Topic(name, type_name, profiles, self._channel_record(name, sid, metadata), sid)
         topic.cls = cls
         topic.fix = fix
-        metadata = {"offered_qos_profiles": qos_profiles_yaml(profiles), "topic_type_hash": rihs}
-        record = _record(
-            _OP_CHANNEL, _u16(topic.id) + _u16(sid) + _string(name) + _string("cdr") + _string_map(metadata)
-        )
-        self._write(record)
-        self._channel_records.append(record)
         self._topics[name] = topic
         return topic.id
 
@@ -649,6 +633,7 @@ class BagWriter:
             CdrError: bytes shorter than the type needs, or not plain CDR.
             ValueError: ``stamp_ns`` outside ``[0, 2**64)``.
             BagClosedError: the writer is closed.
+            BagWriteError: the file cannot be written (see :attr:`failed`).
         """
         if self._closed:
             if self.failed is not None:
@@ -678,20 +663,13 @@ class BagWriter:
             seq = 0
         entry.seq = seq
         entry.count += 1
-        chunk = self._chunk
-        offset = len(chunk)
-        chunk += _MESSAGE_HEAD.pack(_OP_MESSAGE, 22 + len(data), entry.id, seq, stamp_ns, stamp_ns)
-        chunk += data
-        index = entry.index
-        if index and stamp_ns < index[-2]:
-            self._monotonic = False
-        index.append(stamp_ns)
-        index.append(offset)
+        self._add(entry.id, stamp_ns, data, stamp_ns, seq)
+        self._pending += _MESSAGE_RECORD + len(data)
         if stamp_ns < self._chunk_start:
             self._chunk_start = stamp_ns
         if stamp_ns > self._chunk_end:
             self._chunk_end = stamp_ns
-        if len(chunk) >= self._chunk_size or self._chunk_end - self._chunk_start >= self._chunk_interval:
+        if self._pending >= self._chunk_size or self._chunk_end - self._chunk_start >= self._chunk_interval:
             self._finish_chunk()
 
     def flush(self) -> None:
@@ -700,62 +678,15 @@ class BagWriter:
         self._finish_chunk()
 
     def _finish_chunk(self) -> None:
-        records = self._chunk
-        if not records:
+        # The chunk boundaries are this writer's (size of the messages, span of log time): mcap's
+        # writer closes a chunk by size only, counting the Schema and Channel records in it.
+        if not self._pending:
             return
-        compressed = self._compress(records)
-        start, end = self._chunk_start, self._chunk_end
-        body = b"".join(
-            (
-                _u64(start),
-                _u64(end),
-                _u64(len(records)),
-                _u32(zlib.crc32(records)),
-                _string(self._compress.name),
-                _u64(len(compressed)),
-            )
-        )
-        out = bytearray(_record(_OP_CHUNK, body + compressed))
-        chunk_start_offset = self._pos
-        chunk_length = len(out)
-        index_offsets = []
-        for entry in self._topics.values():
-            entries = entry.index
-            if not entries:
-                continue
-            if not self._monotonic:
-                pairs = sorted(zip(entries[0::2], entries[1::2], strict=True))
-                entries = array.array("Q", [v for pair in pairs for v in pair])
-            raw = _index_bytes(entries)
-            index_offsets.append((entry.id, self._pos + len(out)))
-            out += _record(_OP_MESSAGE_INDEX, _u16(entry.id) + _u32(len(raw)) + raw)
-            entry.index = array.array("Q")
-        self._write(out)
-        offsets = b"".join(_u16(cid) + _u64(off) for cid, off in index_offsets)
-        self._chunk_indexes.append(
-            _record(
-                _OP_CHUNK_INDEX,
-                b"".join(
-                    (
-                        _u64(start),
-                        _u64(end),
-                        _u64(chunk_start_offset),
-                        _u64(chunk_length),
-                        _u32(len(offsets)),
-                        offsets,
-                        _u64(len(out) - chunk_length),
-                        _string(self._compress.name),
-                        _u64(len(compressed)),
-                        _u64(len(records)),
-                    )
-                ),
-            )
-        )
-        self._start = min(self._start, start)
-        self._end = max(self._end, end)
-        self._chunk = bytearray()
+        self._chunk_records()
+        self._start = min(self._start, self._chunk_start)
+        self._end = max(self._end, self._chunk_end)
+        self._pending = 0
         self._chunk_start, self._chunk_end = _U64_MAX, 0
-        self._monotonic = True
 
     # -- closing -----------------------------------------------------------------------------
 
@@ -825,13 +756,7 @@ class BagWriter:
         try:
             self._finish_chunk()
             info = self._bag_metadata()
-            metadata_offset = self._pos
-            metadata_record = _record(
-                _OP_METADATA, _string("rosbag2") + _string_map({"serialized_metadata": _yaml_dump(info)})
-            )
-            self._write(metadata_record)
-            self._write(_record(_OP_DATA_END, _u32(self._crc)))
-            self._write_summary(metadata_offset, len(metadata_record))
+            self._end_records(_yaml_dump(info))
         finally:
             self._file.close()
         text = _yaml_dump({"rosbag2_bagfile_information": info}) + "\n"
@@ -842,53 +767,6 @@ class BagWriter:
             os.replace(tmp, target)
         except OSError as exc:
             raise BagPathError(exc.errno, f"cannot write metadata: {exc.strerror}", str(target)) from None
-
-    def _write_summary(self, metadata_offset: int, metadata_length: int) -> None:
-        summary_start = self._pos
-        summary = bytearray()
-        groups: list[tuple[int, int, int]] = []
-
-        def group(opcode: int, records: Iterable[bytes]) -> None:
-            begin = len(summary)
-            for rec in records:
-                summary.extend(rec)
-            if len(summary) > begin:
-                groups.append((opcode, summary_start + begin, len(summary) - begin))
-
-        counts = [(t.id, t.count) for t in self._topics.values() if t.count]
-        total = sum(c for _, c in counts)
-        stats = b"".join(
-            (
-                _u64(total),
-                _u16(len(self._schemas)),
-                _u32(len(self._topics)),
-                _u32(0),
-                _u32(1 if self._early_metadata is None else 2),
-                _u32(len(self._chunk_indexes)),
-                _u64(self._start if total else 0),
-                _u64(self._end if total else 0),
-                _u32(10 * len(counts)),
-                b"".join(_u16(cid) + _u64(c) for cid, c in counts),
-            )
-        )
-        group(_OP_SCHEMA, self._schema_records)
-        group(_OP_CHANNEL, self._channel_records)
-        group(_OP_STATISTICS, [_record(_OP_STATISTICS, stats)])
-        group(_OP_CHUNK_INDEX, self._chunk_indexes)
-        indexes = []
-        if self._early_metadata is not None:
-            offset, length = self._early_metadata
-            indexes.append(_record(_OP_METADATA_INDEX, _u64(offset) + _u64(length) + _string("quadsim")))
-        indexes.append(
-            _record(_OP_METADATA_INDEX, _u64(metadata_offset) + _u64(metadata_length) + _string("rosbag2"))
-        )
-        group(_OP_METADATA_INDEX, indexes)
-        summary_offset_start = summary_start + len(summary)
-        for opcode, begin, length in groups:
-            summary.extend(_record(_OP_SUMMARY_OFFSET, bytes((opcode,)) + _u64(begin) + _u64(length)))
-        footer_head = struct.pack("<BQQQ", _OP_FOOTER, 20, summary_start, summary_offset_start)
-        crc = zlib.crc32(footer_head, zlib.crc32(summary))
-        self._write(bytes(summary) + footer_head + _u32(crc) + _MAGIC)
 
     def __enter__(self) -> BagWriter:
         return self
@@ -922,6 +800,9 @@ def _parse_qos(text: str) -> QosProfile | None:
     except (yaml.YAMLError, ParameterError):
         return None
     return None
+
+
+_MAGIC = b"\x89MCAP0\r\n"
 
 
 class _McapFile:

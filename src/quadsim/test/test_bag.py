@@ -786,7 +786,17 @@ def test_chunks_bounded_by_size_and_time(tmp_path: Path) -> None:
         summary = make_reader(f).get_summary()
     fix = schemas.cdr_fixer("nav_msgs/msg/Odometry")
     record = 31 + len(fix(serialize_message(make_message("nav_msgs/msg/Odometry", rng, 0))))
+    # The first chunk also holds the Schema and the Channel record (mcap writes them there).
+    schema, channel = summary.schemas[1], summary.channels[1]
+
+    def text(value: str) -> int:
+        return 4 + len(value.encode())
+
+    head = 9 + 2 + text(schema.name) + text(schema.encoding) + 4 + len(schema.data)
+    head += 9 + 4 + text(channel.topic) + text(channel.message_encoding) + 4
+    head += sum(text(k) + text(v) for k, v in channel.metadata.items())
     sizes = [ci.uncompressed_size for ci in summary.chunk_indexes]
+    sizes[0] -= head
     assert sum(sizes) == 200 * record
     assert all(4096 <= s < 4096 + record for s in sizes[:-1]) and 0 < sizes[-1] < 4096 + record
     assert len(sizes) == -(-200 // -(-4096 // record))  # ceil(200 / messages per chunk)
