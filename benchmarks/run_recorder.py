@@ -202,6 +202,16 @@ runpy.run_module("quadsim.recorder", run_name="__main__", alter_sys=True)
 the bag is closed). getrusage's ru_maxrss of a child cannot serve: Linux keeps the largest of every
 image the child had, the fork of this (bigger) process before exec included."""
 
+_HANDMADE = f"""
+import sys
+sys.path.insert(0, {str(HERE.parent)!r})
+import quadsim.bag
+from benchmarks.handmade_bag import HandmadeBagWriter
+quadsim.bag.BagWriter = HandmadeBagWriter
+"""
+"""Prepended to :data:`_LAUNCH` for ``writer="handmade"``: the recorder then writes through
+``benchmarks/handmade_bag.py`` (the record writer before mcap's), for ``bag_writer.py``."""
+
 
 class RecorderProcess:
     """``python -m quadsim.recorder`` (its ``main`` run as ``__main__``, see :data:`_LAUNCH`) writing
@@ -209,12 +219,15 @@ class RecorderProcess:
     VmHWM as last seen, from the moment it runs the recorder: not the fork of this process before it)
     and its VmHWM at exit."""
 
-    def __init__(self, bag: Path, domain_id: int, log: Path, sample_s: float = 0.05) -> None:
+    def __init__(
+        self, bag: Path, domain_id: int, log: Path, sample_s: float = 0.05, writer: str = "mcap"
+    ) -> None:
         self.bag = bag
         self._log = open(log, "wb")  # noqa: SIM115 (closed in stop())
         self._hwm_file = log.with_suffix(".hwm")
+        launch = (_HANDMADE if writer == "handmade" else "") + _LAUNCH
         self.proc = subprocess.Popen(
-            [sys.executable, "-c", _LAUNCH, str(self._hwm_file), "--ros-args", "-p", f"bag:={bag}"],
+            [sys.executable, "-c", launch, str(self._hwm_file), "--ros-args", "-p", f"bag:={bag}"],
             env=_ros_env(domain_id),
             stdout=self._log,
             stderr=subprocess.STDOUT,
@@ -460,10 +473,12 @@ def trial(
     domain_id: int,
     work: Path,
     publisher: str = "player",
+    writer: str = "mcap",
 ) -> Trial:
-    """Play ``source`` at ``rate`` into a fresh recorder process; compare what it recorded."""
+    """Play ``source`` at ``rate`` into a fresh recorder process; compare what it recorded.
+    ``writer``: ``"mcap"`` (the product's) or ``"handmade"`` (see :data:`_HANDMADE`)."""
     out = work / f"rec-{publisher}-{rate:g}-{time.monotonic_ns()}"
-    rec = RecorderProcess(out, domain_id, work / f"{out.name}.log")
+    rec = RecorderProcess(out, domain_id, work / f"{out.name}.log", writer=writer)
     node = None
     try:
         node = ros.node("bench_player")
