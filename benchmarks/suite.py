@@ -10,6 +10,7 @@ Sections, in this order (each a module of this folder with a ``measure`` functio
 - ``sweep``    (run_sweep.py)    Monte Carlo, 1000 x 20 s of paper-sim-feasible;
 - ``recorder`` (run_recorder.py) the recorder's zero-loss message rate, bag bytes per simulated s,
   its memory on a 20 s against a 200 s flight;
+- ``codec``    (cdr_codec.py)    the hand-made CDR codec and trim beside rclpy's and rosbags';
 - ``bag``      (bag_writer.py)   the bag writer on mcap's record writer beside the hand-made one it
   replaced, on the same messages: alone, in the direct loop, in the recorder process;
 - ``memory``   (run_memory.py)   peak resident memory of every node and of the launcher;
@@ -42,7 +43,7 @@ sys.path.insert(0, str(ROOT))
 
 from benchmarks.figures import Figure, format_markdown, format_table, to_json  # noqa: E402
 
-SECTIONS = ("direct", "graph", "sweep", "recorder", "bag", "memory", "scaling")
+SECTIONS = ("direct", "graph", "sweep", "recorder", "codec", "bag", "memory", "scaling")
 
 
 def _section(name: str, args: argparse.Namespace) -> Callable[[], list[Figure]]:
@@ -66,6 +67,10 @@ def _section(name: str, args: argparse.Namespace) -> Callable[[], list[Figure]]:
         from benchmarks import run_recorder
 
         return lambda: run_recorder.measure(quick=quick, repeat=repeat, memory_repeat=1)
+    if name == "codec":
+        from benchmarks import cdr_codec
+
+        return lambda: cdr_codec.measure(quick=quick, repeat=repeat)
     if name == "bag":
         from benchmarks import bag_writer
 

@@ -28,6 +28,18 @@ elements (a sequence of float64 aligns its elements only when it has some), fixe
   :class:`CdrDecodeError` naming the type and what is wrong.
 - :func:`decode_with_frame` -- the wire tuple and the header's ``frame_id`` (``""`` for clock).
 
+Why hand-made (issue 17; ``benchmarks/cdr_codec.py``, section ``codec`` of ``benchmarks/run``,
+measured 2026-12-20 in one run on a shared 2-core machine, over the graph's message mix): the
+libraries' codecs are the message path of rclpy (``msgs.FILL`` + ``serialize_message``: 23x the
+time of :data:`ENCODE`; ``deserialize_message`` + ``msgs.FROM_MSG``: 42x the time of
+:data:`DECODE`) and rosbags' typestore (``serialize_cdr`` of an object built beforehand: 10x;
+``deserialize_cdr`` + ``FROM_MSG``: 11x). Every node encodes every message it publishes and
+decodes every message it takes, per simulation step, so the margin is kept while it stays above
+2x. The general reader (another publisher's layout, off the per-step path of our own graph) is
+within 2x of rosbags + ``FROM_MSG`` (1.9x); it stays because it names the field and the byte
+where a message is short or wrong (the nodes log that line for bad input) and because the nodes
+would otherwise need rosbags, which is not a ROS package, at run time.
+
 Stamps: integer ns <-> builtin_interfaces/Time ``(sec int32, nanosec uint32)`` by
 ``divmod(ns, 10**9)`` and ``sec * 10**9 + nanosec``, as ``msgs.set_stamp``/``msgs.stamp_ns``.
 
