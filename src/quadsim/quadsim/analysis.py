@@ -174,6 +174,10 @@ class Flight:
     topic_types: dict[str, str] = field(default_factory=dict)
     notes: tuple[str, ...] = ()
     """What the reader noticed (an unreadable scenario, several vehicles in one bag...)."""
+    damage: tuple[str, ...] = ()
+    """One line per damaged part of the bag that could not be used (:class:`quadsim.bag.Damage`)."""
+    lost: int | None = None
+    """Messages the bag's summary counts that could not be read (None: not known)."""
 
     @property
     def name(self) -> str:
@@ -395,10 +399,11 @@ def load_flight(bag: str | os.PathLike[str], *, namespace: str | None = None, fa
             else:
                 plan[info.name] = (stamps[info.name], _decoder(key, info.type, fast), rows[key])
         label = path.stem if path.suffix == ".mcap" else path.name
+        undecodable: dict[str, list[Any]] = {}  # topic -> [count, first log time, reason]
         with LoadProgress(label, reader.message_count) as progress:
             at = progress.next_at
             count = 0
-            for count, (topic, type_name, log_time, data) in enumerate(reader.messages(), 1):
+            for count, (topic, type_name, log_time, data) in enumerate(reader.messages(check=True), 1):
                 if count == at:
                     at = progress.update(count)
                 entry = plan.get(topic)
@@ -413,13 +418,22 @@ def load_flight(bag: str | os.PathLike[str], *, namespace: str | None = None, fa
                 try:
                     row = dec(data)
                 except Exception as exc:  # rclpy raises assorted errors on bytes that are not the type
-                    raise BagFormatError(
-                        f"{path}: cannot decode a {type_name} message on {topic} ({exc})"
-                    ) from None
+                    entry = undecodable.setdefault(topic, [0, log_time, f"{type(exc).__name__}: {exc}"])
+                    entry[0] += 1
+                    continue
                 st.append(row[0])
                 out.append(row)  # type: ignore[union-attr]
             progress.close(count)
         recovered = reader.recovered
+        damage = [str(d) for d in reader.damage]
+        damage += [
+            f"{path}: {n} message{'s' if n != 1 else ''} on {topic}: cannot be decoded ({why}; the first "
+            f"at log time {t * 1e-9:.3f} s): not used"
+            for topic, (n, t, why) in undecodable.items()
+        ]
+        lost = reader.lost
+        if damage and not any(len(v) for v in stamps.values()):
+            raise BagFormatError(f"no message readable: {damage[0]}")
     series: dict[str, Series] = {}
     for key, items in rows.items():
         if not items:
@@ -454,6 +468,8 @@ def load_flight(bag: str | os.PathLike[str], *, namespace: str | None = None, fa
         stamps={k: np.array(v, dtype=np.int64) for k, v in stamps.items()},
         topic_types=topic_types,
         notes=tuple(notes),
+        damage=tuple(damage),
+        lost=lost,
         **series,
     )
 
@@ -602,26 +618,37 @@ def default_transient(duration: float) -> float:
 
 
 def _warnings(flight: Flight, complete: bool | None, duration: float) -> list[str]:
-    """What makes the metrics cover less than the run: a truncated (recovered) bag, an early end."""
+    """What makes the metrics cover less than the run: a truncated (recovered) bag, a damaged one,
+    an early end."""
     sc = flight.scenario
     asked = f" of the scenario's {sc.duration:g} s" if sc is not None else ""
+    out = []
     if flight.recovered:
         head = (
             "the bag is truncated (recovered): its writer did not close it (killed, or the file cut "
             f"short) and it was read up to its last complete chunk, t = {flight.end_s:.3f} s"
         )
         if complete is True:
-            return [head + f"; that covers the whole run{asked}"]
-        return [head + f". The bag ends early: the metrics cover only the recovered {duration:.3f} s{asked}"]
-    if complete is False:
-        return [f"the run ended early, at {duration:.3f} s{asked}: the metrics cover that part only"]
-    return []
+            out.append(head + f"; that covers the whole run{asked}")
+        else:
+            out.append(
+                head + f". The bag ends early: the metrics cover only the recovered {duration:.3f} s{asked}"
+            )
+    if flight.damage:
+        lost = f"; {flight.lost} of the messages its summary counts are lost" if flight.lost else ""
+        out.append(f"the bag is damaged: {len(flight.damage)} part(s) could not be used{lost}; the metrics "
+                   "cover what is readable")  # fmt: skip
+        out += [f"damaged: {d}" for d in flight.damage]
+    if complete is False and not flight.recovered:
+        out.append(f"the run ended early, at {duration:.3f} s{asked}: the metrics cover that part only")
+    return out
 
 
 def metrics(flight: Flight, *, transient: float | None = None) -> dict[str, Any]:
     """The metrics of one flight as a JSON-ready dict (see the module docstring for the rules).
 
     Top level: ``bag``, ``scenario``, ``controller``, ``mode``, ``namespace``, ``recovered``,
+    ``damage`` (one line per damaged part), ``lost``,
     ``duration_s``, ``start_s``, ``end_s``, ``complete``, ``transient_s``, ``bands``,
     ``position_rmse_m``/``position_max_error_m``/``position_final_error_m`` ({x, y, z}, m, whole
     run), ``attitude_rmse_rad``/``attitude_max_error_rad``/``attitude_final_error_rad`` ({roll,
@@ -652,6 +679,8 @@ def metrics(flight: Flight, *, transient: float | None = None) -> dict[str, Any]
         "mode": flight.mode,
         "namespace": None if flight.namespace is None else (flight.namespace or "/"),
         "recovered": flight.recovered,
+        "damage": list(flight.damage),
+        "lost": flight.lost,
         "duration_s": duration,
         "start_s": start,
         "end_s": flight.end_s,

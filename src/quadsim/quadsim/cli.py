@@ -186,6 +186,9 @@ def _cmd_info(args: argparse.Namespace) -> int:
     except BagError as exc:
         print(f"quadsim: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    if info.damage and info.messages == 0:  # damaged, and not one message readable
+        print(f"quadsim: no message readable: {info.damage[0]}", file=sys.stderr)
+        return EXIT_USAGE
     print(format_info(info))
     return EXIT_OK
 
@@ -232,10 +235,14 @@ def _cmd_play(args: argparse.Namespace) -> int:
         ctx.try_shutdown()
         for s, h in old.items():
             signal.signal(s, h)
+    played = sum(stats.counts.values())
+    if stats.damage and played == 0:  # damaged, and not one message readable
+        print(f"quadsim: no message readable: {stats.damage[0]}", file=sys.stderr)
+        return EXIT_USAGE
+    for line in stats.damage:  # what was not played, one line each
+        print(f"quadsim: damaged: {line}", file=sys.stderr)
     state = "stopped" if stats.interrupted else "done"
-    print(
-        f"{state}: {sum(stats.counts.values())} messages on {len(stats.counts)} topics, {stats.clock} /clock"
-    )
+    print(f"{state}: {played} messages on {len(stats.counts)} topics, {stats.clock} /clock")
     return EXIT_OK
 
 

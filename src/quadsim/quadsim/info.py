@@ -7,7 +7,10 @@ have one, otherwise its log time. A gap is a missing multiple of the topic's per
 interval between consecutive stamps); a stamp that goes back or repeats is counted separately.
 A bag whose writer did not finish (killed, disk full, file cut short) is read up to its last
 complete chunk; the output then says how many messages and seconds were recovered and that the
-end is missing.
+end is missing. A damaged bag (a chunk that fails its CRC, a broken record, a damaged summary or
+metadata.yaml, messages that are not what their schema says) is read around the damage: the
+output lists each damaged part (file, byte offset, what is wrong, messages lost there) and how
+many of the messages the summary counts were lost.
 
 While a bag is read, :class:`LoadProgress` draws a one-line progress bar on stderr when stderr
 is a terminal (nothing otherwise: pipes, files and tests stay clean); ``quadsim analyze`` uses it
@@ -170,6 +173,10 @@ class BagInfo:
     """Duration the scenario asked for, s (to say how much of the run is in the bag)."""
     failsafe_modes: tuple[tuple[float, str, str], ...] = ()
     """Failsafe mode changes stored by quadsim (t s, loop, mode)."""
+    damage: tuple[str, ...] = ()
+    """One line per damaged part (:class:`quadsim.bag.Damage`)."""
+    lost: int | None = None
+    """Messages the summary counts that could not be read (None: not known, no summary)."""
 
     @property
     def duration_s(self) -> float:
@@ -201,7 +208,7 @@ def bag_info(path: str | Path) -> BagInfo:
         count = 0
         with LoadProgress(_label(reader.path), reader.message_count) as progress:
             at = progress.next_at
-            for count, (topic, type_name, log_time, data) in enumerate(reader.messages(), 1):
+            for count, (topic, type_name, log_time, data) in enumerate(reader.messages(check=True), 1):
                 if count == at:
                     at = progress.update(count)
                 s = stamps.get(topic)
@@ -213,6 +220,8 @@ def bag_info(path: str | Path) -> BagInfo:
         custom = reader.custom_data
         recovered = reader.recovered
         start, end = reader.start_ns, reader.end_ns
+        damage = tuple(str(d) for d in reader.damage)
+        lost = reader.lost
     topics = []
     for name, type_name in types.items():
         s = stamps.get(name, [])
@@ -259,6 +268,8 @@ def bag_info(path: str | Path) -> BagInfo:
         custom.get("quadsim.mode"),
         duration,
         _modes(custom.get("quadsim.failsafe_modes")),
+        damage,
+        lost,
     )
 
 
@@ -287,6 +298,11 @@ def format_info(info: BagInfo) -> str:
         )
         if info.scenario_duration_s:
             lines.append(f"           the scenario asked for {info.scenario_duration_s:g} s")
+    if info.damage:
+        lost = "" if not info.lost else f"; {info.lost} of the messages its summary counts are lost"
+        lines.append(f"DAMAGED: {len(info.damage)} part{'s' if len(info.damage) != 1 else ''} of the bag "
+                     f"cannot be used; what is readable is reported{lost}:")  # fmt: skip
+        lines.extend(f"  {d}" for d in info.damage)
     if info.failsafe_modes:
         changes = ", ".join(f"{loop} {mode} at {t:.3f} s" for t, loop, mode in info.failsafe_modes)
         lines.append(f"failsafe  {changes}")

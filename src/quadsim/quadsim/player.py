@@ -68,6 +68,9 @@ class PlayStats:
     clock: int = 0
     """/clock messages published by the player."""
     interrupted: bool = False
+    damage: list[str] = field(default_factory=list)
+    """One line per damaged part of the bag not played (:class:`quadsim.bag.Damage`), and per topic
+    whose type is not installed (not played)."""
 
 
 def parse_remaps(items: Iterable[str]) -> dict[str, str]:
@@ -126,11 +129,20 @@ def play(
         from quadsim import schemas
 
         pubs = {}
+        skipped = []
         for name in sorted(wanted):
             info = infos[name]
             out = options.remaps.get(name, name)
-            pubs[name] = (out, node.create_publisher(schemas.message_class(info.type), out, _qos(info.qos)))
+            try:
+                cls = schemas.message_class(info.type)
+            except schemas.UnknownMessageTypeError as exc:
+                if options.topics:  # asked for by name: an error
+                    raise
+                skipped.append(f"{bag}: topic {name}: {exc}: not played")
+                continue
+            pubs[name] = (out, node.create_publisher(cls, out, _qos(info.qos)))
             stats.counts[out] = 0
+        wanted = set(pubs)
         clock_pub = None
         if options.clock and "/clock" not in wanted:
             from rclpy.qos import QoSProfile
@@ -150,7 +162,7 @@ def play(
         while True:
             wall0 = time.monotonic()
             last_clock = -1
-            for topic, _type, stamp, data in reader.messages(wanted):
+            for topic, _type, stamp, data in reader.messages(wanted, check=True):
                 if stamp < t_lo:
                     continue
                 if t_hi is not None and stamp > t_hi:
@@ -159,6 +171,7 @@ def play(
                 while True:
                     if should_stop():
                         stats.interrupted = True
+                        stats.damage = skipped + [str(d) for d in reader.damage]
                         return stats
                     wait = due - time.monotonic()
                     if wait <= 0:
@@ -174,6 +187,7 @@ def play(
                 stats.counts[out] += 1
             if not options.loop:
                 _flush(pub for _out, pub in pubs.values())
+                stats.damage = skipped + [str(d) for d in reader.damage]
                 return stats
 
 

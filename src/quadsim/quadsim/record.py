@@ -13,7 +13,7 @@ import yaml
 from quad_common import cdr
 from quad_common.params import to_mapping
 from quad_common.topics import CONTRACT, QOS_DEPTH, resolve
-from quadsim.bag import BagWriter, QosProfile
+from quadsim.bag import DEFAULT_CHUNK_SIZE, BagWriter, QosProfile
 from quadsim.scenario import Scenario
 
 __all__ = ["CONTRACT_QOS_PROFILE", "BagSink", "open_bag"]
@@ -22,17 +22,25 @@ CONTRACT_QOS_PROFILE = QosProfile(durability="transient_local", depth=QOS_DEPTH)
 """The QoS every contract publisher offers (quad_common.rosnode.CONTRACT_QOS), as a bag records it."""
 
 
-def open_bag(path: Path | str, scenario: Scenario, *, mode: str, overwrite: bool = False) -> BagWriter:
+def open_bag(
+    path: Path | str,
+    scenario: Scenario,
+    *,
+    mode: str,
+    overwrite: bool = False,
+    chunk_size: int = DEFAULT_CHUNK_SIZE,
+) -> BagWriter:
     """A bag writer for a run of ``scenario``: the scenario (fully resolved, as YAML) in the bag's
     custom metadata under ``quadsim.scenario``, with its name, ``quadsim.controller`` and
-    ``quadsim.mode``. Refuses an existing bag unless ``overwrite``."""
+    ``quadsim.mode``. Refuses an existing bag unless ``overwrite``. ``chunk_size``: see
+    :class:`quadsim.bag.BagWriter`."""
     custom = {
         "quadsim.scenario": yaml.safe_dump(to_mapping(scenario), sort_keys=False),
         "quadsim.scenario_name": scenario.name,
         "quadsim.controller": scenario.controller.type,
         "quadsim.mode": mode,
     }
-    return BagWriter(path, overwrite=overwrite, custom_data=custom)
+    return BagWriter(path, overwrite=overwrite, custom_data=custom, chunk_size=chunk_size)
 
 
 class BagSink:

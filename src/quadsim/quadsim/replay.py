@@ -54,6 +54,8 @@ class ReplayResult:
     """Topic -> messages compared."""
     missing: dict[str, int] = field(default_factory=dict)
     """Topic -> recorded messages the fresh node did not reproduce (or extra ones it sent)."""
+    notes: list[str] = field(default_factory=list)
+    """What limited the check: a damaged bag is compared up to its first loss (and why)."""
 
     def passed(self, tolerance: float) -> bool:
         return not self.missing and all(v <= tolerance for f in self.max_diff.values() for v in f.values())
@@ -121,13 +123,39 @@ def replay_check(
                     raise ReplayError(f"{bag}: topic {by_key(key).name} is not in the bag")
                 wanted[key] = topic
         by_topic: dict[str, list[tuple[int, bytes]]] = {t: [] for t in wanted.values()}
-        for topic, _type, stamp, raw in reader.messages(set(wanted.values())):
+        for topic, _type, stamp, raw in reader.messages(set(wanted.values()), check=True):
             by_topic[topic].append((stamp, bytes(raw)))
+        damage = reader.damage
+    notes = _cut_at_damage(bag, damage, by_topic)
     recorded = {key: by_topic[topic] for key, topic in wanted.items()}
-    result = ReplayResult()
+    result = ReplayResult(notes=notes)
     for n in nodes:
         _replay_one(n, scenario, recorded, result, step_timeout, progress)
     return result
+
+
+def _cut_at_damage(
+    bag: str | Path, damage: list[Any], by_topic: dict[str, list[tuple[int, bytes]]]
+) -> list[str]:
+    """Keep the recorded messages before the first loss (a controller's state after a gap cannot
+    be reproduced); the notes say where and why.
+
+    Raises:
+        ReplayError: a loss whose time is not known, or nothing recorded before the first loss.
+    """
+    lossy = [d for d in damage if d.lost != 0 and (d.topic is None or d.topic in by_topic)]
+    notes = [f"damaged: {d}" for d in damage]
+    if not lossy:
+        return notes
+    unknown = [d for d in lossy if d.log_time is None]
+    if unknown:
+        raise ReplayError(f"cannot tell up to when the bag is sound: {unknown[0]}")
+    cut = min(d.log_time for d in lossy)
+    for items in by_topic.values():
+        items[:] = [m for m in items if m[0] < cut]
+    if not any(by_topic.values()):
+        raise ReplayError(f"no message readable before the damage: {lossy[0]}")
+    return [f"compared up to t = {cut * 1e-9:.3f} s: the bag lost messages from there", *notes]
 
 
 def _replay_one(
@@ -274,7 +302,7 @@ def _drive(
 
 def format_result(result: ReplayResult, tolerance: float) -> str:
     """The per-topic, per-field table."""
-    lines = [f"{'topic':36} {'field':12} {'max |diff|':>12}   messages"]
+    lines = [*result.notes, f"{'topic':36} {'field':12} {'max |diff|':>12}   messages"]
     for topic, fields in result.max_diff.items():
         for f in sorted(fields):
             lines.append(f"{topic:36} {f:12} {fields[f]:12.3e}   {result.compared[topic]}")
