@@ -928,7 +928,9 @@ def test_a_bag_cut_at_60_percent_is_analysed_with_a_warning(
     expected = json.loads(json.dumps(metrics(prefix), allow_nan=False))
     assert expected["recovered"] is False and expected["warnings"][0].startswith("the run ended early")
     differ = {k for k in m if m[k] != expected.get(k)}
-    assert differ == {"bag", "recovered", "warnings", "outputs"}
+    # lost: the cut bag has no summary, so how much it lost is not known (None); the whole one lost 0
+    assert differ == {"bag", "recovered", "warnings", "outputs", "lost"}
+    assert m["lost"] is None and expected["lost"] == 0 and m["damage"] == []
     whole = metrics(full)
     for a in "xyz":
         assert m["position_rmse_m"][a] != pytest.approx(whole["position_rmse_m"][a], rel=1e-3)
