@@ -833,9 +833,17 @@ class Damage(NamedTuple):
         return f"{self.path}{where}: {self.part}: {reason}{lost}"
 
 
+_YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml: 20x the pure-Python loader
+
+
+def _load_yaml(text: str) -> Any:
+    """``yaml.safe_load`` through libyaml when PyYAML has it."""
+    return yaml.load(text, Loader=_YAML_LOADER)
+
+
 def _parse_qos(text: str) -> QosProfile | None:
     try:
-        profiles = yaml.safe_load(text) if text else None
+        profiles = _load_yaml(text) if text else None
         if isinstance(profiles, list) and profiles and isinstance(profiles[0], Mapping):
             return QosProfile.from_rosbag2(profiles[0])
     except (yaml.YAMLError, ParameterError, RecursionError):
@@ -1343,6 +1351,7 @@ class BagReader:
         self.metadata: dict[str, Any] | None = None
         """``rosbag2_bagfile_information`` (from ``metadata.yaml`` or the MCAP metadata record)."""
         self._damage: list[Damage] = []
+        self._meta_text: str | None = None
         self._rejected: dict[tuple[str, str], list[Any]] = {}
         if self.path.is_dir():
             files = self._files_of_directory()
@@ -1389,7 +1398,8 @@ class BagReader:
                 raise BagFormatError(f"{self.path}: no MCAP files in the bag directory")
             return found
         try:
-            doc = yaml.safe_load(meta_path.read_text(encoding="utf-8"))
+            self._meta_text = meta_path.read_text(encoding="utf-8")
+            doc = _load_yaml(self._meta_text)
             if not isinstance(doc, dict) or not isinstance(doc.get("rosbag2_bagfile_information"), dict):
                 raise TypeError("no rosbag2_bagfile_information mapping")
             info = doc["rosbag2_bagfile_information"]
@@ -1423,8 +1433,13 @@ class BagReader:
         for f in self._files:
             text = f.custom_metadata.get("rosbag2", {}).get("serialized_metadata")
             if text:
+                wrapped = "rosbag2_bagfile_information:\n" + "".join(
+                    f"  {line}\n" for line in text.split("\n")
+                )
+                if self.metadata is not None and self._meta_text == wrapped:
+                    return self.metadata  # metadata.yaml is this record, as our writer writes both
                 try:
-                    parsed = yaml.safe_load(text)
+                    parsed = _load_yaml(text)
                 except (yaml.YAMLError, RecursionError, ValueError):
                     parsed = None
                 if isinstance(parsed, dict):

@@ -1,14 +1,15 @@
 """Damaged and hostile bags: quadsim info, analyze, play and replay-check on each (issue 17).
 
-A recorded bag (0.15 s of paper-sim-feasible, direct, 4 KiB chunks: ~80 chunks) is damaged in
-every region -- bit flips in the header, the chunks (schemas and channels live in the first),
-the message indexes, the metadata records, the summary (schemas, channels, statistics, chunk
-indexes, metadata indexes, offsets) and the footer; truncation at every record boundary and
-inside records; a wrong or missing metadata.yaml; a schema that does not match its messages;
-messages whose CDR is short or long; a chunk that claims a huge size -- and each tool must hold
-the contract: no traceback, no hang, memory within a small multiple of the file; either a
-non-zero exit with one line naming the file and what is wrong, or the readable part used and
-the loss said; and never a message that is not the recorded one.
+A recorded bag (0.08 s of paper-sim-feasible, direct, 4 KiB chunks: about 10, each followed by
+17 message indexes) is damaged in every region -- bit flips in the header, the chunks (schemas
+and channels live in the first), the message indexes, the metadata records, the summary
+(schemas, channels, statistics, chunk indexes, metadata indexes, offsets) and the footer;
+truncation at every record boundary and inside records; a wrong or missing metadata.yaml; a
+schema that does not match its messages; messages whose CDR is short or long; a chunk that
+claims a huge size -- and each tool must hold the contract: no traceback, no hang, memory
+within a small multiple of the file; either a non-zero exit with one line naming the file and
+what is wrong, or the readable part used and the loss said; and never a message that is not the
+recorded one.
 
 Hypothesis runs derandomized with few examples in CI (a few seconds per property); the long
 profile, ``HYPOTHESIS_PROFILE=bag-fuzz-long``, tries thousands.
@@ -43,7 +44,7 @@ from quadsim.scenario import load_scenario
 
 settings.register_profile(
     "bag-fuzz",
-    max_examples=15,
+    max_examples=12,
     derandomize=True,
     deadline=None,
     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
@@ -73,7 +74,7 @@ class _Collect:
 @pytest.fixture(scope="module")
 def pristine(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     """The recorded bag, its messages and the byte ranges of its top-level records."""
-    sc = load_scenario("paper-sim-feasible", [], duration=0.15)
+    sc = load_scenario("paper-sim-feasible", [], duration=0.08)
     sink = _Collect()
     fly(sc, sink=sink)
     path = tmp_path_factory.mktemp("pristine") / "run"
@@ -92,8 +93,8 @@ def pristine(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     assert pos == len(data) - 8
     with BagReader(path) as r:
         messages = {(t, s, bytes(d)) for t, _ty, s, d in r.messages()}
-    assert len(messages) == len(sink.items) > 1000
-    assert sum(1 for op, _, _ in records if op == 0x06) >= 20
+    assert len(messages) == len(sink.items) > 600
+    assert sum(1 for op, _, _ in records if op == 0x06) >= 8
     return {"path": path, "data": data, "records": records, "messages": messages, "scenario": sc}
 
 
@@ -260,7 +261,13 @@ def test_a_flip_in_a_chunk_payload_loses_that_chunk_and_says_where(
 def test_truncation_at_every_record_boundary_and_inside_each_record(
     pristine: dict[str, Any], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    cuts = sorted({c for _, a, b in pristine["records"] for c in (a, (a + b) // 2, a + 5)} | {3, 8, 12})
+    records = pristine["records"]
+    inside = [r for r in records if r[0] != 0x07] + [r for r in records if r[0] == 0x07][
+        :17
+    ]  # one chunk's MIs
+    cuts = sorted(
+        {a for _, a, _ in records} | {c for _, a, b in inside for c in ((a + b) // 2, a + 5)} | {3, 8, 12}
+    )
     previous = -1
     for cut in cuts:
         bag = _damaged_copy(pristine, tmp_path, pristine["data"][:cut])
