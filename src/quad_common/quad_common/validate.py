@@ -7,10 +7,13 @@ is dropped before the lockstep gate or the handler, counted and reported (``quad
 The rules, in the order they are tried (the first failure is reported, with the field named as in
 the :mod:`quad_common.wire` tuple, ``position[2]``, ``orientation``, ``stamp_ns``, ``frame_id``):
 
-1. ``stamp_ns``: >= 0 (else :attr:`Reason.OUT_OF_RANGE`); not older than ``max_age`` behind the
-   newest stamp accepted on that topic (:attr:`Reason.STAMP_PAST`: with the default 0 s a topic's
-   stamps may repeat but never go back -- one publisher, reliable QoS, delivers in order); not more
-   than ``max_ahead`` ahead of the node's current time (:attr:`Reason.STAMP_FUTURE`);
+1. ``stamp_ns``: >= 0 (else :attr:`Reason.OUT_OF_RANGE`); when the caller gives them (a
+   free-running node), not older than ``max_age`` behind the newest stamp accepted on that topic
+   (:attr:`Reason.STAMP_PAST`: with the default 0 s a topic's stamps may repeat but never go back --
+   one publisher, reliable QoS, delivers in order) and not more than ``max_ahead`` ahead of the
+   node's current time (:attr:`Reason.STAMP_FUTURE`). In lockstep the node judges the stamp by its
+   producer's sequence instead (``quad_common.lockstep.StampSequence``: :attr:`Reason.STAMP_PAST`,
+   :attr:`Reason.STAMP_AHEAD`, :attr:`Reason.STAMP_CONFLICT`, in ``quad_common.rosnode``);
 2. ``frame_id``: the contract's (:data:`quad_common.topics.CONTRACT`) (:attr:`Reason.WRONG_FRAME`);
 3. every numeric field, in message order: each component finite (:attr:`Reason.NOT_FINITE`,
    naming the component), then the field's physical range (:class:`Limits`; positions per
@@ -47,6 +50,7 @@ __all__ = [
     "check",
     "checker",
     "predicate",
+    "view",
 ]
 
 
@@ -63,6 +67,15 @@ class Reason(enum.Enum):
     ROTOR_LIMIT = "rotor limit"
     STAMP_PAST = "stamp in the past"
     STAMP_FUTURE = "stamp in the future"
+    STAMP_AHEAD = "stamp ahead of its sequence"
+    """Lockstep: ahead of the producer's next stamp (quad_common.lockstep.StampSequence)."""
+    BEFORE_START = "before time started"
+    """Lockstep, the plant: a motor command before the plant started time (nothing of the run can
+    exist before its first step, so it is another publisher's); free-running, a node on simulated
+    time: any message before its first /clock (its time is unknown: no stamp can be judged)."""
+    STAMP_CONFLICT = "conflicting message"
+    """Lockstep: the stamp of the message taken last with other bytes: a second publisher sent
+    that step (one of the two messages was not the producer's)."""
     WRONG_FRAME = "wrong frame"
 
 
@@ -468,6 +481,16 @@ def checker(key: str, limits: Limits) -> Checker:
         return slow(value)
 
     return run
+
+
+def view(key: str) -> Callable[[Any], Any]:
+    """What a reader of check ``key`` (a :data:`FIELDS` or :data:`READERS` key) reads of a wire
+    value: the value itself, or its projection (``odom_attitude``: stamp, orientation, body rates)."""
+    return _PROJECT.get(key, _identity)
+
+
+def _identity(value: Any) -> Any:
+    return value
 
 
 def predicate(key: str, limits: Limits) -> Callable[[Any], bool]:

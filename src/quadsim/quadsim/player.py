@@ -119,6 +119,8 @@ def play(
     from rclpy.serialization import serialize_message
     from rosgraph_msgs.msg import Clock
 
+    from quad_common.rosnode import create_publisher
+
     stats = PlayStats()
     with BagReader(bag) as reader:
         infos = {t.name: t for t in reader.topics()}
@@ -140,7 +142,7 @@ def play(
                     raise
                 skipped.append(f"{bag}: topic {name}: {exc}: not played")
                 continue
-            pubs[name] = (out, node.create_publisher(cls, out, _qos(info.qos)))
+            pubs[name] = (out, create_publisher(node, cls, out, _qos(info.qos)))
             stats.counts[out] = 0
         wanted = set(pubs)
         clock_pub = None
@@ -206,11 +208,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     [-p loop:=true] [-p start:=S] [-p duration:=D] [-p topics:=[...]]``."""
     import rclpy
     from rclpy.parameter import Parameter
-    from rclpy.signals import SignalHandlerOptions
 
+    from quad_common.rosnode import init, stop_requested
     from quadsim.bag import BagError
 
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    init(argv)
     node = rclpy.create_node("player")
     try:
         bag = node.declare_parameter("bag", "").value
@@ -226,7 +228,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         if not bag:
             print("error: bag: give the bag with -p bag:=PATH", flush=True)
             return 2
-        stats = play(bag, options, node)
+        stats = play(bag, options, node, should_stop=stop_requested)
+        if stats.interrupted:
+            return 0
     except (BagError, ValueError) as exc:
         print(f"error: {exc}", flush=True)
         return 2

@@ -148,7 +148,7 @@ class _FakeNode:
     def __init__(self) -> None:
         self.sent: dict[str, list] = {}
 
-    def create_publisher(self, cls: type, topic: str, qos: Any) -> _FakePublisher:
+    def create_publisher(self, cls: type, topic: str, qos: Any, **options: Any) -> _FakePublisher:
         return _FakePublisher(self.sent.setdefault(topic, []))
 
 
