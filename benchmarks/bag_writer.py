@@ -17,8 +17,9 @@ one invocation (the hand-made one is each figure's anchor):
 2. **Direct loop with a bag**: ``paper-sim-feasible`` 20 s (``--quick`` 2 s) flown by
    ``quadsim.flight.fly`` into ``quadsim.record.BagSink``, with each writer, and without a bag.
 3. **Recorder** (skipped with ``--no-recorder``): the source bag played by the project's player
-   at x2 into the standalone recorder process (``run_recorder.trial``), with each writer: its CPU
-   time per message (load-independent), and whether the play lost anything (it must not).
+   at x1 (the graph's own rate) into the standalone recorder process (``run_recorder.trial``),
+   with each writer: its CPU time per message (load-independent), and whether the play lost
+   anything (it must not; the recorder section finds the highest rate that loses nothing).
 """
 
 from __future__ import annotations
@@ -134,16 +135,16 @@ def _recorder(source: Path, repeat: int, work: Path) -> list[Figure]:
         try:
             for _ in range(repeat):
                 for label, writer in (("mcap 1.6.0", "mcap"), ("hand-made", "handmade")):
-                    t = run_recorder.trial(source, src, 2.0, ros, lease.domain_id, work, writer=writer)
+                    t = run_recorder.trial(source, src, 1.0, ros, lease.domain_id, work, writer=writer)
                     cpu[label].append(t.cpu_us)
                     if not t.loss.none:
                         losses.append(f"{label}: {t.loss}")
         finally:
             ros.close()
-    note = f"player x2 of {src.messages} msg into python -m quadsim.recorder; " + (
+    note = f"player x1 of {src.messages} msg into python -m quadsim.recorder; " + (
         "LOST: " + "; ".join(losses) if losses else "no play lost a message"
     )
-    return _pair("recorder CPU per message, x2 play", "us/msg", cpu, higher_is_better=False, note=note)
+    return _pair("recorder CPU per message, x1 play", "us/msg", cpu, higher_is_better=False, note=note)
 
 
 def measure(*, quick: bool = False, repeat: int = 3, recorder: bool = True) -> list[Figure]:
