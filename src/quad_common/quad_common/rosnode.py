@@ -93,6 +93,7 @@ from rclpy.task import Future
 from rclpy.time import Time
 
 from quad_common import cdr, msgs
+from quad_common.joinbarrier import wait_for_release
 from quad_common.lockstep import Arrival, Gate, InputSpec, StampSequence, Step
 from quad_common.memory import peak_rss_mib
 from quad_common.topics import LOCKSTEP_READERS, QOS_DEPTH, by_key
@@ -1093,6 +1094,10 @@ def main_for(factory: Callable[[], GraphNode], args: Sequence[str] | None = None
     printed, naming the parameter). On Ctrl-C or SIGTERM the node logs its last line and exits 0
     without waiting for its subscribers' acknowledgements.
     """
+    try:
+        wait_for_release()  # under the launcher: join the graph with the other nodes at once
+    except KeyboardInterrupt:
+        return 0
     init(args)
     node = None
     code = 0

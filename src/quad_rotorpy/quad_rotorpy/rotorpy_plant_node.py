@@ -49,6 +49,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
+from quad_common.joinbarrier import wait_for_release
 from quad_common.lockstep import Gate, InputSpec
 from quad_common.rosparams import ParamBinding
 from quad_rotorpy.config import RotorPyPlantConfig
@@ -431,6 +432,10 @@ class RotorPyPlantNode(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """``ros2 run quad_rotorpy rotorpy_plant_node``."""
+    try:
+        wait_for_release()  # under quadsim's launcher: join the graph with the other nodes at once
+    except KeyboardInterrupt:
+        return 0
     rclpy.init(args=args)
     node = None
     code = 0

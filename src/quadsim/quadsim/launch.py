@@ -67,6 +67,9 @@ RECORDER_WINDOW = 300
 """Steps the plant may run ahead of the recorder's acknowledgement (flow control, < depth 1000)."""
 RECORDER_ACK_EVERY = 50
 """Steps between the recorder's acknowledgements."""
+JOIN_TIMEOUT = 20.0
+"""Seconds the launcher waits for every node to finish its imports before it lets them join the
+graph anyway (quad_common.joinbarrier)."""
 EXIT_DIVERGED = 3
 """Exit code of the dynamics node when the plant left its envelope."""
 
@@ -421,6 +424,7 @@ class _Plan:
 
 
 def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> None:
+    from quad_common.joinbarrier import JoinBarrier
     from quad_common.memory import peak_rss_mib
 
     recorder = watch = executor = ctx = spinner = None
@@ -437,6 +441,8 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
     log_files = []
     assert run.log_dir is not None
     plant = next(iter(argv))  # the plant node comes first (quadsim.plants.with_plant)
+    barrier = JoinBarrier()  # the nodes and the recorder join the graph together (issue 15)
+    env.update(barrier.env)
     try:
         for name in argv:
             log = open(run.log_dir / f"{name}.log", "wb")  # noqa: SIM115 - closed below
@@ -457,15 +463,27 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
                 env=env,
                 start_new_session=True,
                 preexec_fn=_pdeathsig,
+                pass_fds=barrier.pass_fds,
             )
+        barrier.started()
         (run.log_dir / "pids.json").write_text(
             json.dumps({"launcher": os.getpid(), **{n: p.pid for n, p in children.items()}})
         )
         # The recorder (the launcher's own rclpy context) is made once the nodes are starting: its
-        # set-up overlaps their imports and discovery instead of delaying them (issue 15). The
-        # plant waits for it (wait_for_nodes) before time starts.
+        # imports overlap theirs instead of delaying them (issue 15). Every node waits after its
+        # imports until all have arrived; then all, and the recorder's context, join the graph at
+        # once (Fast DDS discovers a late joiner seconds later: quad_common.joinbarrier). The
+        # plant waits for the recorder (wait_for_nodes) before time starts.
         from quad_common.rosnode import make_executor, spin_nodes
+        from quadsim.recorder import Recorder  # noqa: F401 - imported while the nodes import theirs
+        from quadsim.watch import DiagnosticsWatch  # noqa: F401
 
+        def all_alive() -> bool:
+            return not plan.stop.event.is_set() and all(p.poll() is None for p in children.values())
+
+        if not barrier.wait(len(children), timeout=JOIN_TIMEOUT, keep_waiting=all_alive):
+            _event(run.log_dir, f"join barrier: released with {barrier.arrived} of {len(children)} nodes")
+        barrier.release()
         ctx = _init_context()
         recorder = plan.recorder(ctx)
         watch = plan.watch(ctx, run)
@@ -509,6 +527,7 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
         if run.status in ("completed", "left the envelope"):
             plan.drain(recorder, recorder.clock_ns, lambda: plan.stop.event.wait(0.02))
     finally:
+        barrier.close()
         _stop_children(children)
         spinning.clear()
         stop_spinning.set_result(True)
