@@ -23,8 +23,6 @@ import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
-import numpy as np
-
 from quad_common.adaptive import AdaptiveBound, AdaptiveParams
 from quad_common.failsafe import FailsafeParams
 from quad_common.frames import Vec3
@@ -70,22 +68,44 @@ class AttitudeCtrlParams(Params):
         check_range(self, "filter_damping", 0.0, lo_open=True)
 
 
+def zoh_second_order(
+    wn: float, zeta: float, dt: float
+) -> tuple[tuple[tuple[float, float], tuple[float, float]], tuple[float, float]]:
+    """The exact zero-order-hold discretisation of x'' = wn^2 (r - x) - 2 zeta wn x' at step
+    ``dt`` (s; wn > 0 rad/s, zeta > 0): (Phi, Gamma) with (x, x')_{k+1} = Phi (x, x')_k + Gamma r_k.
+
+    A = [[0, 1], [-wn^2, -2 zeta wn]] has trace 2s, s = -zeta wn, and determinant wn^2, so
+    (A - s I)^2 = q^2 I with q^2 = s^2 - wn^2 = wn^2 (zeta^2 - 1), and
+    ``e^{A t} = e^{s t} (C I + S (A - s I))`` with C = cosh(q t), S = sinh(q t) / q (overdamped;
+    cos and sin of |q| t underdamped; C = 1, S = t critically damped), no cancellation in any
+    entry. Gamma = A^-1 (Phi - I) B with B = (0, wn^2): (1 - Phi00, wn^2 Phi01), so that a held
+    input is a fixed point to the last bit (Phi00 + Gamma0 = 1 exactly in floating point).
+    ``test_attitude_controller`` checks it against scipy's expm of the augmented matrix (what
+    this replaced: the attitude node then needs no scipy at start-up, issue 15)."""
+    s = -zeta * wn
+    w2 = wn * wn
+    d = zeta * zeta - 1.0
+    if d > 0.0:
+        q = wn * math.sqrt(d)
+        c, sn = math.cosh(q * dt), math.sinh(q * dt) / q
+    elif d < 0.0:
+        w = wn * math.sqrt(-d)
+        c, sn = math.cos(w * dt), math.sin(w * dt) / w
+    else:
+        c, sn = 1.0, dt
+    e = math.exp(s * dt)
+    p00, p01 = e * (c - s * sn), e * sn
+    p10, p11 = -w2 * p01, e * (c + s * sn)
+    return ((p00, p01), (p10, p11)), (1.0 - p00, w2 * p01)
+
+
 class CommandFilter:
     """x'' = wn^2 (r - x) - 2 zeta wn x', exact ZOH discretisation at step ``dt`` (3 axes)."""
 
     __slots__ = ("_c", "_gam", "_phi", "_wn2", "started", "x", "xd")
 
     def __init__(self, wn: float, zeta: float, dt: float) -> None:
-        from scipy.linalg import expm  # here, not at import: start-up (issue 15)
-
-        a = np.array([[0.0, 1.0], [-wn * wn, -2.0 * zeta * wn]])
-        b = np.array([[0.0], [wn * wn]])
-        m = np.zeros((3, 3))
-        m[:2, :2] = a * dt
-        m[:2, 2:] = b * dt
-        e = expm(m)
-        self._phi = tuple(tuple(float(v) for v in row) for row in e[:2, :2])
-        self._gam = (float(e[0, 2]), float(e[1, 2]))
+        self._phi, self._gam = zoh_second_order(wn, zeta, dt)
         self._wn2 = wn * wn
         self._c = 2.0 * zeta * wn
         self.x = [0.0, 0.0, 0.0]

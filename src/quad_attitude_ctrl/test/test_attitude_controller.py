@@ -9,7 +9,12 @@ import math
 import numpy as np
 import pytest
 
-from quad_attitude_ctrl.controller import AttitudeController, AttitudeCtrlParams, CommandFilter
+from quad_attitude_ctrl.controller import (
+    AttitudeController,
+    AttitudeCtrlParams,
+    CommandFilter,
+    zoh_second_order,
+)
 from quad_common.adaptive import AdaptiveParams
 from quad_common.frames import body_rates_matrix, euler_rates_from_body, quat_from_euler
 from quad_common.mixer import wrench_from_speeds
@@ -166,6 +171,24 @@ def test_command_filter_step_matches_closed_form() -> None:
     np.testing.assert_allclose(x, r1, atol=1e-14)
     np.testing.assert_allclose(xd, ZERO3, atol=1e-12)
     np.testing.assert_allclose(xdd, ZERO3, atol=1e-10)
+
+
+@pytest.mark.parametrize("zeta", [0.05, 0.5, 0.7, 1.0 - 1e-9, 1.0, 1.0 + 1e-9, 1.3, 2.0, 10.0])
+@pytest.mark.parametrize(("wn", "dt"), [(40.0, 1e-3), (30.0, 1e-3), (5.0, 0.01), (200.0, 1e-3), (40.0, 1e-4)])
+def test_command_filter_discretisation_equals_scipys_expm(wn: float, zeta: float, dt: float) -> None:
+    from scipy.linalg import expm  # what the closed form replaced: e^{M dt} of [[A, B], [0, 0]]
+
+    m = np.zeros((3, 3))
+    m[:2, :2] = np.array([[0.0, 1.0], [-wn * wn, -2.0 * zeta * wn]]) * dt
+    m[:2, 2] = np.array([0.0, wn * wn]) * dt
+    e = expm(m)
+    phi, gam = zoh_second_order(wn, zeta, dt)
+    np.testing.assert_allclose(np.array(phi), e[:2, :2], rtol=1e-12, atol=1e-15 * np.abs(e[:2, :2]).max())
+    # Gamma0 = 1 - Phi00 carries the rounding of Phi00 (~1): within 2 ulp of 1 of expm's.
+    assert gam[0] == pytest.approx(e[0, 2], rel=1e-12, abs=2.0 * np.finfo(float).eps)
+    assert gam[1] == pytest.approx(e[1, 2], rel=1e-12)
+    # A held input is the fixed point, exactly: x = r, x' = 0.
+    assert phi[0][0] + gam[0] == 1.0 and phi[1][0] + gam[1] == 0.0
 
 
 @pytest.mark.parametrize("zeta", [0.5, 0.7, 1.0, 2.0])

@@ -47,12 +47,20 @@ __all__ = ["AdaptiveBound", "AdaptiveParams", "IntegralTerms", "lyapunov_matrix"
 
 
 def lyapunov_matrix(kp: float, kd: float, weight: float = 1.0) -> np.ndarray:
-    """P (2x2, symmetric positive definite) solving A^T P + P A = -weight I for one axis."""
-    from scipy.linalg import solve_continuous_lyapunov  # here, not at import: start-up (issue 15)
+    """P (2x2, symmetric positive definite) solving A^T P + P A = -weight I for one axis,
+    A = [[0, 1], [-kp, -kd]] (kp, kd > 0: A is Hurwitz, and P is unique).
 
-    a = np.array([[0.0, 1.0], [-kp, -kd]])
-    p = solve_continuous_lyapunov(a.T, -weight * np.eye(2))
-    return 0.5 * (p + p.T)
+    In closed form (the three distinct entries of the equation, with l = weight):
+    (1,1) -2 kp p12 = -l; (2,2) 2 (p12 - kd p22) = -l; (1,2) p11 - kp p22 - kd p12 = 0, so
+    ``p12 = l / (2 kp)``, ``p22 = (l + 2 p12) / (2 kd) = l (1 + kp) / (2 kp kd)``,
+    ``p11 = kp p22 + kd p12``. ``test_adaptive`` checks it against scipy's
+    solve_continuous_lyapunov; the nodes then need no scipy at all (start-up, issue 15)."""
+    if not (kp > 0.0 and kd > 0.0):
+        raise ValueError(f"lyapunov_matrix: kp and kd must be > 0 (A Hurwitz), got kp={kp}, kd={kd}")
+    p12 = weight / (2.0 * kp)
+    p22 = (weight + 2.0 * p12) / (2.0 * kd)
+    p11 = kp * p22 + kd * p12
+    return np.array([[p11, p12], [p12, p22]])
 
 
 def sliding_weights(kp: Vec3, kd: Vec3, weight: float = 1.0) -> tuple[Vec3, Vec3]:

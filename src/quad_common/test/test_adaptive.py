@@ -43,6 +43,35 @@ def test_lyapunov_matrix_solves_the_equation() -> None:
         assert p[1, 1] == pytest.approx(p22, rel=1e-12)
 
 
+def test_lyapunov_matrix_equals_scipys_solver() -> None:
+    from scipy.linalg import solve_continuous_lyapunov  # what the closed form replaced
+
+    rng = np.random.default_rng(SEED + 1)
+    cases = [(25.0, 25.0, 1.0), (50.0, 50.0, 1.0)]
+    cases += [
+        (float(a), float(b), float(c)) for a, b, c in rng.uniform([0.1, 0.1, 0.1], [200, 100, 10], (50, 3))
+    ]
+    for kp, kd, l in cases:
+        a = np.array([[0.0, 1.0], [-kp, -kd]])
+        ref = solve_continuous_lyapunov(a.T, -l * np.eye(2))
+        np.testing.assert_allclose(lyapunov_matrix(kp, kd, l), 0.5 * (ref + ref.T), rtol=1e-10, atol=0.0)
+    # Ill-conditioned A: the closed form is the more accurate one (scipy's Bartels-Stewart is off
+    # by 3.5e-9 relative at kp = 1e-3, kd = 1e3; the closed form's residual is at rounding).
+    for kp, kd, l in [(1e-3, 1e3, 1.0), (1e4, 1e-2, 0.1)]:
+        a = np.array([[0.0, 1.0], [-kp, -kd]])
+        p = lyapunov_matrix(kp, kd, l)
+        ref = solve_continuous_lyapunov(a.T, -l * np.eye(2))
+        res = np.abs(a.T @ p + p @ a + l * np.eye(2)).max()
+        assert res <= np.abs(a.T @ ref + ref @ a + l * np.eye(2)).max()
+        assert res < 1e-12 * np.abs(p).max() * max(kp, kd)
+
+
+@pytest.mark.parametrize(("kp", "kd"), [(0.0, 1.0), (1.0, 0.0), (-1.0, 1.0), (1.0, float("nan"))])
+def test_lyapunov_matrix_refuses_a_matrix_that_is_not_hurwitz(kp: float, kd: float) -> None:
+    with pytest.raises(ValueError, match="kp and kd must be > 0"):
+        lyapunov_matrix(kp, kd)
+
+
 def test_paper_gains_weights() -> None:
     p12, p22 = sliding_weights(KP, KD)
     # paper-notes: p12 = 0.0200 and p22 = 0.0208 for kp = kd = 25.

@@ -17,11 +17,6 @@ from __future__ import annotations
 
 import sys
 
-# The law's set-up (the Lyapunov solve, the command filter's expm) needs scipy.linalg, which the
-# cores import only where it is used: import it here, before the node joins the graph, so that
-# the node is not half built for the time of that import when it is visible (a Ctrl-C then).
-import scipy.linalg  # noqa: F401
-
 from quad_common.lockstep import InputSpec, Step
 from quad_common.rosnode import GraphNode, main_for
 from quad_common.rosparams import ParamBinding
