@@ -35,7 +35,7 @@ import itertools
 import json
 import math
 import re
-import textwrap
+import sys
 import typing
 from collections.abc import Collection, Iterable, Mapping
 from typing import Any, NamedTuple, TypeVar
@@ -155,14 +155,34 @@ def _normalise_range(rng: Any, where: str) -> tuple[Any, Any]:
 
 
 @functools.cache
+def _module_classes(filename: str) -> dict[str, ast.ClassDef]:
+    """Qualified name -> class definition, of every class in the source file ``filename`` (one
+    parse per file: ``inspect.getsource`` parses the whole module again for each class, which cost
+    each node process ~0.1 s of CPU at start-up, issue 15)."""
+    try:
+        with open(filename, encoding="utf-8") as fh:
+            tree = ast.parse(fh.read(), filename)
+    except (OSError, SyntaxError, ValueError, UnicodeDecodeError):
+        return {}
+    out: dict[str, ast.ClassDef] = {}
+
+    def walk(body: list[ast.stmt], prefix: str) -> None:
+        for n in body:
+            if isinstance(n, ast.ClassDef):
+                out.setdefault(prefix + n.name, n)
+                walk(n.body, f"{prefix}{n.name}.")
+            elif isinstance(n, ast.FunctionDef | ast.AsyncFunctionDef):
+                walk(n.body, f"{prefix}{n.name}.<locals>.")
+
+    walk(tree.body, "")
+    return out
+
+
+@functools.cache
 def _own_docs(cls: type) -> dict[str, str]:
     """Docstrings of the fields written in the body of ``cls`` itself."""
-    try:
-        source = textwrap.dedent(inspect.getsource(cls))
-        tree = ast.parse(source)
-    except (OSError, TypeError, SyntaxError):
-        return {}
-    node = next((n for n in tree.body if isinstance(n, ast.ClassDef)), None)
+    filename = getattr(sys.modules.get(cls.__module__), "__file__", None)
+    node = _module_classes(filename).get(cls.__qualname__) if filename else None
     if node is None:
         return {}
     docs: dict[str, str] = {}
@@ -192,7 +212,7 @@ def _field_docs(cls: type) -> tuple[tuple[str, str], ...]:
 def field_docs(cls: type) -> dict[str, str]:
     """Field name -> docstring (the string literal right after the field; "" where there is none).
 
-    Parsed with :mod:`ast` from ``inspect.getsource`` of ``cls`` and of its bases (inherited
+    Parsed with :mod:`ast` from the source files of ``cls`` and of its bases (inherited
     fields included, a subclass's docstring winning); cached per class.
     """
     if not (isinstance(cls, type) and dataclasses.is_dataclass(cls)):
