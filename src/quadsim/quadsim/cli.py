@@ -778,6 +778,10 @@ def _status_of(reason: str):
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``quadsim`` console script."""
     args = _parser().parse_args(argv)
+    if args.command == "run" and args.mode == "processes" and args.plant == "quadsim":
+        from quadsim.launch import warm_up
+
+        warm_up()  # the server the nodes are forked from imports them meanwhile (start-up, issue 15)
     try:
         return _dispatch(args)
     except BrokenPipeError:  # `quadsim info BAG | head`: the reader left, not an error of ours

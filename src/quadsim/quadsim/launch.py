@@ -267,6 +267,8 @@ def run_graph(
 
     if mode not in ("processes", "single"):
         raise ValueError(f"mode must be processes or single, got {mode!r}")
+    if mode == "processes" and modules is None and plant == "quadsim":
+        warm_up()  # the node server imports while the parameters and the bag are prepared
     params = node_parameters(scenario, lockstep=lockstep, timeout=timeout, realtime_factor=realtime_factor)
     params = with_plant(params, plant_choice(plant, scenario))
     argv = {n: [MODULES[n]] for n in params} | (modules or {})
@@ -424,6 +426,7 @@ class _Plan:
 
 
 def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> None:
+    from quad_common.joinbarrier import ENV as JOIN_BARRIER_ENV
     from quad_common.joinbarrier import JoinBarrier
     from quad_common.memory import peak_rss_mib
 
@@ -443,21 +446,23 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
     plant = next(iter(argv))  # the plant node comes first (quadsim.plants.with_plant)
     barrier = JoinBarrier()  # the nodes and the recorder join the graph together (issue 15)
     env.update(barrier.env)
+    ros_args = ["--ros-args", "--params-file", str(plan.params_file), "-r", f"__ns:={NAMESPACE}"]
+    fork = _forkable(argv)
     try:
+        if fork:  # forked at once from the pre-imported server: the recorder must be ready as soon
+            _import_recorder()
         for name in argv:
+            if fork:
+                from quad_common import forkstart
+
+                env.pop(JOIN_BARRIER_ENV, None)  # forked together: no barrier to wait at
+                log_path = str(run.log_dir / f"{name}.log")
+                children[name] = forkstart.start(argv[name][0], ros_args, env, log_path)  # type: ignore[assignment]
+                continue
             log = open(run.log_dir / f"{name}.log", "wb")  # noqa: SIM115 - closed below
             log_files.append(log)
             children[name] = subprocess.Popen(
-                [
-                    sys.executable,
-                    "-m",
-                    *argv[name],
-                    "--ros-args",
-                    "--params-file",
-                    str(plan.params_file),
-                    "-r",
-                    f"__ns:={NAMESPACE}",
-                ],
+                [sys.executable, "-m", *argv[name], *ros_args],
                 stdout=log,
                 stderr=subprocess.STDOUT,
                 env=env,
@@ -475,13 +480,13 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
         # once (Fast DDS discovers a late joiner seconds later: quad_common.joinbarrier). The
         # plant waits for the recorder (wait_for_nodes) before time starts.
         from quad_common.rosnode import make_executor, spin_nodes
-        from quadsim.recorder import Recorder  # noqa: F401 - imported while the nodes import theirs
-        from quadsim.watch import DiagnosticsWatch  # noqa: F401
+
+        _import_recorder()  # (a Popen node is importing its modules meanwhile)
 
         def all_alive() -> bool:
             return not plan.stop.event.is_set() and all(p.poll() is None for p in children.values())
 
-        if not barrier.wait(len(children), timeout=JOIN_TIMEOUT, keep_waiting=all_alive):
+        if not fork and not barrier.wait(len(children), timeout=JOIN_TIMEOUT, keep_waiting=all_alive):
             _event(run.log_dir, f"join barrier: released with {barrier.arrived} of {len(children)} nodes")
         barrier.release()
         ctx = _init_context()
@@ -554,6 +559,42 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
         if ctx is not None:
             ctx.try_shutdown()
     plan.verdict(run)
+
+
+FORK_ENV = "QUADSIM_FORK"
+"""``0``: start every node with ``python -m`` (and the join barrier) instead of forking it from
+the pre-imported server (quad_common.forkstart)."""
+FORKED_MODULES = tuple(MODULES[n] for n in NODE_NAMES)
+"""The modules the server imports: those of our own five nodes."""
+
+
+def warm_up() -> None:
+    """Start the server that forks the node processes (quad_common.forkstart) now, so that its
+    imports overlap the caller's work; nothing when forking is off or unavailable."""
+    from quad_common import forkstart
+
+    if os.environ.get(FORK_ENV, "1") != "0" and forkstart.available():
+        # quadsim.cli too: a forked child re-runs the parent's main module (multiprocessing's
+        # preparation), whose imports are then already there.
+        forkstart.warm_up((*FORKED_MODULES, "quadsim.cli"))
+
+
+def _forkable(argv: dict[str, list[str]]) -> bool:
+    """Fork the nodes when every one is one of ours without extra arguments (not RotorPy's, not
+    a benchmark's twin: those start with ``python -m`` and the join barrier)."""
+    if os.environ.get(FORK_ENV, "1") == "0":
+        return False
+    if not all(len(a) == 1 and a[0] in FORKED_MODULES for a in argv.values()):
+        return False
+    warm_up()
+    from quad_common import forkstart
+
+    return forkstart.available()
+
+
+def _import_recorder() -> None:
+    from quadsim.recorder import Recorder  # noqa: F401 - imported before the graph starts
+    from quadsim.watch import DiagnosticsWatch  # noqa: F401
 
 
 def _drained(recorder: Any, final_ns: int, lockstep: bool) -> bool:

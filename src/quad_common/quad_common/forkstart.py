@@ -1,0 +1,142 @@
+"""Node processes forked from a server that has already imported them (the launcher's "zygote").
+
+Each node process spends most of its start-up importing: rclpy, numpy, the message packages and
+the cores, 0.45-0.55 s of CPU of the 0.6-0.8 s it needs before its first step, five times over
+on two shared cores. Here one server process (multiprocessing's ``forkserver``, started early by
+:func:`warm_up` so that its imports overlap the launcher's own work) imports the node modules
+once; each node is then a ``fork`` of it that only builds its node. The server imports, but never
+initialises, rclpy: no context and no DDS participant exist before the fork (numpy's OpenBLAS
+is held to one thread, :data:`_SERVER_ENV`; the only other threads are LTTng-UST's listeners,
+which ros_tracetools' library starts when rclpy loads and which idle without a tracing session
+daemon: a forked child has none, so to trace the nodes with ros2_tracing, start them with
+``QUADSIM_FORK=0``), so each child creates its own context afresh, exactly as
+``python -m <module>`` does. The node modules are unchanged: each stays a
+standalone executable (``ros2 run``); this is only how the launcher starts them.
+
+:func:`start` returns a :class:`ForkedNode`, which the launcher handles like a
+``subprocess.Popen`` (``pid``, ``poll``, ``wait``, ``send_signal``, ``kill``, ``returncode``; the
+exit status is relayed by the server, negative for a signal). Each child: its own session, its
+output in its log file, the given environment, SIGTERM when its parent dies (the server exits
+when the launcher does, so a launcher killed outright takes its nodes with it).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import importlib
+import multiprocessing
+import os
+import signal
+import subprocess
+import sys
+from collections.abc import Mapping, Sequence
+from multiprocessing import forkserver
+
+__all__ = ["ForkedNode", "available", "start", "warm_up"]
+
+_SERVER_ENV = {"OPENBLAS_NUM_THREADS": "1"}
+"""Set while the server starts (it keeps the environment it started with)."""
+_ctx: multiprocessing.context.BaseContext | None = None
+
+
+def available() -> bool:
+    """Whether nodes can be forked here (POSIX with ``fork``; Linux for the parent-death signal)."""
+    return sys.platform.startswith("linux") and "forkserver" in multiprocessing.get_all_start_methods()
+
+
+def warm_up(modules: Sequence[str]) -> None:
+    """Start the server now, importing ``modules`` (it imports them while the caller goes on;
+    the first :func:`start` waits for it). Later calls reuse the running server; a server whose
+    preload differs is not restarted (a module it lacks is imported by the child itself)."""
+    global _ctx
+    if _ctx is not None:
+        return
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(list(modules))
+    saved = {k: os.environ.get(k) for k in _SERVER_ENV}
+    os.environ.update(_SERVER_ENV)
+    try:
+        forkserver.ensure_running()
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+    _ctx = ctx
+
+
+def _pdeathsig() -> None:
+    with contextlib.suppress(Exception):
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+
+
+def _child(module: str, args: list[str], env: dict[str, str], log_path: str) -> None:
+    """The forked child: become what ``python -m module args`` would be, and run its main()."""
+    os.setsid()
+    _pdeathsig()
+    # multiprocessing hands each child the write end of the pipe whose EOF tells the server that
+    # its client (the launcher) is gone, so the server outlives the launcher while any child
+    # lives; and the child dies only with the server (the parent-death signal). Close it: the
+    # launcher is then the only holder, and its death ends the server and so the nodes.
+    alive = getattr(forkserver._forkserver, "_forkserver_alive_fd", None)
+    if isinstance(alive, int):
+        with contextlib.suppress(OSError):
+            os.close(alive)
+        forkserver._forkserver._forkserver_alive_fd = None
+    fd = os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    os.dup2(fd, 1)
+    os.dup2(fd, 2)
+    os.close(fd)
+    sys.stdout = open(1, "w", buffering=1, closefd=False)  # noqa: SIM115 - the process's own
+    sys.stderr = open(2, "w", buffering=1, closefd=False)  # noqa: SIM115
+    os.environ.clear()
+    os.environ.update(env)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.default_int_handler if sig == signal.SIGINT else signal.SIG_DFL)
+    sys.argv = [module, *args]
+    main = importlib.import_module(module).main
+    code = main(sys.argv)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    sys.exit(code if isinstance(code, int) else 0)
+
+
+class ForkedNode:
+    """A node forked by the server, with the part of ``subprocess.Popen``'s interface the
+    launcher uses."""
+
+    def __init__(self, module: str, args: Sequence[str], env: Mapping[str, str], log_path: str) -> None:
+        assert _ctx is not None, "warm_up() first"
+        self.args = [module, *args]
+        self._proc = _ctx.Process(
+            target=_child, args=(module, list(args), dict(env), str(log_path)), name=module, daemon=True
+        )
+        self._proc.start()
+        self.pid: int = self._proc.pid  # type: ignore[assignment]
+        self.returncode: int | None = None
+
+    def poll(self) -> int | None:
+        if self.returncode is None and not self._proc.is_alive():
+            self.returncode = self._proc.exitcode
+        return self.returncode
+
+    def wait(self, timeout: float | None = None) -> int:
+        self._proc.join(timeout)
+        if self.poll() is None:
+            raise subprocess.TimeoutExpired(self.args, timeout or 0.0)
+        return self.returncode  # type: ignore[return-value]
+
+    def send_signal(self, sig: int) -> None:
+        if self.poll() is None:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(self.pid, sig)
+
+    def kill(self) -> None:
+        self.send_signal(signal.SIGKILL)
+
+
+def start(module: str, args: Sequence[str], env: Mapping[str, str], log_path: str) -> ForkedNode:
+    """Fork ``module``'s node (its ``main(argv)``) with ``args``, ``env``, output to ``log_path``."""
+    return ForkedNode(module, args, env, log_path)

@@ -1,0 +1,92 @@
+"""Node processes forked from the pre-imported server (quad_common.forkstart), across processes.
+
+Real node modules are forked: one refusing a parameter (its exit code and error line come back
+through the server), one left waiting for a graph that never completes and stopped by SIGINT
+(it exits 0 and logs its last line, as under ``python -m``), and one killed (the signal comes
+back as a negative code). No sleeps: each wait is for an exit or for a line in a log, polled.
+The server holds no DDS participant when it forks (no rclpy context exists there).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+from pathlib import Path
+
+import pytest
+
+from quad_common import forkstart
+
+pytestmark = pytest.mark.skipif(not forkstart.available(), reason="needs Linux and fork")
+
+MODULE = "quad_reference.reference_node"
+
+
+@pytest.fixture(scope="module")
+def server() -> None:
+    forkstart.warm_up([MODULE])
+
+
+def _env(**extra: str) -> dict[str, str]:
+    env = dict(os.environ)
+    env.update(ROS_AUTOMATIC_DISCOVERY_RANGE="OFF", PYTHONUNBUFFERED="1", **extra)
+    return env
+
+
+def _udp_inodes() -> set[str]:
+    inodes = set()
+    for table in ("/proc/net/udp", "/proc/net/udp6"):
+        with open(table) as fh:
+            inodes |= {line.split()[9] for line in list(fh)[1:]}
+    return inodes
+
+
+def test_the_server_has_no_dds_participant(server: None, tmp_path: Path) -> None:
+    from multiprocessing import forkserver
+
+    # A first child: the server has then finished importing (it forks only after its preload).
+    node = forkstart.start(MODULE, ["--ros-args", "-p", "nonexistent:=1"], _env(), str(tmp_path / "n.log"))
+    node.wait(timeout=60)
+    pid = forkserver._forkserver._forkserver_pid  # the server warm_up started
+    fds = [os.readlink(f"/proc/{pid}/fd/{fd}") for fd in os.listdir(f"/proc/{pid}/fd")]
+    sockets = {f[len("socket:[") : -1] for f in fds if f.startswith("socket:[")}
+    assert not sockets & _udp_inodes()  # a participant opens its UDP locators: none here
+    assert "/dev/shm/fastrtps" not in Path(f"/proc/{pid}/maps").read_text()  # nor shared-memory ports
+    # Its only threads besides the main one are LTTng-UST's listeners (ros_tracetools' library,
+    # loaded with rclpy; idle without a session daemon): none of DDS or rclpy.
+    comms = [Path(f"/proc/{pid}/task/{t}/comm").read_text().strip() for t in os.listdir(f"/proc/{pid}/task")]
+    assert len(comms) <= 3, comms
+
+
+def test_a_refused_parameter_comes_back_as_exit_code_2_with_its_line(server: None, tmp_path: Path) -> None:
+    log = tmp_path / "node.log"
+    args = ["--ros-args", "-p", "duration:=1.0", "-p", "no_such_parameter:=3"]
+    node = forkstart.start(MODULE, args, _env(), str(log))
+    assert node.wait(timeout=60) == 2
+    assert node.poll() == 2 and node.returncode == 2
+    assert "no_such_parameter" in log.read_text()
+
+
+def test_sigint_stops_a_waiting_node_cleanly(server: None, tmp_path: Path) -> None:
+    log = tmp_path / "node.log"
+    # Lockstep, and the /clock it waits for never comes (no plant, discovery off).
+    node = forkstart.start(MODULE, ["--ros-args", "-p", "duration:=1.0"], _env(), str(log))
+    assert node.pid > 0 and node.pid != os.getpid()
+    # Its DDS participant's threads exist once its context and node do (the server had none):
+    # from then on SIGINT is the node's clean stop. (Polling /proc, not synchronising.)
+    deadline = time.monotonic() + 60
+    while node.poll() is None and len(os.listdir(f"/proc/{node.pid}/task")) < 2:
+        assert time.monotonic() < deadline, "the forked node never created its context"
+        time.sleep(0.02)
+    assert os.getsid(node.pid) == node.pid  # its own session, as start_new_session gives
+    node.send_signal(signal.SIGINT)
+    assert node.wait(timeout=60) == 0
+    assert "steps computed" in log.read_text()  # the last line, as a Ctrl-C'd ros2 run prints
+
+
+def test_a_killed_node_reports_the_signal(server: None, tmp_path: Path) -> None:
+    node = forkstart.start(MODULE, ["--ros-args", "-p", "duration:=1.0"], _env(), str(tmp_path / "n.log"))
+    node.kill()
+    assert node.wait(timeout=60) == -signal.SIGKILL
+    node.send_signal(signal.SIGINT)  # already gone: nothing happens
