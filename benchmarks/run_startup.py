@@ -13,8 +13,12 @@ localhost discovery like the launcher's; timed from the first ``Popen`` to the l
 reporting that it sees the other four. What ours costs beyond it is our imports (numpy, scipy and
 the cores), the launcher's work before it starts the nodes, the parameters and the graph check.
 
-Runs alternate ours and the anchor, so both see the same load. Target (issue 15): ours within
-1.5x of the anchor. This is a shared 2-core machine: only the ratio means anything.
+Ours is measured twice: as shipped (the nodes forked from the launcher's pre-imported server,
+quad_common.forkstart) and with ``QUADSIM_FORK=0`` (each node ``python -m <module>``, joining the
+graph at the launcher's barrier, quad_common.joinbarrier): the second is what a launcher without
+the server would get, and the figure the target does not judge. Runs alternate the three, so all
+see the same load. Target (issue 15): ours within 1.5x of the anchor. This is a shared 2-core
+machine: only the ratio means anything.
 """
 
 from __future__ import annotations
@@ -88,12 +92,18 @@ def bare_startup(n: int = N_BARE) -> float:
     return elapsed
 
 
-def our_startup(scenario: str = "paper-sim-feasible", extra: tuple[str, ...] = ()) -> float:
-    """Seconds from ``quadsim run SCENARIO --mode processes`` to its ``time started`` line."""
+def our_startup(
+    scenario: str = "paper-sim-feasible", extra: tuple[str, ...] = (), *, fork: bool = True
+) -> float:
+    """Seconds from ``quadsim run SCENARIO --mode processes`` to its ``time started`` line
+    (``fork=False``: with ``QUADSIM_FORK=0``)."""
     cmd = [sys.executable, "-m", "quadsim.cli", "run", scenario, "--mode", "processes", "--duration", "0.2",
            "--quiet", *extra]  # fmt: skip
+    env = {k: v for k, v in os.environ.items() if k != "QUADSIM_FORK"}
+    if not fork:
+        env["QUADSIM_FORK"] = "0"
     t0 = time.monotonic()
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
     started = None
     lines = []
     for line in proc.stdout:  # type: ignore[union-attr]
@@ -107,11 +117,13 @@ def our_startup(scenario: str = "paper-sim-feasible", extra: tuple[str, ...] = (
 
 
 def measure(*, repeat: int = 3, scenario: str = "paper-sim-feasible") -> list[Figure]:
-    """Our start-up beside the bare anchor, runs alternating."""
-    ours, bare = [], []
+    """Our start-up (forked nodes, and ``python -m`` nodes) beside the bare anchor, runs
+    alternating."""
+    ours, unforked, bare = [], [], []
     for _ in range(repeat):
         ours.append(our_startup(scenario))
         bare.append(bare_startup())
+        unforked.append(our_startup(scenario, fork=False))
     return [
         Figure(
             f"start-up: quadsim run {scenario} --mode processes, command to first step",
@@ -122,7 +134,16 @@ def measure(*, repeat: int = 3, scenario: str = "paper-sim-feasible") -> list[Fi
             anchor=statistics.median(bare),
             ratio_target=RATIO_TARGET,
             note=f"bare anchor {min(bare):.2f}-{max(bare):.2f} s",
-        )
+        ),
+        Figure(
+            f"start-up, nodes started with python -m (QUADSIM_FORK=0): quadsim run {scenario}",
+            "s",
+            tuple(unforked),
+            higher_is_better=False,
+            anchor_name=f"{N_BARE} bare rclpy processes: import, node, discovery",
+            anchor=statistics.median(bare),
+            note="context: the launcher without its pre-imported server (not judged)",
+        ),
     ]
 
 
