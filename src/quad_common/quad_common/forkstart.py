@@ -4,7 +4,8 @@ Each node process spends most of its start-up importing: rclpy, numpy, the messa
 the cores, 0.45-0.55 s of CPU of the 0.6-0.8 s it needs before its first step, five times over
 on two shared cores. Here one server process (multiprocessing's ``forkserver``, started early by
 :func:`warm_up` so that its imports overlap the launcher's own work) imports the node modules
-once; each node is then a ``fork`` of it that only builds its node. The server imports, but never
+once, and the C type support of their messages and services (:func:`import_type_supports`); each
+node is then a ``fork`` of it that only builds its node. The server imports, but never
 initialises, rclpy: no context and no DDS participant exist before the fork (numpy's OpenBLAS
 is held to one thread, :data:`_SERVER_ENV`; the only other threads are LTTng-UST's listeners,
 which ros_tracetools' library starts when rclpy loads and which idle without a tracing session
@@ -45,6 +46,24 @@ def available() -> bool:
     return sys.platform.startswith("linux") and "forkserver" in multiprocessing.get_all_start_methods()
 
 
+def import_type_supports() -> int:
+    """Load the C type support of every ROS message and service class imported so far (the
+    rosidl classes of each ``<package>.msg`` / ``<package>.srv`` module in ``sys.modules``); a
+    node otherwise loads them while it creates its endpoints and services (0.08 s of CPU per
+    node). Returns how many classes were loaded; one that fails is left to load in the child."""
+    n = 0
+    for name, module in list(sys.modules.items()):
+        if module is None or not name.endswith((".msg", ".srv")):
+            continue
+        for value in list(vars(module).values()):
+            load = getattr(type(value), "__import_type_support__", None) if isinstance(value, type) else None
+            if load is not None:
+                with contextlib.suppress(Exception):
+                    load()
+                    n += 1
+    return n
+
+
 def warm_up(modules: Sequence[str]) -> None:
     """Start the server now, importing ``modules`` (it imports them while the caller goes on;
     the first :func:`start` waits for it). Later calls reuse the running server; a server whose
@@ -53,7 +72,7 @@ def warm_up(modules: Sequence[str]) -> None:
     if _ctx is not None:
         return
     ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload(list(modules))
+    ctx.set_forkserver_preload([*modules, "quad_common.forkstart_warm"])
     saved = {k: os.environ.get(k) for k in _SERVER_ENV}
     os.environ.update(_SERVER_ENV)
     try:

@@ -90,3 +90,12 @@ def test_a_killed_node_reports_the_signal(server: None, tmp_path: Path) -> None:
     node.kill()
     assert node.wait(timeout=60) == -signal.SIGKILL
     node.send_signal(signal.SIGINT)  # already gone: nothing happens
+
+
+def test_type_supports_are_loaded_for_every_imported_message_class() -> None:
+    from geometry_msgs.msg import WrenchStamped
+    from std_srvs.srv import Trigger
+
+    forkstart.import_type_supports()
+    assert type(WrenchStamped)._TYPE_SUPPORT is not None
+    assert type(Trigger)._TYPE_SUPPORT is not None
