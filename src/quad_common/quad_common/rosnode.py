@@ -1061,7 +1061,15 @@ at once."""
 
 def _request_stop(signum: int, frame: object) -> None:
     _STOP.set()
-    for future in _WAKERS:
+    # The futures are completed from another thread: rclpy's Future takes a non-reentrant lock,
+    # which the interrupted main thread may be holding (the executor looks at the future between
+    # events); taken inside the handler, on that thread, it deadlocked the node for ever (seen:
+    # a plant that got SIGTERM from its dying parent mid-run never exited).
+    threading.Thread(target=_wake_all, name="stop-request", daemon=True).start()
+
+
+def _wake_all() -> None:
+    for future in list(_WAKERS):
         if not future.done():
             future.set_result(False)
 
