@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/bag_writer.py [--quick] [--repeat 3] [--no-recorder] [--json F]
 
-Issue 17: ``quadsim.bag.BagWriter`` writes its MCAP records with ``mcap.writer.Writer`` (mcap
+Issue 17: ``quadsim.bags.writer.BagWriter`` writes its MCAP records with ``mcap.writer.Writer`` (mcap
 1.6.0); the hand-made record writer it had before (``handmade_bag.py``, commit 0e5f049) would
 come back only if the library could not hold the node graph's message rate (8327 msg/s of
 ``paper-sim-feasible``) with margin. Both are timed here on the same messages, alternating, in
@@ -15,7 +15,7 @@ one invocation (the hand-made one is each figure's anchor):
    and as the direct loop does (``exact=True``). Target: 10x the graph's rate (83 270 msg/s,
    12 us per message: a tenth of one core at the graph's rate). Messages per wall second.
 2. **Direct loop with a bag**: ``paper-sim-feasible`` 20 s (``--quick`` 2 s) flown by
-   ``quadsim.flight.fly`` into ``quadsim.record.BagSink``, with each writer, and without a bag.
+   ``quadsim.sim.flight.fly`` into ``quadsim.sim.record.BagSink``, with each writer, and without a bag.
 3. **Recorder** (skipped with ``--no-recorder``): the source bag played by the project's player
    at x1 (the graph's own rate) into the standalone recorder process (``run_recorder.trial``),
    with each writer: its CPU time per message (load-independent), and whether the play lost
@@ -40,10 +40,10 @@ from benchmarks.figures import Figure, emit  # noqa: E402
 from benchmarks.handmade_bag import HandmadeBagWriter  # noqa: E402
 from quad_common import cdr  # noqa: E402
 from quad_common.topics import CONTRACT, resolve  # noqa: E402
-from quadsim import record  # noqa: E402
-from quadsim.bag import BagWriter  # noqa: E402
-from quadsim.flight import fly  # noqa: E402
-from quadsim.scenario import load_scenario  # noqa: E402
+from quadsim.bags.writer import BagWriter  # noqa: E402
+from quadsim.sim import record  # noqa: E402
+from quadsim.sim.flight import fly  # noqa: E402
+from quadsim.sim.scenario import load_scenario  # noqa: E402
 
 __all__ = ["main", "measure"]
 
@@ -89,7 +89,7 @@ def time_writer(cls: type[BagWriter], items: list[tuple[str, int, bytes]], path:
 
 @contextlib.contextmanager
 def _writer_class(cls: type[BagWriter]) -> Iterator[None]:
-    """``quadsim.record`` (BagSink, open_bag) writing through ``cls`` for the duration."""
+    """``quadsim.sim.record`` (BagSink, open_bag) writing through ``cls`` for the duration."""
     saved = record.BagWriter
     record.BagWriter = cls  # type: ignore[misc]
     try:
@@ -125,7 +125,7 @@ def _pair(name: str, unit: str, samples: dict[str, list[float]], **kw: object) -
 
 def _recorder(source: Path, repeat: int, work: Path) -> list[Figure]:
     from benchmarks import run_recorder
-    from quadsim.launch import DomainLease
+    from quadsim.graph.launch import DomainLease
 
     src = run_recorder.digest(source)
     cpu: dict[str, list[float]] = {"mcap 1.6.0": [], "hand-made": []}
@@ -141,7 +141,7 @@ def _recorder(source: Path, repeat: int, work: Path) -> list[Figure]:
                         losses.append(f"{label}: {t.loss}")
         finally:
             ros.close()
-    note = f"player x1 of {src.messages} msg into python -m quadsim.recorder; " + (
+    note = f"player x1 of {src.messages} msg into python -m quadsim.graph.recorder; " + (
         "LOST: " + "; ".join(losses) if losses else "no play lost a message"
     )
     return _pair("recorder CPU per message, x1 play", "us/msg", cpu, higher_is_better=False, note=note)

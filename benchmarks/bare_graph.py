@@ -7,7 +7,7 @@ step rate of the direct loop is the cost of rclpy and DDS.
 
     python -m benchmarks.bare_graph --role dynamics_node --ros-args --params-file P   (one node)
 
-Used by benchmarks/run_graph.py through quadsim.launch.run_graph(..., modules=BARE_MODULES).
+Used by benchmarks/run_graph.py through quadsim.graph.launch.run_graph(..., modules=BARE_MODULES).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""quad_common.cdr and quadsim.schemas' CDR trim beside the libraries' codecs, per contract key.
+"""quad_common.cdr and quadsim.bags.schemas' CDR trim beside the libraries' codecs, per contract key.
 
     .venv/bin/python benchmarks/cdr_codec.py [--number 20000] [--repeat 5] [--json F]
 
@@ -21,7 +21,7 @@ Jazzy typestore, generated Python). Columns, in us per operation (each the best 
 - ``trim``: ``schemas.cdr_fixer(type)(b)`` (what the bag writer does to every message the recorder
   hands it: find the true end, zero the padding), ``rb trip``: the library way to the same bytes,
   rosbags' ``serialize_cdr(deserialize_cdr(b))`` (which, besides, refuses the bytes of
-  ``serialize_message`` with its length bug, see quadsim.schemas).
+  ``serialize_message`` with its length bug, see quadsim.bags.schemas).
 
 ``measure()`` (benchmarks/run, section ``codec``) gives each library path as a figure anchored on
 the hand-made one, over the graph's message mix (each key weighted by its messages per simulated
@@ -62,7 +62,7 @@ from quad_common.wire import (  # noqa: E402
     ThrustSetpoint,
     WrenchCmd,
 )
-from quadsim import schemas  # noqa: E402
+from quadsim.bags import schemas  # noqa: E402
 
 STAMP = 12_345_678_901_234
 Q = (0.9238795325112867, 0.0, 0.0, 0.3826834323650898)
@@ -140,8 +140,8 @@ def time_key(key: str, number: int, repeat: int) -> dict[str, float]:
 
 def graph_mix(seconds: float = 1.0) -> dict[str, int]:
     """Messages per key in ``seconds`` of paper-sim-feasible (what the graph publishes)."""
-    from quadsim.flight import fly
-    from quadsim.scenario import load_scenario
+    from quadsim.sim.flight import fly
+    from quadsim.sim.scenario import load_scenario
 
     counts: dict[str, int] = {}
 

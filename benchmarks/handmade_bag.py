@@ -1,9 +1,9 @@
-"""The hand-made MCAP record writer that ``quadsim.bag.BagWriter`` had before it used mcap's.
+"""The hand-made MCAP record writer that ``quadsim.bags.writer.BagWriter`` had before it used mcap's.
 
 Kept for one purpose: ``bag_writer.py`` times it beside the library on the same messages in the
 same run (issue 17: the hand-made writer stays out of the product unless such a measurement says
 the library cannot hold the graph's message rate). :class:`HandmadeBagWriter` is
-``quadsim.bag.BagWriter`` with its record layer (``_open_records`` ... ``_end_records``) swapped
+``quadsim.bags.writer.BagWriter`` with its record layer (``_open_records`` ... ``_end_records``) swapped
 for the code of commit 0e5f049 (``src/quadsim/quadsim/bag.py``, ``_write_summary`` and
 ``_finish_chunk``): the same checks, chunk boundaries, metadata and ``metadata.yaml``; records
 packed with ``struct`` into a ``bytearray``, Schema and Channel records outside the chunks.
@@ -20,7 +20,7 @@ from collections.abc import Iterable, Mapping
 
 import zstandard
 
-from quadsim.bag import BagWriter
+from quadsim.bags.writer import BagWriter
 
 __all__ = ["HandmadeBagWriter"]
 
@@ -73,7 +73,7 @@ def _index_bytes(entries: array.array) -> bytes:
 
 
 class HandmadeBagWriter(BagWriter):
-    """``quadsim.bag.BagWriter`` writing its MCAP records by hand (zstd level 3 only)."""
+    """``quadsim.bags.writer.BagWriter`` writing its MCAP records by hand (zstd level 3 only)."""
 
     def _open_records(self, compression: object) -> None:
         self._compress = zstandard.ZstdCompressor(level=3).compress

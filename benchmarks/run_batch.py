@@ -1,4 +1,4 @@
-"""Batched flight speed: N perturbed vehicles of paper-sim-feasible stepped together (quadsim.batch).
+"""Batched flight speed: N perturbed vehicles of paper-sim-feasible stepped together (quadsim.sim.batch).
 
     .venv/bin/python benchmarks/run_batch.py [--quick] [--sizes 1 10 100 500 1000] [--duration S]
                                              [--workers 2] [--runs 1000] [--profile N] [--json out.json]
@@ -7,7 +7,7 @@ For each N: the wall time of ``fly_batch`` on N perturbed samples (set-up, stepp
 N logs; the samples are made beforehand), runs/s, vehicle-steps/s, the cost of one step of the whole
 batch and of one vehicle-step; then ``fly()`` on one vehicle for the ratio; then the sweep's case:
 --runs runs cut into --workers batches, one per worker process (the lead's target: 1000 runs of 20 s
-in <= 60 s with 2 workers). Samples come from quadsim.sweep's sampler (VARIES): the mass,
+in <= 60 s with 2 workers). Samples come from quadsim.study.sweep's sampler (VARIES): the mass,
 inertia z, a force amplitude, the wind, a gain; seed + run index. --quick: 2 s runs, N up to
 500. --profile N: the cProfile top of one batch of N. Wall-clock figures drop when other jobs
 share the 2 cores.
@@ -27,11 +27,11 @@ from pathlib import Path
 
 import numpy as np
 
-from quadsim.batch import fly_batch
-from quadsim.flight import fly
-from quadsim.scenario import Scenario
-from quadsim.summary import summarize
-from quadsim.sweep import SweepPlan, parse_vary
+from quadsim.sim.batch import fly_batch
+from quadsim.sim.flight import fly
+from quadsim.sim.scenario import Scenario
+from quadsim.study.summary import summarize
+from quadsim.study.sweep import SweepPlan, parse_vary
 
 NAME = "paper-sim-feasible"
 

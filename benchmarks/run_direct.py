@@ -27,9 +27,9 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
 from benchmarks.figures import Figure, emit  # noqa: E402
-from quadsim.flight import fly  # noqa: E402
-from quadsim.record import BagSink  # noqa: E402
-from quadsim.scenario import load_scenario  # noqa: E402
+from quadsim.sim.flight import fly  # noqa: E402
+from quadsim.sim.record import BagSink  # noqa: E402
+from quadsim.sim.scenario import load_scenario  # noqa: E402
 
 TARGET_RTF = 30.0
 TARGET_X_ROTORPY = 75.0

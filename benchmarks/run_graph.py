@@ -26,9 +26,9 @@ sys.path.insert(0, str(HERE.parent))  # `benchmarks.bare_graph` importable by th
 from benchmarks.bare_graph import BARE_MODULES, CLASSES  # noqa: E402
 from benchmarks.figures import Figure, emit  # noqa: E402
 from benchmarks.run_direct import WIDE_ENVELOPE  # noqa: E402
-from quadsim.launch import run_graph  # noqa: E402
-from quadsim.record import open_bag  # noqa: E402
-from quadsim.scenario import load_scenario  # noqa: E402
+from quadsim.graph.launch import run_graph  # noqa: E402
+from quadsim.sim.record import open_bag  # noqa: E402
+from quadsim.sim.scenario import load_scenario  # noqa: E402
 
 TARGETS = {"processes": 1.0, "single": 2.0}
 """Issues 3 and 7's absolute real-time factors: context only (the machine moves 2.5-3x day to day)."""

@@ -11,7 +11,7 @@ docs/foxglove-layout.json: the scene, the transforms, the attitude and six contr
 client is the tests' own protocol client (test/foxglove_client.py): it receives every frame and
 decodes nothing, the least any viewer does; a Foxglove app drawing on the same machine costs more
 and is not ours to measure. Real-time factor = simulated s / wall s from the first to the last
-step (the graph's own measure, quadsim.launch.GraphRun). Target (issue 16): ``client`` and
+step (the graph's own measure, quadsim.graph.launch.GraphRun). Target (issue 16): ``client`` and
 ``served`` within 5 % of ``plain`` (ratio >= 0.95).
 
 Wall time on this shared 2-core machine moves more than 5 % from run to run, so a third figure
@@ -38,11 +38,11 @@ sys.path.insert(0, str(HERE.parent))
 
 from benchmarks.figures import Figure, emit  # noqa: E402
 from benchmarks.run_graph import scenario_for  # noqa: E402
-from quadsim.launch import run_graph  # noqa: E402
+from quadsim.graph.launch import run_graph  # noqa: E402
 from quadsim.live import DEFAULT_MAX_RATE_HZ, open_live, scene_for  # noqa: E402
 from quadsim.live.feed import TappedWriter  # noqa: E402
 from quadsim.live.layout import layout_topics  # noqa: E402
-from quadsim.record import open_bag  # noqa: E402
+from quadsim.sim.record import open_bag  # noqa: E402
 
 RATIO_TARGET = 0.95
 CONFIGS = ("plain", "served", "client")

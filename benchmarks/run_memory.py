@@ -32,7 +32,7 @@ sys.path.insert(0, str(HERE.parent))
 
 from benchmarks.figures import Figure, emit  # noqa: E402
 from benchmarks.run_direct import WIDE_ENVELOPE  # noqa: E402
-from quadsim.graph import NODE_NAMES  # noqa: E402
+from quadsim.sim.config import NODE_NAMES  # noqa: E402
 
 _PEAK_RE = re.compile(r"peak RSS ([0-9.]+) MiB")
 _CLOSED_RE = re.compile(r"bag closed: peak RSS ([0-9.]+) MiB")

@@ -3,9 +3,9 @@
     .venv/bin/python benchmarks/run_recorder.py [--quick] [--repeat 3] [--json out/bench-recorder.json]
 
 1. **Throughput**: ``paper-sim-feasible`` is flown direct into a source bag (17 contract topics),
-   which is played with the project's player (:func:`quadsim.player.play`, what ``quadsim play``
+   which is played with the project's player (:func:`quadsim.graph.player.play`, what ``quadsim play``
    runs; the bag's contract QoS: reliable, keep last 1000, transient local) into the standalone
-   recorder (``python -m quadsim.recorder``, its own process) at rates 1, 2, 4 ... until one loses a
+   recorder (``python -m quadsim.graph.recorder``, its own process) at rates 1, 2, 4 ... until one loses a
    message, then bisected. A play loses nothing when every topic of the recorded bag holds exactly
    the source's stamps and the same bytes (CRC-32 sum per topic). The figure is the highest
    zero-loss rate as source messages / wall time of the play (first to last message published).
@@ -27,7 +27,7 @@
    played at half the lowest of the best zero-loss speed factors (at least x1; once more at half
    that if the machine's load made it lose); the figure judged is the growth.
 
-Every run of processes uses its own ROS domain (:class:`quadsim.launch.DomainLease`) with
+Every run of processes uses its own ROS domain (:class:`quadsim.graph.launch.DomainLease`) with
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``; the recorder runs in its own process group and is
 always stopped (SIGINT, then SIGKILL).
 """
@@ -59,12 +59,12 @@ sys.path.insert(0, str(HERE.parent))  # `benchmarks.figures` importable when run
 
 from benchmarks.figures import Figure, emit  # noqa: E402
 from quad_common.memory import status_kib  # noqa: E402
-from quadsim.bag import BagReader  # noqa: E402
-from quadsim.flight import fly  # noqa: E402
-from quadsim.launch import DomainLease  # noqa: E402
-from quadsim.player import PlayOptions, play  # noqa: E402
-from quadsim.record import BagSink  # noqa: E402
-from quadsim.scenario import load_scenario  # noqa: E402
+from quadsim.bags.reader import BagReader  # noqa: E402
+from quadsim.graph.launch import DomainLease  # noqa: E402
+from quadsim.graph.player import PlayOptions, play  # noqa: E402
+from quadsim.sim.flight import fly  # noqa: E402
+from quadsim.sim.record import BagSink  # noqa: E402
+from quadsim.sim.scenario import load_scenario  # noqa: E402
 
 __all__ = ["main", "measure"]
 
@@ -196,25 +196,25 @@ def report():
     with open(out, "w") as f:
         f.write("" if hwm is None else str(hwm))
 atexit.register(report)
-runpy.run_module("quadsim.recorder", run_name="__main__", alter_sys=True)
+runpy.run_module("quadsim.graph.recorder", run_name="__main__", alter_sys=True)
 """
-"""``python -m quadsim.recorder`` as it is, plus its own VmHWM written to ``argv[1]`` at exit (after
+"""``python -m quadsim.graph.recorder`` as it is, plus its own VmHWM written to ``argv[1]`` at exit (after
 the bag is closed). getrusage's ru_maxrss of a child cannot serve: Linux keeps the largest of every
 image the child had, the fork of this (bigger) process before exec included."""
 
 _HANDMADE = f"""
 import sys
 sys.path.insert(0, {str(HERE.parent)!r})
-import quadsim.bag
+import quadsim.bags.writer
 from benchmarks.handmade_bag import HandmadeBagWriter
-quadsim.bag.BagWriter = HandmadeBagWriter
+quadsim.bags.writer.BagWriter = HandmadeBagWriter
 """
 """Prepended to :data:`_LAUNCH` for ``writer="handmade"``: the recorder then writes through
 ``benchmarks/handmade_bag.py`` (the record writer before mcap's), for ``bag_writer.py``."""
 
 
 class RecorderProcess:
-    """``python -m quadsim.recorder`` (its ``main`` run as ``__main__``, see :data:`_LAUNCH`) writing
+    """``python -m quadsim.graph.recorder`` (its ``main`` run as ``__main__``, see :data:`_LAUNCH`) writing
     ``bag``, in its own process group, with its resident memory sampled every ``sample_s`` (VmRSS, and
     VmHWM as last seen, from the moment it runs the recorder: not the fork of this process before it)
     and its VmHWM at exit."""
@@ -251,7 +251,7 @@ class RecorderProcess:
         pid = self.proc.pid
         while not self._done.is_set():  # until the child runs the recorder (exec'd)
             try:
-                if b"quadsim.recorder" in Path(f"/proc/{pid}/cmdline").read_bytes():
+                if b"quadsim.graph.recorder" in Path(f"/proc/{pid}/cmdline").read_bytes():
                     break
             except OSError:
                 return
@@ -428,8 +428,8 @@ def _raw_publish(bag: Path, rate: float, node: Any, settle_s: float = 0.5) -> tu
     then waits for the acknowledgements like the player."""
     from rclpy.duration import Duration
 
-    from quadsim import schemas
-    from quadsim.player import _qos
+    from quadsim.bags import schemas
+    from quadsim.graph.player import _qos
 
     with BagReader(bag) as reader:
         infos = {t.name: t for t in reader.topics()}
@@ -755,7 +755,8 @@ def _throughput_figures(
             "msg/s",
             tuple(t.achieved for t in best),
             note=(
-                f"{short:g} s bag ({src.messages} msg) by quadsim.player; best {rates(best)}, recorder idle "
+                f"{short:g} s bag ({src.messages} msg) by quadsim.graph.player; best {rates(best)}, "
+                "recorder idle "
                 f"at {msgs(best, 'drained')} msg/s; first lossy {rates(first_bad) or '-'}; {verdict}; DDS "
                 f"buffers hide <= {hidden:.0%}; load {'/'.join(loads)}"
             ),

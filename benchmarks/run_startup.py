@@ -62,7 +62,7 @@ def _env(domain: int) -> dict[str, str]:
 
 def bare_startup(n: int = N_BARE) -> float:
     """Seconds from starting ``n`` bare rclpy processes to the last one seeing all ``n``."""
-    from quadsim.launch import DomainLease
+    from quadsim.graph.launch import DomainLease
 
     with DomainLease() as lease:
         env = _env(lease.domain_id)

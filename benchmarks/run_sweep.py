@@ -1,4 +1,5 @@
-"""Monte Carlo speed: N runs of a scenario through `quadsim.sweep.run_sweep`, as `quadsim sweep` flies them.
+"""Monte Carlo speed: N runs of a scenario through `quadsim.study.sweep.run_sweep`, as `quadsim sweep`
+flies them.
 
     .venv/bin/python benchmarks/run_sweep.py [--runs 1000] [--duration 20] [--workers 2] [--repeat 1]
                                              [--scenario paper-sim-feasible] [--json out/bench-sweep.json]
@@ -21,7 +22,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from benchmarks.figures import Figure, emit
-from quadsim.sweep import SweepPlan, parse_vary, run_sweep
+from quadsim.study.sweep import SweepPlan, parse_vary, run_sweep
 
 VARIES = (
     "plant.vehicle.mass*=uniform(0.8, 1.2)",

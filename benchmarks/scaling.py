@@ -11,7 +11,7 @@ leaves its envelope at 8.3 s).
    position loop and the sensors keep their rates in Hz where these divide the step; where one does
    not, it takes the slowest rate R/n not slower than its own (R at most), and the mocap latency the
    nearest whole number of steps: :func:`rate_overrides` says which key changed. The direct loop
-   (``quadsim.flight.fly``, timed as benchmarks/run_direct.py: wall clock and CPU of the timing
+   (``quadsim.sim.flight.fly``, timed as benchmarks/run_direct.py: wall clock and CPU of the timing
    thread around the call) flies 20 s, the node graph in ``single`` mode (benchmarks/run_graph.py
    ``_one``, recorded, RTF from its first to its last step) 10 s.
 2. **Duration** (bench-duration.png): 10, 100, 1000 s through the direct loop, each run in a fresh
@@ -21,7 +21,7 @@ leaves its envelope at 8.3 s).
    whole flight), and
    10, 100 s through the single-mode graph.
 3. **Monte Carlo** (bench-montecarlo.png): 10, 100, 1000, 10000 runs of 20 s with 2 workers through
-   ``quadsim.sweep.run_sweep`` with benchmarks/run_sweep.py's VARIES, timed as run_sweep.py does
+   ``quadsim.study.sweep.run_sweep`` with benchmarks/run_sweep.py's VARIES, timed as run_sweep.py does
    (sampling and validation included).
 
 Each point is the median of ``repeat`` runs (min and max kept in the JSON), except the 1000 s flight
@@ -53,9 +53,9 @@ if str(HERE.parent) not in sys.path:
 from benchmarks.figures import Figure, format_table  # noqa: E402
 from benchmarks.run_sweep import VARIES  # noqa: E402
 from quad_common.schedule import decimation  # noqa: E402
-from quadsim.flight import fly  # noqa: E402
-from quadsim.scenario import Scenario, load_scenario  # noqa: E402
-from quadsim.sweep import SweepPlan, parse_vary, run_sweep  # noqa: E402
+from quadsim.sim.flight import fly  # noqa: E402
+from quadsim.sim.scenario import Scenario, load_scenario  # noqa: E402
+from quadsim.study.sweep import SweepPlan, parse_vary, run_sweep  # noqa: E402
 
 __all__ = ["fit_exponent", "growth_sentence", "main", "measure", "rate_overrides"]
 
@@ -77,8 +77,8 @@ TOLERANCE = 0.1
 _CHILD = r"""
 import json, resource, sys, time
 from quad_common.memory import peak_rss_mib
-from quadsim.flight import fly
-from quadsim.scenario import load_scenario
+from quadsim.sim.flight import fly
+from quadsim.sim.scenario import load_scenario
 
 
 def hwm():  # peak RSS of this address space, bytes: VmHWM (ru_maxrss also counts the parent's at fork)

@@ -21,7 +21,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import NullLocator
 
-from quadsim.sweep import load_sweep
+from quadsim.study.sweep_files import load_sweep
 
 EPS_KEY = "controller.position.adaptive.boundary_layer"
 TAU_KEY = "plant.motor.time_constant"

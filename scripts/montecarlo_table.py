@@ -15,7 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from quadsim.sweep import failure_rate, load_sweep
+from quadsim.study.sweep import failure_rate
+from quadsim.study.sweep_files import load_sweep
 
 
 def main() -> None:

@@ -18,13 +18,13 @@ import tempfile
 from pathlib import Path
 
 from quad_dynamics.core import Status
-from quadsim.flight import fly
-from quadsim.launch import run_graph
-from quadsim.plants import rotorpy_mapping
-from quadsim.record import open_bag
-from quadsim.scenario import load_scenario
-from quadsim.summary import result_from_bag
-from quadsim.sweep import run_metrics
+from quadsim.graph.launch import run_graph
+from quadsim.graph.plants import rotorpy_mapping
+from quadsim.sim.flight import fly
+from quadsim.sim.record import open_bag
+from quadsim.sim.scenario import load_scenario
+from quadsim.study.summary import result_from_bag
+from quadsim.study.sweep import run_metrics
 
 CONTROLLERS = ("pd", "adaptive", "se3")
 

@@ -5,7 +5,7 @@
 Per scenario and controller (pd, adaptive, adaptive_integral, se3): how far it flew, the position
 RMSE and largest |e| after the start transient (analysis' rule: min(5 s, 25 % of the run)), the attitude RMSE
 (largest axis), the peak tilt and the share of inner-loop updates with the mixer saturated
-(`quadsim.sweep.run_metrics`, the metrics a sweep tabulates). Prints a Markdown table.
+(`quadsim.study.sweep.run_metrics`, the metrics a sweep tabulates). Prints a Markdown table.
 ``--figures DIR`` also flies each scenario with its own controller into a bag, runs
 `quadsim analyze` on it and copies its overview figure to DIR/<scenario>.png; for paper-sim-feasible
 also the variant's (DIR/paper-sim-feasible-integral.png) and z of every controller
@@ -28,9 +28,9 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from quadsim.flight import fly
-from quadsim.scenario import load_scenario, shipped_scenarios
-from quadsim.sweep import run_metrics
+from quadsim.sim.flight import fly
+from quadsim.sim.scenario import load_scenario, shipped_scenarios
+from quadsim.study.sweep import run_metrics
 
 CONTROLLERS = ("pd", "adaptive", "adaptive_integral", "se3")
 GOALS = ("paper-sim-feasible", "outdoor-wind", "hover-disturbed", "payload-step")
@@ -74,7 +74,7 @@ def _goal_row(name: str, label: str, m: dict) -> str:
 
 
 def _bag(name: str, controller: str | None, tmp: Path) -> Path:
-    from quadsim.record import BagSink
+    from quadsim.sim.record import BagSink
 
     sc = load_scenario(name, controller=controller)
     bag = tmp / (controller or sc.controller.type)
@@ -84,7 +84,7 @@ def _bag(name: str, controller: str | None, tmp: Path) -> Path:
 
 
 def _figure(name: str, out: Path) -> None:
-    from quadsim.analysis import analyze
+    from quadsim.study.analyze import analyze
 
     out.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:

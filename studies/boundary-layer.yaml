@@ -9,7 +9,7 @@
 # Axes of the figure: the steady altitude error (steady_error_z: mean of e_z after the transient) on
 # one side, chattering on the other (saturation_after: share of inner-loop updates with the mixer
 # saturated after the transient; rotor_hf_power: the true rotor speeds' mean power above 20 Hz after
-# the transient, (rad/s)^2, quadsim.highband). The layer is that of the position loop (law (13));
+# the transient, (rad/s)^2, quadsim.sim.highband). The layer is that of the position loop (law (13));
 # the attitude loop keeps the scenario's.
 scenario: paper-sim-feasible
 runs: 1

@@ -13,7 +13,7 @@ from collections import defaultdict
 from collections.abc import Callable
 from pathlib import Path
 
-from quadsim.bag import BagReader
+from quadsim.bags.reader import BagReader
 
 QUADSIM = [sys.executable, "-m", "quadsim.cli"]
 

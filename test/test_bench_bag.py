@@ -19,7 +19,8 @@ sys.path.insert(0, str(ROOT))
 from benchmarks import run_recorder  # noqa: E402
 from benchmarks.bag_writer import contract_messages, time_writer  # noqa: E402
 from benchmarks.handmade_bag import HandmadeBagWriter  # noqa: E402
-from quadsim.bag import BagReader, BagWriter  # noqa: E402
+from quadsim.bags.reader import BagReader  # noqa: E402
+from quadsim.bags.writer import BagWriter  # noqa: E402
 
 
 def _summary(path: Path) -> tuple[int, dict[int, int], int, list[str]]:

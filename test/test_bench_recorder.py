@@ -9,8 +9,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from benchmarks.run_recorder import compare, digest, fly_bag  # noqa: E402
-from quadsim.bag import BagReader, BagWriter  # noqa: E402
-from quadsim.record import CONTRACT_QOS_PROFILE  # noqa: E402
+from quadsim.bags.reader import BagReader  # noqa: E402
+from quadsim.bags.writer import BagWriter  # noqa: E402
+from quadsim.sim.record import CONTRACT_QOS_PROFILE  # noqa: E402
 
 
 def test_compare_finds_each_missing_extra_and_altered_message(tmp_path: Path) -> None:

@@ -9,9 +9,9 @@ from rosbags.typesys import Stores, get_typestore
 
 from quad_common.topics import CONTRACT, resolve
 from quadsim.cli import main
-from quadsim.flight import fly
-from quadsim.record import BagSink
-from quadsim.scenario import load_scenario, shipped_scenarios
+from quadsim.sim.flight import fly
+from quadsim.sim.record import BagSink
+from quadsim.sim.scenario import load_scenario, shipped_scenarios
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 

@@ -8,9 +8,9 @@ import json
 import numpy as np
 
 from quad_dynamics.core import Status
-from quadsim.bag import BagReader
-from quadsim.flight import FlightResult, fly
-from quadsim.scenario import load_scenario
+from quadsim.bags.reader import BagReader
+from quadsim.sim.flight import FlightResult, fly
+from quadsim.sim.scenario import load_scenario
 
 MOCAP = ["sensors.measured.source=mocap", "sensors.measured.rate_hz=1000.0"]
 FAILSAFE = ["controller.position.failsafe.enabled=true", "controller.attitude.failsafe.enabled=true"]

@@ -5,7 +5,7 @@ on /diagnostics; the flight does not change (in the manner of PX4's setpoint-val
   whose only message of an input was invalid is computed at once with the previous value, as the
   core computes it with that value; messages with an unsound stamp are not taken as progress;
   diagnostics levels; the report reaches /diagnostics, also once at destruction.
-- Graph level: ``hover`` in lockstep in one process (``quadsim.launch.run_graph(mode="single")``)
+- Graph level: ``hover`` in lockstep in one process (``quadsim.graph.launch.run_graph(mode="single")``)
   where the reference node, the sensors node and the position controller are subclasses that
   publish, after each of many clean messages, a corrupted copy on the same publisher: every
   numeric field of ``odom``, ``reference``, ``attitude_setpoint`` and ``thrust_setpoint`` set to
@@ -42,7 +42,7 @@ from quad_position_ctrl.config import PositionCtrlConfig
 from quad_position_ctrl.position_ctrl_node import PositionCtrlNode
 from quad_reference.reference_node import ReferenceNode
 from quad_sensors.sensors_node import SensorsNode
-from quadsim.bag import BagReader
+from quadsim.bags.reader import BagReader
 
 NS = 1_000_000_000
 MS = 1_000_000
@@ -365,11 +365,11 @@ def _classes(h: _Harness) -> dict[str, type]:
 
 @pytest.fixture(scope="module")
 def faulted(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
-    from quadsim import recorder as recorder_module
-    from quadsim.flight import fly
-    from quadsim.launch import run_graph
-    from quadsim.record import BagSink, open_bag
-    from quadsim.scenario import load_scenario
+    from quadsim.graph import recorder as recorder_module
+    from quadsim.graph.launch import run_graph
+    from quadsim.sim.flight import fly
+    from quadsim.sim.record import BagSink, open_bag
+    from quadsim.sim.scenario import load_scenario
 
     root = tmp_path_factory.mktemp("faults")
     scenario = load_scenario("hover", duration=DURATION)

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from quad_dynamics.core import Status
-from quadsim.flight import fly
-from quadsim.scenario import ScenarioError, load_scenario, shipped_scenarios
+from quadsim.sim.flight import fly
+from quadsim.sim.scenario import ScenarioError, load_scenario, shipped_scenarios
 
 G = 9.81
 

@@ -17,9 +17,9 @@ import pytest
 from graph_helpers import QUADSIM, long_run_stopped_by, payloads, run_cli
 
 from quad_common.topics import CONTRACT, resolve
-from quadsim.bag import BagReader
-from quadsim.graph import topic_decimations
-from quadsim.scenario import load_scenario
+from quadsim.bags.reader import BagReader
+from quadsim.sim.config import topic_decimations
+from quadsim.sim.scenario import load_scenario
 
 DURATION = 4.0
 
@@ -105,7 +105,7 @@ def test_se3_controller_in_single_mode_reproduces_the_direct_loop(tmp_path: Path
     """--controller se3 reaches both controller nodes (law and gains as ROS parameters): a short
     hover in single mode equals the direct loop message for message, and its thrust setpoints are
     those of the SE(3) cores flown in process, not the paper loop's."""
-    from quadsim.flight import fly
+    from quadsim.sim.flight import fly
 
     common = ["hover", "--duration", "1.0", "--controller", "se3", "--quiet"]
     for mode in ("single", "direct"):

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 from graph_helpers import QUADSIM, long_run_stopped_by
 
-from quadsim.bag import BagReader
+from quadsim.bags.reader import BagReader
 
 FILE_LIMIT = 300_000
 """Bytes a run may write per file in the disk-full tests (the first chunks of a 3 s hover)."""

@@ -20,10 +20,10 @@ from foxglove_client import FoxgloveClient, decode_cdr, decode_scene
 from graph_helpers import QUADSIM, payloads
 
 from quad_common.topics import CONTRACT, resolve
-from quadsim.bag import BagReader
+from quadsim.bags.reader import BagReader
+from quadsim.bags.schemas import message_definition
 from quadsim.cli import main
-from quadsim.launch import DomainLease
-from quadsim.schemas import message_definition
+from quadsim.graph.launch import DomainLease
 
 ODOM = "/quad/ground_truth/odom"
 SCENE, TRANSFORMS = "/foxglove/scene", "/foxglove/transforms"

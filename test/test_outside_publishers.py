@@ -42,9 +42,9 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from quadsim.launch import DomainLease, run_graph
-from quadsim.record import BagSink, open_bag
-from quadsim.scenario import load_scenario
+from quadsim.graph.launch import DomainLease, run_graph
+from quadsim.sim.record import BagSink, open_bag
+from quadsim.sim.scenario import load_scenario
 
 HERE = Path(__file__).resolve().parent
 NS = 1_000_000_000
@@ -60,7 +60,7 @@ def _env(domain: int) -> dict[str, str]:
 def _start_outside(domain: int, qos: str = "contract", rate: float = 50.0) -> subprocess.Popen:
     """The outside publisher in its own process; it dies with this one (PR_SET_PDEATHSIG), so a test
     that fails or is killed cannot leave it publishing on a domain the next test leases."""
-    from quadsim.launch import _pdeathsig
+    from quadsim.graph.launch import _pdeathsig
 
     proc = subprocess.Popen(
         [sys.executable, str(HERE / "outside_publisher.py"), "--qos", qos, "--rate", str(rate)],
@@ -93,7 +93,7 @@ def _rejected(log: Path) -> dict[str, dict[str, int]]:
 
 @pytest.fixture(scope="module")
 def direct_hover(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    from quadsim.flight import fly
+    from quadsim.sim.flight import fly
 
     path = tmp_path_factory.mktemp("direct") / "hover"
     scenario = load_scenario("hover", duration=3.0)
@@ -409,7 +409,7 @@ def test_nodes_recorder_and_player_stop_on_sigint_without_an_error_line(tmp_path
     assert run_cli("params", "hover", "--out", str(params)).returncode == 0
     bag = tmp_path / "played"  # under another vehicle's namespace: the player feeds nobody here
     sink_scenario = load_scenario("hover", duration=0.2)
-    from quadsim.flight import fly
+    from quadsim.sim.flight import fly
 
     with BagSink(bag, sink_scenario, namespace="/elsewhere") as sink:
         fly(sink_scenario, sink)
@@ -423,7 +423,7 @@ def test_nodes_recorder_and_player_stop_on_sigint_without_an_error_line(tmp_path
         "recorder": [
             sys.executable,
             "-m",
-            "quadsim.recorder",
+            "quadsim.graph.recorder",
             "--ros-args",
             "-p",
             f"bag:={tmp_path / 'rec'}",
@@ -431,7 +431,7 @@ def test_nodes_recorder_and_player_stop_on_sigint_without_an_error_line(tmp_path
         "player": [
             sys.executable,
             "-m",
-            "quadsim.player",
+            "quadsim.graph.player",
             "--ros-args",
             "-p",
             f"bag:={bag}",
@@ -481,7 +481,7 @@ def test_nodes_recorder_and_player_stop_on_sigint_without_an_error_line(tmp_path
 def test_params_rtf_writes_the_free_running_file_that_run_rtf_uses(tmp_path: Path) -> None:
     import yaml
 
-    from quadsim.launch import node_parameters
+    from quadsim.graph.launch import node_parameters
 
     out = tmp_path / "free.yaml"
     assert run_cli("params", "hover", "--rtf", "2", "--out", str(out)).returncode == 0

@@ -180,8 +180,8 @@ EXECUTABLES = {
     "quad_rotorpy": {"rotorpy_plant_node": "quad_rotorpy.rotorpy_plant_node:main"},
     "quadsim": {
         "quadsim": "quadsim.cli:main",
-        "recorder": "quadsim.recorder:main",
-        "player": "quadsim.player:main",
+        "recorder": "quadsim.graph.recorder:main",
+        "player": "quadsim.graph.player:main",
     },
 }
 
@@ -418,7 +418,7 @@ def _installed_nodes_start_and_stop(install: Path, site: str, monkeypatch: pytes
     import rclpy
     import rclpy.executors
 
-    from quadsim.launch import DomainLease
+    from quadsim.graph.launch import DomainLease
 
     paths = os.pathsep.join(str(install / pkg / site) for pkg in PKGS)
     with DomainLease() as lease:

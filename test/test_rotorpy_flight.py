@@ -22,10 +22,10 @@ import numpy as np
 import pytest
 from graph_helpers import run_cli
 
-from quadsim.analysis import load_flight
-from quadsim.bag import BagReader
-from quadsim.bagdiff import bag_difference, numeric_fields
-from quadsim.scenario import shipped_scenarios
+from quadsim.bags.diff import bag_difference, numeric_fields
+from quadsim.bags.reader import BagReader
+from quadsim.sim.scenario import shipped_scenarios
+from quadsim.study.analysis import load_flight
 
 # What RotorPy does not model the way our plant does, switched off (and the ground: see above).
 SAME_PHYSICS = [

@@ -18,10 +18,10 @@ from graph_helpers import payloads, run_cli
 
 from quad_common.adaptive import sliding_weights
 from quad_dynamics.core import Status
-from quadsim.flight import FlightResult, fly
-from quadsim.record import BagSink
-from quadsim.scenario import ScenarioError, load_scenario, shipped_scenarios
-from quadsim.summary import summarize
+from quadsim.sim.flight import FlightResult, fly
+from quadsim.sim.record import BagSink
+from quadsim.sim.scenario import ScenarioError, load_scenario, shipped_scenarios
+from quadsim.study.summary import summarize
 
 CONTROLLERS = ("adaptive", "adaptive_integral", "pd")
 DIVERGES = {"paper-sim"}
@@ -275,7 +275,7 @@ def test_paper_sim_feasible_adaptive_tracks_better_than_pd_on_every_axis():
 
 
 def _metrics(name: str, controller: str) -> dict:
-    from quadsim.sweep import run_metrics
+    from quadsim.study.sweep import run_metrics
 
     return run_metrics(_flight(name, controller))
 
@@ -348,7 +348,7 @@ def test_ground_idle_without_the_attitude_idle_is_refused_naming_the_key():
 def test_se3_flies_every_flyable_scenario_with_its_gains(name: str) -> None:
     """The SE(3) baseline with each file's se3 gains (the paper loop's poles per axis) flies the
     whole run with every attitude RMSE below 0.15 rad (0.012-0.10 measured)."""
-    from quadsim.sweep import run_metrics
+    from quadsim.study.sweep import run_metrics
 
     result = _flight(name, "se3")
     assert result.status is Status.COMPLETED

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 from graph_helpers import payloads, run_cli
 
-from quadsim.scenario import ScenarioError, load_scenario
+from quadsim.sim.scenario import ScenarioError, load_scenario
 
 TELEMETRY = (
     "/quad/ground_truth/rotor_speeds",

@@ -30,8 +30,8 @@ setup(
     entry_points={
         "console_scripts": [
             "quadsim = quadsim.cli:main",
-            "recorder = quadsim.recorder:main",
-            "player = quadsim.player:main",
+            "recorder = quadsim.graph.recorder:main",
+            "player = quadsim.graph.player:main",
         ],
     },
 )

@@ -16,7 +16,7 @@ axes (the paper's scalar form ``Gamma sign(S) S^T``), integrated with forward Eu
 loop rate and projected onto [theta_min, theta_max] (the paper's Proj). ``boundary_layer``
 eps > 0 replaces sign(S) by sat(S / eps); eps = 0 is the paper's sign.
 
-Not in the paper (off by default; the law ``adaptive_integral`` of quadsim.scenario turns them on,
+Not in the paper (off by default; the law ``adaptive_integral`` of quadsim.sim.scenario turns them on,
 docs/paper-departures.md gives the stability argument):
 
 - ``integral_gain`` gamma_I > 0 adds the integral term d_hat, ``d d_hat / dt = gamma_I S`` (per axis,

@@ -16,7 +16,7 @@ elements (a sequence of float64 aligns its elements only when it has some), fixe
   ``msgs.FILL[key](msgs.new_message(key), w)`` (``"clock"``: an ``int`` of ns -> rosgraph_msgs/Clock)
   with the constant fields as ``new_message`` sets them (frame ids, joint names, NavSatFix status
   and covariance type, the trajectory's single point) and zero padding. These are also the bytes
-  ``quadsim.schemas.cdr_fixer`` makes of ``serialize_message`` (which can return stray padding
+  ``quadsim.bags.schemas.cdr_fixer`` makes of ``serialize_message`` (which can return stray padding
   bytes and bytes past the payload's end). An encode is one ``Struct.pack``: the constant byte runs
   are passed as ``s`` items, the zero runs (covariances, padding) are ``x`` pad bytes.
 - :data:`DECODE` -- contract key -> function ``bytes -> wire`` for the topics nodes read: the tuple

@@ -1009,7 +1009,7 @@ def spin_nodes(
     one subscriber process at 1 kHz: 68-83 against 84-94 us per message). Raises KeyboardInterrupt
     once a stop was requested by signal (:func:`init`). Not for a loop that
     must look at something at a fixed pace while events never stop (the single-process graph,
-    which is never idle: quadsim.launch keeps ``spin_once`` there).
+    which is never idle: quadsim.graph.launch keeps ``spin_once`` there).
     """
     ctx = nodes[0].context
     future = Future()

@@ -13,7 +13,7 @@ __all__ = ["CONTRACT", "LOCKSTEP_READERS", "QOS_DEPTH", "Topic", "by_key", "reso
 QOS_DEPTH = 1000
 """History depth of every contract topic, offered and requested (keep last): one second of the
 fastest topic buffered for a slow reader. rclpy's profiles (quad_common.rosnode.CONTRACT_QOS,
-SUBSCRIPTION_QOS) and the one bags record (quadsim.record.CONTRACT_QOS_PROFILE) take it from here."""
+SUBSCRIPTION_QOS) and the one bags record (quadsim.sim.record.CONTRACT_QOS_PROFILE) take it from here."""
 
 
 class Topic(NamedTuple):

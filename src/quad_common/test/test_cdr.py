@@ -1,5 +1,5 @@
 """quad_common.cdr against rclpy's own CDR: the encoders write exactly the bytes of the filled
-message (serialize_message, cut and padding zeroed by quadsim.schemas.cdr_fixer as the bag writer
+message (serialize_message, cut and padding zeroed by quadsim.bags.schemas.cdr_fixer as the bag writer
 does), the decoders give exactly what deserialize_message + msgs.FROM_MSG give, on our messages
 (fast path) and on other publishers' (other frame ids, joint names, several points: general path),
 and malformed bytes raise CdrDecodeError naming the type and the fault."""
@@ -34,7 +34,7 @@ from quad_common.wire import (
     ThrustSetpoint,
     WrenchCmd,
 )
-from quadsim import schemas
+from quadsim.bags import schemas
 
 NS = 1_000_000_000
 FAST = settings(derandomize=True, max_examples=150, deadline=None)

@@ -32,7 +32,7 @@ from quad_dynamics.schedules import StepTerm, schedule_from_mapping
 from quad_dynamics.wind import wind_from_mapping
 from quad_position_ctrl.controller import PositionCtrlParams
 from quad_sensors.sensors import SensorSuiteParams
-from quadsim.scenario import Scenario, load_scenario, scenario_from_mapping
+from quadsim.sim.scenario import Scenario, load_scenario, scenario_from_mapping
 
 # --------------------------------------------------------------------------------------------
 # Test dataclasses (module level so that get_type_hints resolves their annotations)

@@ -294,9 +294,9 @@ def test_every_message_the_cores_publish_passes(name: str, duration: float | Non
     """hover, and paper-sim: the paper's study with the mixer limits off flies until it leaves the
     envelope (over-speed at 8.3 s) with rotor commands up to 9.6 x w_max, thrust setpoints of 3 x
     4 alpha w_max^2 and tilt setpoints of 1.55 rad -- inside the limits the nodes use."""
-    from quadsim.flight import fly
-    from quadsim.graph import graph_config
-    from quadsim.scenario import load_scenario
+    from quadsim.sim.config import graph_config
+    from quadsim.sim.flight import fly
+    from quadsim.sim.scenario import load_scenario
 
     scenario = load_scenario(name, duration=duration)
     g = graph_config(scenario)

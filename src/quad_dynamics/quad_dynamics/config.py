@@ -1,7 +1,7 @@
 """Everything the dynamics node is configured with, as one parameter set (its ROS parameters).
 
 The launcher and the direct loop build it from a scenario with
-:func:`quadsim.graph.node_configs`, so both run the plant from the same numbers.
+:func:`quadsim.sim.config.node_configs`, so both run the plant from the same numbers.
 """
 
 from __future__ import annotations

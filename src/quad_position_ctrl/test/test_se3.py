@@ -209,8 +209,8 @@ def test_reconfigure_takes_new_gains_and_refuses_a_new_rate() -> None:
 
 
 def test_hover_with_se3_reaches_and_holds_one_metre() -> None:
-    from quadsim.flight import fly
-    from quadsim.scenario import load_scenario
+    from quadsim.sim.flight import fly
+    from quadsim.sim.scenario import load_scenario
 
     res = fly(load_scenario("hover", controller="se3"))
     assert res.status.name == "COMPLETED"
@@ -226,8 +226,8 @@ def test_hover_with_se3_reaches_and_holds_one_metre() -> None:
 def test_paper_sim_feasible_with_se3_flies_and_sags_by_the_static_closed_form() -> None:
     """20 s with the four-fold mass error and no integral action: the altitude settles where
     m_nom (g - kx e) + L_z w_z + F_z,mean = m g, e = (m_nom g + L_z w_z + F_z,mean - m g) / (m_nom kx)."""
-    from quadsim.flight import fly
-    from quadsim.scenario import load_scenario
+    from quadsim.sim.flight import fly
+    from quadsim.sim.scenario import load_scenario
 
     sc = load_scenario("paper-sim-feasible", controller="se3")
     res = fly(sc)

@@ -3,7 +3,7 @@
 The vehicle is RotorPy's ``quad_params`` dictionary as a typed, validated value
 (:class:`RotorPyVehicle`; the keys keep RotorPy's names), the aerodynamics its ``aero`` flag with
 the coefficients it reads (:class:`RotorPyAero`), the wind one of RotorPy's wind profiles
-(:class:`RotorPyWind`). Nothing here knows this project's plant: ``quadsim.plants`` maps a
+(:class:`RotorPyWind`). Nothing here knows this project's plant: ``quadsim.graph.plants`` maps a
 scenario onto these values and names what does not map. Pure: no rclpy, no rotorpy import.
 """
 

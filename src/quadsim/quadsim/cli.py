@@ -32,7 +32,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from quadsim.scenario import ScenarioError, load_raw, load_scenario, shipped_scenarios
+from quadsim.sim.scenario import ScenarioError, load_raw, load_scenario, shipped_scenarios
 
 __all__ = ["main"]
 
@@ -130,7 +130,7 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument(
         "--spec",
         metavar="FILE",
-        help="sweep spec file (YAML: scenario, runs, vary, grid, set, ...; quadsim.sweep); the options "
+        help="sweep spec file (YAML: scenario, runs, vary, grid, set, ...; quadsim.study.sweep); the options "
         "given here override it (--set and --vary add to it)",
     )
     sw.add_argument(
@@ -279,8 +279,8 @@ def _load(args: argparse.Namespace):
 
 
 def _cmd_info(args: argparse.Namespace) -> int:
-    from quadsim.bag import BagError
-    from quadsim.info import bag_info, format_info
+    from quadsim.bags.format import BagError
+    from quadsim.bags.info import bag_info, format_info
 
     try:
         info = bag_info(args.bag)
@@ -300,8 +300,9 @@ def _cmd_play(args: argparse.Namespace) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from quadsim.bag import BagError, BagReader
-    from quadsim.player import PlayOptions, parse_remaps, play
+    from quadsim.bags.format import BagError
+    from quadsim.bags.reader import BagReader
+    from quadsim.graph.player import PlayOptions, parse_remaps, play
 
     try:
         options = PlayOptions(
@@ -362,8 +363,8 @@ def _cmd_play(args: argparse.Namespace) -> int:
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
-    from quadsim.bag import BagError
-    from quadsim.replay import ReplayError, format_result, replay_check
+    from quadsim.bags.format import BagError
+    from quadsim.graph.replay import ReplayError, format_result, replay_check
 
     if not (args.tolerance >= 0.0):
         print(f"quadsim: --tolerance: must be >= 0, got {args.tolerance}", file=sys.stderr)
@@ -378,7 +379,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 
 
 def _cmd_params(args: argparse.Namespace) -> int:
-    from quadsim.launch import node_parameters, write_params_file
+    from quadsim.graph.launch import node_parameters, write_params_file
 
     try:
         scenario = _load(args)
@@ -411,7 +412,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     try:
         scenario = _load(args)
         if args.mode != "direct":
-            from quadsim.launch import node_parameters
+            from quadsim.graph.launch import node_parameters
 
             node_parameters(scenario)  # every value must have a ROS form: fail before flying
     except ScenarioError as exc:
@@ -463,7 +464,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     import dataclasses
     import shutil
 
-    from quadsim.sweep import SweepError, cpu_workers, run_sweep, write_sweep
+    from quadsim.study.sweep import SweepError, cpu_workers, run_sweep
+    from quadsim.study.sweep_files import write_sweep
 
     try:
         plan = _sweep_plan(args)
@@ -502,11 +504,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _sweep_plan(args: argparse.Namespace):  # -> quadsim.sweep.SweepPlan
+def _sweep_plan(args: argparse.Namespace):  # -> quadsim.study.sweep.SweepPlan
     """The plan of ``quadsim sweep``: the spec file's, with the options given on top, or the options'."""
     import dataclasses
 
-    from quadsim.sweep import SweepError, SweepPlan, load_spec, parse_vary
+    from quadsim.study.sweep import SweepError, SweepPlan, load_spec, parse_vary
 
     varies = tuple(parse_vary(v) for v in args.vary)
     if args.spec is None:
@@ -562,7 +564,8 @@ def _format_sweep(summary_path: Path) -> str:
 
 
 def _cmd_rerun(args: argparse.Namespace) -> int:
-    from quadsim.sweep import SweepError, compare_row, load_sweep, run_metrics
+    from quadsim.study.sweep import SweepError, run_metrics
+    from quadsim.study.sweep_files import compare_row, load_sweep
 
     try:
         plan, samples, table = load_sweep(args.sweep)
@@ -600,13 +603,13 @@ def _cmd_rerun(args: argparse.Namespace) -> int:
 
 
 def _run_direct(args: argparse.Namespace, scenario, on_result=None, live=None) -> int:
-    from quadsim.flight import fly
-    from quadsim.summary import format_summary, summarize
+    from quadsim.sim.flight import fly
+    from quadsim.study.summary import format_summary, summarize
 
     sink = None
     if args.bag:
-        from quadsim.bag import BagError
-        from quadsim.record import BagSink
+        from quadsim.bags.format import BagError
+        from quadsim.sim.record import BagSink
 
         try:
             sink = BagSink(args.bag, scenario, overwrite=args.overwrite)
@@ -628,7 +631,7 @@ def _run_direct(args: argparse.Namespace, scenario, on_result=None, live=None) -
         def progress(k: int, log: object) -> None:
             print(f"\r t = {k * scenario.dt:7.2f} s", end="", file=sys.stderr, flush=True)
 
-    from quadsim.bag import BagWriteError
+    from quadsim.bags.format import BagWriteError
 
     try:
         try:
@@ -664,11 +667,11 @@ def _run_graph(args: argparse.Namespace, scenario, on_result=None, live=None) ->
     import tempfile
 
     from quad_dynamics.core import Status
-    from quadsim.bag import BagError
-    from quadsim.launch import LaunchError, run_graph
-    from quadsim.plants import plant_choice
-    from quadsim.record import open_bag
-    from quadsim.summary import format_summary, result_from_bag, summarize
+    from quadsim.bags.format import BagError
+    from quadsim.graph.launch import LaunchError, run_graph
+    from quadsim.graph.plants import plant_choice
+    from quadsim.sim.record import open_bag
+    from quadsim.study.summary import format_summary, result_from_bag, summarize
 
     plant = plant_choice(getattr(args, "plant", "quadsim"), scenario)
     if plant.mapping is not None:
@@ -807,7 +810,7 @@ def _dispatch(args: argparse.Namespace) -> int:
     if args.command == "rerun":
         return _cmd_rerun(args)
     if args.command == "analyze":
-        from quadsim.analysis import analyze
+        from quadsim.study.analyze import analyze
 
         if args.transient is not None and not args.transient >= 0.0:
             print(f"quadsim: --transient: must be >= 0 s, got {args.transient}", file=sys.stderr)

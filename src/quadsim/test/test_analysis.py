@@ -1,4 +1,4 @@
-"""quadsim.analysis / figures / report: metrics against closed forms on synthetic bags, and one
+"""quadsim.study.analysis / figures / report: metrics against closed forms on synthetic bags, and one
 real direct run analysed end to end."""
 
 from __future__ import annotations
@@ -30,18 +30,18 @@ from quad_common.wire import (
     ThrustSetpoint,
     WrenchCmd,
 )
-from quadsim.analysis import (
+from quadsim.bags.writer import BagWriter
+from quadsim.sim.record import CONTRACT_QOS_PROFILE, BagSink, open_bag
+from quadsim.sim.scenario import load_scenario
+from quadsim.study.analysis import (
     ATTITUDE_BAND_RAD,
     AnalysisError,
     Series,
-    analyze,
     load_flight,
     lost_messages,
     metrics,
 )
-from quadsim.bag import BagWriter
-from quadsim.record import CONTRACT_QOS_PROFILE, BagSink, open_bag
-from quadsim.scenario import load_scenario
+from quadsim.study.analyze import analyze
 
 DT = 0.01
 """Sample interval of the synthetic bags, s."""
@@ -502,8 +502,8 @@ def _check_report(path: Path, m: dict) -> _Parser:
 
 @pytest.fixture(scope="module")
 def hover_run(tmp_path_factory: pytest.TempPathFactory):
-    from quadsim.flight import fly
-    from quadsim.summary import summarize
+    from quadsim.sim.flight import fly
+    from quadsim.study.summary import summarize
 
     base = tmp_path_factory.mktemp("hover")
     sc = dataclasses.replace(load_scenario("hover"), duration=2.0)
@@ -613,7 +613,7 @@ def _overlay_bags(tmp_path: Path) -> tuple[list, list[str]]:
 def test_overlay_figures_draw_every_bag_on_shared_axes(tmp_path: Path) -> None:
     from matplotlib.colors import to_rgba
 
-    from quadsim import figures
+    from quadsim.study import figures
 
     flights, names = _overlay_bags(tmp_path)
     # x: the first bag's desired (red, solid), then each bag's actual in its own style.
@@ -668,7 +668,7 @@ def test_overlay_figures_draw_every_bag_on_shared_axes(tmp_path: Path) -> None:
 @pytest.fixture(scope="module")
 def feasible_runs(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     """paper-sim-feasible for 4 s with the adaptive and the PD controller, in the direct loop."""
-    from quadsim.flight import fly
+    from quadsim.sim.flight import fly
 
     base = tmp_path_factory.mktemp("feasible")
     bags = []
@@ -683,7 +683,7 @@ def feasible_runs(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]
 def test_pd_against_adaptive_report_embeds_the_overlays(
     feasible_runs, tmp_path: Path, capsys: pytest.CaptureFixture
 ) -> None:
-    from quadsim import figures
+    from quadsim.study import figures
 
     adaptive, pd = feasible_runs
     out = tmp_path / "cmp"
@@ -743,7 +743,7 @@ def _assert_same_flight(a, b) -> None:
 
 
 def test_fast_and_rclpy_decoding_give_identical_flights(hover_run, monkeypatch: pytest.MonkeyPatch) -> None:
-    import quadsim.analysis as analysis
+    import quadsim.study.analysis as analysis
 
     bag, _, _ = hover_run
     calls: dict[str, int] = {}
@@ -848,17 +848,17 @@ def check_progress(text: str, label: str, total: int) -> None:
 def test_progress_bar_only_when_stderr_is_a_terminal(
     hover_run, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
 ) -> None:
-    import quadsim.info
+    import quadsim.bags.info
 
     bag, _, _ = hover_run
-    from quadsim.bag import BagReader
+    from quadsim.bags.reader import BagReader
 
     with BagReader(bag) as r:
         total = r.message_count
-    assert total < quadsim.info.PROGRESS_MIN_MESSAGES  # too short for a bar by default ...
+    assert total < quadsim.bags.info.PROGRESS_MIN_MESSAGES  # too short for a bar by default ...
     load_flight(bag)
     assert capsys.readouterr().err == ""
-    monkeypatch.setattr(quadsim.info, "PROGRESS_MIN_MESSAGES", 1000)  # ... drawn when long enough
+    monkeypatch.setattr(quadsim.bags.info, "PROGRESS_MIN_MESSAGES", 1000)  # ... drawn when long enough
     load_flight(bag)
     assert capsys.readouterr().err == ""  # captured stderr is not a terminal: nothing
     monkeypatch.setenv("COLUMNS", "100")
@@ -873,8 +873,8 @@ def test_progress_bar_only_when_stderr_is_a_terminal(
 def test_a_bag_cut_at_60_percent_is_analysed_with_a_warning(
     feasible_runs, tmp_path: Path, capsys: pytest.CaptureFixture
 ) -> None:
+    from quadsim.bags.info import bag_info
     from quadsim.cli import main
-    from quadsim.info import bag_info
 
     full_bag = feasible_runs[0]
     cut = tmp_path / "cut"

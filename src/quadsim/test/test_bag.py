@@ -1,4 +1,4 @@
-"""Bags written by quadsim.bag, read back by independent readers (rosbags, mcap) and by BagReader.
+"""Bags written by quadsim.bags.writer, read back by independent readers (rosbags, mcap) and by BagReader.
 
 The contract types are filled with seeded random values; every field is compared after the round
 trip. Layout facts (metadata.yaml, the rosbag2 metadata record, schema text, channel metadata,
@@ -31,23 +31,22 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, Imu, JointState, NavSatFix
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from quadsim import schemas
-from quadsim.bag import (
+from quadsim.bags import schemas
+from quadsim.bags.format import (
     BEST_EFFORT_KEEP_LAST_5_VOLATILE,
     RELIABLE_KEEP_LAST_10_VOLATILE,
     BagClosedError,
     BagExistsError,
     BagPathError,
-    BagReader,
     BagWriteError,
-    BagWriter,
-    CdrError,
     MessageTypeError,
     QosProfile,
     TopicError,
-    UnknownMessageTypeError,
     qos_profiles_yaml,
 )
+from quadsim.bags.reader import BagReader
+from quadsim.bags.schemas import CdrError, UnknownMessageTypeError
+from quadsim.bags.writer import BagWriter
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 SEP = "=" * 80 + "\n"
@@ -858,7 +857,7 @@ def test_crash_loses_at_most_the_pending_chunk(tmp_path: Path) -> None:
 
 
 def test_not_a_bag(tmp_path: Path) -> None:
-    from quadsim.bag import BagFormatError
+    from quadsim.bags.format import BagFormatError
 
     (tmp_path / "x.mcap").write_bytes(b"not an mcap file at all")
     with pytest.raises(BagFormatError, match=r"x\.mcap"):

@@ -35,12 +35,14 @@ from mcap.writer import Writer
 
 from quad_common import cdr
 from quad_common.topics import CONTRACT, resolve
-from quadsim import cli, player, replay
-from quadsim.analysis import load_flight, metrics
-from quadsim.bag import BagError, BagReader
-from quadsim.flight import fly
-from quadsim.record import CONTRACT_QOS_PROFILE, open_bag
-from quadsim.scenario import load_scenario
+from quadsim import cli
+from quadsim.bags.format import BagError
+from quadsim.bags.reader import BagReader
+from quadsim.graph import player, replay
+from quadsim.sim.flight import fly
+from quadsim.sim.record import CONTRACT_QOS_PROFILE, open_bag
+from quadsim.sim.scenario import load_scenario
+from quadsim.study.analysis import load_flight, metrics
 
 settings.register_profile(
     "bag-fuzz",

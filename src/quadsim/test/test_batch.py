@@ -1,6 +1,6 @@
-"""quadsim.batch: the vectorised flight equals the single-vehicle direct loop, value for value.
+"""quadsim.sim.batch: the vectorised flight equals the single-vehicle direct loop, value for value.
 
-Every comparison is against :func:`quadsim.flight.fly` on the same scenario: the logged samples
+Every comparison is against :func:`quadsim.sim.flight.fly` on the same scenario: the logged samples
 (t, position, reference, euler, setpoint, thrust) to 1e-9 absolute (they are in fact bit for bit
 equal, which the shipped-scenario tests also assert), the counters, final estimates, status and
 end step exactly.
@@ -18,11 +18,11 @@ import pytest
 
 from quad_dynamics.core import EnvelopeParams, Status
 from quad_dynamics.plant import MotorParams
-from quadsim import batch
-from quadsim.batch import BatchError, fly_batch, structure, unsupported
-from quadsim.flight import FlightResult, fly
-from quadsim.scenario import load_raw, load_scenario, scenario_from_mapping
-from quadsim.summary import summarize
+from quadsim.sim import batch
+from quadsim.sim.batch import BatchError, fly_batch, structure, unsupported
+from quadsim.sim.flight import FlightResult, fly
+from quadsim.sim.scenario import load_raw, load_scenario, scenario_from_mapping
+from quadsim.study.summary import summarize
 
 FEASIBLE = "paper-sim-feasible"
 TOL = 1e-9

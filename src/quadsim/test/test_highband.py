@@ -1,4 +1,4 @@
-"""quadsim.highband: the rotor speeds' power above 20 Hz, against its closed form (Parseval)."""
+"""quadsim.sim.highband: the rotor speeds' power above 20 Hz, against its closed form (Parseval)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from quadsim.highband import BLOCK, HighBand, HighBandBatch, highpass, window_power
+from quadsim.sim.highband import BLOCK, HighBand, HighBandBatch, highpass, window_power
 
 DT = 1e-3
 

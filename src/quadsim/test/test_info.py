@@ -8,12 +8,13 @@ import sys
 from pathlib import Path
 
 from quad_common import msgs
-from quadsim.bag import BagReader, BagWriter
+from quadsim.bags.info import bag_info
+from quadsim.bags.reader import BagReader
+from quadsim.bags.writer import BagWriter
 from quadsim.cli import main
-from quadsim.flight import fly
-from quadsim.info import bag_info
-from quadsim.record import BagSink
-from quadsim.scenario import load_scenario
+from quadsim.sim.flight import fly
+from quadsim.sim.record import BagSink
+from quadsim.sim.scenario import load_scenario
 
 
 def _clock_bag(path: Path, stamps: list[int]) -> None:
@@ -71,11 +72,11 @@ class _Terminal(io.StringIO):
 
 
 def test_progress_bar_on_a_terminal_only(tmp_path: Path, monkeypatch, capsys) -> None:
-    import quadsim.info
+    import quadsim.bags.info
 
     n = 5000
     _clock_bag(tmp_path / "b", [k * 1_000_000 for k in range(n)])
-    monkeypatch.setattr(quadsim.info, "PROGRESS_MIN_MESSAGES", 1000)
+    monkeypatch.setattr(quadsim.bags.info, "PROGRESS_MIN_MESSAGES", 1000)
     assert bag_info(tmp_path / "b").messages == n
     assert capsys.readouterr().err == ""  # not a terminal: nothing
     term = _Terminal()
@@ -85,7 +86,7 @@ def test_progress_bar_on_a_terminal_only(tmp_path: Path, monkeypatch, capsys) ->
     text = term.getvalue()
     assert text.startswith("\r") and text.endswith("\n") and text.count("\n") == 1
     lines = text[1:-1].split("\r")
-    every = n // quadsim.info.PROGRESS_STEPS  # 25 messages
+    every = n // quadsim.bags.info.PROGRESS_STEPS  # 25 messages
     assert len(lines) == n // every + 1  # every 25 messages, then the final line
     pattern = re.compile(r"loading b \[([#.]+)\]\s+(\d+)%\s+(\d+)/5000 messages\s+[\d.]+ s")
     done = []
@@ -97,7 +98,7 @@ def test_progress_bar_on_a_terminal_only(tmp_path: Path, monkeypatch, capsys) ->
         done.append(k)
     assert done == [*range(every, n + 1, every), n]
     # Fewer messages than the threshold: no bar even on a terminal.
-    monkeypatch.setattr(quadsim.info, "PROGRESS_MIN_MESSAGES", n + 1)
+    monkeypatch.setattr(quadsim.bags.info, "PROGRESS_MIN_MESSAGES", n + 1)
     term.truncate(0)
     term.seek(0)
     bag_info(tmp_path / "b")

@@ -8,11 +8,12 @@ from rclpy.serialization import serialize_message
 from quad_common import cdr, msgs
 from quad_common.vehicle import VehicleParams
 from quad_common.wire import AttitudeSetpoint, Odom, RotorSpeeds
-from quadsim.bag import BagReader, BagWriter
+from quadsim.bags.reader import BagReader
+from quadsim.bags.writer import BagWriter
 from quadsim.live.feed import ATTITUDE_TOPIC, MAX_SCENE_HZ, LiveFeed, LiveSink, TappedWriter
 from quadsim.live.scene import SCENE_PERIOD_NS, Scene, VehicleShape
 from quadsim.live.server import contract_fixers
-from quadsim.record import CONTRACT_QOS_PROFILE
+from quadsim.sim.record import CONTRACT_QOS_PROFILE
 
 ODOM, ROTORS, SETPOINT = (
     "/quad/ground_truth/odom",

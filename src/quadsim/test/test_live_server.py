@@ -11,6 +11,7 @@ from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from quad_common.frames import quat_rotate
 from quad_common.topics import CONTRACT
 from quad_common.vehicle import VehicleParams
+from quadsim.bags.schemas import message_definition
 from quadsim.live.scene import Scene, Transform, VehicleShape
 from quadsim.live.server import (
     LiveError,
@@ -21,7 +22,6 @@ from quadsim.live.server import (
     parse_address,
     scene_update,
 )
-from quadsim.schemas import message_definition
 
 
 @pytest.mark.parametrize(

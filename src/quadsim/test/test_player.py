@@ -15,12 +15,12 @@ from rclpy.context import Context
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from quad_common import msgs
-from quadsim.bag import BagReader
-from quadsim.flight import fly
-from quadsim.launch import DomainLease
-from quadsim.player import PlayOptions, parse_remaps
-from quadsim.record import BagSink
-from quadsim.scenario import load_scenario
+from quadsim.bags.reader import BagReader
+from quadsim.graph.launch import DomainLease
+from quadsim.graph.player import PlayOptions, parse_remaps
+from quadsim.sim.flight import fly
+from quadsim.sim.record import BagSink
+from quadsim.sim.scenario import load_scenario
 
 
 @pytest.fixture(scope="module")

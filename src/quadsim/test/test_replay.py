@@ -6,12 +6,12 @@ from pathlib import Path
 
 import pytest
 
-from quadsim.bag import BagWriter
+from quadsim.bags.writer import BagWriter
 from quadsim.cli import main
-from quadsim.flight import fly
-from quadsim.record import BagSink
-from quadsim.replay import ReplayError, replay_check
-from quadsim.scenario import load_scenario
+from quadsim.graph.replay import ReplayError, replay_check
+from quadsim.sim.flight import fly
+from quadsim.sim.record import BagSink
+from quadsim.sim.scenario import load_scenario
 
 
 @pytest.fixture(scope="module")

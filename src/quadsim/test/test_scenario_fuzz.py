@@ -17,7 +17,13 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from quad_common.params import to_mapping
-from quadsim.scenario import Scenario, ScenarioError, load_scenario, scenario_from_mapping, shipped_scenarios
+from quadsim.sim.scenario import (
+    Scenario,
+    ScenarioError,
+    load_scenario,
+    scenario_from_mapping,
+    shipped_scenarios,
+)
 
 SETTINGS = settings(
     derandomize=True, max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow]

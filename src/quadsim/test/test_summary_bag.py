@@ -6,10 +6,10 @@ from pathlib import Path
 
 import pytest
 
-from quadsim.flight import fly
-from quadsim.record import BagSink
-from quadsim.scenario import load_scenario
-from quadsim.summary import result_from_bag, summarize
+from quadsim.sim.flight import fly
+from quadsim.sim.record import BagSink
+from quadsim.sim.scenario import load_scenario
+from quadsim.study.summary import result_from_bag, summarize
 
 
 @pytest.mark.parametrize(("name", "duration"), [("paper-sim", 9.0), ("hover", 2.0)])

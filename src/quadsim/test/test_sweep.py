@@ -1,4 +1,4 @@
-"""quadsim.sweep: sampling, validation, execution engines, statistics, files and re-flying a run."""
+"""quadsim.study.sweep: sampling, validation, execution engines, statistics, files and re-flying a run."""
 
 from __future__ import annotations
 
@@ -12,22 +12,20 @@ import sys
 import numpy as np
 import pytest
 
-from quadsim.flight import fly
-from quadsim.scenario import ScenarioError, load_scenario
-from quadsim.sweep import (
+from quadsim.sim.flight import fly
+from quadsim.sim.scenario import ScenarioError, load_scenario
+from quadsim.study.sweep import (
     METRIC_KEYS,
     SweepError,
     SweepPlan,
-    compare_row,
     failure_rate,
-    load_sweep,
     parse_vary,
     plan_tasks,
     run_metrics,
     run_sweep,
     statistics,
-    write_sweep,
 )
+from quadsim.study.sweep_files import compare_row, load_sweep, write_sweep
 
 FEASIBLE = "paper-sim-feasible"
 VARIES = (
@@ -316,7 +314,7 @@ def test_a_run_of_the_sweep_flown_again_through_the_node_graph_gives_its_row(tmp
 
 
 def test_a_grid_flies_the_product_of_its_axes_with_common_seeds(tmp_path) -> None:
-    from quadsim.sweep import GridAxis, load_spec
+    from quadsim.study.sweep import GridAxis, load_spec
 
     spec = tmp_path / "study.yaml"
     spec.write_text(

@@ -9,6 +9,9 @@
 
 :func:`open_live` is what the commands call (``quadsim run --foxglove``, ``quadsim play --foxglove``,
 ``quadsim view``).
+
+May import: ``quadsim.sim``, ``quadsim.bags``, rclpy (``view``), foxglove-sdk; not the graph or the
+study: the commands hand it what it shows (``test/test_layers.py``).
 """
 
 from __future__ import annotations
@@ -58,14 +61,14 @@ _GT_ODOM = "/ground_truth/odom"
 
 
 def bag_live(reader: Any, topics: Iterable[str] | None = None) -> tuple[Scene, list[ChannelSpec], str, str]:
-    """What ``quadsim play --foxglove`` serves of an open :class:`quadsim.bag.BagReader`: the
+    """What ``quadsim play --foxglove`` serves of an open :class:`quadsim.bags.reader.BagReader`: the
     scene (the vehicle and planned path of the scenario the bag holds, if it holds one this
     version loads), a channel per topic (``topics``: only those) with the bag's own schema text,
     the vehicle namespace (of its ``.../ground_truth/odom``; ``/quad`` if none) and a note
     (empty, or why the scenario was not used)."""
     import yaml
 
-    from quadsim.scenario import scenario_from_mapping
+    from quadsim.sim.scenario import scenario_from_mapping
 
     scenario, note = None, ""
     text = reader.custom_data.get("quadsim.scenario")

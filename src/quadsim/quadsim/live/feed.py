@@ -152,7 +152,7 @@ class LiveFeed:
         if fix is not None:
             try:
                 data = fix(data)
-            except ValueError:  # quadsim.schemas.CdrError: not the topic's type
+            except ValueError:  # quadsim.bags.schemas.CdrError: not the topic's type
                 self.rejected[topic] = self.rejected.get(topic, 0) + 1
                 return
         self.outlet.raw(topic, stamp_ns, data)
@@ -247,7 +247,7 @@ class TappedWriter:
 
 
 class LiveSink:
-    """A :class:`quadsim.flight.Sink` for the direct loop without a bag: each published value
+    """A :class:`quadsim.sim.flight.Sink` for the direct loop without a bag: each published value
     encoded as its node would publish it (:data:`quad_common.cdr.ENCODE`) and handed to ``tap``
     under its topic name in ``namespace``."""
 

@@ -3,7 +3,7 @@
 Channels:
 
 - every contract topic (or every topic of a played bag): its ROS 2 type as the schema name, the
-  ``ros2msg`` definition text the bag holds (:func:`quadsim.schemas.message_definition`) and
+  ``ros2msg`` definition text the bag holds (:func:`quadsim.bags.schemas.message_definition`) and
   ``cdr`` payloads, so Foxglove's Plot and Raw Messages panels read them as they read the bag;
 - ``/foxglove/scene`` (``foxglove.SceneUpdate``), ``/foxglove/transforms``
   (``foxglove.FrameTransforms``, world -> base_link), the SDK's own protobuf schemas;
@@ -85,7 +85,7 @@ def parse_address(text: str) -> tuple[str, int]:
 
 def contract_channels(namespace: str = "/quad") -> list[ChannelSpec]:
     """The channels of every contract topic under ``namespace``, with the bag's schema text."""
-    from quadsim.schemas import message_definition
+    from quadsim.bags.schemas import message_definition
 
     out = []
     for topic in CONTRACT:
@@ -99,7 +99,7 @@ def contract_channels(namespace: str = "/quad") -> list[ChannelSpec]:
 def contract_fixers(namespace: str = "/quad") -> dict[str, Any]:
     """Topic -> the bag writer's CDR fixer (payload cut at its end, padding zeroed), for the
     contract topics under ``namespace``: what goes out is what the bag holds."""
-    from quadsim.schemas import cdr_fixer
+    from quadsim.bags.schemas import cdr_fixer
 
     out = {}
     for topic in CONTRACT:
@@ -149,7 +149,7 @@ class LiveServer:
         from foxglove.channels import FrameTransformsChannel, SceneUpdateChannel
         from foxglove.websocket import Capability
 
-        from quadsim.schemas import message_definition
+        from quadsim.bags.schemas import message_definition
 
         self.subscribed: frozenset[str] = frozenset()
         self.first_subscriber = threading.Event()

@@ -52,7 +52,7 @@ def run_view(args: argparse.Namespace) -> int:
     from quad_common import msgs
     from quad_common.rosnode import make_executor, spin_nodes
     from quadsim.live import LiveError, open_live, scene_for
-    from quadsim.scenario import ScenarioError, load_scenario
+    from quadsim.sim.scenario import ScenarioError, load_scenario
 
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         print(f"quadsim: --domain-id: must lie in 0..232, got {args.domain_id}", file=sys.stderr)

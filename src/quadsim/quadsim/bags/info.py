@@ -32,7 +32,7 @@ from typing import TextIO
 import yaml
 
 from quad_common.cdr import CdrDecodeError, leading_stamp_ns
-from quadsim.bag import BagReader
+from quadsim.bags.reader import BagReader
 
 __all__ = ["BagInfo", "LoadProgress", "TopicInfo", "bag_info", "format_info"]
 
@@ -174,7 +174,7 @@ class BagInfo:
     failsafe_modes: tuple[tuple[float, str, str], ...] = ()
     """Failsafe mode changes stored by quadsim (t s, loop, mode)."""
     damage: tuple[str, ...] = ()
-    """One line per damaged part (:class:`quadsim.bag.Damage`)."""
+    """One line per damaged part (:class:`quadsim.bags.reader.Damage`)."""
     lost: int | None = None
     """Messages the summary counts that could not be read (None: not known, no summary)."""
 
@@ -200,7 +200,7 @@ def bag_info(path: str | Path) -> BagInfo:
     """Read ``path`` (a bag directory or an .mcap file) and describe it.
 
     Raises:
-        quadsim.bag.BagError: the path is missing or not a bag.
+        quadsim.bags.format.BagError: the path is missing or not a bag.
     """
     with BagReader(path) as reader:
         types: dict[str, str] = {t.name: t.type for t in reader.topics()}

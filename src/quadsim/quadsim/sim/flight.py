@@ -31,9 +31,9 @@ from quad_common.wire import Accel, RotorSpeeds
 from quad_dynamics.core import DynamicsCore, Status
 from quad_reference.trajectories import make_reference, to_wire
 from quad_sensors.sensors import SensorSuite
-from quadsim.graph import graph_config
-from quadsim.highband import BLOCK, HighBand
-from quadsim.scenario import Scenario
+from quadsim.sim.config import graph_config
+from quadsim.sim.highband import BLOCK, HighBand
+from quadsim.sim.scenario import Scenario
 
 __all__ = ["FlightLog", "FlightResult", "Sink", "Stages", "fly"]
 
@@ -96,7 +96,7 @@ class FlightLog:
     """At each position-loop update: inner-loop updates so far (before this step's)."""
     rotor_hf: list[float] = field(default_factory=list)
     """At each position-loop update: the running high-band energy of the true rotor speeds through
-    this step's sample, (rad/s)^2 (quadsim.highband)."""
+    this step's sample, (rad/s)^2 (quadsim.sim.highband)."""
 
 
 @dataclass

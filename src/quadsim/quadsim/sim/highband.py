@@ -1,6 +1,6 @@
 """The rotor speeds' power above 20 Hz: a measure of chattering, accumulated while a run flies.
 
-Definition (the metric ``rotor_hf_power`` of :func:`quadsim.sweep.run_metrics`): the true rotor
+Definition (the metric ``rotor_hf_power`` of :func:`quadsim.study.sweep.run_metrics`): the true rotor
 speeds w_r (the ground truth ``ground_truth/rotor_speeds`` publishes, one sample per simulation
 step, rad/s) go through a 4th-order Butterworth high-pass filter with its corner at 20 Hz
 (``scipy.signal.butter(4, 20, 'highpass', fs=1/dt)``, started at rest), and the power is the mean
@@ -12,7 +12,7 @@ The filter runs on blocks of samples (``scipy.signal.sosfilt`` with its state ca
 blocks, which gives the same floats as one call over the whole run), and the energy
 ``sum_r y_r^2`` is summed sample after sample into a running total: :class:`HighBand` records that
 total at marked samples (the position-loop updates), so that any window between two marks has
-``power = (E_b - E_a) / (4 (k_b - k_a))``. The batched loop (quadsim.batch) runs the same
+``power = (E_b - E_a) / (4 (k_b - k_a))``. The batched loop (quadsim.sim.batch) runs the same
 operations on arrays of vehicles, float for float.
 """
 

@@ -4,7 +4,7 @@ bags): figures embedded as base64 PNG ``data:`` URIs, CSS inline, no external UR
 Sections: the scenario (name, controller, mode, bag, namespace; the stored YAML in a
 ``<details>``), warnings (a truncated bag, an early end), the metrics tables and the figures.
 The comparison page: the warnings of every bag, the comparison table and next to it the bags
-overlaid on shared axes (:func:`quadsim.figures.overlay_figures`), the tracking errors per axis,
+overlaid on shared axes (:func:`quadsim.study.figures.overlay_figures`), the tracking errors per axis,
 then each bag's overview.
 """
 
@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from quadsim.analysis import Flight
+    from quadsim.study.analysis import Flight
 
 __all__ = ["comparison_report", "flight_report", "png_data_uri"]
 
@@ -95,7 +95,7 @@ def _page(title: str, body: str) -> str:
 
 
 def _axes_table(m: dict[str, Any]) -> str:
-    from quadsim.analysis import ATTITUDE_AXES, POSITION_AXES
+    from quadsim.study.analysis import ATTITUDE_AXES, POSITION_AXES
 
     axes = m.get("axes") or {}
     names = POSITION_AXES + ATTITUDE_AXES
@@ -256,10 +256,10 @@ def comparison_report(
     overlays: dict[str, Path] | None = None,
 ) -> str:
     """The page comparing several bags: the warnings, the table, next to it the bags overlaid on
-    shared axes (``overlays``: name -> PNG path, from :func:`quadsim.figures.overlay_figures`),
+    shared axes (``overlays``: name -> PNG path, from :func:`quadsim.study.figures.overlay_figures`),
     the overlaid errors per axis and each bag's overview, with a relative link to each bag's own
     report."""
-    from quadsim.analysis import comparison_rows
+    from quadsim.study.analysis import comparison_rows
 
     parts = ["<h1>quadsim analysis: comparison</h1>\n"]
     for name, m in zip(names, ms, strict=True):

@@ -4,7 +4,7 @@ It subscribes each topic *raw* (the CDR bytes as they arrive: nothing is deseria
 graph's subscription QoS (reliable, volatile, keep last 1000, with the standard
 ``qos_overrides.<topic>.subscription.<policy>`` parameters; the nodes wait for the recorder's
 subscriptions before their first message, ``wait_for_recorder``) and writes through the same
-:class:`quadsim.bag.BagWriter` as the direct loop.
+:class:`quadsim.bags.writer.BagWriter` as the direct loop.
 
 - **Log time** = the message's own stamp (header stamp; ``/clock``'s time), simulation time: a
   bag replays with the run's timing, and two runs give the same bag content.
@@ -53,8 +53,9 @@ from quad_common.rosnode import (
     sole_producer,
 )
 from quad_common.topics import CONTRACT, resolve
-from quadsim.bag import BagWriteError, BagWriter
-from quadsim.record import CONTRACT_QOS_PROFILE
+from quadsim.bags.format import BagWriteError
+from quadsim.bags.writer import BagWriter
+from quadsim.sim.record import CONTRACT_QOS_PROFILE
 
 __all__ = ["Recorder", "TopicStats"]
 
@@ -204,8 +205,10 @@ class Recorder(Node):
                 return
             if sequence is not None:
                 arrival = sequence.classify(stamp, data)
-                if arrival is Arrival.AHEAD and sequence.on_grid(stamp) and (
-                    (skips and stamp <= self.clock_ns + free_ahead) or sole()
+                if (
+                    arrival is Arrival.AHEAD
+                    and sequence.on_grid(stamp)
+                    and ((skips and stamp <= self.clock_ns + free_ahead) or sole())
                 ):
                     arrival = Arrival.NEXT  # the producer skipped steps (a gap, counted)
                 first = arrival is Arrival.NEXT and not sequence.started

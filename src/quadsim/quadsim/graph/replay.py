@@ -27,8 +27,8 @@ import yaml
 
 from quad_common import msgs
 from quad_common.topics import by_key
-from quadsim.bag import BagReader
-from quadsim.scenario import Scenario, ScenarioError, apply_overrides, scenario_from_mapping
+from quadsim.bags.reader import BagReader
+from quadsim.sim.scenario import Scenario, ScenarioError, apply_overrides, scenario_from_mapping
 
 __all__ = ["ReplayResult", "replay_check"]
 
@@ -99,7 +99,7 @@ def replay_check(
     """Replay ``bag``'s controller inputs into fresh controller nodes; see the module docstring.
 
     Raises:
-        quadsim.bag.BagError: the bag is missing or unreadable.
+        quadsim.bags.format.BagError: the bag is missing or unreadable.
         ReplayError: no scenario in the bag, an unknown node name, a needed topic missing, or a
             fresh node that stops answering.
         ScenarioError: an override is invalid.
@@ -171,7 +171,7 @@ def _replay_one(
     from rclpy.signals import SignalHandlerOptions
 
     from quad_common.rosnode import CONTRACT_QOS, SUBSCRIPTION_QOS, make_executor
-    from quadsim.launch import DomainLease, node_parameters, write_params_file
+    from quadsim.graph.launch import DomainLease, node_parameters, write_params_file
 
     params = node_parameters(scenario)
     params[_NODE_NAME[which]]["wait_for_recorder"] = False  # the driver is its only reader

@@ -1,9 +1,10 @@
-"""``quadsim analyze``: tracking metrics, the paper's figures and an HTML report from recorded bags.
+"""Tracking metrics from recorded bags: a bag read into arrays (:class:`Flight`), reduced to metrics.
 
 A bag of either mode (direct loop or node graph; both write the same rosbag2 MCAP layout) is read
 once by :func:`load_flight` into numpy arrays (:class:`Flight`); :func:`metrics` reduces a flight
-to a JSON-ready dict; :func:`analyze` does both for several bags and writes, per bag,
-``metrics.json``, the figures (:mod:`quadsim.figures`) and ``report.html`` (:mod:`quadsim.report`).
+to a JSON-ready dict; :func:`quadsim.study.analyze.analyze` does both for several bags and writes, per bag,
+``metrics.json``, the figures (:mod:`quadsim.study.figures`) and ``report.html``
+(:mod:`quadsim.study.report`).
 
 Conventions of the metrics (also written into every metrics dict, key ``rules``):
 
@@ -31,11 +32,9 @@ are ``None`` and listed under ``not_available`` with the reason; nothing is inve
 
 from __future__ import annotations
 
-import json
 import math
 import os
-import sys
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -46,10 +45,10 @@ import yaml
 from quad_common.cdr import DECODE, CdrDecodeError, leading_stamp_ns
 from quad_common.frames import euler_from_quat
 from quad_common.topics import CONTRACT, by_key
-from quadsim.bag import BagError, BagFormatError, BagReader, TopicInfo
-from quadsim.info import LoadProgress
-from quadsim.scenario import Scenario, ScenarioError, scenario_from_mapping
-from quadsim.schemas import CdrError, UnknownMessageTypeError
+from quadsim.bags.format import BagFormatError
+from quadsim.bags.info import LoadProgress
+from quadsim.bags.reader import BagReader, TopicInfo
+from quadsim.sim.scenario import Scenario, ScenarioError, scenario_from_mapping
 
 __all__ = [
     "ATTITUDE_AXES",
@@ -59,10 +58,8 @@ __all__ = [
     "AnalysisError",
     "Flight",
     "Series",
-    "analyze",
     "comparison_rows",
     "decode",
-    "default_out",
     "default_transient",
     "format_comparison",
     "format_metrics",
@@ -175,7 +172,7 @@ class Flight:
     notes: tuple[str, ...] = ()
     """What the reader noticed (an unreadable scenario, several vehicles in one bag...)."""
     damage: tuple[str, ...] = ()
-    """One line per damaged part of the bag that could not be used (:class:`quadsim.bag.Damage`)."""
+    """One line per damaged part of the bag that could not be used (:class:`quadsim.bags.reader.Damage`)."""
     lost: int | None = None
     """Messages the bag's summary counts that could not be read (None: not known)."""
 
@@ -374,11 +371,11 @@ def load_flight(bag: str | os.PathLike[str], *, namespace: str | None = None, fa
     one this version cannot load (noted), gives ``scenario=None``. ``fast``: see :func:`decode`
     (``False``: every message through rclpy, the reference the fast path is tested against).
     While reading, a progress bar is drawn on stderr when it is a terminal
-    (:class:`quadsim.info.LoadProgress`).
+    (:class:`quadsim.bags.info.LoadProgress`).
 
     Raises:
-        BagError: missing or unreadable bag (:class:`quadsim.bag.BagPathError`,
-            :class:`quadsim.bag.BagFormatError`).
+        BagError: missing or unreadable bag (:class:`quadsim.bags.format.BagPathError`,
+            :class:`quadsim.bags.format.BagFormatError`).
         UnknownMessageTypeError, CdrError: a contract topic's message cannot be decoded.
     """
     path = Path(os.fspath(bag))
@@ -777,7 +774,7 @@ def metrics(flight: Flight, *, transient: float | None = None) -> dict[str, Any]
     tilt: dict[str, Any] | None = None
     g = None
     if sc is not None:
-        from quadsim.graph import graph_config
+        from quadsim.sim.config import graph_config
 
         g = graph_config(sc)
     if g is None:
@@ -1019,124 +1016,3 @@ def format_comparison(names: Sequence[str], ms: Sequence[dict[str, Any]]) -> str
                 cells.append(f"{v:>{width}.4f}")
         lines.append(f"{label:32}" + " ".join(cells))
     return "\n".join(lines)
-
-
-# --------------------------------------------------------------------------------------------
-# The command
-# --------------------------------------------------------------------------------------------
-
-
-def _bag_name(bag: Path) -> str:
-    return bag.stem if bag.suffix == ".mcap" else bag.name
-
-
-def default_out(bag: Path) -> Path:
-    """``<bag>/../<bagname>-analysis``."""
-    bag = Path(os.path.abspath(bag))
-    return bag.parent / f"{_bag_name(bag)}-analysis"
-
-
-def _error_line(bag: Path, exc: Exception) -> str:
-    if isinstance(exc, OSError) and exc.strerror:
-        return f"{exc.filename or bag}: {exc.strerror}"
-    text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-    return text if str(bag) in text else f"{bag}: {text}"
-
-
-def _unique_names(bags: Iterable[Path]) -> list[str]:
-    out: list[str] = []
-    for bag in bags:
-        base = _bag_name(Path(os.path.abspath(bag)))
-        name, n = base, 2
-        while name in out:
-            name, n = f"{base}-{n}", n + 1
-        out.append(name)
-    return out
-
-
-def _write_json(path: Path, data: Any) -> None:
-    path.write_text(json.dumps(data, indent=2, allow_nan=False) + "\n", encoding="utf-8")
-
-
-def analyze(
-    bags: Sequence[Path | str], out: Path | str | None, as_json: bool, transient: float | None = None
-) -> int:
-    """``quadsim analyze BAG [BAG ...] [--out DIR] [--json]``.
-
-    One bag: ``metrics.json``, the figures (PNG) and ``report.html`` in ``out`` (default
-    ``<bag>/../<bagname>-analysis``). Several bags: the same in ``out/<bagname>/`` for each, plus
-    in ``out`` (default ``<first bag>/../comparison-analysis``): the bags overlaid on shared axes
-    (``overlay_*.png``, :func:`quadsim.figures.overlay_figures`), ``comparison.png`` (errors per
-    axis), ``comparison.json`` (``bags``, ``figures``: name -> PNG path, ``metrics``) and
-    ``report.html`` with the comparison table and those figures. Prints the metrics table per bag
-    (and the comparison) to stdout, or with ``as_json`` only JSON: the metrics dict (one bag) or a
-    list of them (several), each with ``outputs`` (the files written).
-
-    Every bag is read before anything is written. Returns 0, or 2 after one line on stderr
-    naming the path when a bag is missing or unreadable, or ``transient`` is invalid.
-    """
-    from quadsim import figures, report
-
-    paths = [Path(b) for b in bags]
-    if not paths:
-        print("quadsim analyze: error: no bag given", file=sys.stderr)
-        return 2
-    flights: list[Flight] = []
-    for bag in paths:
-        try:
-            flights.append(load_flight(bag))
-        except (BagError, CdrError, UnknownMessageTypeError, OSError) as exc:
-            print(f"quadsim analyze: error: {_error_line(bag, exc)}", file=sys.stderr)
-            return 2
-    try:
-        ms = [metrics(f, transient=transient) for f in flights]
-    except AnalysisError as exc:
-        print(f"quadsim analyze: error: {exc}", file=sys.stderr)
-        return 2
-    names = _unique_names(paths)
-    if len(paths) == 1:
-        dirs = [Path(out) if out is not None else default_out(paths[0])]
-        root = None
-    else:
-        root = (
-            Path(out) if out is not None else Path(os.path.abspath(paths[0])).parent / "comparison-analysis"
-        )
-        dirs = [root / n for n in names]
-    try:
-        for flight, m, d in zip(flights, ms, dirs, strict=True):
-            d.mkdir(parents=True, exist_ok=True)
-            figs = figures.flight_figures(flight, m, d)
-            m["outputs"] = {
-                "dir": str(d),
-                "metrics": str(d / "metrics.json"),
-                "report": str(d / "report.html"),
-                "figures": {k: str(v) for k, v in figs.items()},
-            }
-            _write_json(d / "metrics.json", m)
-            (d / "report.html").write_text(report.flight_report(flight, m, figs), encoding="utf-8")
-        if root is not None:
-            root.mkdir(parents=True, exist_ok=True)
-            comp_png = figures.comparison_figure(flights, names, root / "comparison.png")
-            overlays = figures.overlay_figures(flights, names, root)
-            comp_figs = {k: str(v) for k, v in overlays.items()}
-            if comp_png is not None:
-                comp_figs["comparison"] = str(comp_png)
-            _write_json(root / "comparison.json", {"bags": names, "figures": comp_figs, "metrics": ms})
-            links = [os.path.relpath(d / "report.html", root) for d in dirs]
-            overview = [Path(m["outputs"]["figures"].get("overview", "")) for m in ms]
-            html = report.comparison_report(names, ms, links, overview, comp_png, overlays)
-            (root / "report.html").write_text(html, encoding="utf-8")
-    except OSError as exc:
-        print(f"quadsim analyze: error: {_error_line(Path(exc.filename or '?'), exc)}", file=sys.stderr)
-        return 2
-    if as_json:
-        print(json.dumps(ms[0] if len(ms) == 1 else ms, indent=2, allow_nan=False))
-        return 0
-    for m in ms:
-        print(format_metrics(m))
-        print(f"report {m['outputs']['report']}")
-        print()
-    if root is not None:
-        print(format_comparison(names, ms))
-        print(f"comparison report {root / 'report.html'}")
-    return 0

@@ -25,9 +25,9 @@ the same at every grid point; without a grid, ``base seed + i``). Every sampled 
 built and validated before anything flies; a sample outside a key's range is an error naming
 the run, the key and the distribution (truncate the distribution instead).
 
-Runs whose scenarios share a :func:`quadsim.batch.structure` fly together in
-:func:`quadsim.batch.fly_batch` (equal to :func:`quadsim.flight.fly` to 1e-9); a scenario the
-batched path does not cover (:func:`quadsim.batch.unsupported`) flies alone on ``fly``. Work is
+Runs whose scenarios share a :func:`quadsim.sim.batch.structure` fly together in
+:func:`quadsim.sim.batch.fly_batch` (equal to :func:`quadsim.sim.flight.fly` to 1e-9); a scenario the
+batched path does not cover (:func:`quadsim.sim.batch.unsupported`) flies alone on ``fly``. Work is
 cut into tasks of at most ``max_batch`` runs and spread over local worker processes, or over a
 Dask distributed cluster when a scheduler address is given (optional dependency
 ``distributed``): the same tasks, so the same numbers.
@@ -41,7 +41,6 @@ start transient exceeds ``fail_distance``.
 from __future__ import annotations
 
 import copy
-import csv
 import dataclasses
 import enum
 import json
@@ -58,9 +57,8 @@ import numpy as np
 import yaml
 
 from quad_common.params import to_mapping
-from quadsim.analysis import default_transient
-from quadsim.flight import FlightResult, fly
-from quadsim.scenario import (
+from quadsim.sim.flight import FlightResult, fly
+from quadsim.sim.scenario import (
     Scenario,
     ScenarioError,
     apply_overrides,
@@ -68,6 +66,7 @@ from quadsim.scenario import (
     scenario_from_mapping,
     shipped_scenarios,
 )
+from quadsim.study.analysis import default_transient
 
 __all__ = [
     "Distribution",
@@ -79,12 +78,10 @@ __all__ = [
     "Vary",
     "failure_rate",
     "load_spec",
-    "load_sweep",
     "parse_vary",
     "run_metrics",
     "run_sweep",
     "statistics",
-    "write_sweep",
 ]
 
 SCHEMA = 1
@@ -478,13 +475,13 @@ def run_metrics(result: FlightResult, transient: float | None = None, fail_dista
     true, yaw wrapped), ``peak_tilt`` rad, ``peak_thrust`` N, ``saturation_fraction`` of inner-loop
     updates with the mixer saturated (``saturation_after``: of those after the transient),
     ``rotor_hf_power`` (rad/s)^2 (the true rotor speeds' mean power above 20 Hz after the transient,
-    :mod:`quadsim.highband`), ``tilt_clamp_fraction`` of outer-loop updates clamped, the final
+    :mod:`quadsim.sim.highband`), ``tilt_clamp_fraction`` of outer-loop updates clamped, the final
     adaptive estimates, ``end_time`` s, ``completed`` (flew its whole duration) and ``failed`` (not
     completed, or ``max_error_after`` > ``fail_distance`` m).
     """
     from quad_dynamics.core import Status
-    from quadsim.highband import window_power
-    from quadsim.summary import summarize
+    from quadsim.sim.highband import window_power
+    from quadsim.study.summary import summarize
 
     s = summarize(result)
     log = result.log
@@ -567,7 +564,7 @@ class Task:
 def fly_task(task: Task) -> list[dict]:
     """The metric rows of a task's runs, in its order (top level: picklable for any executor)."""
     if task.batched:
-        from quadsim.batch import fly_batch
+        from quadsim.sim.batch import fly_batch
 
         results = fly_batch(list(task.scenarios))
     else:
@@ -584,7 +581,7 @@ def plan_tasks(
     min_batch: int = MIN_BATCH,
 ) -> tuple[list[Task], dict[str, int]]:
     """Cut the runs into tasks; also, per reason, how many runs cannot be batched."""
-    from quadsim.batch import structure, unsupported
+    from quadsim.sim.batch import structure, unsupported
 
     groups: dict[Any, list[int]] = {}
     alone: list[int] = []
@@ -781,75 +778,6 @@ def sample_columns(samples: Sequence[Mapping[str, Any]]) -> list[str]:
     return cols
 
 
-def _sample_cells(sample: Mapping[str, Any]) -> list[Any]:
-    cells: list[Any] = []
-    for value in sample.values():
-        cells.extend(value) if isinstance(value, list) else cells.append(value)
-    return cells
-
-
-def write_sweep(result: SweepResult, out: Path, *, figures: bool = True) -> dict[str, Path]:
-    """``runs.csv``, ``sweep.json`` (what rebuilds every run), ``summary.json`` and figures."""
-    out.mkdir(parents=True, exist_ok=True)
-    files: dict[str, Path] = {}
-    cols = ["index", *sample_columns(result.samples), *METRIC_KEYS]
-    path = out / "runs.csv"
-    with path.open("w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
-        w.writerow(cols)
-        for i, (sample, row) in enumerate(zip(result.samples, result.rows, strict=True)):
-            w.writerow([i, *(_cell(c) for c in _sample_cells(sample)), *(_cell(row[k]) for k in METRIC_KEYS)])
-    files["runs"] = path
-    plan = result.plan
-    base, _, source = plan.base()
-    sweep = {"schema": SCHEMA, "plan": plan.to_json(), "source": source, "samples": result.samples}
-    files["sweep"] = _write_json(out / "sweep.json", sweep)
-    n = len(result.rows)
-    failed = sum(bool(r["failed"]) for r in result.rows)
-    summary = {
-        "scenario": base.name,
-        "controller": "by the grid"
-        if any("controller.type" in a.keys for a in plan.grid)
-        else base.controller.type,
-        "runs": n,
-        "varies": [str(v) for v in plan.varies],
-        "grid": [a.to_json() for a in plan.grid],
-        "seeds": "varied"
-        if any(v.key == "seed" for v in plan.varies)
-        else ("base seed + sample index, at every grid point" if plan.grid else "base seed + run index"),
-        "failure_criterion": failure_criterion(plan, base.duration),
-        "failed": failed,
-        "failure_rate": failure_rate(failed, n),
-        "statistics": statistics(result.rows),
-        "worst_runs": worst_runs(result.rows, 5),
-        "engine": result.engine,
-        "wall_time_s": result.wall_time,
-        "runs_per_second": result.runs_per_second,
-        "vehicle_steps": result.vehicle_steps,
-        "vehicle_steps_per_second": result.vehicle_steps_per_second,
-        "unbatched_runs": result.unbatched,
-    }
-    files["summary"] = _write_json(out / "summary.json", summary)
-    if figures:
-        from quadsim.sweep_figures import sweep_figures
-
-        files.update(sweep_figures(result, out))
-    return files
-
-
-def _cell(v: Any) -> Any:
-    if isinstance(v, float):
-        return repr(v)  # round-trips exactly
-    if isinstance(v, (list, dict)):
-        return json.dumps(v)
-    return v
-
-
-def _write_json(path: Path, data: Any) -> Path:
-    path.write_text(json.dumps(data, indent=1, allow_nan=True) + "\n", encoding="utf-8")
-    return path
-
-
 def worst_runs(rows: Sequence[Mapping[str, Any]], n: int, key: str = "rmse_after") -> list[int]:
     """Indices of the ``n`` worst runs: failed first, then by ``key`` (NaN worst)."""
 
@@ -858,46 +786,6 @@ def worst_runs(rows: Sequence[Mapping[str, Any]], n: int, key: str = "rmse_after
         return (bool(rows[i]["failed"]), math.inf if math.isnan(v) else v)
 
     return sorted(range(len(rows)), key=badness, reverse=True)[:n]
-
-
-def load_sweep(directory: str | Path) -> tuple[SweepPlan, list[dict[str, Any]], list[dict[str, str]]]:
-    """A written sweep: its plan, samples and table rows (strings as in the CSV)."""
-    d = Path(directory)
-    try:
-        data = json.loads((d / "sweep.json").read_text(encoding="utf-8"))
-        with (d / "runs.csv").open(newline="", encoding="utf-8") as fh:
-            table = list(csv.DictReader(fh))
-    except FileNotFoundError as exc:
-        raise SweepError(f"{d}: not a sweep directory (missing {Path(exc.filename).name})") from None
-    except (OSError, json.JSONDecodeError, csv.Error) as exc:
-        raise SweepError(f"{d}: unreadable sweep: {exc}") from None
-    if not isinstance(data, dict) or data.get("schema") != SCHEMA:
-        raise SweepError(f"{d / 'sweep.json'}: not a sweep file of schema {SCHEMA}")
-    try:
-        plan = SweepPlan.from_json(data["plan"])
-        samples = list(data["samples"])
-    except (KeyError, TypeError) as exc:
-        raise SweepError(f"{d / 'sweep.json'}: malformed: {exc}") from None
-    if len(samples) != plan.total or len(table) != plan.total:
-        raise SweepError(f"{d}: {plan.total} runs planned, {len(samples)} samples, {len(table)} table rows")
-    return plan, samples, table
-
-
-def compare_row(row: Mapping[str, Any], table_row: Mapping[str, str]) -> dict[str, float]:
-    """|difference| per numeric metric between a re-flown run and its table row (NaN = NaN)."""
-    out = {}
-    for key in METRIC_KEYS:
-        a = row[key]
-        b = table_row[key]
-        if isinstance(a, (bool, str)):
-            out[key] = 0.0 if str(a) == b else math.inf
-            continue
-        fa, fb = float(a), float(b)
-        if math.isnan(fa) or math.isnan(fb):
-            out[key] = 0.0 if math.isnan(fa) and math.isnan(fb) else math.inf  # NaN against a number
-        else:
-            out[key] = 0.0 if fa == fb else abs(fa - fb)
-    return out
 
 
 def cpu_workers() -> int:

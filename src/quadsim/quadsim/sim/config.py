@@ -1,7 +1,7 @@
 """A scenario as the configuration of each node of the graph: the one place where scenario keys
 become node parameters.
 
-The direct loop (:class:`quadsim.flight.Stages`) builds its five cores from these same objects,
+The direct loop (:class:`quadsim.sim.flight.Stages`) builds its five cores from these same objects,
 and the launcher writes them as each node's ROS parameters, so the two modes cannot drift apart.
 """
 
@@ -15,7 +15,7 @@ from quad_dynamics.config import DynamicsConfig
 from quad_position_ctrl.config import PositionCtrlConfig
 from quad_reference.config import ReferenceConfig
 from quad_sensors.config import SensorsConfig
-from quadsim.scenario import Scenario
+from quadsim.sim.scenario import Scenario
 
 __all__ = ["NODE_NAMES", "GraphConfig", "graph_config", "topic_decimations"]
 

@@ -31,8 +31,8 @@ from quad_rotorpy.config import (
     RotorPyWind,
     plus_layout,
 )
-from quadsim.graph import graph_config
-from quadsim.scenario import Scenario
+from quadsim.sim.config import graph_config
+from quadsim.sim.scenario import Scenario
 
 __all__ = ["PLANTS", "PlantChoice", "RotorPyMapping", "plant_choice", "rotorpy_mapping"]
 

@@ -11,7 +11,7 @@ Both modes:
   parallel runs never share one) and ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``. With
   ``domain_id`` given, that domain and the caller's discovery range are used, so another program
   can join the graph.
-- **Parameters** come from the scenario through :func:`quadsim.graph.graph_config`, written as
+- **Parameters** come from the scenario through :func:`quadsim.sim.config.graph_config`, written as
   one params file with a section per node, kept with the node logs (``<name>.log``) and
   ``pids.json`` (process ids) in the log directory.
 - **Lockstep** by default: the dynamics node starts time when the other nodes and the recorder
@@ -47,8 +47,8 @@ from pathlib import Path
 from typing import Any
 
 from quad_common.flatparams import flatten, params_yaml
-from quadsim.graph import NODE_NAMES, graph_config, topic_decimations
-from quadsim.scenario import Scenario
+from quadsim.sim.config import NODE_NAMES, graph_config, topic_decimations
+from quadsim.sim.scenario import Scenario
 
 __all__ = ["DomainLease", "GraphRun", "LaunchError", "node_parameters", "run_graph", "write_params_file"]
 
@@ -196,7 +196,7 @@ class GraphRun:
     log_dir: Path | None = None
     foreign: dict[str, dict[str, int]] = field(default_factory=dict)
     """Topic -> reason -> messages the recorder left out of the bag as not the flight's (another
-    publisher's: quadsim.recorder)."""
+    publisher's: quadsim.graph.recorder)."""
     diagnostics: list[str] = field(default_factory=list)
     """Each distinct ERROR the nodes reported on /diagnostics (printed as it came)."""
     peak_rss_mib: float = 0.0
@@ -258,9 +258,9 @@ def run_graph(
     the caller closes it). ``on_start`` is called once when simulated time has started (the
     recorder saw the first /clock). ``modules`` (processes: node name -> ``python -m`` arguments)
     and ``classes`` (single: node name -> node class) replace the nodes, e.g. by the bare twins of
-    benchmarks/bare_graph.py. ``plant`` (quadsim.plants.PLANTS) is the simulator behind the
+    benchmarks/bare_graph.py. ``plant`` (quadsim.graph.plants.PLANTS) is the simulator behind the
     ground-truth topics. See the module docstring."""
-    from quadsim.plants import plant_choice, with_plant
+    from quadsim.graph.plants import plant_choice, with_plant
 
     if mode not in ("processes", "single"):
         raise ValueError(f"mode must be processes or single, got {mode!r}")
@@ -350,13 +350,13 @@ class _Plan:
     last_progress: float = 0.0
 
     def watch(self, ctx: Any, run: GraphRun) -> Any:
-        """The ear on /diagnostics (quadsim.watch): prints the nodes' errors as they come."""
-        from quadsim.watch import DiagnosticsWatch
+        """The ear on /diagnostics (quadsim.graph.watch): prints the nodes' errors as they come."""
+        from quadsim.graph.watch import DiagnosticsWatch
 
         return DiagnosticsWatch(on_error=run.diagnostics.append, context=ctx)
 
     def recorder(self, ctx: Any) -> Any:
-        from quadsim.recorder import Recorder
+        from quadsim.graph.recorder import Recorder
 
         return Recorder(
             self.writer,
@@ -436,7 +436,7 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
     children: dict[str, subprocess.Popen] = {}
     log_files = []
     assert run.log_dir is not None
-    plant = next(iter(argv))  # the plant node comes first (quadsim.plants.with_plant)
+    plant = next(iter(argv))  # the plant node comes first (quadsim.graph.plants.with_plant)
     try:
         for name in argv:
             log = open(run.log_dir / f"{name}.log", "wb")  # noqa: SIM115 - closed below

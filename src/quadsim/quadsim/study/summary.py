@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from quad_dynamics.core import Status
-from quadsim.flight import FlightLog, FlightResult
-from quadsim.scenario import Scenario
+from quadsim.sim.flight import FlightLog, FlightResult
+from quadsim.sim.scenario import Scenario
 
 __all__ = ["Summary", "format_summary", "result_from_bag", "summarize"]
 
@@ -126,13 +126,13 @@ def result_from_bag(path: str | Path, scenario: Scenario, status: Status, wall_t
     Mixer saturations are recounted by mixing each recorded ``wrench_cmd`` again with the
     controller's nominal model (the mixer is a pure function); tilt-clamp activations are the
     attitude setpoints whose tilt ``acos(cos phi_d cos theta_d)`` is at ``max_tilt``; the rotor
-    speeds' high-band energy is filtered again from ``ground_truth/rotor_speeds`` (quadsim.highband).
+    speeds' high-band energy is filtered again from ``ground_truth/rotor_speeds`` (quadsim.sim.highband).
     """
     from quad_common.frames import euler_from_quat
     from quad_common.mixer import Mixer
-    from quadsim.bag import BagReader
-    from quadsim.graph import graph_config
-    from quadsim.highband import BLOCK, HighBand
+    from quadsim.bags.reader import BagReader
+    from quadsim.sim.config import graph_config
+    from quadsim.sim.highband import BLOCK, HighBand
 
     g = graph_config(scenario)
     ns = "/quad"

@@ -25,7 +25,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from quadsim.bag import BagReader, QosProfile
+from quadsim.bags.format import QosProfile
+from quadsim.bags.reader import BagReader
 
 __all__ = ["PlayOptions", "PlayStats", "parse_remaps", "play"]
 
@@ -69,7 +70,7 @@ class PlayStats:
     """/clock messages published by the player."""
     interrupted: bool = False
     damage: list[str] = field(default_factory=list)
-    """One line per damaged part of the bag not played (:class:`quadsim.bag.Damage`), and per topic
+    """One line per damaged part of the bag not played (:class:`quadsim.bags.reader.Damage`), and per topic
     whose type is not installed (not played)."""
 
 
@@ -116,7 +117,7 @@ def play(
     (the live view of ``quadsim play --foxglove``).
 
     Raises:
-        quadsim.bag.BagError: the bag is missing or unreadable.
+        quadsim.bags.format.BagError: the bag is missing or unreadable.
         ValueError: a requested topic is not in the bag.
     """
     from rclpy.serialization import serialize_message
@@ -131,7 +132,7 @@ def play(
         unknown = wanted - set(infos)
         if unknown:
             raise ValueError(f"--topics: not in {bag}: {', '.join(sorted(unknown))}")
-        from quadsim import schemas
+        from quadsim.bags import schemas
 
         pubs = {}
         skipped = []
@@ -216,7 +217,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from rclpy.parameter import Parameter
 
     from quad_common.rosnode import init, stop_requested
-    from quadsim.bag import BagError
+    from quadsim.bags.format import BagError
 
     init(argv)
     node = rclpy.create_node("player")

@@ -15,7 +15,7 @@ import os
 from collections.abc import Iterable, Iterator
 from typing import Any, NamedTuple
 
-from quadsim.bag import BagReader
+from quadsim.bags.reader import BagReader
 
 __all__ = ["TopicDifference", "bag_difference", "numeric_fields"]
 

@@ -3,8 +3,8 @@
 :func:`fly_batch` flies N scenarios that share a :func:`structure` (the same step, length, loop
 decimations, controller type, enabled features, schedule term kinds and reference) as numpy
 arrays of shape (N,) per scalar component (grouped as (3, N) / (4, N) where the same formula acts
-on every axis), and returns one :class:`quadsim.flight.FlightResult` per scenario whose
-:class:`~quadsim.flight.FlightLog` holds the values :func:`quadsim.flight.fly` logs, float for float.
+on every axis), and returns one :class:`quadsim.sim.flight.FlightResult` per scenario whose
+:class:`~quadsim.sim.flight.FlightLog` holds the values :func:`quadsim.sim.flight.fly` logs, float for float.
 
 Exactness. Every per-vehicle number goes through the operations of the scalar cores in the same
 order (``quad_dynamics.plant.Plant.step`` and ``.._contact``, ``DynamicsCore._prepare`` and
@@ -63,10 +63,10 @@ from quad_dynamics.wind import WindParams
 from quad_position_ctrl.controller import PositionController, PositionCtrlParams
 from quad_reference.trajectories import make_reference, to_wire
 from quad_sensors.measured import MeasuredParams
-from quadsim.flight import FlightLog, FlightResult
-from quadsim.graph import graph_config
-from quadsim.highband import HighBandBatch
-from quadsim.scenario import ControllerParams, Scenario
+from quadsim.sim.config import graph_config
+from quadsim.sim.flight import FlightLog, FlightResult
+from quadsim.sim.highband import HighBandBatch
+from quadsim.sim.scenario import ControllerParams, Scenario
 
 __all__ = ["BatchError", "fly_batch", "structure", "unsupported"]
 
@@ -1154,7 +1154,7 @@ class _Batch:
 def fly_batch(scenarios: Sequence[Scenario]) -> list[FlightResult]:
     """Fly ``scenarios`` together; one FlightResult per scenario, in order, equal to ``fly``'s.
 
-    Every result's log, status, steps and end time are those :func:`quadsim.flight.fly` gives
+    Every result's log, status, steps and end time are those :func:`quadsim.sim.flight.fly` gives
     for that scenario alone; ``wall_time`` is the wall time of the whole batch (set-up, stepping
     and building the logs), the same for every result. BatchError (naming the key) when a
     scenario is not batched (:func:`unsupported`) or the structures differ (:func:`structure`).

@@ -13,8 +13,9 @@ import yaml
 from quad_common import cdr
 from quad_common.params import to_mapping
 from quad_common.topics import CONTRACT, QOS_DEPTH, resolve
-from quadsim.bag import DEFAULT_CHUNK_SIZE, BagWriter, QosProfile
-from quadsim.scenario import Scenario
+from quadsim.bags.format import DEFAULT_CHUNK_SIZE, QosProfile
+from quadsim.bags.writer import BagWriter
+from quadsim.sim.scenario import Scenario
 
 __all__ = ["CONTRACT_QOS_PROFILE", "BagSink", "open_bag"]
 
@@ -33,19 +34,19 @@ def open_bag(
     """A bag writer for a run of ``scenario``: the scenario (fully resolved, as YAML) in the bag's
     custom metadata under ``quadsim.scenario``, with its name, ``quadsim.controller`` and
     ``quadsim.mode``. Refuses an existing bag unless ``overwrite``. ``chunk_size``: see
-    :class:`quadsim.bag.BagWriter`."""
+    :class:`quadsim.bags.writer.BagWriter`."""
     custom = {
         "quadsim.scenario": yaml.safe_dump(to_mapping(scenario), sort_keys=False),
         "quadsim.scenario_name": scenario.name,
         "quadsim.controller": scenario.controller.type,
         "quadsim.mode": mode,
-        "quadsim.plant": "quadsim",  # the plant that flew (quadsim.plants; --plant rotorpy replaces it)
+        "quadsim.plant": "quadsim",  # the plant that flew (quadsim.graph.plants; --plant rotorpy replaces it)
     }
     return BagWriter(path, overwrite=overwrite, custom_data=custom, chunk_size=chunk_size)
 
 
 class BagSink:
-    """A :class:`quadsim.flight.Sink` writing every contract topic into a rosbag2 MCAP bag.
+    """A :class:`quadsim.sim.flight.Sink` writing every contract topic into a rosbag2 MCAP bag.
 
     The scenario (fully resolved, as YAML) is kept in the bag's custom metadata under
     ``quadsim.scenario``, with ``quadsim.controller`` and ``quadsim.mode``.

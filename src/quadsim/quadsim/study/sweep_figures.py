@@ -1,7 +1,7 @@
 """Figures of a sweep: metric distributions, metric against each varied key, the worst runs.
 
-Matplotlib's object API with the Agg canvas (no pyplot state), as :mod:`quadsim.figures`.
-The worst runs are flown again on the direct loop (:func:`quadsim.flight.fly`, equal to the
+Matplotlib's object API with the Agg canvas (no pyplot state), as :mod:`quadsim.study.figures`.
+The worst runs are flown again on the direct loop (:func:`quadsim.sim.flight.fly`, equal to the
 batched path) to draw their error over time; the table does not keep trajectories.
 """
 
@@ -15,10 +15,10 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from quadsim.flight import fly
+from quadsim.sim.flight import fly
 
 if TYPE_CHECKING:
-    from quadsim.sweep import SweepResult
+    from quadsim.study.sweep import SweepResult
 
 __all__ = ["sweep_figures"]
 
@@ -52,7 +52,7 @@ def _finite(rows: list[dict], key: str) -> np.ndarray:
 
 def sweep_figures(result: SweepResult, out: Path) -> dict[str, Path]:
     """Write ``distributions.png``, ``sensitivity.png`` (when keys were varied), ``worst.png``."""
-    from quadsim.sweep import SUMMARY_METRICS, sample_columns, worst_runs
+    from quadsim.study.sweep import SUMMARY_METRICS, sample_columns, worst_runs
 
     files: dict[str, Path] = {}
     rows = result.rows
