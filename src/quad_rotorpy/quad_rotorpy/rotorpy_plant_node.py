@@ -50,6 +50,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from quad_common.lockstep import Gate, InputSpec
+from quad_common.rosnode import init, make_executor, spin_nodes
 from quad_common.rosparams import ParamBinding
 from quad_rotorpy.config import RotorPyPlantConfig
 from quad_rotorpy.plant import ROTORPY_VERSION, RotorPyPlant, Status
@@ -431,7 +432,10 @@ class RotorPyPlantNode(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """``ros2 run quad_rotorpy rotorpy_plant_node``."""
-    rclpy.init(args=args)
+    # Signals only note the stop (quad_common.rosnode.init): with rclpy's own handler a Ctrl-C
+    # that came while the node was being built shut the context down under it, and the next
+    # create_publisher raised "rcl node's context is invalid" (a traceback, exit code 1).
+    init(args)
     node = None
     code = 0
     try:
@@ -441,12 +445,9 @@ def main(args: Sequence[str] | None = None) -> int:
         except ValueError as exc:  # a bad parameter: one clear line, no traceback
             print(f"error: {exc}", flush=True)
             return 2
-        from rclpy.experimental import EventsExecutor
-
-        executor = EventsExecutor()
+        executor = make_executor()
         executor.add_node(node)
-        while rclpy.ok() and not (node.done and node.exit_when_done):
-            executor.spin_once(timeout_sec=0.1)
+        spin_nodes([node], executor, lambda: node.done and node.exit_when_done)
         code = node.exit_code
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
