@@ -25,14 +25,10 @@ import pytest
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 
-NODE_PKGS = (
-    "quad_dynamics",
-    "quad_sensors",
-    "quad_reference",
-    "quad_position_ctrl",
-    "quad_attitude_ctrl",
-    "quad_rotorpy",
+NODE_PKGS = tuple(
+    sorted(p.name for p in SRC.iterdir() if p.name.startswith("quad_") and p.name != "quad_common")
 )
+"""Every node package under ``src/`` (a new one is checked without editing this file)."""
 CORE = ("quad_common", *NODE_PKGS)
 ROOMS = ("quadsim.bags", "quadsim.sim", "quadsim.graph", "quadsim.study", "quadsim.live", "quadsim.cli")
 
