@@ -7,7 +7,7 @@ bare rclpy processes discovering each other, 0.75 s started together, 5.4 s star
 the same 0.1 s after the last one when they import first and create their contexts at one
 moment: benchmarks/README.md, "Start-up"). Node processes that import numpy, scipy and the cores
 on two shared cores finish their imports up to a second apart, so the launcher
-(``quadsim.launch``) holds each one after its imports and before ``rclpy.init`` until all have
+(``quadsim.graph.launch``) holds each one after its imports and before ``rclpy.init`` until all have
 arrived, then releases them at once and creates its own context (the recorder's) at that moment.
 
 The protocol is two pipes whose ends the launcher passes to its children and names in the

@@ -51,6 +51,7 @@ from sensor_msgs.msg import JointState
 
 from quad_common.joinbarrier import wait_for_release
 from quad_common.lockstep import Gate, InputSpec
+from quad_common.rosnode import init, make_executor, spin_nodes
 from quad_common.rosparams import ParamBinding
 from quad_rotorpy.config import RotorPyPlantConfig
 from quad_rotorpy.plant import ROTORPY_VERSION, RotorPyPlant, Status
@@ -436,7 +437,10 @@ def main(args: Sequence[str] | None = None) -> int:
         wait_for_release()  # under quadsim's launcher: join the graph with the other nodes at once
     except KeyboardInterrupt:
         return 0
-    rclpy.init(args=args)
+    # Signals only note the stop (quad_common.rosnode.init): with rclpy's own handler a Ctrl-C
+    # that came while the node was being built shut the context down under it, and the next
+    # create_publisher raised "rcl node's context is invalid" (a traceback, exit code 1).
+    init(args)
     node = None
     code = 0
     try:
@@ -446,12 +450,9 @@ def main(args: Sequence[str] | None = None) -> int:
         except ValueError as exc:  # a bad parameter: one clear line, no traceback
             print(f"error: {exc}", flush=True)
             return 2
-        from rclpy.experimental import EventsExecutor
-
-        executor = EventsExecutor()
+        executor = make_executor()
         executor.add_node(node)
-        while rclpy.ok() and not (node.done and node.exit_when_done):
-            executor.spin_once(timeout_sec=0.1)
+        spin_nodes([node], executor, lambda: node.done and node.exit_when_done)
         code = node.exit_code
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
