@@ -12,8 +12,12 @@ this project's): run as ``python test/outside_publisher.py [--qos contract|defau
   a second behind), 1e6 s, and from t = 2 s on t - 1 s (behind every producer and behind the
   launcher's recorder, which the plant keeps within 300 ms of itself).
 
-It prints ``ready`` once its publishers exist, and on SIGINT or SIGTERM one JSON line with what it
-sent per topic (``{"sent": {topic: n}}``), then exits 0.
+It prints ``ready`` once its publishers exist and, with ``--matched TOPIC=N`` (repeatable), once
+the publisher of each TOPIC has matched N subscriptions or ``--match-timeout`` s have passed: a
+participant that joins a running graph is discovered up to seconds later (Fast DDS), and a test that
+starts it mid-run waits for that instead of guessing a time. On SIGINT or SIGTERM it prints one JSON
+line with what it sent per topic and the topics still short of their subscriptions when it said
+``ready`` (``{"sent": {topic: n}, "unmatched": [topic, ...]}``), then exits 0.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ import json
 import math
 import signal
 import sys
+import time
 
 import rclpy
 from geometry_msgs.msg import Transform, Twist, Vector3Stamped, WrenchStamped
@@ -161,7 +166,10 @@ def main() -> int:
     p.add_argument("--qos", choices=sorted(QOS), default="contract")
     p.add_argument("--rate", type=float, default=50.0)
     p.add_argument("--namespace", default="/quad")
+    p.add_argument("--matched", action="append", default=[], metavar="TOPIC=N")
+    p.add_argument("--match-timeout", type=float, default=5.0)
     args = p.parse_args()
+    wanted = {t: int(n) for t, _, n in (m.partition("=") for m in args.matched)}
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
 
     def stop(signum: int, frame: object) -> None:
@@ -169,6 +177,11 @@ def main() -> int:
 
     signal.signal(signal.SIGTERM, stop)
     node = Outside(args.namespace.strip("/"), QOS[args.qos], args.rate)
+    deadline = time.monotonic() + args.match_timeout
+    while (short := [t for t, n in wanted.items() if node.pubs[t].get_subscription_count() < n]) and (
+        time.monotonic() < deadline
+    ):
+        rclpy.spin_once(node, timeout_sec=0.05)  # the junk goes out meanwhile (it is counted)
     print("ready", flush=True)
     try:
         rclpy.spin(node)
@@ -178,7 +191,7 @@ def main() -> int:
         sent = {f"{args.namespace.rstrip('/')}/{t}": n for t, n in node.sent.items()}
         node.destroy_node()
         rclpy.try_shutdown()
-    print(json.dumps({"sent": sent}), flush=True)
+    print(json.dumps({"sent": sent, "unmatched": short}), flush=True)
     return 0
 
 

@@ -42,6 +42,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
+from quad_common.topics import LOCKSTEP_READERS, by_key
 from quadsim.graph.launch import DomainLease, run_graph
 from quadsim.sim.record import BagSink, open_bag
 from quadsim.sim.scenario import load_scenario
@@ -57,21 +58,41 @@ def _env(domain: int) -> dict[str, str]:
     return env
 
 
-def _start_outside(domain: int, qos: str = "contract", rate: float = 50.0) -> subprocess.Popen:
+def _graph_readers() -> list[str]:
+    """``--matched TOPIC=N`` for each junk topic: the graph's lockstep readers of it plus the
+    recorder, every subscription a running graph has on it."""
+    readers = {by_key(key).name: len(nodes) for key, nodes in LOCKSTEP_READERS.items()}
+    return [f"--matched={t}={readers.get(t, 0) + 1}" for t in JUNK_TOPICS]
+
+
+def _start_outside(
+    domain: int, qos: str = "contract", rate: float = 50.0, *, matched: bool = False, wait: bool = True
+) -> subprocess.Popen:
     """The outside publisher in its own process; it dies with this one (PR_SET_PDEATHSIG), so a test
-    that fails or is killed cannot leave it publishing on a domain the next test leases."""
+    that fails or is killed cannot leave it publishing on a domain the next test leases. ``matched``:
+    it is ready once every subscription of a running graph has matched it (at most 5 s, within
+    the graph's lockstep timeout); ``wait``: return when it is ready (else call :func:`_ready`)."""
     from quadsim.graph.launch import _pdeathsig
 
+    extra = _graph_readers() if matched else []
     proc = subprocess.Popen(
-        [sys.executable, str(HERE / "outside_publisher.py"), "--qos", qos, "--rate", str(rate)],
+        [sys.executable, str(HERE / "outside_publisher.py"), "--qos", qos, "--rate", str(rate), *extra],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
         env=_env(domain),
         preexec_fn=_pdeathsig,
     )
-    assert proc.stdout is not None and proc.stdout.readline().strip() == "ready"
+    if wait:
+        _ready(proc)
     return proc
+
+
+def _ready(proc: subprocess.Popen) -> None:
+    """Block until the outside publisher says ``ready``."""
+    assert proc.stdout is not None
+    line = proc.stdout.readline().strip()
+    assert line == "ready", (line, proc.poll())
 
 
 def _stop_outside(proc: subprocess.Popen) -> dict[str, int]:
@@ -117,16 +138,24 @@ def _fly_with_outside(
     scenario = load_scenario("hover", duration=3.0)
     outside: list[subprocess.Popen] = []
     with DomainLease() as lease:
+        # Processes in lockstep: whenever it joins, the run waits (its recorder's acknowledgements
+        # do) until every subscription of the graph has matched it, so that the run does not end
+        # before the junk is discovered. (Free-running, the plant would fly on meanwhile.)
+        matched = mode == "processes" and lockstep
         if when == "before":
-            outside.append(_start_outside(lease.domain_id))
+            outside.append(_start_outside(lease.domain_id, matched=matched, wait=False))
+            if not matched:
+                _ready(outside[0])
 
         def on_start(run: Any) -> None:
+            if when == "before" and matched:
+                _ready(outside[0])  # time has started: the graph is up, and waits here
             if when == "at start":
-                outside.append(_start_outside(lease.domain_id))
+                outside.append(_start_outside(lease.domain_id, matched=matched))
 
         def progress(info: dict[str, Any]) -> None:
             if when == "mid-run" and not outside and info["t"] >= 1.0:
-                outside.append(_start_outside(lease.domain_id))
+                outside.append(_start_outside(lease.domain_id, matched=matched))
 
         writer = open_bag(tmp_path / "bag", scenario, mode="processes")
         try:
@@ -165,7 +194,11 @@ def test_an_outside_publisher_cannot_stall_or_change_a_lockstep_run(
     assert set(run.foreign) == set(sent)
     for topic, by_reason in run.foreign.items():
         assert 0 < sum(by_reason.values()) <= sent[topic], (topic, by_reason)
-    # ... and every node that reads a junk topic dropped and counted it.
+    # ... and every node that heard the junk dropped and counted it, never more than was sent. A
+    # node may not have heard a topic's junk at all: Fast DDS can be seconds late to deliver from
+    # a participant that joined after it (seen here for the plant on motor_cmd even once the
+    # outside publisher had matched every subscription). The recorder heard and left out every
+    # junk topic (above), and the bag is the direct loop's.
     reads = {
         "position_ctrl_node": ("odom", "reference"),
         "attitude_ctrl_node": ("odom", "attitude_setpoint", "thrust_setpoint"),
@@ -173,11 +206,15 @@ def test_an_outside_publisher_cannot_stall_or_change_a_lockstep_run(
     }
     if mode == "single":  # one process: the nodes' logs are this process's; their counts are here
         return
+    heard: dict[str, int] = {}
     for node, topics in reads.items():
         rejected = _rejected(tmp_path / "logs" / f"{node}.log")
+        assert set(rejected) <= set(topics), (node, rejected)  # nothing else was rejected
         for topic in topics:
             n = sum(rejected.get(topic, {}).values())
-            assert 0 < n <= sent[f"/quad/{topic}"], (node, topic, rejected)
+            assert n <= sent[f"/quad/{topic}"], (node, topic, rejected)
+            heard[topic] = heard.get(topic, 0) + n
+    assert sum(heard.values()) > 0, heard
 
 
 def test_free_running_drops_and_counts_outside_junk_and_keeps_flying(
