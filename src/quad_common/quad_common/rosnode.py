@@ -93,6 +93,7 @@ from rclpy.task import Future
 from rclpy.time import Time
 
 from quad_common import cdr, msgs
+from quad_common.joinbarrier import wait_for_release
 from quad_common.lockstep import Arrival, Gate, InputSpec, StampSequence, Step
 from quad_common.memory import peak_rss_mib
 from quad_common.topics import LOCKSTEP_READERS, QOS_DEPTH, by_key
@@ -1060,7 +1061,15 @@ at once."""
 
 def _request_stop(signum: int, frame: object) -> None:
     _STOP.set()
-    for future in _WAKERS:
+    # The futures are completed from another thread: rclpy's Future takes a non-reentrant lock,
+    # which the interrupted main thread may be holding (the executor looks at the future between
+    # events); taken inside the handler, on that thread, it deadlocked the node for ever (seen:
+    # a plant that got SIGTERM from its dying parent mid-run never exited).
+    threading.Thread(target=_wake_all, name="stop-request", daemon=True).start()
+
+
+def _wake_all() -> None:
+    for future in list(_WAKERS):
         if not future.done():
             future.set_result(False)
 
@@ -1093,6 +1102,10 @@ def main_for(factory: Callable[[], GraphNode], args: Sequence[str] | None = None
     printed, naming the parameter). On Ctrl-C or SIGTERM the node logs its last line and exits 0
     without waiting for its subscribers' acknowledgements.
     """
+    try:
+        wait_for_release()  # under the launcher: join the graph with the other nodes at once
+    except KeyboardInterrupt:
+        return 0
     init(args)
     node = None
     code = 0

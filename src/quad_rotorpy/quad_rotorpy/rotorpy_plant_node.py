@@ -49,6 +49,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
+from quad_common.joinbarrier import wait_for_release
 from quad_common.lockstep import Gate, InputSpec
 from quad_common.rosnode import init, make_executor, spin_nodes
 from quad_common.rosparams import ParamBinding
@@ -432,6 +433,10 @@ class RotorPyPlantNode(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """``ros2 run quad_rotorpy rotorpy_plant_node``."""
+    try:
+        wait_for_release()  # under quadsim's launcher: join the graph with the other nodes at once
+    except KeyboardInterrupt:
+        return 0
     # Signals only note the stop (quad_common.rosnode.init): with rclpy's own handler a Ctrl-C
     # that came while the node was being built shut the context down under it, and the next
     # create_publisher raised "rcl node's context is invalid" (a traceback, exit code 1).
