@@ -121,18 +121,18 @@ def test_a_client_watches_hover_climb_while_twins_come_and_go_and_the_bag_is_unc
         assert {t.parent_frame_id for t in frames.values()} == {"world"}
         assert frames["base_link"].translation.z == pytest.approx(zs[-1], abs=0.01)  # metres, ENU
         assert b is not None
-        b_stamps, b_trail = [], None
+        b_stamps, b_by_id = [], {}
         for topic, log_time, data in b.messages():  # until the run ends and the server closes
             if topic == ODOM:
                 b_stamps.append(log_time)
-            elif b_trail is None:
-                ids = {e.id: e for e in decode_scene(b.channels[SCENE], data).entities}
-                if "trail/0" in ids:  # sent whole to a viewer that subscribed late, with the rest
-                    assert {"vehicle", "setpoint", "reference_path"} <= set(ids)
-                    b_trail = [p.z for p in ids["trail/0"].lines[0].points]
+            else:  # as a viewer keeps them (an update already on its way may come first)
+                b_by_id |= {e.id: e for e in decode_scene(b.channels[SCENE], data).entities}
         b.close()
         assert b_stamps[0] > 0 and b_stamps[-1] >= 4_900_000_000  # late, and served to the end
-        assert b_trail[0] == pytest.approx(0.0, abs=1e-6)  # the late twin got the whole trail
+        # The scene was sent whole to the viewer that subscribed late: the static parts too, and
+        # the trail from the start of the flight.
+        assert {"vehicle", "setpoint", "reference_path", "trail/0"} <= set(b_by_id)
+        assert b_by_id["trail/0"].lines[0].points[0].z == pytest.approx(0.0, abs=1e-6)
     finally:
         out = _finish(proc)
     assert proc.returncode == 0, out
