@@ -120,6 +120,10 @@ class DynamicsNode(GraphNode):
                 SUBSCRIPTION_QOS,
                 on_incompatible=self._on_incompatible,
             )
+            # A plant held by the window steps again on the recorder's next acknowledgement; if
+            # none comes, nothing else would wake it to notice that the recorder is gone (a
+            # benchmark graph sat 17 min at step 424): look again each second.
+            self.create_timer(1.0, self._recheck_window, clock=self._steady)
         self._start_requested = False
         if self.start_mode == "now":
             self._matched = True  # at once, as asked: nothing is waited for
@@ -199,6 +203,10 @@ class DynamicsNode(GraphNode):
     def _on_progress(self, msg: Clock) -> None:
         self._acked_k = (msg.clock.sec * 1_000_000_000 + msg.clock.nanosec) // self.step_ns
         self.pump()
+
+    def _recheck_window(self) -> None:
+        if self._blocked_since is not None:
+            self.pump()
 
     def _window_open(self) -> bool:
         """Flow control: the plant stays within ``recorder_window`` steps of the recorder, so that
