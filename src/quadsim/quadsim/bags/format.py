@@ -22,6 +22,7 @@ __all__ = [
     "RELIABLE_KEEP_LAST_1_TRANSIENT_LOCAL",
     "RELIABLE_KEEP_LAST_10_VOLATILE",
     "ROS_DISTRO",
+    "U64_MAX",
     "BagClosedError",
     "BagError",
     "BagExistsError",
@@ -40,6 +41,8 @@ METADATA_VERSION = 9
 ROS_DISTRO = "jazzy"
 DEFAULT_CHUNK_SIZE = 256 * 1024
 """Default uncompressed chunk size, bytes."""
+U64_MAX = (1 << 64) - 1
+"""The largest MCAP timestamp (u64), ns; also the empty time range's start."""
 
 # --------------------------------------------------------------------------------------------
 # Errors

@@ -29,12 +29,11 @@ from rclpy.serialization import deserialize_message
 
 from quad_common.params import ParameterError
 from quadsim.bags import schemas
-from quadsim.bags.format import BagFormatError, BagPathError, QosProfile
+from quadsim.bags.format import U64_MAX, BagFormatError, BagPathError, QosProfile
 from quadsim.bags.schemas import CdrError, UnknownMessageTypeError
 
 __all__ = ["BagReader", "Damage", "TopicInfo"]
 
-_U64_MAX = (1 << 64) - 1
 
 # --------------------------------------------------------------------------------------------
 # Reader
@@ -336,7 +335,7 @@ class _McapFile:
         if pos is None:
             pos = end
         counts: dict[int, int] = {}
-        start, stop = _U64_MAX, 0
+        start, stop = U64_MAX, 0
         while pos < end:
             if pos + 9 > end:
                 self._framing(pos, f"{end - pos} bytes left, too few for a record", whole)

@@ -60,6 +60,7 @@ from quadsim.bags.format import (
     METADATA_VERSION,
     RELIABLE_KEEP_LAST_10_VOLATILE,
     ROS_DISTRO,
+    U64_MAX,
     BagClosedError,
     BagExistsError,
     BagPathError,
@@ -79,7 +80,6 @@ _LIBRARY = "quadsim.bag (rosbag2 jazzy mcap layout)"
 # Writer
 # --------------------------------------------------------------------------------------------
 
-_U64_MAX = (1 << 64) - 1
 _NEVER = 1 << 62
 """The ``chunk_size`` handed to mcap's writer: it never closes a chunk by itself (see _finish_chunk)."""
 _MESSAGE_RECORD = 31
@@ -218,9 +218,9 @@ class BagWriter:
         self._topics: dict[str, _Topic] = {}
         self._schemas: dict[str, int] = {}
         self._pending = 0  # bytes of Message records in the unfinished chunk
-        self._chunk_start = _U64_MAX
+        self._chunk_start = U64_MAX
         self._chunk_end = 0
-        self._start = _U64_MAX
+        self._start = U64_MAX
         self._end = 0
         # The custom data known at open (e.g. the scenario) also goes first, in its own metadata
         # record "quadsim": a bag whose writer never closed it still says where it came from.
@@ -417,7 +417,7 @@ class BagWriter:
             data = fix(data)
         if type(stamp_ns) is not int:
             stamp_ns = operator.index(stamp_ns)
-        if stamp_ns < 0 or stamp_ns > _U64_MAX:
+        if stamp_ns < 0 or stamp_ns > U64_MAX:
             raise ValueError(f"stamp_ns must lie in [0, 2**64), got {stamp_ns}")
         seq = entry.seq + 1
         if seq > 0xFFFFFFFF:
@@ -447,7 +447,7 @@ class BagWriter:
         self._start = min(self._start, self._chunk_start)
         self._end = max(self._end, self._chunk_end)
         self._pending = 0
-        self._chunk_start, self._chunk_end = _U64_MAX, 0
+        self._chunk_start, self._chunk_end = U64_MAX, 0
 
     # -- closing -----------------------------------------------------------------------------
 
