@@ -54,6 +54,7 @@ __all__ = [
     "flatten",
     "meta",
     "params_yaml",
+    "prime",
 ]
 
 META_RANGE = "range"
@@ -220,6 +221,26 @@ def field_docs(cls: type) -> dict[str, str]:
     return dict(_field_docs(cls))
 
 
+def prime(module_suffix: str = ".config") -> int:
+    """Work out now what :func:`flatten` needs of every dataclass defined in the modules loaded
+    so far whose name ends with ``module_suffix`` (their leaves and field docstrings, cached per
+    class); returns how many classes.
+
+    For a process that forks others (:mod:`quad_common.forkstart`): a forked node inherits the
+    result instead of parsing its configuration's source files itself (0.07 s of CPU per node,
+    issue 15). The nodes' configurations live in each package's ``config`` module."""
+    n = 0
+    for name, module in list(sys.modules.items()):
+        if module is None or not name.endswith(module_suffix):
+            continue
+        for value in list(vars(module).values()):
+            if _is_nested(value) and getattr(value, "__module__", None) == name:
+                for leaf in _leaves(value):
+                    _docs_of(leaf.owner)
+                n += 1
+    return n
+
+
 def _one_line(text: str) -> str:
     return " ".join(text.split())
 
@@ -275,10 +296,20 @@ class _Leaf(NamedTuple):
     kind: Kind
     hint: Any
     field: dataclasses.Field  # type: ignore[type-arg]
-    doc: str
+    owner: type
+    """The dataclass whose field this is (its docstring is looked up only when asked for)."""
     range: tuple[Any, Any] | None
     read_only: bool
     """From metadata (the field's own or a nested ancestor's)."""
+
+    @property
+    def doc(self) -> str:
+        return _one_line(_docs_of(self.owner).get(self.field.name, ""))
+
+
+@functools.cache
+def _docs_of(cls: type) -> dict[str, str]:
+    return dict(_field_docs(cls))
 
 
 @functools.cache
@@ -291,7 +322,6 @@ def _leaves(cls: type) -> tuple[_Leaf, ...]:
 
 def _collect(cls: type, prefix: str, read_only: bool, out: list[_Leaf]) -> None:
     hints = typing.get_type_hints(cls)
-    docs = dict(_field_docs(cls))
     for f in dataclasses.fields(cls):
         if not f.init:
             continue
@@ -305,7 +335,7 @@ def _collect(cls: type, prefix: str, read_only: bool, out: list[_Leaf]) -> None:
         rng = f.metadata.get(META_RANGE)
         if rng is not None:
             rng = _normalise_range(rng, f"{cls.__qualname__}.{f.name}")
-        out.append(_Leaf(name, kind, hint, f, _one_line(docs.get(f.name, "")), rng, ro))
+        out.append(_Leaf(name, kind, hint, f, cls, rng, ro))
 
 
 def _index(cls: type) -> dict[str, _Leaf]:
@@ -420,13 +450,15 @@ def _get_path(obj: Any, name: str) -> Any:
     return obj
 
 
-def flatten(obj: Any, *, read_only: Collection[str] = ()) -> tuple[FlatParam, ...]:
+def flatten(obj: Any, *, read_only: Collection[str] = (), descriptions: bool = True) -> tuple[FlatParam, ...]:
     """One :class:`FlatParam` per leaf field of the dataclass tree ``obj``, depth first.
 
     Nested dataclass fields (without a ``loader``) are recursed into with dotted names. A leaf
     is read-only when its name is in ``read_only`` (exactly, or below a prefix: ``"rates"``
     covers ``"rates.*"``) or its field (or a nested ancestor field) has ``{"read_only": True}``
     metadata. A ``read_only`` entry that names no leaf raises ParameterError (a typo).
+    ``descriptions=False`` leaves every description "" and so does not parse the source files
+    for the field docstrings (a params file needs only the values; 0.06 s of CPU, issue 15).
     """
     cls = _check_dataclass(obj)
     leaves = _leaves(cls)
@@ -438,7 +470,8 @@ def flatten(obj: Any, *, read_only: Collection[str] = ()) -> tuple[FlatParam, ..
     for leaf in leaves:
         ro = leaf.read_only or any(leaf.name == m or leaf.name.startswith(m + ".") for m in marks)
         value = _to_ros(leaf.kind, _get_path(obj, leaf.name))
-        out.append(FlatParam(leaf.name, leaf.kind, value, leaf.doc, leaf.range, ro))
+        doc = leaf.doc if descriptions else ""
+        out.append(FlatParam(leaf.name, leaf.kind, value, doc, leaf.range, ro))
     return tuple(out)
 
 

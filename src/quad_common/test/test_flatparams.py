@@ -12,6 +12,7 @@ import pytest
 import yaml
 
 from quad_attitude_ctrl.controller import AttitudeCtrlParams
+from quad_common import flatparams
 from quad_common.adaptive import AdaptiveParams
 from quad_common.flatparams import (
     META_RANGE,
@@ -551,3 +552,42 @@ def test_params_yaml_rejects_what_ros_cannot_read():
         params_yaml("/n", {"a": 1.0, "a.b": 2.0})
     with pytest.raises(ParameterError):
         params_yaml("bad name", {"a": 1.0})
+
+
+def _clear_doc_caches() -> None:
+    for cache in (
+        flatparams._module_classes,
+        flatparams._own_docs,
+        flatparams._field_docs,
+        flatparams._docs_of,
+    ):
+        cache.cache_clear()
+
+
+def test_a_params_file_needs_no_docstrings_and_none_are_parsed_for_it():
+    """``descriptions=False``: the same names, kinds and values, every description "", and no
+    source file parsed (the launcher writes the params file; issue 15)."""
+    _clear_doc_caches()
+    bare = flatten(PositionCtrlParams(), descriptions=False)
+    assert flatparams._module_classes.cache_info().currsize == 0
+    full = flatten(PositionCtrlParams())
+    assert flatparams._module_classes.cache_info().currsize > 0
+    assert [(p.name, p.kind, p.value, p.range, p.read_only) for p in bare] == [
+        (p.name, p.kind, p.value, p.range, p.read_only) for p in full
+    ]
+    assert all(p.description == "" for p in bare)
+    assert {p.name: p.description for p in full}["kp"] == "k_p1, 1/s^2."
+
+
+def test_prime_parses_ahead_what_flattening_a_node_configuration_needs():
+    """After :func:`prime` (the fork server calls it), flattening a node's configuration parses
+    no source file: a forked node inherits the work."""
+    from quad_position_ctrl.config import PositionCtrlConfig
+
+    _clear_doc_caches()
+    assert flatparams.prime() >= 1
+    parsed = flatparams._module_classes.cache_info()
+    assert parsed.currsize > 0
+    flat = {p.name: p.description for p in flatten(PositionCtrlConfig())}
+    assert flatparams._module_classes.cache_info().misses == parsed.misses
+    assert any(flat.values())

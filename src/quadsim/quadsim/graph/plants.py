@@ -201,7 +201,7 @@ def rotorpy_parameters(mapping: RotorPyMapping) -> dict[str, Any]:
     """The flat ROS parameters of ``rotorpy_plant_node`` for ``mapping``."""
     from quad_common.flatparams import flatten
 
-    return {p.name: p.value for p in flatten(mapping.config)}
+    return {p.name: p.value for p in flatten(mapping.config, descriptions=False)}
 
 
 _LAUNCH_KEYS = (
