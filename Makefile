@@ -40,6 +40,10 @@ $(VENV)/.installed: requirements.txt $(SETUP_FILES)
 	  ln -sfn "$(CURDIR)/src/$$p/package.xml" "$(VENV)/share/$$p/package.xml"; \
 	done
 	ln -sfn "$(CURDIR)/src/quadsim/quadsim/scenarios" "$(VENV)/share/quadsim/scenarios"
+	# Byte-compile the sources, as pip does for a package it installs (an editable install does
+	# not): the graph's start-up imports them in the launcher and the node server, and a shell with
+	# PYTHONDONTWRITEBYTECODE=1 would compile them again at every run (issue 15).
+	$(VPY) -m compileall -q $(foreach p,$(PKGS),src/$(p)/$(p)) >/dev/null
 	touch $@
 
 # pytest's exit code 5 (no test collected) is a failure here, never a silent success.

@@ -13,6 +13,11 @@ localhost discovery like the launcher's; timed from the first ``Popen`` to the l
 reporting that it sees the other four. What ours costs beyond it is our imports (numpy, scipy and
 the cores), the launcher's work before it starts the nodes, the parameters and the graph check.
 
+The packages are byte-compiled first (``compileall``, as ``make setup`` does and as pip does for an
+installed package): in a shell with ``PYTHONDONTWRITEBYTECODE=1`` nothing else would cache them,
+and each start would compile 150 source files again in the launcher and the node server (0.15 s
+of CPU each), which is not what the code costs.
+
 Ours is measured twice: as shipped (the nodes forked from the launcher's pre-imported server,
 quad_common.forkstart) and with ``QUADSIM_FORK=0`` (each node ``python -m <module>``, joining the
 graph at the launcher's barrier, quad_common.joinbarrier): the second is what a launcher without
@@ -116,9 +121,18 @@ def our_startup(
     return started
 
 
+def byte_compile() -> None:
+    """Byte-compile the project's packages (a no-op for those already compiled)."""
+    import compileall
+
+    for pkg in sorted((HERE.parent / "src").glob("*/package.xml")):
+        compileall.compile_dir(str(pkg.parent / pkg.parent.name), quiet=1)
+
+
 def measure(*, repeat: int = 3, scenario: str = "paper-sim-feasible") -> list[Figure]:
     """Our start-up (forked nodes, and ``python -m`` nodes) beside the bare anchor, runs
     alternating."""
+    byte_compile()
     ours, unforked, bare = [], [], []
     for _ in range(repeat):
         ours.append(our_startup(scenario))

@@ -32,8 +32,6 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from quadsim.sim.scenario import ScenarioError, load_raw, load_scenario, shipped_scenarios
-
 __all__ = ["main"]
 
 EXIT_OK = 0
@@ -259,6 +257,8 @@ def _open_live(args: argparse.Namespace, scene, **kw):
 
 
 def _cmd_scenarios() -> int:
+    from quadsim.sim.scenario import ScenarioError, load_raw, shipped_scenarios
+
     for name in shipped_scenarios():
         try:
             data, _ = load_raw(name)
@@ -270,6 +270,8 @@ def _cmd_scenarios() -> int:
 
 
 def _load(args: argparse.Namespace):
+    from quadsim.sim.scenario import load_scenario
+
     overrides = list(args.set)
     if getattr(args, "telemetry_rate", None) is not None:
         overrides.append(f"telemetry_rate={args.telemetry_rate!r}")
@@ -365,6 +367,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
 def _cmd_replay(args: argparse.Namespace) -> int:
     from quadsim.bags.format import BagError
     from quadsim.graph.replay import ReplayError, format_result, replay_check
+    from quadsim.sim.scenario import ScenarioError
 
     if not (args.tolerance >= 0.0):
         print(f"quadsim: --tolerance: must be >= 0, got {args.tolerance}", file=sys.stderr)
@@ -380,6 +383,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 
 def _cmd_params(args: argparse.Namespace) -> int:
     from quadsim.graph.launch import node_parameters, write_params_file
+    from quadsim.sim.scenario import ScenarioError
 
     try:
         scenario = _load(args)
@@ -409,6 +413,8 @@ def _cmd_params(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    from quadsim.sim.scenario import ScenarioError
+
     try:
         scenario = _load(args)
         if args.mode != "direct":
@@ -464,6 +470,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     import dataclasses
     import shutil
 
+    from quadsim.sim.scenario import ScenarioError
     from quadsim.study.sweep import SweepError, cpu_workers, run_sweep
     from quadsim.study.sweep_files import write_sweep
 
@@ -564,6 +571,7 @@ def _format_sweep(summary_path: Path) -> str:
 
 
 def _cmd_rerun(args: argparse.Namespace) -> int:
+    from quadsim.sim.scenario import ScenarioError
     from quadsim.study.sweep import SweepError, run_metrics
     from quadsim.study.sweep_files import compare_row, load_sweep
 
@@ -778,13 +786,32 @@ def _status_of(reason: str):
     return Status.RUNNING
 
 
+def _may_fork_nodes(argv: Sequence[str]) -> bool:
+    """Whether ``argv`` asks for ``run`` in processes mode on our plant (the defaults), judged from
+    the words alone, before the parser is built (it imports the live view's defaults): the node
+    server then starts first thing (start-up, issue 15). A wrong guess costs only time: the
+    launcher starts the server anyway when it forks the nodes, and a server not used ends with
+    this process."""
+    if not argv or argv[0] != "run" or "-h" in argv or "--help" in argv:
+        return False
+    refused = {"--mode": ("single", "direct"), "--plant": ("rotorpy",)}
+    for i, word in enumerate(argv):
+        option, eq, value = word.partition("=")
+        if not eq:
+            value = argv[i + 1] if i + 1 < len(argv) else ""
+        if value in refused.get(option, ()):
+            return False
+    return True
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``quadsim`` console script."""
-    args = _parser().parse_args(argv)
-    if args.command == "run" and args.mode == "processes" and args.plant == "quadsim":
-        from quadsim.graph.launch import warm_up
+    words = sys.argv[1:] if argv is None else list(argv)
+    if _may_fork_nodes(words):
+        from quadsim.graph.nodes import warm_up
 
-        warm_up()  # the server the nodes are forked from imports them meanwhile (start-up, issue 15)
+        warm_up()  # the server the nodes are forked from imports them meanwhile
+    args = _parser().parse_args(words)
     try:
         return _dispatch(args)
     except BrokenPipeError:  # `quadsim info BAG | head`: the reader left, not an error of ours

@@ -47,20 +47,11 @@ from pathlib import Path
 from typing import Any
 
 from quad_common.flatparams import flatten, params_yaml
+from quadsim.graph.nodes import FORK_ENV, FORKED_MODULES, MODULES, warm_up
 from quadsim.sim.config import NODE_NAMES, graph_config, topic_decimations
 from quadsim.sim.scenario import Scenario
 
 __all__ = ["DomainLease", "GraphRun", "LaunchError", "node_parameters", "run_graph", "write_params_file"]
-
-MODULES = {
-    "dynamics_node": "quad_dynamics.dynamics_node",
-    "sensors_node": "quad_sensors.sensors_node",
-    "reference_node": "quad_reference.reference_node",
-    "position_ctrl_node": "quad_position_ctrl.position_ctrl_node",
-    "attitude_ctrl_node": "quad_attitude_ctrl.attitude_ctrl_node",
-    "rotorpy_plant_node": "quad_rotorpy.rotorpy_plant_node",
-}
-"""Node name -> the module whose ``main`` runs it (the console_scripts of each package)."""
 
 NAMESPACE = "/quad"
 RECORDER_WINDOW = 300
@@ -146,7 +137,7 @@ def node_parameters(
     }
     out: dict[str, dict[str, Any]] = {}
     for name, cfg in g.by_node().items():
-        params = {p.name: p.value for p in flatten(cfg)}
+        params = {p.name: p.value for p in flatten(cfg, descriptions=False)}
         params.update(common)
         out[name] = params
     out["dynamics_node"].update(
@@ -376,7 +367,7 @@ class _Plan:
     def tick(self, run: GraphRun, recorder: Any) -> None:
         """Once per pass of a monitor loop: note when time started, print progress."""
         if self.wall0 is None and recorder.clock_ns >= 0:
-            self.wall0 = time.monotonic()
+            self.wall0 = recorder.started_at if recorder.started_at is not None else time.monotonic()
             if self.on_start is not None:
                 self.on_start(run)
         now = time.monotonic()
@@ -449,16 +440,16 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
     ros_args = ["--ros-args", "--params-file", str(plan.params_file), "-r", f"__ns:={NAMESPACE}"]
     fork = _forkable(argv)
     try:
-        if fork:  # forked at once from the pre-imported server: the recorder must be ready as soon
-            _import_recorder()
-        for name in argv:
-            if fork:
-                from quad_common import forkstart
-
-                env.pop(JOIN_BARRIER_ENV, None)  # forked together: no barrier to wait at
-                log_path = str(run.log_dir / f"{name}.log")
-                children[name] = forkstart.start(argv[name][0], ros_args, env, log_path)  # type: ignore[assignment]
-                continue
+        if fork:
+            # Forked together from the pre-imported server, as soon as it has finished importing
+            # (a thread waits for it); meanwhile this thread prepares the recorder.
+            env.pop(JOIN_BARRIER_ENV, None)  # forked together: no barrier to wait at
+            forking = _ForkAll(argv, ros_args, env, run.log_dir, children)
+            try:
+                _prepare_recorder(plan.writer)
+            finally:
+                forking.join()  # (raises what the forking raised)
+        for name in argv if not fork else ():
             log = open(run.log_dir / f"{name}.log", "wb")  # noqa: SIM115 - closed below
             log_files.append(log)
             children[name] = subprocess.Popen(
@@ -481,7 +472,8 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
         # plant waits for the recorder (wait_for_nodes) before time starts.
         from quad_common.rosnode import make_executor, spin_nodes
 
-        _import_recorder()  # (a Popen node is importing its modules meanwhile)
+        if not fork:
+            _prepare_recorder(plan.writer)  # (a Popen node is importing its modules meanwhile)
 
         def all_alive() -> bool:
             return not plan.stop.event.is_set() and all(p.poll() is None for p in children.values())
@@ -527,7 +519,10 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
                 )
                 break
             plan.tick(run, recorder)
-            plan.stop.event.wait(0.05)
+            if plan.wall0 is None:  # wake as time starts, for on_start (the "time started" line)
+                recorder.time_started.wait(0.05)
+            else:
+                plan.stop.event.wait(0.05)
         run.wall_time = time.monotonic() - plan.wall0 if plan.wall0 is not None else 0.0
         if run.status in ("completed", "left the envelope"):
             plan.drain(recorder, recorder.clock_ns, lambda: plan.stop.event.wait(0.02))
@@ -561,24 +556,6 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
     plan.verdict(run)
 
 
-FORK_ENV = "QUADSIM_FORK"
-"""``0``: start every node with ``python -m`` (and the join barrier) instead of forking it from
-the pre-imported server (quad_common.forkstart)."""
-FORKED_MODULES = tuple(MODULES[n] for n in NODE_NAMES)
-"""The modules the server imports: those of our own five nodes."""
-
-
-def warm_up() -> None:
-    """Start the server that forks the node processes (quad_common.forkstart) now, so that its
-    imports overlap the caller's work; nothing when forking is off or unavailable."""
-    from quad_common import forkstart
-
-    if os.environ.get(FORK_ENV, "1") != "0" and forkstart.available():
-        # quadsim.cli too: a forked child re-runs the parent's main module (multiprocessing's
-        # preparation), whose imports are then already there.
-        forkstart.warm_up((*FORKED_MODULES, "quadsim.cli"))
-
-
 def _forkable(argv: dict[str, list[str]]) -> bool:
     """Fork the nodes when every one is one of ours without extra arguments (not RotorPy's, not
     a benchmark's twin: those start with ``python -m`` and the join barrier)."""
@@ -592,9 +569,42 @@ def _forkable(argv: dict[str, list[str]]) -> bool:
     return forkstart.available()
 
 
-def _import_recorder() -> None:
-    from quadsim.graph.recorder import Recorder  # noqa: F401 - imported before the graph starts
-    from quadsim.graph.watch import DiagnosticsWatch  # noqa: F401
+class _ForkAll(threading.Thread):
+    """Forks every node from the server (quad_common.forkstart) in a thread of its own, into
+    ``children`` in order; :meth:`join` re-raises what the forking raised."""
+
+    def __init__(
+        self, argv: dict[str, list[str]], ros_args: list[str], env: dict[str, str], log_dir: Path,
+        children: dict[str, Any],
+    ) -> None:  # fmt: skip
+        super().__init__(name="fork nodes", daemon=True)
+        self._jobs = [(name, a[0], str(log_dir / f"{name}.log")) for name, a in argv.items()]
+        self._ros_args, self._env, self._children = ros_args, env, children
+        self._error: BaseException | None = None
+        self.start()
+
+    def run(self) -> None:
+        from quad_common import forkstart
+
+        try:
+            for name, module, log_path in self._jobs:
+                self._children[name] = forkstart.start(module, self._ros_args, self._env, log_path)
+        except BaseException as exc:  # re-raised in the launcher's thread by join()
+            self._error = exc
+
+    def join(self, timeout: float | None = None) -> None:
+        super().join(timeout)
+        if self._error is not None:
+            raise self._error
+
+
+def _prepare_recorder(writer: Any) -> None:
+    """The recorder's imports and what it can do before its context exists
+    (quadsim.graph.recorder.prepare)."""
+    from quadsim.graph.recorder import prepare
+    from quadsim.graph.watch import DiagnosticsWatch  # noqa: F401 - imported before the graph starts
+
+    prepare(writer, NAMESPACE)
 
 
 def _drained(recorder: Any, final_ns: int, lockstep: bool) -> bool:

@@ -57,7 +57,7 @@ from quadsim.bags.format import BagWriteError
 from quadsim.bags.writer import BagWriter
 from quadsim.sim.record import CONTRACT_QOS_PROFILE
 
-__all__ = ["Recorder", "TopicStats"]
+__all__ = ["Recorder", "TopicStats", "prepare"]
 
 
 _NS = 1_000_000_000
@@ -79,6 +79,17 @@ class TopicStats:
         """Stamps skipped (expected periods with no message)."""
         self.stamp_errors = 0
         """Stamps out of order, repeated or off the period grid."""
+
+
+def prepare(writer: BagWriter, namespace: str = "/quad") -> None:
+    """Do ahead what a :class:`Recorder` on ``writer`` would do first and needs no ROS context
+    for: declare the contract's topics in the bag (their schemas) and load the C type support of
+    their message classes. The launcher calls it while its node server is still importing, so
+    that less is left for when the nodes and the recorder join the graph together (start-up,
+    issue 15). Declaring a topic twice is a no-op (:meth:`BagWriter.add_topic`)."""
+    for topic in CONTRACT:
+        writer.add_topic(resolve(topic.name, namespace), topic.type_name, CONTRACT_QOS_PROFILE)
+        type(msgs.message_class(topic.key)).__import_type_support__()  # type: ignore[attr-defined]
 
 
 class Recorder(Node):
@@ -122,6 +133,10 @@ class Recorder(Node):
         """Messages dropped at close because they were stamped after the plant's last step."""
         self.last_arrival = 0.0
         """time.monotonic() of the newest message received."""
+        self.time_started = threading.Event()
+        """Set when the plant's first ground truth (step 0) arrives: simulated time has started."""
+        self.started_at: float | None = None
+        """time.monotonic() of that arrival."""
         self.errors = 0
         """Messages that could not be written (not CDR...), each logged."""
         self.stats: dict[str, TopicStats] = {}
@@ -225,6 +240,9 @@ class Recorder(Node):
                 if is_truth:
                     self._write(stats, name, stamp, data)
                     if stamp > self.clock_ns:
+                        if self.clock_ns < 0:
+                            self.started_at = self.last_arrival
+                            self.time_started.set()
                         self.clock_ns = stamp
                         self._release()
                         if self._progress is not None and stamp >= self._next_ack:
