@@ -81,6 +81,8 @@ class BareDynamics(_Bare):
             return
         if self.count_publishers(f"{self.get_namespace()}/motor_cmd") < 1:
             return
+        if not self.endpoints_matched():  # the start handshake of the real plant (issue 13): step 0
+            return  # published before its readers matched is lost (their inputs are volatile)
         self._timer0.cancel()
         self._running = True
         self._publish_state()

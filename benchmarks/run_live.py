@@ -99,7 +99,7 @@ def _one(scenario, config: str, rate: float) -> tuple[float, dict]:
     live feed, the SDK's server threads), of the five node processes and of the client, and what
     the client received."""
     live = client = None
-    self0, children0 = _cpu(resource.RUSAGE_SELF), _cpu(resource.RUSAGE_CHILDREN)
+    self0 = _cpu(resource.RUSAGE_SELF)
     with tempfile.TemporaryDirectory() as tmp:
         writer = open_bag(Path(tmp) / "bag", scenario, mode="processes")
         try:
@@ -126,7 +126,11 @@ def _one(scenario, config: str, rate: float) -> tuple[float, dict]:
                 live.close()
         got = {"launcher_cpu": _cpu(resource.RUSAGE_SELF) - self0, "live_cpu": live_cpu if live else 0.0}
         children1 = _cpu(resource.RUSAGE_CHILDREN)
-        got["nodes_cpu"] = children1 - children0
+        # The nodes are forked from the launcher's server, not this process's children: their CPU
+        # comes from their own lines at exit (GraphRun.node_cpu), not from RUSAGE_CHILDREN.
+        got["nodes_cpu"] = sum(run.node_cpu.values())
+        if len(run.node_cpu) != 5:
+            raise RuntimeError(f"{config}: CPU known for {sorted(run.node_cpu)} only")
         if client is not None:
             out, _ = client.communicate(timeout=60)
             got |= json.loads(out.strip().splitlines()[-1])

@@ -165,3 +165,23 @@ def test_the_forking_thread_hands_back_what_the_forking_raised(monkeypatch, tmp_
     with pytest.raises(OSError, match="no more processes"):
         forking.join()
     assert list(children) == list(NODE_NAMES[:2])  # what was forked is there, to be stopped
+
+
+def test_a_processes_run_reports_each_nodes_cpu_and_when_time_started(tmp_path: Path) -> None:
+    """Across processes: the nodes forked from the server are not this process's children, so
+    their CPU comes from their lines at exit; the run's wall clock starts at the recorder's mark."""
+    from quadsim.graph.launch import run_graph
+
+    scenario = load_scenario("hover", duration=0.2)
+    writer = open_bag(tmp_path / "bag", scenario, mode="processes")
+    starts: list[float] = []
+    try:
+        run = run_graph(
+            scenario, writer, mode="processes", on_start=lambda r: starts.append(time.monotonic())
+        )
+    finally:
+        writer.close()
+    assert run.exit_code == 0, run.reason
+    assert set(run.node_cpu) == set(NODE_NAMES)
+    assert all(0.0 < cpu < 60.0 for cpu in run.node_cpu.values()), run.node_cpu
+    assert len(starts) == 1 and run.wall_time > 0.0

@@ -196,6 +196,10 @@ class GraphRun:
     peak_rss_mib: float = 0.0
     """This process's peak resident memory when the bag was closed (the recorder's share of it
     included; what the summary reads afterwards is not), MiB."""
+    node_cpu: dict[str, float] = field(default_factory=dict)
+    """Processes mode: CPU s of each node process, from its line at exit (a node killed before
+    it wrote one is missing). Forked nodes are not this process's children, so
+    ``getrusage(RUSAGE_CHILDREN)`` does not see them."""
 
     @property
     def real_time_factor(self) -> float:
@@ -536,6 +540,10 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
         for log in log_files:
             log.close()
         run.timeouts = sum(_count_in(run.log_dir / f"{n}.log", "lockstep timeout at step") for n in argv)
+        for n in argv:
+            cpu = _CPU_RE.findall(_read(run.log_dir / f"{n}.log"))
+            if cpu:
+                run.node_cpu[n] = float(cpu[-1])
         run.modes = sorted(
             (float(t), loop, mode)
             for node, loop in _LOOP_OF.items()
@@ -654,6 +662,8 @@ def _event(log_dir: Path, text: str) -> None:
 
 
 _LOOP_OF = {"position_ctrl_node": "position", "attitude_ctrl_node": "attitude"}
+_CPU_RE = re.compile(r"steps computed, \d+ lockstep timeouts, ([0-9.]+) s CPU")
+"""What GraphNode.report writes at exit."""
 _MODE_RE = re.compile(r"failsafe: (\w+) at t = ([0-9.]+) s")
 """What GraphNode.log_mode writes."""
 
