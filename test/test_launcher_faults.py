@@ -119,3 +119,36 @@ def test_cli_usage_errors_exit_2_and_name_what_is_wrong(tmp_path: Path) -> None:
     assert r.returncode == 2 and str(tmp_path / "nobag") in r.stderr
     r = run("run", "hover", "--mode", "direct", "--set", "dt=0.0007")
     assert r.returncode == 2 and "rate_hz" in r.stderr and "is not an integer decimation" in r.stderr
+
+
+def test_a_graph_that_stands_still_is_stopped_and_the_run_failed_naming_it(tmp_path: Path) -> None:
+    """A sensors node that never publishes: nothing downstream ever gets a first input, so no node
+    has a lockstep timeout to count from and, without the launcher's stall watchdog, the graph
+    would wait for ever (issue 15's benchmark graph once sat 17 min). One process, the bare
+    twins of benchmarks/bare_graph.py with a mute sensors node."""
+    from benchmarks.bare_graph import CLASSES, BareSensors
+    from quadsim.graph.launch import run_graph
+    from quadsim.sim.record import open_bag
+    from quadsim.sim.scenario import load_scenario
+
+    class MuteSensors(BareSensors):
+        def compute(self, step) -> None:
+            return
+
+    scenario = load_scenario("hover", duration=1.0)
+    writer = open_bag(tmp_path / "bag", scenario, mode="single")
+    t0 = time.monotonic()
+    try:
+        run = run_graph(
+            scenario,
+            writer,
+            mode="single",
+            classes={**CLASSES, "sensors_node": MuteSensors},
+            stall_timeout=2.0,
+        )
+    finally:
+        writer.close()
+    assert run.exit_code == 1 and run.status == "failed"
+    assert "simulated time stood still at 0.000 s for 2 s: the graph is stalled" in run.reason, run.reason
+    assert time.monotonic() - t0 < 25.0  # the watchdog, not a node's 30 s start-up wait
+    assert BagReader(tmp_path / "bag").topics()  # the bag is closed and readable

@@ -251,13 +251,16 @@ def run_graph(
     modules: dict[str, list[str]] | None = None,
     classes: dict[str, Any] | None = None,
     plant: str = "quadsim",
+    stall_timeout: float | None = None,
 ) -> GraphRun:
     """Fly ``scenario`` through the node graph, recording into ``writer`` (an open BagWriter;
     the caller closes it). ``on_start`` is called once when simulated time has started (the
     recorder saw the first /clock). ``modules`` (processes: node name -> ``python -m`` arguments)
     and ``classes`` (single: node name -> node class) replace the nodes, e.g. by the bare twins of
     benchmarks/bare_graph.py. ``plant`` (quadsim.graph.plants.PLANTS) is the simulator behind the
-    ground-truth topics. See the module docstring."""
+    ground-truth topics. ``stall_timeout`` (s; default ``max(60, 6 * timeout)``): a graph whose
+    simulated time has not moved for that long (not started, or stood still) is stopped and the
+    run failed, naming it: a graph never waits for ever. See the module docstring."""
     from quadsim.graph.plants import plant_choice, with_plant
 
     if mode not in ("processes", "single"):
@@ -286,7 +289,7 @@ def run_graph(
         with _Stop() as stop:
             plan = _Plan(
                 writer, params_file, decimations, step_ns, final_expected, stop, progress, drain_timeout,
-                on_start, lockstep,
+                on_start, lockstep, stall_timeout if stall_timeout is not None else max(60.0, 6.0 * timeout),
             )  # fmt: skip
             if mode == "processes":
                 _run_processes(run, plan, argv)
@@ -345,9 +348,13 @@ class _Plan:
     drain_timeout: float
     on_start: Callable[[GraphRun], None] | None
     lockstep: bool
+    stall_timeout: float
+    """s of wall time without simulated time moving after which the run is failed (stalled)."""
     wall0: float | None = None
     """time.monotonic() when simulated time started."""
     last_progress: float = 0.0
+    _clock_seen: int = -1
+    _clock_moved: float = field(default_factory=time.monotonic)
 
     def watch(self, ctx: Any, run: GraphRun) -> Any:
         """The ear on /diagnostics (quadsim.graph.watch): prints the nodes' errors as they come."""
@@ -397,6 +404,26 @@ class _Plan:
             f"{err.strerror} ({err.filename}): the run was stopped; the bag is readable up to its "
             "last complete chunk (quadsim info)"
         )
+        return True
+
+    def stalled(self, run: GraphRun, recorder: Any) -> bool:
+        """True (and the run marked failed) when simulated time has not moved for
+        :attr:`stall_timeout` s: it never started, or it stood still. The nodes' own lockstep
+        timeouts act long before; this is the last resort (a node that never received a first
+        input has nothing to time out from: a stall otherwise lasts for ever)."""
+        now = time.monotonic()
+        if recorder.clock_ns != self._clock_seen:
+            self._clock_seen, self._clock_moved = recorder.clock_ns, now
+            return False
+        if now - self._clock_moved < self.stall_timeout:
+            return False
+        what = (
+            "simulated time did not start"
+            if recorder.clock_ns < 0
+            else f"simulated time stood still at {recorder.clock_ns * 1e-9:.3f} s"
+        )
+        run.status, run.exit_code = "failed", 1
+        run.reason = f"{what} for {self.stall_timeout:g} s: the graph is stalled (see the node logs)"
         return True
 
     def drain(self, recorder: Any, final_ns: int, wait: Callable[[], None]) -> None:
@@ -498,7 +525,11 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
         spinner = threading.Thread(target=spin, name="recorder", daemon=True)
         spinner.start()
         dyn = children[plant]
-        while not plan.interrupted(run) and not plan.bag_failed(run, recorder):
+        while (
+            not plan.interrupted(run)
+            and not plan.bag_failed(run, recorder)
+            and not plan.stalled(run, recorder)
+        ):
             code = dyn.poll()
             if code is not None:
                 if code == 0:
@@ -714,7 +745,13 @@ def _run_single(
         executor = make_executor(context=ctx)
         for node in nodes:
             executor.add_node(node)
-        while not dyn.done and ctx.ok() and not plan.interrupted(run) and not plan.bag_failed(run, recorder):
+        while (
+            not dyn.done
+            and ctx.ok()
+            and not plan.interrupted(run)
+            and not plan.bag_failed(run, recorder)
+            and not plan.stalled(run, recorder)
+        ):
             executor.spin_once(timeout_sec=0.05)
             plan.tick(run, recorder)
         run.wall_time = time.monotonic() - plan.wall0 if plan.wall0 is not None else 0.0
