@@ -212,7 +212,7 @@ class DynamicsNode(GraphNode):
         """Flow control: the plant stays within ``recorder_window`` steps of the recorder, so that
         the recorder, which is not in the loop, never falls so far behind that a publisher's
         history (depth 1000) overwrites a message it has not received. A recorder that stops
-        acknowledging for ``lockstep_timeout`` s is no longer waited for (logged)."""
+        acknowledging for ``max(lockstep_timeout, 30)`` s is no longer waited for (logged)."""
         if not self.recorder_window or self.core.k - self._acked_k <= self.recorder_window:
             self._blocked_since = None
             return True
