@@ -185,3 +185,40 @@ def test_a_processes_run_reports_each_nodes_cpu_and_when_time_started(tmp_path: 
     assert set(run.node_cpu) == set(NODE_NAMES)
     assert all(0.0 < cpu < 60.0 for cpu in run.node_cpu.values()), run.node_cpu
     assert len(starts) == 1 and run.wall_time > 0.0
+
+
+def test_a_node_with_no_first_input_says_so_once_ready() -> None:
+    """One process: the reference node with no plant (no /clock). Its lockstep wait counts from
+    its first input, so it has nothing to time out from; after lockstep_timeout s ready it says
+    what it has had nothing on, once, and /diagnostics warns."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from rclpy.parameter import Parameter
+
+    from quad_reference.reference_node import ReferenceNode
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=83)
+    node = ReferenceNode(
+        context=ctx,
+        parameter_overrides=[
+            Parameter("lockstep_timeout", value=0.2),
+            Parameter("wait_for_readers", value=False),
+        ],
+    )
+    executor = SingleThreadedExecutor(context=ctx)
+    try:
+        executor.add_node(node)
+        assert node.no_first_input == []
+        deadline = time.monotonic() + 20.0
+        while not node.no_first_input:
+            assert time.monotonic() < deadline, "the node never said it had no input"
+            executor.spin_once(timeout_sec=0.05)
+        assert node.no_first_input == ["/clock (0 publishers)"]
+        st = node.diagnostic_status()
+        assert st.level == DiagnosticStatus.WARN
+        assert "no input yet: /clock (0 publishers)" in st.message
+        assert node.steps == 0 and node.timeouts == 0  # it waits: nothing is forced
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        ctx.try_shutdown()

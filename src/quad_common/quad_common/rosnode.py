@@ -376,6 +376,11 @@ class GraphNode(Node):
         self._sequences: dict[str, StampSequence] = {}
         self._free_inputs: dict[str, Any] = {}
         self._started = False
+        self._ready_since: float | None = None
+        """time.monotonic() when the node was ready for its first step (matched; the plant: time started)."""
+        self.no_first_input: list[str] = []
+        """Set (the inputs, each with its publishers now) once the node has waited
+        ``lockstep_timeout`` s, ready, without any input: it has nothing to time out from."""
         self._last_progress = time.monotonic()
         self.timeouts = 0
         """Steps computed after a lockstep timeout."""
@@ -786,7 +791,10 @@ class GraphNode(Node):
 
     def _check_timeout(self) -> None:
         gate = self.gate
-        if gate is None or not self._started or self.done or gate.finished or not self._matched:
+        if gate is None or self.done or gate.finished or not self._matched:
+            return
+        if not self._started:
+            self._note_no_first_input()
             return
         # Before its first step a node may be waiting for discovery to match a publisher (under
         # load a participant announcement can take seconds; transient local delivers what was
@@ -812,6 +820,26 @@ class GraphNode(Node):
         self._run_step(step)
         self._last_progress = time.monotonic()
         self.pump()
+
+    def _note_no_first_input(self) -> None:
+        """A lockstep node's wait counts from its first input, so one that never gets any has
+        nothing to time out from (its producer is not there, or never computes): say so once,
+        after ``lockstep_timeout`` s of being ready, in the log and on /diagnostics (WARN)."""
+        if self.no_first_input or not self.may_step():
+            return
+        now = time.monotonic()
+        if self._ready_since is None:
+            self._ready_since = now
+            return
+        if now - self._ready_since < self.lockstep_timeout:
+            return
+        self.no_first_input = [
+            f"{by_key(key).name} ({sub.get_publisher_count()} publishers)" for key, sub in self._subs.items()
+        ]
+        self.get_logger().warning(
+            f"no input yet after {self.lockstep_timeout:g} s ready for the first step: "
+            f"{', '.join(self.no_first_input)}; waiting (a lockstep node's wait counts from its first input)"
+        )
 
     def _run_step(self, step: Step) -> None:
         """Compute one step, with the node's ROS clock at its time (lockstep sim time)."""
@@ -882,8 +910,10 @@ class GraphNode(Node):
         st = DiagnosticStatus(name=self.get_fully_qualified_name(), hardware_id=HARDWARE_ID)
         if errors:
             st.level, st.message = DiagnosticStatus.ERROR, "; ".join(errors)
-        elif new_rejected or new_timeouts or shared:
+        elif new_rejected or new_timeouts or shared or (self.no_first_input and not self._started):
             parts = [f"{topic}: {n} publishers on a lockstep input" for topic, n in shared]
+            if self.no_first_input and not self._started:
+                parts.append(f"no input yet: {', '.join(self.no_first_input)}")
             if new_rejected or new_timeouts:
                 parts.insert(
                     0,
