@@ -7,6 +7,7 @@ mcap's reader, from the same 0.3 s of paper-sim-feasible.
 
 from __future__ import annotations
 
+import subprocess
 import sys
 from pathlib import Path
 
@@ -49,5 +50,15 @@ def test_the_hand_made_writer_writes_the_bag_the_library_writes(tmp_path: Path) 
             assert sum(1 for _ in r.messages()) == len(items)
 
 
-def test_the_recorder_launch_with_the_hand_made_writer_compiles() -> None:
+def test_the_recorder_launched_with_the_hand_made_writer_writes_through_it() -> None:
+    """The prefix bag_writer.py puts before the recorder's launch makes the recorder, run as the
+    launch runs it (runpy), write through the hand-made writer; and the whole launch compiles."""
     compile(run_recorder._HANDMADE + run_recorder._LAUNCH, "<launch>", "exec")
+    probe = (
+        run_recorder._HANDMADE
+        + "import runpy\n"
+        + "g = runpy.run_module('quadsim.graph.recorder', run_name='probe')\n"
+        + "print(g['BagWriter'].__module__, g['BagWriter'].__name__)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["benchmarks.handmade_bag", "HandmadeBagWriter"]
