@@ -907,12 +907,13 @@ class GraphNode(Node):
                 f"{new_conflicts} conflicting messages (a second publisher sent a step of a lockstep input)"
             )
         shared = self.shared_inputs()
+        waiting = bool(self.no_first_input) and not self._started
         st = DiagnosticStatus(name=self.get_fully_qualified_name(), hardware_id=HARDWARE_ID)
         if errors:
             st.level, st.message = DiagnosticStatus.ERROR, "; ".join(errors)
-        elif new_rejected or new_timeouts or shared or (self.no_first_input and not self._started):
+        elif new_rejected or new_timeouts or shared or waiting:
             parts = [f"{topic}: {n} publishers on a lockstep input" for topic, n in shared]
-            if self.no_first_input and not self._started:
+            if waiting:
                 parts.append(f"no input yet: {', '.join(self.no_first_input)}")
             if new_rejected or new_timeouts:
                 parts.insert(

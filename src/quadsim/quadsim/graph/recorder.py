@@ -172,10 +172,10 @@ class Recorder(Node):
                 0.01, self._acknowledge_locked, clock=RclClock(clock_type=ClockType.STEADY_TIME)
             )
         decimations = decimations or {}
+        prepare(writer, namespace)  # (a no-op when the launcher has done it ahead)
         for topic in CONTRACT:
             n = decimations.get(topic.key, 0)
             name = resolve(topic.name, namespace)
-            writer.add_topic(name, topic.type_name, CONTRACT_QOS_PROFILE)
             self.stats[name] = TopicStats(name, n * step_ns)
             self.keys[name] = topic.key
             create_subscription(
