@@ -49,6 +49,21 @@ def alive(pid: int) -> bool:
     return True
 
 
+def _holders(target: str | None) -> list[str]:
+    """The processes that have ``target`` (a ``/proc/<pid>/fd`` link text, e.g. ``pipe:[123]``)
+    open, each as ``pid: command line``: who keeps a launcher's output open after it is gone."""
+    out = []
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            links = {os.readlink(f"/proc/{pid}/fd/{fd}") for fd in os.listdir(f"/proc/{pid}/fd")}
+            if target in links and int(pid) != os.getpid():
+                cmd = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+                out.append(f"{pid}: {cmd[:200]}")
+        except OSError:
+            continue
+    return out
+
+
 def long_run_stopped_by(tmp_path: Path, stop: Callable[[subprocess.Popen, dict], None], grace: float = 0.0):
     """Start a 60 s hover through the launcher, call ``stop(proc, pids)`` once time has started,
     and return (exit code, output, s from the stop to the launcher's exit, bag path), after checking
@@ -64,9 +79,15 @@ def long_run_stopped_by(tmp_path: Path, stop: Callable[[subprocess.Popen, dict],
     try:
         wait_until_started(proc)
         pids = json.loads((logs / "pids.json").read_text())
+        pipe = os.readlink(f"/proc/{proc.pid}/fd/1")  # its output, to name who holds it open
         t_stop = time.monotonic()
         stop(proc, pids)
-        out, _ = proc.communicate(timeout=60)
+        try:
+            out, _ = proc.communicate(timeout=60)
+        except subprocess.TimeoutExpired:
+            raise AssertionError(
+                f"the launcher's output stayed open 60 s, held by {_holders(pipe)}"
+            ) from None
         elapsed = time.monotonic() - t_stop
     finally:
         if proc.poll() is None:
