@@ -70,6 +70,11 @@ def _odom_z(payload: bytes) -> float:
     return decode_cdr("nav_msgs/msg/Odometry", payload).pose.pose.position.z
 
 
+def _odom_stamp_z(payload: bytes) -> tuple[int, float]:
+    msg = decode_cdr("nav_msgs/msg/Odometry", payload)
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec, msg.pose.pose.position.z
+
+
 def test_a_client_watches_hover_climb_while_twins_come_and_go_and_the_bag_is_unchanged(
     plain_bag: Path, tmp_path: Path
 ) -> None:
@@ -89,10 +94,12 @@ def test_a_client_watches_hover_climb_while_twins_come_and_go_and_the_bag_is_unc
         assert a.channels[SCENE]["schemaName"] == "foxglove.SceneUpdate"
         assert a.channels[TRANSFORMS]["schemaName"] == "foxglove.FrameTransforms"
         a.subscribe([ODOM, SCENE, TRANSFORMS])  # the run starts now (--foxglove-wait)
-        zs, by_id, transforms, b = [], {}, None, None
+        zs, z_at, by_id, transforms, b = [], {}, {}, None, None
         for topic, _log_time, data in a.messages():
             if topic == ODOM:
-                zs.append(_odom_z(data))
+                stamp, z = _odom_stamp_z(data)
+                zs.append(z)
+                z_at[stamp] = z
                 if b is None and zs[-1] > 0.3:  # a twin connects late, mid-climb
                     b = FoxgloveClient(url)
                     b.subscribe([ODOM, SCENE])
@@ -119,7 +126,11 @@ def test_a_client_watches_hover_climb_while_twins_come_and_go_and_the_bag_is_unc
         frames = {t.child_frame_id: t for t in transforms.transforms}
         assert set(frames) == {"base_link", "setpoint", "reference"}
         assert {t.parent_frame_id for t in frames.values()} == {"world"}
-        assert frames["base_link"].translation.z == pytest.approx(zs[-1], abs=0.01)  # metres, ENU
+        # metres, ENU, against the odom nearest in time: both channels are decimated, each at its own
+        # phase, so near the end of the climb the newest odom can be 20 ms ahead of the newest transform
+        ts = frames["base_link"].timestamp.seconds * 1_000_000_000 + frames["base_link"].timestamp.nanos
+        nearest = z_at[min(z_at, key=lambda stamp: abs(stamp - ts))]
+        assert frames["base_link"].translation.z == pytest.approx(nearest, abs=0.01)
         assert b is not None
         b_stamps, b_by_id = [], {}
         for topic, log_time, data in b.messages():  # until the run ends and the server closes
