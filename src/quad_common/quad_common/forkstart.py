@@ -34,7 +34,7 @@ import sys
 from collections.abc import Mapping, Sequence
 from multiprocessing import forkserver
 
-__all__ = ["ForkedNode", "available", "start", "warm_up"]
+__all__ = ["ORPHANED_EXIT", "ForkedNode", "available", "die_with_parent", "start", "warm_up"]
 
 _SERVER_ENV = {"OPENBLAS_NUM_THREADS": "1"}
 """Set while the server starts (it keeps the environment it started with)."""
@@ -86,15 +86,32 @@ def warm_up(modules: Sequence[str]) -> None:
     _ctx = ctx
 
 
-def _pdeathsig() -> None:
+ORPHANED_EXIT = 128 + signal.SIGTERM
+"""The exit status of a child whose parent had died before it could ask for the signal (what a
+shell reports for a process ended by SIGTERM)."""
+
+
+def die_with_parent(parent: int) -> None:
+    """Have the kernel send this process SIGTERM when its parent dies (``PR_SET_PDEATHSIG``; Linux).
+
+    Called in a child just after the fork; ``parent`` is the pid that forked it, read before the
+    fork. A parent that died before the request was made sends nothing, and the child would live
+    on as an orphan (a node with no first input waits for ever): so, once the request is made, a
+    child that is no longer ``parent``'s (it has been re-parented) ends at once with
+    :data:`ORPHANED_EXIT`, before it has built anything. (``os._exit``: this also runs as a
+    ``preexec_fn``, between fork and exec, where the parent's Python signal handlers still stand.)
+    """
     with contextlib.suppress(Exception):
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    if os.getppid() != parent:
+        os._exit(ORPHANED_EXIT)
 
 
-def _child(module: str, args: list[str], env: dict[str, str], log_path: str) -> None:
-    """The forked child: become what ``python -m module args`` would be, and run its main()."""
+def _child(module: str, args: list[str], env: dict[str, str], log_path: str, server: int | None) -> None:
+    """The forked child: become what ``python -m module args`` would be, and run its main().
+    ``server``: the server's pid (the child's parent), when known."""
     os.setsid()
-    _pdeathsig()
+    die_with_parent(server if server is not None else os.getppid())
     # multiprocessing hands each child the write end of the pipe whose EOF tells the server that
     # its client (the launcher) is gone, so the server outlives the launcher while any child
     # lives; and the child dies only with the server (the parent-death signal). Close it: the
@@ -129,8 +146,12 @@ class ForkedNode:
     def __init__(self, module: str, args: Sequence[str], env: Mapping[str, str], log_path: str) -> None:
         assert _ctx is not None, "warm_up() first"
         self.args = [module, *args]
+        server = getattr(forkserver._forkserver, "_forkserver_pid", None)  # the children's parent
         self._proc = _ctx.Process(
-            target=_child, args=(module, list(args), dict(env), str(log_path)), name=module, daemon=True
+            target=_child,
+            args=(module, list(args), dict(env), str(log_path), server if isinstance(server, int) else None),
+            name=module,
+            daemon=True,
         )
         self._proc.start()
         self.pid: int = self._proc.pid  # type: ignore[assignment]

@@ -99,3 +99,53 @@ def test_type_supports_are_loaded_for_every_imported_message_class() -> None:
     forkstart.import_type_supports()
     assert type(WrenchStamped)._TYPE_SUPPORT is not None
     assert type(Trigger)._TYPE_SUPPORT is not None
+
+
+_ORPHAN_SCRIPT = r"""
+import ctypes, os, signal, sys
+from quad_common.forkstart import die_with_parent
+
+libc = ctypes.CDLL("libc.so.6", use_errno=True)
+libc.prctl(36, 1)  # PR_SET_CHILD_SUBREAPER: an orphan below this process comes back to it
+recorded_r, recorded_w = os.pipe()
+go_r, go_w = os.pipe()
+a = os.fork()
+if a == 0:  # A: forks B, waits for B to have read its parent's pid, then dies
+    b = os.fork()
+    if b == 0:  # B: the node whose parent dies before it asks for the signal
+        os.close(go_w)
+        parent = os.getppid()
+        os.write(recorded_w, b"x")
+        os.read(go_r, 1)  # until this harness has reaped A: B has been re-parented by then
+        die_with_parent(parent)
+        os._exit(0)  # (not reached if the orphan is caught)
+    os.read(recorded_r, 1)
+    os._exit(0)
+os.close(recorded_w)
+_, status = os.waitpid(a, 0)
+assert os.waitstatus_to_exitcode(status) == 0
+os.write(go_w, b"x")
+pid, status = os.waitpid(-1, 0)  # B, re-parented to this subreaper
+orphan = os.waitstatus_to_exitcode(status)
+
+c = os.fork()
+if c == 0:  # C: its parent (this process) is alive: it lives on, with the signal asked for
+    die_with_parent(os.getppid())
+    os._exit(100 + libc.prctl(2, ctypes.byref(sig := ctypes.c_int())) + sig.value)  # PR_GET_PDEATHSIG
+_, status = os.waitpid(c, 0)
+print(orphan, os.waitstatus_to_exitcode(status))
+"""
+
+
+def test_a_child_whose_parent_died_before_it_asked_for_the_signal_ends_at_once() -> None:
+    """The race PR_SET_PDEATHSIG leaves open: a parent that dies between the fork and the child's
+    request sends nothing, and the child would live on as an orphan. Across processes: A forks B and
+    dies before B asks; B (re-parented) ends with ORPHANED_EXIT instead of starting. C, whose parent
+    lives, goes on with SIGTERM set as its parent-death signal (read back with PR_GET_PDEATHSIG)."""
+    import subprocess
+    import sys
+
+    out = subprocess.run(
+        [sys.executable, "-c", _ORPHAN_SCRIPT], capture_output=True, text=True, timeout=60, check=True
+    ).stdout.split()
+    assert out == [str(forkstart.ORPHANED_EXIT), str(100 + 0 + signal.SIGTERM)]

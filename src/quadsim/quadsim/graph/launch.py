@@ -22,13 +22,13 @@ Both modes:
   computed its last step) before the dynamics node is done stops the run: the others
   are stopped, the bag is closed, and the result names the node (exit code 1). SIGINT/SIGTERM to
   the launcher does the same (exit code 130). Children get SIGTERM if the launcher itself dies
-  (PR_SET_PDEATHSIG), so nothing survives it.
+  (PR_SET_PDEATHSIG; one whose launcher died before it could ask ends at once), so nothing
+  survives it.
 """
 
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import fcntl
 import json
 import math
@@ -43,10 +43,12 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 from quad_common.flatparams import flatten, params_yaml
+from quad_common.forkstart import die_with_parent
 from quadsim.graph.nodes import FORK_ENV, FORKED_MODULES, MODULES, warm_up
 from quadsim.sim.config import NODE_NAMES, graph_config, topic_decimations
 from quadsim.sim.scenario import Scenario
@@ -228,11 +230,6 @@ class _Stop:
     def __exit__(self, *exc: object) -> None:
         for sig, old in self._old.items():
             signal.signal(sig, old)
-
-
-def _pdeathsig() -> None:  # runs in the child between fork and exec
-    with contextlib.suppress(Exception):
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
 
 
 def run_graph(
@@ -489,7 +486,7 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
                 stderr=subprocess.STDOUT,
                 env=env,
                 start_new_session=True,
-                preexec_fn=_pdeathsig,
+                preexec_fn=partial(die_with_parent, os.getpid()),  # (between fork and exec)
                 pass_fds=barrier.pass_fds,
             )
         barrier.started()
