@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import ctypes
 import os
 import shutil
 import signal
@@ -49,6 +48,7 @@ import time
 import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -58,6 +58,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))  # `benchmarks.figures` importable when run as a script
 
 from benchmarks.figures import Figure, emit  # noqa: E402
+from quad_common.forkstart import die_with_parent  # noqa: E402
 from quad_common.memory import status_kib  # noqa: E402
 from quadsim.bags.reader import BagReader  # noqa: E402
 from quadsim.graph.launch import DomainLease  # noqa: E402
@@ -165,11 +166,6 @@ def mcap_bytes(path: Path) -> int:
 # -- the recorder process ---------------------------------------------------------------------------
 
 
-def _pdeathsig() -> None:  # in the child between fork and exec: SIGTERM when this process dies
-    with contextlib.suppress(Exception):
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-
-
 def _ros_env(domain_id: int) -> dict[str, str]:
     env = dict(os.environ)
     env.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
@@ -232,7 +228,7 @@ class RecorderProcess:
             stdout=self._log,
             stderr=subprocess.STDOUT,
             start_new_session=True,
-            preexec_fn=_pdeathsig,
+            preexec_fn=partial(die_with_parent, os.getpid()),  # SIGTERM when this process dies
         )
         self.rss_kib: list[tuple[float, int]] = []
         """(monotonic s, VmRSS KiB) samples."""

@@ -27,6 +27,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Iterator
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -72,7 +73,7 @@ def _start_outside(
     that fails or is killed cannot leave it publishing on a domain the next test leases. ``matched``:
     it is ready once every subscription of a running graph has matched it (at most 5 s, within
     the graph's lockstep timeout); ``wait``: return when it is ready (else call :func:`_ready`)."""
-    from quadsim.graph.launch import _pdeathsig
+    from quad_common.forkstart import die_with_parent
 
     extra = _graph_readers() if matched else []
     proc = subprocess.Popen(
@@ -81,7 +82,7 @@ def _start_outside(
         stderr=subprocess.PIPE,
         text=True,
         env=_env(domain),
-        preexec_fn=_pdeathsig,
+        preexec_fn=partial(die_with_parent, os.getpid()),
     )
     if wait:
         _ready(proc)
