@@ -9,7 +9,8 @@
   by the saturated lift-off (RotorPy's RK45 is 500x closer to the exact motor response:
   src/quad_rotorpy/test/test_rotorpy_plant.py).
 - With RotorPy's aerodynamics on, ``hover`` holds within 2 cm (processes mode), and the bag says
-  which plant flew and what it did not model.
+  which plant flew and what it did not model; free-running (``--rtf``), it holds within 5 cm and
+  the bag says it was free-running.
 - Every shipped scenario flies on RotorPy.
 """
 
@@ -133,6 +134,31 @@ def test_hover_on_rotorpy_aerodynamics_holds_within_2_cm(tmp_path: Path) -> None
     not_modelled = json.loads(custom["quadsim.plant_not_modelled"])
     assert any(s.startswith("rotor gyroscopic term") for s in not_modelled), not_modelled
     assert any(s.startswith("linear drag") for s in not_modelled), not_modelled
+
+
+def test_rotorpy_free_running_holds_hover_and_the_bag_says_it_cannot_be_replayed(tmp_path: Path) -> None:
+    """The RotorPy plant free-running (``--rtf``: it steps on a wall timer, the controllers on each
+    new odom): not deterministic, so the flight is checked (hover reaches and holds 1 m within
+    5 cm; measured 2.1 cm at 2.5-3 s) and the bag says how it was paced (``quadsim.pace``, shown by
+    ``quadsim info``). ``replay-check`` refuses it at once, naming why: its controllers' inputs
+    were not paired step by step (before, it waited 10 s and said a fresh node gave no output)."""
+    bag = tmp_path / "bag"
+    proc = run_cli("run", "hover", "--plant", "rotorpy", "--mode", "single", "--rtf", "2", "--duration", "3",
+                   "--bag", str(bag), "--quiet", timeout=300)  # fmt: skip
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert "mode single: completed" in proc.stdout
+    flight = load_flight(bag)
+    t, p = flight.position.t, flight.position.values
+    assert t[-1] > 2.9
+    assert np.linalg.norm(p[t >= 2.5] - np.array([0.0, 0.0, 1.0]), axis=1).max() < 0.05
+    with BagReader(bag) as r:
+        assert r.custom_data["quadsim.plant"] == "rotorpy 3.0.0"
+        assert r.custom_data["quadsim.pace"] == "free-running at 2x real time"
+    info = run_cli("info", str(bag))
+    assert "plant rotorpy 3.0.0  pace free-running at 2x real time" in info.stdout, info.stdout
+    check = run_cli("replay-check", str(bag), timeout=60)
+    assert check.returncode == 2, check.stdout + check.stderr
+    assert "flown free-running at 2x real time" in check.stderr and "needs a lockstep bag" in check.stderr
 
 
 @pytest.mark.parametrize("scenario", sorted(shipped_scenarios()))

@@ -678,7 +678,7 @@ def _run_graph(args: argparse.Namespace, scenario, on_result=None, live=None) ->
     from quadsim.bags.format import BagError
     from quadsim.graph.launch import LaunchError, run_graph
     from quadsim.graph.plants import plant_choice
-    from quadsim.sim.record import open_bag
+    from quadsim.sim.record import LOCKSTEP, free_running, open_bag
     from quadsim.study.summary import format_summary, result_from_bag, summarize
 
     plant = plant_choice(getattr(args, "plant", "quadsim"), scenario)
@@ -690,7 +690,8 @@ def _run_graph(args: argparse.Namespace, scenario, on_result=None, live=None) ->
         tmp = tempfile.mkdtemp(prefix="quadsim-bag-")
         bag_path = str(Path(tmp) / "run")
     try:
-        writer = open_bag(bag_path, scenario, mode=args.mode, overwrite=args.overwrite)
+        pace = LOCKSTEP if args.rtf is None else free_running(args.rtf)
+        writer = open_bag(bag_path, scenario, mode=args.mode, pace=pace, overwrite=args.overwrite)
     except (BagError, OSError) as exc:
         print(f"quadsim: cannot write bag: {exc}", file=sys.stderr)
         return EXIT_USAGE

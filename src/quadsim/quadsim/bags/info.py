@@ -177,6 +177,10 @@ class BagInfo:
     """One line per damaged part (:class:`quadsim.bags.reader.Damage`)."""
     lost: int | None = None
     """Messages the summary counts that could not be read (None: not known, no summary)."""
+    plant: str | None = None
+    """The plant that flew (``quadsim.plant``: ``quadsim``, ``rotorpy 3.0.0``; None: not stored)."""
+    pace: str | None = None
+    """``quadsim.pace``: ``lockstep`` or ``free-running at Rx real time`` (None: not stored)."""
 
     @property
     def duration_s(self) -> float:
@@ -270,6 +274,8 @@ def bag_info(path: str | Path) -> BagInfo:
         _modes(custom.get("quadsim.failsafe_modes")),
         damage,
         lost,
+        custom.get("quadsim.plant"),
+        custom.get("quadsim.pace"),
     )
 
 
@@ -284,7 +290,10 @@ def format_info(info: BagInfo) -> str:
     """The report as text."""
     lines = [f"bag       {info.path}"]
     if info.scenario is not None:
-        lines.append(f"scenario  {info.scenario}  controller {info.controller}  mode {info.mode}")
+        line = f"scenario  {info.scenario}  controller {info.controller}  mode {info.mode}"
+        for key, value in (("plant", info.plant), ("pace", info.pace)):
+            line += f"  {key} {value}" if value is not None else ""
+        lines.append(line)
     else:
         lines.append("scenario  (none stored: not recorded by quadsim)")
     lines.append(

@@ -28,6 +28,7 @@ import yaml
 from quad_common import msgs
 from quad_common.topics import by_key
 from quadsim.bags.reader import BagReader
+from quadsim.sim.record import is_free_running
 from quadsim.sim.scenario import Scenario, ScenarioError, apply_overrides, scenario_from_mapping
 
 __all__ = ["ReplayResult", "replay_check"]
@@ -100,8 +101,8 @@ def replay_check(
 
     Raises:
         quadsim.bags.format.BagError: the bag is missing or unreadable.
-        ReplayError: no scenario in the bag, an unknown node name, a needed topic missing, or a
-            fresh node that stops answering.
+        ReplayError: no scenario in the bag, a free-running bag, an unknown node name, a needed
+            topic missing, or a fresh node that stops answering.
         ScenarioError: an override is invalid.
     """
     nodes = list(dict.fromkeys(nodes))
@@ -112,6 +113,13 @@ def replay_check(
         custom = reader.custom_data
         if "quadsim.scenario" not in custom:
             raise ReplayError(f"{bag}: no scenario stored in the bag (not recorded by quadsim)")
+        pace = custom.get("quadsim.pace")
+        if is_free_running(pace):
+            raise ReplayError(
+                f"{bag}: flown {pace}, so its controllers' inputs and outputs are not paired step by "
+                "step and no replay can reproduce them; replay-check needs a lockstep bag (quadsim run "
+                "without --rtf)"
+            )
         data = yaml.safe_load(custom["quadsim.scenario"])
         scenario = scenario_from_mapping(apply_overrides(data, overrides), f"{bag} (stored scenario)")
         names = [t.name for t in reader.topics()]

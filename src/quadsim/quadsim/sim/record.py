@@ -17,10 +17,27 @@ from quadsim.bags.format import DEFAULT_CHUNK_SIZE, QosProfile
 from quadsim.bags.writer import BagWriter
 from quadsim.sim.scenario import Scenario
 
-__all__ = ["CONTRACT_QOS_PROFILE", "BagSink", "open_bag"]
+__all__ = ["CONTRACT_QOS_PROFILE", "LOCKSTEP", "BagSink", "free_running", "is_free_running", "open_bag"]
 
 CONTRACT_QOS_PROFILE = QosProfile(durability="transient_local", depth=QOS_DEPTH)
 """The QoS every contract publisher offers (quad_common.rosnode.CONTRACT_QOS), as a bag records it."""
+
+
+LOCKSTEP = "lockstep"
+"""The pace (custom data ``quadsim.pace``) of a deterministic run: the graph in lockstep, or the
+direct loop, which keeps the same schedule."""
+_FREE = "free-running"
+
+
+def free_running(realtime_factor: float) -> str:
+    """The pace of a free-running graph run: ``free-running at 2x real time``."""
+    return f"{_FREE} at {realtime_factor:g}x real time"
+
+
+def is_free_running(pace: str | None) -> bool:
+    """Whether a bag's ``quadsim.pace`` says the run was free-running (None, a bag written before
+    the key existed: not known to be)."""
+    return pace is not None and pace.startswith(_FREE)
 
 
 def open_bag(
@@ -28,18 +45,21 @@ def open_bag(
     scenario: Scenario,
     *,
     mode: str,
+    pace: str = LOCKSTEP,
     overwrite: bool = False,
     chunk_size: int = DEFAULT_CHUNK_SIZE,
 ) -> BagWriter:
     """A bag writer for a run of ``scenario``: the scenario (fully resolved, as YAML) in the bag's
-    custom metadata under ``quadsim.scenario``, with its name, ``quadsim.controller`` and
-    ``quadsim.mode``. Refuses an existing bag unless ``overwrite``. ``chunk_size``: see
-    :class:`quadsim.bags.writer.BagWriter`."""
+    custom metadata under ``quadsim.scenario``, with its name, ``quadsim.controller``,
+    ``quadsim.mode`` and ``quadsim.pace`` (:data:`LOCKSTEP` or :func:`free_running`: only a
+    lockstep bag can be replayed step for step). Refuses an existing bag unless ``overwrite``.
+    ``chunk_size``: see :class:`quadsim.bags.writer.BagWriter`."""
     custom = {
         "quadsim.scenario": yaml.safe_dump(to_mapping(scenario), sort_keys=False),
         "quadsim.scenario_name": scenario.name,
         "quadsim.controller": scenario.controller.type,
         "quadsim.mode": mode,
+        "quadsim.pace": pace,
         "quadsim.plant": "quadsim",  # the plant that flew (quadsim.graph.plants; --plant rotorpy replaces it)
     }
     return BagWriter(path, overwrite=overwrite, custom_data=custom, chunk_size=chunk_size)
