@@ -161,6 +161,66 @@ def test_rotorpy_free_running_holds_hover_and_the_bag_says_it_cannot_be_replayed
     assert "flown free-running at 2x real time" in check.stderr and "needs a lockstep bag" in check.stderr
 
 
+def test_the_graph_started_by_hand_flies_rotorpy_from_quadsim_params(tmp_path: Path) -> None:
+    """What a user with a ROS install does (``ros2 run`` of each node): ``quadsim params hover
+    --plant rotorpy`` writes the RotorPy plant's section in place of ``dynamics_node`` (and says on
+    stderr what RotorPy does not model); the five nodes, each its own process started with
+    ``python -m`` and that file, fly 1 s in lockstep with no launcher and no recorder, each
+    computing every one of its steps and exiting 0 at the end."""
+    import os
+    import subprocess
+    import sys
+    from functools import partial
+
+    import yaml
+
+    from quad_common.forkstart import die_with_parent
+    from quadsim.graph.launch import DomainLease
+
+    params = tmp_path / "rotorpy.yaml"
+    done = run_cli("params", "hover", "--plant", "rotorpy", "--duration", "1", "--out", str(params))
+    assert done.returncode == 0, done.stderr
+    assert done.stderr.startswith("plant: RotorPy 3.0.0 (aerodynamics on) -- not modelled:"), done.stderr
+    sections = [name.rsplit("/", 1)[1] for name in yaml.safe_load(params.read_text())]
+    assert sections == ["rotorpy_plant_node", "sensors_node", "reference_node", "position_ctrl_node",
+                        "attitude_ctrl_node"]  # fmt: skip
+    modules = {
+        "rotorpy_plant_node": "quad_rotorpy.rotorpy_plant_node",
+        "sensors_node": "quad_sensors.sensors_node",
+        "reference_node": "quad_reference.reference_node",
+        "position_ctrl_node": "quad_position_ctrl.position_ctrl_node",
+        "attitude_ctrl_node": "quad_attitude_ctrl.attitude_ctrl_node",
+    }
+    steps = {"rotorpy_plant_node": 1000, "sensors_node": 1000, "reference_node": 100,
+             "position_ctrl_node": 100, "attitude_ctrl_node": 1000}  # fmt: skip
+    with DomainLease() as lease:
+        env = dict(os.environ, ROS_DOMAIN_ID=str(lease.domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+        ros = ["--ros-args", "--params-file", str(params), "-r", "__ns:=/quad"]
+        logs = {name: tmp_path / f"{name}.log" for name in modules}
+        procs = {}
+        for name, module in modules.items():
+            with logs[name].open("w") as log:  # (the child keeps its own copy)
+                procs[name] = subprocess.Popen(
+                    [sys.executable, "-m", module, *ros],
+                    stdout=log,
+                    stderr=subprocess.STDOUT,
+                    env=env,
+                    preexec_fn=partial(die_with_parent, os.getpid()),  # none outlives a killed test
+                )
+        try:
+            for proc in procs.values():
+                proc.wait(timeout=180)
+        finally:
+            for proc in procs.values():
+                if proc.poll() is None:
+                    proc.kill()
+                    proc.wait()
+    outs = {name: log.read_text() for name, log in logs.items()}
+    for name, proc in procs.items():
+        assert proc.returncode == 0, (name, outs[name][-2000:])
+        assert f"{steps[name]} steps computed, 0 lockstep timeouts" in outs[name], (name, outs[name][-2000:])
+
+
 @pytest.mark.parametrize("scenario", sorted(shipped_scenarios()))
 def test_every_shipped_scenario_flies_on_rotorpy(tmp_path: Path, scenario: str) -> None:
     """Each scenario's first 0.3 s on RotorPy, recorded in lockstep. ``paper-sim`` (the printed,

@@ -177,6 +177,13 @@ def _parser() -> argparse.ArgumentParser:
         metavar="R",
         help="free-running at R times real time (the file `quadsim run --rtf R` uses) instead of lockstep",
     )
+    q.add_argument(
+        "--plant",
+        choices=["quadsim", "rotorpy"],
+        default="quadsim",
+        help="the plant node's section: dynamics_node (ours, default) or rotorpy_plant_node (RotorPy "
+        "3.0.0, the file `quadsim run --plant rotorpy` uses; what it does not model goes to stderr)",
+    )
     return p
 
 
@@ -393,12 +400,21 @@ def _cmd_params(args: argparse.Namespace) -> int:
     if args.rtf is not None and not 1e-3 <= args.rtf <= 1e3:
         print(f"quadsim: --rtf: must lie in [0.001, 1000], got {args.rtf}", file=sys.stderr)
         return EXIT_USAGE
+    from quadsim.graph.plants import plant_choice, with_plant
+
+    try:
+        plant = plant_choice(args.plant, scenario)
+    except ValueError as exc:
+        print(f"quadsim: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    if plant.mapping is not None:
+        print(plant.mapping.line(), file=sys.stderr)  # the file itself goes to stdout or --out
     lockstep = args.rtf is None
-    params = node_parameters(scenario, lockstep=lockstep, realtime_factor=args.rtf or 1.0)
+    params = with_plant(node_parameters(scenario, lockstep=lockstep, realtime_factor=args.rtf or 1.0), plant)
     # By hand there may be no recorder: do not wait for one (`-p recorder_window:=300
     # -p wait_for_recorder:=true` with `ros2 run quadsim recorder` restores the flow control).
-    params["dynamics_node"]["wait_for_nodes"] = [n for n in params if n != "dynamics_node"]
-    params["dynamics_node"]["recorder_window"] = 0
+    params[plant.node]["wait_for_nodes"] = [n for n in params if n != plant.node]
+    params[plant.node]["recorder_window"] = 0
     for values in params.values():
         values["exit_when_done"] = True
         values["wait_for_recorder"] = False
