@@ -581,3 +581,44 @@ def test_an_incompatible_subscriber_is_an_error_naming_topic_and_policy() -> Non
         other.destroy_node()
         node.destroy_node()
         ctx.try_shutdown()
+
+
+def test_an_override_changes_its_own_endpoint_only() -> None:
+    """rclpy writes an endpoint's QoS overrides into the profile object it is handed. One process
+    with two nodes, as single mode runs them: a best-effort override of the position controller's
+    odom subscription and a volatile one of its attitude_setpoint publisher reach those two
+    endpoints and nothing else, neither the node's other endpoints nor the next node's nor the
+    shared profiles (they all did before each endpoint got its own copy: an override for one input
+    made every later input in the process lossy)."""
+    from rclpy.parameter import Parameter
+    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+
+    from quad_attitude_ctrl.attitude_ctrl_node import AttitudeCtrlNode
+    from quad_common.rosnode import CONTRACT_QOS, SUBSCRIPTION_QOS
+    from quad_position_ctrl.position_ctrl_node import PositionCtrlNode
+
+    shared = (SUBSCRIPTION_QOS.reliability, CONTRACT_QOS.durability)
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=78)
+    overrides = {
+        "qos_overrides./quad/odom.subscription.reliability": "best_effort",
+        "qos_overrides./quad/attitude_setpoint.publisher.durability": "volatile",
+    }
+    pos = PositionCtrlNode(
+        context=ctx, parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()]
+    )
+    att = AttitudeCtrlNode(context=ctx)
+    try:
+        subs = {s.topic_name: s.qos_profile for s in pos.subscriptions}
+        pubs = {p.topic_name: p.qos_profile for p in pos.publishers}
+        assert subs["/quad/odom"].reliability == ReliabilityPolicy.BEST_EFFORT
+        assert subs["/quad/reference"].reliability == ReliabilityPolicy.RELIABLE
+        assert pubs["/quad/attitude_setpoint"].durability == DurabilityPolicy.VOLATILE
+        assert pubs["/quad/thrust_setpoint"].durability == DurabilityPolicy.TRANSIENT_LOCAL
+        att_subs = {s.topic_name: s.qos_profile.reliability for s in att.subscriptions}
+        assert att_subs["/quad/odom"] == ReliabilityPolicy.RELIABLE, att_subs
+        assert (SUBSCRIPTION_QOS.reliability, CONTRACT_QOS.durability) == shared
+    finally:
+        pos.destroy_node()
+        att.destroy_node()
+        ctx.try_shutdown()

@@ -55,6 +55,7 @@ gate, and a second publisher on a lockstep input is reported.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import functools
 import signal
@@ -114,6 +115,7 @@ __all__ = [
     "init",
     "main_for",
     "make_executor",
+    "own_profile",
     "sole_producer",
     "spin_nodes",
     "stop_requested",
@@ -180,6 +182,14 @@ def _descriptor(
     return d
 
 
+def own_profile(qos: QoSProfile) -> QoSProfile:
+    """A copy of ``qos`` for one endpoint. rclpy writes an endpoint's QoS overrides into the very
+    profile it is given: handed a shared one (:data:`CONTRACT_QOS`), an override of one topic would
+    change every endpoint created after it in the process (in single mode, every node's), and the
+    shared constant itself."""
+    return copy.copy(qos)
+
+
 def create_publisher(
     node: Node,
     msg_type: Any,
@@ -200,7 +210,7 @@ def create_publisher(
 
         callbacks = PublisherEventCallbacks(incompatible_qos=incompatible)
     return node.create_publisher(
-        msg_type, topic, qos, qos_overriding_options=QOS_OVERRIDES, event_callbacks=callbacks
+        msg_type, topic, own_profile(qos), qos_overriding_options=QOS_OVERRIDES, event_callbacks=callbacks
     )
 
 
@@ -236,7 +246,7 @@ def create_subscription(
         msg_type,
         topic,
         callback,
-        qos,
+        own_profile(qos),
         raw=raw,
         qos_overriding_options=QOS_OVERRIDES,
         event_callbacks=SubscriptionEventCallbacks(**kwargs),

@@ -30,6 +30,7 @@ Exit code: 0 when the run completed, 3 when the plant left its envelope, 2 for b
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import sys
@@ -45,7 +46,8 @@ from rclpy.clock import ClockType
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSPolicyKind, QoSProfile, ReliabilityPolicy
+from rclpy.qos_overriding_options import QoSOverridingOptions
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
@@ -73,6 +75,19 @@ SUB_QOS = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
 )
 """What its subscriptions request: reliable, keep last 1000, volatile (any reliable publisher)."""
+OVERRIDES = QoSOverridingOptions(
+    policy_kinds=(
+        QoSPolicyKind.HISTORY,
+        QoSPolicyKind.DEPTH,
+        QoSPolicyKind.RELIABILITY,
+        QoSPolicyKind.DURABILITY,
+    )
+)
+"""ROS 2's standard QoS override parameters on every endpoint, as the contract's other nodes have
+(``qos_overrides./quad/motor_cmd.subscription.reliability:=best_effort`` for a best-effort
+controller; an override of a topic the node does not have is refused like any unknown parameter).
+Each endpoint gets its own copy of its profile: rclpy writes the overrides into the profile it is
+given, so a shared one would carry one topic's override to every endpoint created after it."""
 READERS = {"clock": 1, "odom": 1, "accel": 1, "rotors": 0, "disturbance": 0}
 """Lockstep readers of each publisher in the graph (quad_common.topics.LOCKSTEP_READERS: the
 reference node reads /clock, the sensors node ground_truth/odom and ground_truth/accel)."""
@@ -147,13 +162,21 @@ class RotorPyPlantNode(Node):
         self._wall0 = 0.0
         self._running = False
         self._pubs = {
-            "clock": self.create_publisher(Clock, "/clock", QOS),
-            "odom": self.create_publisher(Odometry, "ground_truth/odom", QOS),
-            "rotors": self.create_publisher(JointState, "ground_truth/rotor_speeds", QOS),
-            "disturbance": self.create_publisher(WrenchStamped, "ground_truth/disturbance", QOS),
+            "clock": self.create_publisher(Clock, "/clock", copy.copy(QOS), qos_overriding_options=OVERRIDES),
+            "odom": self.create_publisher(
+                Odometry, "ground_truth/odom", copy.copy(QOS), qos_overriding_options=OVERRIDES
+            ),
+            "rotors": self.create_publisher(
+                JointState, "ground_truth/rotor_speeds", copy.copy(QOS), qos_overriding_options=OVERRIDES
+            ),
+            "disturbance": self.create_publisher(
+                WrenchStamped, "ground_truth/disturbance", copy.copy(QOS), qos_overriding_options=OVERRIDES
+            ),
         }
         if self.accel_n:
-            self._pubs["accel"] = self.create_publisher(AccelStamped, "ground_truth/accel", QOS)
+            self._pubs["accel"] = self.create_publisher(
+                AccelStamped, "ground_truth/accel", copy.copy(QOS), qos_overriding_options=OVERRIDES
+            )
         self._msg_clock = Clock()
         self._msg_odom = Odometry()
         self._msg_odom.header.frame_id = "world"
@@ -173,9 +196,17 @@ class RotorPyPlantNode(Node):
             self._timeout_timer = self.create_timer(
                 max(0.005, self.lockstep_timeout / 4.0), self._check_timeout, clock=self._steady
             )
-        self._cmd_sub = self.create_subscription(JointState, "motor_cmd", self._on_cmd, SUB_QOS)
+        self._cmd_sub = self.create_subscription(
+            JointState, "motor_cmd", self._on_cmd, copy.copy(SUB_QOS), qos_overriding_options=OVERRIDES
+        )
         if self.recorder_window:
-            self.create_subscription(Clock, "recorder/progress", self._on_progress, SUB_QOS)
+            self.create_subscription(
+                Clock,
+                "recorder/progress",
+                self._on_progress,
+                copy.copy(SUB_QOS),
+                qos_overriding_options=OVERRIDES,
+            )
         self._created = time.monotonic()
         self._matched = not (self.lockstep and self.wait_for_readers)
         self.start = StartHandshake(self, start, wait_for, self._begin, self._steady, self.endpoints_matched)
