@@ -1,6 +1,7 @@
 """The README's plants table: each controller flying a scenario on our plant and on RotorPy's.
 
     .venv/bin/python scripts/plants_table.py [--scenario paper-sim-feasible] [--json out/plants.json]
+    .venv/bin/python scripts/plants_table.py --ablation      # why the adaptive law rings on RotorPy
 
 Per controller (pd, adaptive, se3): the scenario on our plant (the direct loop, which gives the
 node graph's bag) and on RotorPy 3.0.0 with its aerodynamics on (``--plant rotorpy``, the node
@@ -27,6 +28,19 @@ from quadsim.study.summary import result_from_bag
 from quadsim.study.sweep import run_metrics
 
 CONTROLLERS = ("pd", "adaptive", "se3")
+
+ABLATION = (
+    ("adaptive, as in the scenario", "adaptive", ()),
+    ("adaptive, RotorPy's aerodynamics off", "adaptive", ("rotorpy.aero.enabled=false",)),
+    ("adaptive, k1 = 0", "adaptive", ("controller.position.k1=[0.0, 0.0, 0.0]",)),
+    ("adaptive, position adaptation off", "adaptive",
+     ("controller.position.adaptive.gamma=0.0", "controller.position.adaptive.maximum=[0.0, 0.0, 0.0]")),
+    ("adaptive, attitude adaptation off", "adaptive",
+     ("controller.attitude.adaptive.gamma=0.0", "controller.attitude.adaptive.maximum=[0.0, 0.0, 0.0]")),
+    ("pd, k1 = 0", "pd", ("controller.position.k1=[0.0, 0.0, 0.0]",)),
+)  # fmt: skip
+"""``--ablation``: each change alone, on RotorPy with its aerodynamics on (the README's "why it
+rings"). ``k1`` is the position law's drag compensation, L/m_nom: our plant's linear drag."""
 
 
 def _rotorpy(sc) -> dict:
@@ -62,8 +76,17 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="paper-sim-feasible")
     ap.add_argument("--json", type=Path)
+    ap.add_argument("--ablation", action="store_true", help="the variants of ABLATION, on RotorPy only")
     a = ap.parse_args()
     print(rotorpy_mapping(load_scenario(a.scenario)).line())
+    if a.ablation:
+        print("| on RotorPy | flew | position RMSE after transient (m) | max \\|e\\| after (m) "
+              "| attitude RMSE, worst axis (rad) | peak tilt (deg) | mixer saturated (%) |")  # fmt: skip
+        print("|---|---|---|---|---|---|---|")
+        for label, controller, sets in ABLATION:
+            sc = load_scenario(a.scenario, list(sets), controller=controller)
+            print("| " + " | ".join([label, *_cells(_rotorpy(sc), sc.duration)]) + " |", flush=True)
+        return
     print(
         "| controller | plant | flew | position RMSE after transient (m) | max \\|e\\| after (m) "
         "| attitude RMSE, worst axis (rad) | peak tilt (deg) | mixer saturated (%) |"
