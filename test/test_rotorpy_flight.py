@@ -176,6 +176,7 @@ def test_the_graph_started_by_hand_flies_rotorpy_from_quadsim_params(tmp_path: P
 
     from quad_common.forkstart import die_with_parent
     from quadsim.graph.launch import DomainLease
+    from quadsim.graph.nodes import MODULES
 
     params = tmp_path / "rotorpy.yaml"
     done = run_cli("params", "hover", "--plant", "rotorpy", "--duration", "1", "--out", str(params))
@@ -184,13 +185,7 @@ def test_the_graph_started_by_hand_flies_rotorpy_from_quadsim_params(tmp_path: P
     sections = [name.rsplit("/", 1)[1] for name in yaml.safe_load(params.read_text())]
     assert sections == ["rotorpy_plant_node", "sensors_node", "reference_node", "position_ctrl_node",
                         "attitude_ctrl_node"]  # fmt: skip
-    modules = {
-        "rotorpy_plant_node": "quad_rotorpy.rotorpy_plant_node",
-        "sensors_node": "quad_sensors.sensors_node",
-        "reference_node": "quad_reference.reference_node",
-        "position_ctrl_node": "quad_position_ctrl.position_ctrl_node",
-        "attitude_ctrl_node": "quad_attitude_ctrl.attitude_ctrl_node",
-    }
+    modules = {name: MODULES[name] for name in sections}  # each node's `python -m` module
     steps = {"rotorpy_plant_node": 1000, "sensors_node": 1000, "reference_node": 100,
              "position_ctrl_node": 100, "attitude_ctrl_node": 1000}  # fmt: skip
     with DomainLease() as lease:

@@ -162,21 +162,13 @@ class RotorPyPlantNode(Node):
         self._wall0 = 0.0
         self._running = False
         self._pubs = {
-            "clock": self.create_publisher(Clock, "/clock", copy.copy(QOS), qos_overriding_options=OVERRIDES),
-            "odom": self.create_publisher(
-                Odometry, "ground_truth/odom", copy.copy(QOS), qos_overriding_options=OVERRIDES
-            ),
-            "rotors": self.create_publisher(
-                JointState, "ground_truth/rotor_speeds", copy.copy(QOS), qos_overriding_options=OVERRIDES
-            ),
-            "disturbance": self.create_publisher(
-                WrenchStamped, "ground_truth/disturbance", copy.copy(QOS), qos_overriding_options=OVERRIDES
-            ),
+            "clock": self._publisher(Clock, "/clock"),
+            "odom": self._publisher(Odometry, "ground_truth/odom"),
+            "rotors": self._publisher(JointState, "ground_truth/rotor_speeds"),
+            "disturbance": self._publisher(WrenchStamped, "ground_truth/disturbance"),
         }
         if self.accel_n:
-            self._pubs["accel"] = self.create_publisher(
-                AccelStamped, "ground_truth/accel", copy.copy(QOS), qos_overriding_options=OVERRIDES
-            )
+            self._pubs["accel"] = self._publisher(AccelStamped, "ground_truth/accel")
         self._msg_clock = Clock()
         self._msg_odom = Odometry()
         self._msg_odom.header.frame_id = "world"
@@ -196,20 +188,23 @@ class RotorPyPlantNode(Node):
             self._timeout_timer = self.create_timer(
                 max(0.005, self.lockstep_timeout / 4.0), self._check_timeout, clock=self._steady
             )
-        self._cmd_sub = self.create_subscription(
-            JointState, "motor_cmd", self._on_cmd, copy.copy(SUB_QOS), qos_overriding_options=OVERRIDES
-        )
+        self._cmd_sub = self._subscription(JointState, "motor_cmd", self._on_cmd)
         if self.recorder_window:
-            self.create_subscription(
-                Clock,
-                "recorder/progress",
-                self._on_progress,
-                copy.copy(SUB_QOS),
-                qos_overriding_options=OVERRIDES,
-            )
+            self._subscription(Clock, "recorder/progress", self._on_progress)
         self._created = time.monotonic()
         self._matched = not (self.lockstep and self.wait_for_readers)
         self.start = StartHandshake(self, start, wait_for, self._begin, self._steady, self.endpoints_matched)
+
+    def _publisher(self, msg_type: Any, topic: str) -> Any:
+        """A publisher offering :data:`QOS`, with the standard overrides, on its own copy of the
+        profile (see :data:`OVERRIDES`)."""
+        return self.create_publisher(msg_type, topic, copy.copy(QOS), qos_overriding_options=OVERRIDES)
+
+    def _subscription(self, msg_type: Any, topic: str, callback: Any) -> Any:
+        """A subscription requesting :data:`SUB_QOS`, likewise."""
+        return self.create_subscription(
+            msg_type, topic, callback, copy.copy(SUB_QOS), qos_overriding_options=OVERRIDES
+        )
 
     def _ro(self, name: str, default: Any, description: str) -> Any:
         from rcl_interfaces.msg import ParameterDescriptor
