@@ -85,8 +85,9 @@ def long_run_stopped_by(tmp_path: Path, stop: Callable[[subprocess.Popen, dict],
         try:
             out, _ = proc.communicate(timeout=60)
         except subprocess.TimeoutExpired:
+            living = [n for n, p in pids.items() if n != "launcher" and alive(p)]
             raise AssertionError(
-                f"the launcher's output stayed open 60 s, held by {_holders(pipe)}"
+                f"the launcher's output stayed open 60 s, held by {_holders(pipe)}; nodes alive: {living}"
             ) from None
         elapsed = time.monotonic() - t_stop
     finally:

@@ -58,8 +58,6 @@ from __future__ import annotations
 import copy
 import dataclasses
 import functools
-import signal
-import threading
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -97,6 +95,7 @@ from quad_common import cdr, msgs
 from quad_common.joinbarrier import wait_for_release
 from quad_common.lockstep import Arrival, Gate, InputSpec, StampSequence, Step
 from quad_common.memory import peak_rss_mib
+from quad_common.stopsignal import StopRequest
 from quad_common.topics import LOCKSTEP_READERS, QOS_DEPTH, by_key
 from quad_common.validate import Limits, Reason, checker, view
 
@@ -1060,7 +1059,7 @@ def spin_nodes(
     _WAKERS.append(future)
     try:
         while ctx.ok() and not until():
-            if _STOP.is_set():
+            if _STOP.requested:
                 raise KeyboardInterrupt
             executor.spin_until_future_complete(future, timeout_sec=period)
     finally:
@@ -1093,20 +1092,16 @@ def make_executor(context: Any = None) -> Any:
         sys.stderr = saved
 
 
-_STOP = threading.Event()
+_STOP = StopRequest()
+"""SIGINT/SIGTERM to an executable started with :func:`init` (:mod:`quad_common.stopsignal`:
+its handler takes no lock, so a second signal inside the first cannot deadlock the node)."""
 _WAKERS: list[Future] = []
 """The futures the spin loops wait on (:func:`spin_nodes`): a stop request completes them, so an
 executor that is never idle (the EventsExecutor looks at its timeout only when idle) still returns
-at once."""
-
-
-def _request_stop(signum: int, frame: object) -> None:
-    _STOP.set()
-    # The futures are completed from another thread: rclpy's Future takes a non-reentrant lock,
-    # which the interrupted main thread may be holding (the executor looks at the future between
-    # events); taken inside the handler, on that thread, it deadlocked the node for ever (seen:
-    # a plant that got SIGTERM from its dying parent mid-run never exited).
-    threading.Thread(target=_wake_all, name="stop-request", daemon=True).start()
+at once. Completed on the stop request's own thread: rclpy's Future takes a non-reentrant lock,
+which the interrupted main thread may be holding (the executor looks at the future between
+events); taken inside the handler, on that thread, it deadlocked the node for ever (seen: a plant
+that got SIGTERM from its dying parent mid-run never exited)."""
 
 
 def _wake_all() -> None:
@@ -1117,7 +1112,7 @@ def _wake_all() -> None:
 
 def stop_requested() -> bool:
     """True once SIGINT or SIGTERM reached an executable started with :func:`init`."""
-    return _STOP.is_set()
+    return _STOP.requested
 
 
 def init(args: Sequence[str] | None = None) -> None:
@@ -1132,8 +1127,8 @@ def init(args: Sequence[str] | None = None) -> None:
     itself, in that order, and prints nothing alarming.
     """
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGINT, _request_stop)
-    signal.signal(signal.SIGTERM, _request_stop)
+    _STOP.install()
+    _STOP.on_stop(_wake_all)
 
 
 def main_for(factory: Callable[[], GraphNode], args: Sequence[str] | None = None) -> int:

@@ -36,6 +36,8 @@ try:
     rosnode.spin_nodes([node], executor, lambda: False)
 except KeyboardInterrupt:
     print("stopped", flush=True)
+import signal
+signal.signal(signal.SIGTERM, signal.SIG_IGN)  # the burst test's later SIGTERMs: not under test
 node.destroy_node()
 rclpy.try_shutdown()
 """
@@ -58,3 +60,26 @@ def test_sigint_stops_a_node_whose_executor_is_never_idle() -> None:
     assert proc.returncode == 0 and out.strip() == "stopped", (out, err)
     assert took < 5.0, took
     assert "Traceback" not in err and "Failed to publish" not in err, err
+
+
+def test_a_burst_of_sigterms_stops_the_node_once_without_deadlock() -> None:
+    """A node whose parent dies gets SIGTERM from the kernel and may get more while it handles the
+    first. A handler that took a lock (threading.Event.set) deadlocked inside itself: a plant in
+    a run whose launcher was killed never exited (at least 2 runs in 10). SIGTERMs as fast as they go into
+    the flooded node, for as long as it lives (at most 10 s): it stops, once, cleanly."""
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="OFF", PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen(
+        [sys.executable, "-c", FLOODED], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env
+    )
+    try:
+        assert proc.stdout is not None and proc.stdout.readline().strip() == "flooded"
+        sent, deadline = 0, time.monotonic() + 10.0
+        while proc.poll() is None and time.monotonic() < deadline:
+            os.kill(proc.pid, signal.SIGTERM)  # (a zombie still takes a signal: no race)
+            sent += 1
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0 and out.strip() == "stopped", (proc.returncode, sent, out, err)
+    assert "Traceback" not in err, err

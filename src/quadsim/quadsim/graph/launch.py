@@ -49,6 +49,7 @@ from typing import Any
 
 from quad_common.flatparams import flatten, params_yaml
 from quad_common.forkstart import die_with_parent
+from quad_common.stopsignal import StopRequest
 from quadsim.graph.nodes import FORK_ENV, FORKED_MODULES, MODULES, warm_up
 from quadsim.sim.config import NODE_NAMES, graph_config, topic_decimations
 from quadsim.sim.scenario import Scenario
@@ -210,26 +211,24 @@ class GraphRun:
 
 
 class _Stop:
-    """SIGINT/SIGTERM to the launcher: remembered, acted on by the monitor loop."""
+    """SIGINT/SIGTERM to the launcher: remembered, acted on by the monitor loop (the handler takes
+    no lock, :mod:`quad_common.stopsignal`: a second Ctrl-C inside the first cannot hang it)."""
 
     def __init__(self) -> None:
-        self.event = threading.Event()
-        self.signal = 0
-        self._old: dict[int, Any] = {}
+        self._request = StopRequest()
+        self.event = self._request.event
+
+    @property
+    def signal(self) -> int:
+        return self._request.signal
 
     def __enter__(self) -> _Stop:
         if threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                self._old[sig] = signal.signal(sig, self._handle)
+            self._request.install()
         return self
 
-    def _handle(self, signum: int, frame: object) -> None:
-        self.signal = signum
-        self.event.set()
-
     def __exit__(self, *exc: object) -> None:
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
+        self._request.restore()
 
 
 def run_graph(

@@ -19,9 +19,7 @@ as it is received.
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
-import threading
 
 from quad_common.topics import CONTRACT, resolve
 
@@ -51,6 +49,7 @@ def run_view(args: argparse.Namespace) -> int:
 
     from quad_common import msgs
     from quad_common.rosnode import make_executor, spin_nodes
+    from quad_common.stopsignal import StopRequest
     from quadsim.live import LiveError, open_live, scene_for
     from quadsim.sim.scenario import ScenarioError, load_scenario
 
@@ -68,8 +67,8 @@ def run_view(args: argparse.Namespace) -> int:
     except LiveError as exc:
         print(f"quadsim: {exc}", file=sys.stderr)
         return 2
-    stop = threading.Event()
-    old = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
+    stop = StopRequest()  # its handler takes no lock: a second Ctrl-C cannot hang the view
+    stop.install()
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=args.domain_id, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("quadsim_view", context=ctx)
@@ -86,15 +85,14 @@ def run_view(args: argparse.Namespace) -> int:
             f"{ctx.get_domain_id()} (Ctrl-C to stop)",
             flush=True,
         )
-        spin_nodes([node], executor, stop.is_set, period=0.1)
+        spin_nodes([node], executor, lambda: stop.requested, period=0.1)
     finally:
         if hasattr(executor, "shutdown"):
             executor.shutdown()
         node.destroy_node()
         ctx.try_shutdown()
         live.close()
-        for s, h in old.items():
-            signal.signal(s, h)
+        stop.restore()
     if feed.rejected:
         print(f"foxglove: messages not drawn (do not decode): {feed.rejected}")
     return 0

@@ -1,0 +1,91 @@
+"""SIGINT and SIGTERM as a stop request, with a handler that a second signal cannot deadlock.
+
+A Python signal handler runs on the main thread between two bytecodes, wherever that thread is,
+including inside the handler itself when a second signal comes before the first is handled (a
+user presses Ctrl-C twice; a node whose launcher was killed got two SIGTERMs). A handler that
+takes a lock (``threading.Event.set`` takes its condition's non-reentrant lock) then waits for
+ever on the lock its own interrupted frame holds. Seen: the plant of a run whose launcher was
+killed outright, hung in ``Event.set`` inside ``Event.set`` (at least 2 runs in 10), so it never
+exited and kept the launcher's output pipe open through multiprocessing's resource tracker.
+
+So the handler here takes no lock: it stores the signal number and writes one byte to a
+non-blocking pipe (both safe anywhere). A daemon thread reads the pipe and does the rest: it sets
+:attr:`StopRequest.event` and calls the callbacks given to :meth:`StopRequest.on_stop`, off the
+main thread, where taking a lock only waits for the main thread to let go of it.
+
+Contract: :attr:`StopRequest.signal` is non-zero from the moment the first signal is handled
+(read it on any thread); :attr:`StopRequest.event` is set, and the callbacks run once each, very
+soon after (the thread's wake-up); further signals change nothing.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import threading
+from collections.abc import Callable, Iterable
+from typing import Any
+
+__all__ = ["StopRequest"]
+
+
+class StopRequest:
+    """The stop requested by signal, for one process (install once, on the main thread)."""
+
+    def __init__(self) -> None:
+        self.signal: int = 0
+        """The first stop signal handled (0: none yet)."""
+        self.event = threading.Event()
+        """Set by the reader thread once a stop signal was handled (``event.wait(t)`` to sleep
+        with an early wake-up)."""
+        self._callbacks: list[Callable[[], None]] = []
+        self._lock = threading.Lock()
+        self._write_fd = -1
+        self._old: dict[int, Any] = {}
+
+    @property
+    def requested(self) -> bool:
+        """True from the first stop signal on (set in the handler itself: no delay)."""
+        return self.signal != 0
+
+    def on_stop(self, callback: Callable[[], None]) -> None:
+        """Call ``callback()`` on the reader thread once a stop is requested (at once, on this
+        thread, if the request has already been passed on)."""
+        with self._lock:
+            if not self.event.is_set():
+                self._callbacks.append(callback)
+                return
+        callback()
+
+    def install(self, signals: Iterable[int] = (signal.SIGINT, signal.SIGTERM)) -> None:
+        """Handle ``signals`` from now on (the main thread only, as for ``signal.signal``); the
+        previous handlers are kept for :meth:`restore`. Starts the reader thread."""
+        if self._write_fd < 0:
+            read_fd, self._write_fd = os.pipe()
+            os.set_blocking(self._write_fd, False)
+            threading.Thread(target=self._read, args=(read_fd,), name="stop-request", daemon=True).start()
+        for sig in signals:
+            self._old.setdefault(sig, signal.signal(sig, self._handle))
+
+    def restore(self) -> None:
+        """Put back the handlers :meth:`install` replaced (the reader thread stays, idle)."""
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+        self._old.clear()
+
+    def _handle(self, signum: int, frame: object) -> None:
+        # No lock and no allocation-heavy work: this may run inside itself.
+        if self.signal == 0:
+            self.signal = signum
+        with contextlib.suppress(OSError):  # a full pipe already holds the wake-up
+            os.write(self._write_fd, b"\0")
+
+    def _read(self, read_fd: int) -> None:
+        with contextlib.suppress(OSError):
+            os.read(read_fd, 1)
+        with self._lock:
+            self.event.set()
+            callbacks, self._callbacks = self._callbacks, []
+        for callback in callbacks:
+            callback()
