@@ -46,6 +46,11 @@ _LOCKSTEP_TOPICS = (
     "motor_cmd",
 )
 _DEFAULT_WAIT = ["sensors_node", "reference_node", "position_ctrl_node", "attitude_ctrl_node"]
+RECORDER_SILENCE_FLOOR = 30.0
+"""The least wall time, s, a plant held by ``recorder_window`` waits for a silent recorder before
+it goes on without it (the wait is ``max(lockstep_timeout, this)``: the recorder is not in the
+loop and lags under load, so it is not given up at a short lockstep timeout; the first give-up,
+5 s, was raised to 30 s for that reason, with the lockstep timeout's 2 s to 10 s)."""
 
 
 class DynamicsNode(GraphNode):
@@ -212,7 +217,8 @@ class DynamicsNode(GraphNode):
         """Flow control: the plant stays within ``recorder_window`` steps of the recorder, so that
         the recorder, which is not in the loop, never falls so far behind that a publisher's
         history (depth 1000) overwrites a message it has not received. A recorder that stops
-        acknowledging for ``max(lockstep_timeout, 30)`` s is no longer waited for (logged)."""
+        acknowledging for ``max(lockstep_timeout, RECORDER_SILENCE_FLOOR)`` s is no longer waited
+        for (logged)."""
         if not self.recorder_window or self.core.k - self._acked_k <= self.recorder_window:
             self._blocked_since = None
             return True
@@ -220,7 +226,7 @@ class DynamicsNode(GraphNode):
         if self._blocked_since is None:
             self._blocked_since = now
             self.window_waits += 1
-        elif now - self._blocked_since > max(self.lockstep_timeout, 30.0):
+        elif now - self._blocked_since > max(self.lockstep_timeout, RECORDER_SILENCE_FLOOR):
             self.get_logger().warning(
                 f"the recorder acknowledged nothing for {now - self._blocked_since:.1f} s: "
                 "no longer waiting for it (messages may be lost from the bag)"
