@@ -69,21 +69,32 @@ class StopRequest:
             self._old.setdefault(sig, signal.signal(sig, self._handle))
 
     def restore(self) -> None:
-        """Put back the handlers :meth:`install` replaced (the reader thread stays, idle)."""
+        """Put back the handlers :meth:`install` replaced and end the reader thread (a process
+        that installs and restores many times, the launcher run after run in one test session,
+        keeps no thread or pipe from it). A stop already requested stays requested."""
         for sig, old in self._old.items():
             signal.signal(sig, old)
         self._old.clear()
+        if self._write_fd >= 0:
+            os.close(self._write_fd)  # the reader sees the end of the pipe and returns
+            self._write_fd = -1
 
     def _handle(self, signum: int, frame: object) -> None:
         # No lock and no allocation-heavy work: this may run inside itself.
         if self.signal == 0:
             self.signal = signum
-        with contextlib.suppress(OSError):  # a full pipe already holds the wake-up
-            os.write(self._write_fd, b"\0")
+        with contextlib.suppress(OSError):  # a full pipe already holds the wake-up; a closed
+            os.write(self._write_fd, b"\0")  # one (-1): restored while this was on its way
 
     def _read(self, read_fd: int) -> None:
-        with contextlib.suppress(OSError):
-            os.read(read_fd, 1)
+        try:
+            got = os.read(read_fd, 1)  # a byte: a stop; nothing: restored, the pipe closed
+        except OSError:
+            got = b""
+        finally:
+            os.close(read_fd)
+        if not got:
+            return
         with self._lock:
             self.event.set()
             callbacks, self._callbacks = self._callbacks, []

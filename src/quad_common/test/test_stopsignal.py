@@ -83,3 +83,29 @@ print(signal.Signals(req.signal).name)
 """
     )
     assert r.returncode == 0 and r.stdout.strip() == sig, (r.returncode, r.stdout, r.stderr)
+
+
+def test_restore_ends_the_reader_and_keeps_nothing_open() -> None:
+    # The launcher installs and restores once per run; a test session runs it hundreds of times.
+    r = _run(
+        """
+import os, signal, threading
+from quad_common.stopsignal import StopRequest
+def fds():
+    return len(os.listdir("/proc/self/fd"))
+before = fds()
+for _ in range(200):
+    req = StopRequest()
+    req.install()
+    req.restore()
+for t in threading.enumerate():
+    if t.name == "stop-request":
+        t.join(10)
+assert [t.name for t in threading.enumerate()] == ["MainThread"], threading.enumerate()
+assert fds() == before, (before, fds())
+assert not req.event.is_set() and not req.requested  # an end of pipe is not a stop
+assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+print("ok")
+"""
+    )
+    assert r.returncode == 0 and r.stdout.strip() == "ok", (r.returncode, r.stdout, r.stderr)
