@@ -81,17 +81,47 @@ def _sdk_threads_cpu() -> float:
 
 
 class _TimedTap:
-    """The live feed, with the CPU time the recorder thread spends in it added up (the two clock
-    reads per message are counted in it: the figure errs high)."""
+    """The live feed, with the CPU time the recorder thread spends in it added up.
 
-    def __init__(self, feed) -> None:
+    The thread's CPU clock is read around each call. That read is a system call on this machine
+    (``thread_time_ns``, 1.1 us), so the timing itself adds about 1.4 us to every call: 11 ms per
+    simulated second at ~8300 messages, a third of what a feed served to nobody was reported to
+    cost (the feed itself takes 0.3 us a message, a bag replayed through it). :attr:`ns` has that
+    cost taken off: :func:`timing_cost_ns`, an empty call timed the same way, in the same
+    invocation, times the calls made. (Wall time around the call instead reads twice as high as
+    this: inside the feed the thread waits for the GIL the executor threads hold.)"""
+
+    def __init__(self, feed, cost_ns: float) -> None:
         self.feed = feed
-        self.ns = 0
+        self.cost_ns = cost_ns
+        self.calls = 0
+        self.timed_ns = 0
 
     def __call__(self, topic: str, stamp_ns: int, data: bytes) -> None:
         t = time.thread_time_ns()
         self.feed(topic, stamp_ns, data)
-        self.ns += time.thread_time_ns() - t
+        self.timed_ns += time.thread_time_ns() - t
+        self.calls += 1
+
+    @property
+    def ns(self) -> float:
+        return max(0.0, self.timed_ns - self.calls * self.cost_ns)
+
+
+def timing_cost_ns(n: int = 200_000) -> float:
+    """What :class:`_TimedTap`'s timing adds to one call, ns: an empty call timed the same way
+    (the median of five batches of ``n // 5``)."""
+
+    def empty(_topic: str, _stamp_ns: int, _data: bytes) -> None:
+        return None
+
+    batches = []
+    for _ in range(5):
+        tap = _TimedTap(empty, 0.0)
+        for _ in range(n // 5):
+            tap("t", 0, b"")
+        batches.append(tap.timed_ns / tap.calls)
+    return statistics.median(batches)
 
 
 def _one(scenario, config: str, rate: float) -> tuple[float, dict]:
@@ -116,15 +146,21 @@ def _one(scenario, config: str, rate: float) -> tuple[float, dict]:
                     raise RuntimeError("the benchmark client did not subscribe within 60 s")
             tap = sdk0 = None
             if live is not None:
-                tap, sdk0 = _TimedTap(live.feed), _sdk_threads_cpu()
+                tap = _TimedTap(live.feed, timing_cost_ns())  # (its cost measured just before)
+                sdk0 = _sdk_threads_cpu()
             run = run_graph(scenario, writer if tap is None else TappedWriter(writer, tap), mode="processes")
             if tap is not None:
-                live_cpu = tap.ns * 1e-9 + _sdk_threads_cpu() - sdk0
+                sdk_cpu = _sdk_threads_cpu() - sdk0
+                live_cpu = tap.ns * 1e-9 + sdk_cpu
+                live_cpu_timed = tap.timed_ns * 1e-9 + sdk_cpu  # (the timing's cost left in)
         finally:
             writer.close()
             if live is not None:
                 live.close()
         got = {"launcher_cpu": _cpu(resource.RUSAGE_SELF) - self0, "live_cpu": live_cpu if live else 0.0}
+        if tap is not None:
+            got["timing_cost_ns"] = tap.cost_ns
+            got["live_cpu_timed"] = live_cpu_timed
         children1 = _cpu(resource.RUSAGE_CHILDREN)
         # The nodes are forked from the launcher's server, not this process's children: their CPU
         # comes from their own lines at exit (GraphRun.node_cpu), not from RUSAGE_CHILDREN.
@@ -165,6 +201,7 @@ def measure(
     graph_cpu = statistics.median(cpu("plain", "launcher_cpu", "nodes_cpu"))
     extra = [100.0 * x / graph_cpu for x in cpu("client", "live_cpu", "client_cpu")]
     live_share = statistics.median(100.0 * x / graph_cpu for x in cpu("client", "live_cpu"))
+    timed_share = statistics.median(100.0 * x / graph_cpu for x in cpu("client", "live_cpu_timed"))
     client_share = statistics.median(100.0 * x / graph_cpu for x in cpu("client", "client_cpu"))
     served_share = statistics.median(100.0 * x / graph_cpu for x in cpu("served", "live_cpu"))
     label = f"{sc.name}, {sc.duration:g} s, processes"
@@ -194,9 +231,11 @@ def measure(
             tuple(extra),
             target=5.0,
             higher_is_better=False,
-            note=f"feed and SDK {live_share:.1f} %, client {client_share:.1f} %, of the plain run's "
+            note=f"feed and SDK {live_share:.1f} % ({timed_share:.1f} % with the timing's own cost), "
+            f"client {client_share:.1f} %, of the plain run's "
             f"{graph_cpu:.1f} s of CPU (launcher and five nodes); served without a client: "
-            f"{served_share:.2f} %",
+            f"{served_share:.2f} %; the timing's own cost taken off, "
+            f"{statistics.median(f['timing_cost_ns'] for f in facts['client']) / 1e3:.2f} us a message",
         ),
     ]
 

@@ -107,3 +107,22 @@ def test_the_suite_runs_a_section_and_writes_its_figures(tmp_path: Path) -> None
     assert code == 0
     # every figure is a real-time factor of a flight that ran: positive and finite
     assert all(0.0 < f["median"] < 1e4 for f in doc["figures"])
+
+
+def test_the_live_views_timed_tap_takes_its_own_timing_cost_off() -> None:
+    """benchmarks/run_live.py: the feed's CPU is the time inside its calls less what reading the
+    thread's clock twice adds to each (an empty call timed the same way, > 0), never below
+    nothing; every call reaches the feed."""
+    from benchmarks.run_live import _TimedTap, timing_cost_ns
+
+    seen = []
+    cost = timing_cost_ns(50_000)
+    assert cost > 0
+    tap = _TimedTap(lambda *m: seen.append(m), cost)
+    for k in range(20_000):
+        tap("/quad/x", k, b"")
+    assert len(seen) == tap.calls == 20_000 and seen[-1] == ("/quad/x", 19_999, b"")
+    assert tap.ns == max(0.0, tap.timed_ns - 20_000 * cost) and tap.timed_ns > 0
+    never = _TimedTap(lambda *m: None, 1e12)
+    never("/quad/x", 0, b"")
+    assert never.timed_ns > 0 and never.ns == 0.0
