@@ -42,6 +42,7 @@ class StopRequest:
         self._callbacks: list[Callable[[], None]] = []
         self._lock = threading.Lock()
         self._write_fd = -1
+        self._pid = 0  # the process whose reader thread reads the pipe
         self._old: dict[int, Any] = {}
 
     @property
@@ -60,8 +61,10 @@ class StopRequest:
 
     def install(self, signals: Iterable[int] = (signal.SIGINT, signal.SIGTERM)) -> None:
         """Handle ``signals`` from now on (the main thread only, as for ``signal.signal``); the
-        previous handlers are kept for :meth:`restore`. Starts the reader thread."""
-        if self._write_fd < 0:
+        previous handlers are kept for :meth:`restore`. Starts the reader thread (again in a
+        child forked after an install: threads do not cross a fork)."""
+        if self._write_fd < 0 or self._pid != os.getpid():
+            self._pid = os.getpid()
             read_fd, self._write_fd = os.pipe()
             os.set_blocking(self._write_fd, False)
             threading.Thread(target=self._read, args=(read_fd,), name="stop-request", daemon=True).start()
@@ -83,6 +86,8 @@ class StopRequest:
         # No lock and no allocation-heavy work: this may run inside itself.
         if self.signal == 0:
             self.signal = signum
+        if self._pid != os.getpid():  # a forked child (e.g. before its exec): the pipe's reader
+            return  # is the parent's thread, whose stop this is not
         with contextlib.suppress(OSError):  # a full pipe already holds the wake-up; a closed
             os.write(self._write_fd, b"\0")  # one (-1): restored while this was on its way
 

@@ -109,3 +109,28 @@ print("ok")
 """
     )
     assert r.returncode == 0 and r.stdout.strip() == "ok", (r.returncode, r.stdout, r.stderr)
+
+
+def test_a_signal_to_a_forked_child_is_not_the_parents_stop() -> None:
+    # A child forked after the install (a Popen child before its exec, os.fork) inherits the
+    # handler and the pipe, but not the reader thread: its signal must not wake the parent's.
+    r = _run(
+        """
+import os, signal
+from quad_common.stopsignal import StopRequest
+req = StopRequest()
+req.install()
+pid = os.fork()
+if pid == 0:
+    os.kill(os.getpid(), signal.SIGTERM)
+    ok = req.requested and not req.event.wait(1.0)  # noted here; no reader in this process
+    req.install()  # a child that installs again gets a reader of its own
+    os.kill(os.getpid(), signal.SIGINT)
+    os._exit(0 if ok and req.event.wait(10) else 1)
+_, status = os.waitpid(pid, 0)
+assert os.waitstatus_to_exitcode(status) == 0, status
+assert not req.event.wait(1.0) and not req.requested
+print("ok")
+"""
+    )
+    assert r.returncode == 0 and r.stdout.strip() == "ok", (r.returncode, r.stdout, r.stderr)
