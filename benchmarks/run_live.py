@@ -84,12 +84,12 @@ class _TimedTap:
     """The live feed, with the CPU time the recorder thread spends in it added up.
 
     The thread's CPU clock is read around each call. That read is a system call on this machine
-    (``thread_time_ns``, 1.1 us), so the timing itself adds about 1.4 us to every call: 11 ms per
+    (``thread_time_ns``), so the timing itself adds 0.8-1.4 us to every call: up to 11 ms per
     simulated second at ~8300 messages, a third of what a feed served to nobody was reported to
     cost (the feed itself takes 0.3 us a message, a bag replayed through it). :attr:`ns` has that
     cost taken off: :func:`timing_cost_ns`, an empty call timed the same way, in the same
-    invocation, times the calls made. (Wall time around the call instead reads twice as high as
-    this: inside the feed the thread waits for the GIL the executor threads hold.)"""
+    invocation, times the calls made. (Wall time around the call, tried instead, read twice the
+    CPU figure: the thread also waits inside the feed, for the GIL as far as I can tell.)"""
 
     def __init__(self, feed, cost_ns: float) -> None:
         self.feed = feed

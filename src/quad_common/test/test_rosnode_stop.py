@@ -65,8 +65,9 @@ def test_sigint_stops_a_node_whose_executor_is_never_idle() -> None:
 def test_a_burst_of_sigterms_stops_the_node_once_without_deadlock() -> None:
     """A node whose parent dies gets SIGTERM from the kernel and may get more while it handles the
     first. A handler that took a lock (threading.Event.set) deadlocked inside itself: a plant in
-    a run whose launcher was killed never exited (at least 2 runs in 10). SIGTERMs as fast as they go into
-    the flooded node, for as long as it lives (at most 10 s): it stops, once, cleanly."""
+    a run whose launcher was killed never exited (at least 2 runs in 10). SIGTERMs as fast as
+    they go into the flooded node, for as long as it lives (at most 10 s): it stops, once,
+    cleanly (it failed 3 runs of 3 with that handler)."""
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="OFF", PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(
         [sys.executable, "-c", FLOODED], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env
