@@ -7,6 +7,7 @@ from __future__ import annotations
 import resource
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -152,3 +153,30 @@ def test_a_graph_that_stands_still_is_stopped_and_the_run_failed_naming_it(tmp_p
     assert "simulated time stood still at 0.000 s for 2 s: the graph is stalled" in run.reason, run.reason
     assert time.monotonic() - t0 < 25.0  # the watchdog, not a node's 30 s start-up wait
     assert BagReader(tmp_path / "bag").topics()  # the bag is closed and readable
+
+
+def test_a_script_without_a_main_guard_fails_naming_where_the_error_went(tmp_path: Path) -> None:
+    """A researcher's script that calls run_graph at module level: the fork server re-runs it as
+    ``__mp_main__`` in each forked node (multiprocessing's rule), which dies before it has a log.
+    The run fails, its reason points at stderr, and there the node's traceback shows the script
+    re-run (here it stops at the bag the first run made; past that, multiprocessing's own message
+    names the ``if __name__ == '__main__':`` rule)."""
+    script = tmp_path / "flight.py"
+    script.write_text(
+        "from pathlib import Path\n"
+        "from quadsim.graph.launch import run_graph\n"
+        "from quadsim.sim.record import open_bag\n"
+        "from quadsim.sim.scenario import load_scenario\n"
+        "sc = load_scenario('hover')\n"
+        f"writer = open_bag(Path({str(tmp_path / 'bag')!r}), sc, mode='processes')\n"
+        "run = run_graph(sc, writer, mode='processes')\n"
+        "writer.close()\n"
+        "print('RESULT', run.status, '|', run.reason)\n"
+    )
+    cmd = [sys.executable, str(script)]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=180, check=False)
+    result = [ln for ln in r.stdout.splitlines() if ln.startswith("RESULT")]
+    assert result, (r.stdout, r.stderr[-2000:])
+    assert result[0].startswith("RESULT failed |") and "exited with code 1" in result[0], result
+    assert ".log: it ended before opening it" in result[0] and "stderr" in result[0], result
+    assert "_fixup_main_from_path" in r.stderr and str(script) in r.stderr, r.stderr[-2000:]

@@ -668,11 +668,15 @@ def _stop_children(children: dict[str, subprocess.Popen], grace: float = 5.0) ->
 
 def _last_line(path: Path, containing: str = "") -> str:
     """The last non-empty line of a log (the last one containing ``containing`` when given and
-    found), without the logger's prefix."""
+    found), without the logger's prefix. A forked node opens its own log: one that ended before
+    that (e.g. multiprocessing re-running an unguarded ``__main__`` script in it) has none, and
+    what it printed went to the fork server's stderr, which is the launcher's."""
     try:
         lines = [ln for ln in path.read_text(errors="replace").splitlines() if ln.strip()]
-    except OSError:
-        return ""
+    except FileNotFoundError:
+        return f"(no {path.name}: it ended before opening it; its error, if any, is on this command's stderr)"
+    except OSError as exc:
+        return f"({path.name} unreadable: {exc.strerror})"
     if containing:
         lines = [ln for ln in lines if containing in ln] or lines
     if not lines:
