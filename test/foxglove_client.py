@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import base64
+import contextlib
 import json
 import struct
 import time
@@ -27,7 +28,10 @@ class FoxgloveClient:
 
     def __init__(self, url: str, timeout: float = 60.0) -> None:
         self.timeout = timeout
-        self.ws = connect(url, subprotocols=[SUBPROTOCOL], max_size=None, open_timeout=timeout)
+        self._stack = contextlib.ExitStack()  # (websockets wants its connection used as one)
+        self.ws = self._stack.enter_context(
+            connect(url, subprotocols=[SUBPROTOCOL], max_size=None, open_timeout=timeout)
+        )
         assert self.ws.subprotocol == SUBPROTOCOL
         self.server_info: dict[str, Any] = {}
         self.channels: dict[str, dict[str, Any]] = {}
@@ -79,7 +83,7 @@ class FoxgloveClient:
                 yield got
 
     def close(self) -> None:
-        self.ws.close()
+        self._stack.close()
 
     def __enter__(self) -> FoxgloveClient:
         return self

@@ -57,7 +57,8 @@ class DevTools:
     """A DevTools-protocol session on one page of a browser."""
 
     def __init__(self, url: str) -> None:
-        self.ws = connect(url, max_size=None, open_timeout=60)
+        # Entered as websockets wants; left open: Browser.close ends the connection from its side.
+        self.ws = connect(url, max_size=None, open_timeout=60).__enter__()
         self._id = 0
         self.events: list[dict] = []
         target = self.call("Target.createTarget", url="about:blank")["targetId"]
