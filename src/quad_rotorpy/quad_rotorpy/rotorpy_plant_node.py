@@ -30,7 +30,6 @@ Exit code: 0 when the run completed, 3 when the plant left its envelope, 2 for b
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import math
 import sys
@@ -46,14 +45,13 @@ from rclpy.clock import ClockType
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSPolicyKind, QoSProfile, ReliabilityPolicy
-from rclpy.qos_overriding_options import QoSOverridingOptions
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from quad_common.joinbarrier import wait_for_release
 from quad_common.lockstep import Gate, InputSpec
-from quad_common.rosnode import init, make_executor, spin_nodes
+from quad_common.rosnode import QOS_OVERRIDES, init, make_executor, own_profile, spin_nodes
 from quad_common.rosparams import ParamBinding
 from quad_rotorpy.config import RotorPyPlantConfig
 from quad_rotorpy.plant import ROTORPY_VERSION, RotorPyPlant, Status
@@ -75,19 +73,6 @@ SUB_QOS = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
 )
 """What its subscriptions request: reliable, keep last 1000, volatile (any reliable publisher)."""
-OVERRIDES = QoSOverridingOptions(
-    policy_kinds=(
-        QoSPolicyKind.HISTORY,
-        QoSPolicyKind.DEPTH,
-        QoSPolicyKind.RELIABILITY,
-        QoSPolicyKind.DURABILITY,
-    )
-)
-"""ROS 2's standard QoS override parameters on every endpoint, as the contract's other nodes have
-(``qos_overrides./quad/motor_cmd.subscription.reliability:=best_effort`` for a best-effort
-controller; an override of a topic the node does not have is refused like any unknown parameter).
-Each endpoint gets its own copy of its profile: rclpy writes the overrides into the profile it is
-given, so a shared one would carry one topic's override to every endpoint created after it."""
 READERS = {"clock": 1, "odom": 1, "accel": 1, "rotors": 0, "disturbance": 0}
 """Lockstep readers of each publisher in the graph (quad_common.topics.LOCKSTEP_READERS: the
 reference node reads /clock, the sensors node ground_truth/odom and ground_truth/accel)."""
@@ -196,14 +181,16 @@ class RotorPyPlantNode(Node):
         self.start = StartHandshake(self, start, wait_for, self._begin, self._steady, self.endpoints_matched)
 
     def _publisher(self, msg_type: Any, topic: str) -> Any:
-        """A publisher offering :data:`QOS`, with the standard overrides, on its own copy of the
-        profile (see :data:`OVERRIDES`)."""
-        return self.create_publisher(msg_type, topic, copy.copy(QOS), qos_overriding_options=OVERRIDES)
+        """A publisher offering :data:`QOS`, with ROS 2's standard QoS override parameters, as the
+        contract's other nodes have (``rosnode.QOS_OVERRIDES``: an override of a topic the node does
+        not have is refused like any unknown parameter), on its own copy of the profile
+        (``rosnode.own_profile``: rclpy writes the overrides into the profile it is given)."""
+        return self.create_publisher(msg_type, topic, own_profile(QOS), qos_overriding_options=QOS_OVERRIDES)
 
     def _subscription(self, msg_type: Any, topic: str, callback: Any) -> Any:
         """A subscription requesting :data:`SUB_QOS`, likewise."""
         return self.create_subscription(
-            msg_type, topic, callback, copy.copy(SUB_QOS), qos_overriding_options=OVERRIDES
+            msg_type, topic, callback, own_profile(SUB_QOS), qos_overriding_options=QOS_OVERRIDES
         )
 
     def _ro(self, name: str, default: Any, description: str) -> Any:
