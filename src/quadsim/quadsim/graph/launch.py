@@ -41,7 +41,7 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
@@ -210,25 +210,18 @@ class GraphRun:
         return t / self.wall_time if self.wall_time > 0 else math.inf
 
 
-class _Stop:
-    """SIGINT/SIGTERM to the launcher: remembered, acted on by the monitor loop (the handler takes
-    no lock, :mod:`quad_common.stopsignal`: a second Ctrl-C inside the first cannot hang it)."""
-
-    def __init__(self) -> None:
-        self._request = StopRequest()
-        self.event = self._request.event
-
-    @property
-    def signal(self) -> int:
-        return self._request.signal
-
-    def __enter__(self) -> _Stop:
-        if threading.current_thread() is threading.main_thread():
-            self._request.install()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self._request.restore()
+@contextlib.contextmanager
+def _stop_signals() -> Iterator[StopRequest]:
+    """SIGINT/SIGTERM to the launcher, for the length of a run: remembered, acted on by the
+    monitor loop (:mod:`quad_common.stopsignal`: the handler takes no lock, so a second Ctrl-C
+    inside the first cannot hang it). Handled only on the main thread, where Python allows it."""
+    request = StopRequest()
+    if threading.current_thread() is threading.main_thread():
+        request.install()
+    try:
+        yield request
+    finally:
+        request.restore()
 
 
 def run_graph(
@@ -282,7 +275,7 @@ def run_graph(
     if domain_id is None:
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     try:
-        with _Stop() as stop:
+        with _stop_signals() as stop:
             plan = _Plan(
                 writer, params_file, decimations, step_ns, final_expected, stop, progress, drain_timeout,
                 on_start, lockstep, stall_timeout if stall_timeout is not None else max(60.0, 6.0 * timeout),
@@ -339,7 +332,7 @@ class _Plan:
     step_ns: int
     final_expected: int
     """Stamp of the last step of a completed run, ns."""
-    stop: _Stop
+    stop: StopRequest
     progress: Callable[[dict[str, Any]], None] | None
     drain_timeout: float
     on_start: Callable[[GraphRun], None] | None
