@@ -59,12 +59,12 @@ class AttitudeCtrlConfig(Params):
         """The loop as the node and the direct loop call it: the shipped law or the plugin behind
         :class:`~quad_attitude_ctrl.plugin.AttitudeHarness`. ``step_ns``: the simulation step, ns.
         ControllerError when the plugin cannot be loaded or built."""
-        limits = self.controller.mixer_limits
+        mix = self.controller.mixer_limits, self.controller.mixer_priority
         if not self.plugin.type:
-            return AttitudeHarness(self.make_controller(), self.label, step_ns, self.nominal, limits)
+            return AttitudeHarness(self.make_controller(), self.label, step_ns, self.nominal, *mix)
         level = controllers.Level.FULL if self.full else controllers.Level.ATTITUDE
         law = self.plugin.build(self.nominal, level)
-        return AttitudeHarness(law, self.plugin.type, step_ns, self.nominal, limits)
+        return AttitudeHarness(law, self.plugin.type, step_ns, self.nominal, *mix)
 
     def make_controller(self) -> AttitudeController | Se3AttitudeController | AttitudeFailsafe:
         """The core of the configured law (what the node and the direct loop run), wrapped in

@@ -6,7 +6,11 @@ e4 = dTheta_d - dTheta and dTheta = B(Theta)^-1 Omega from the measured body rat
     v = ddTheta_d + kp2 e3 + kd2 e4 + theta_hat_A sign(S_A)
     U = I_nom B(Theta) v               (U2, U3, U4) in N m: the paper's M^-1 = I B     (14)
 
-then the inverse mixer of the nominal vehicle turns (U1, U2, U3, U4) into rotor speeds.
+then the inverse mixer of the nominal vehicle turns (U1, U2, U3, U4) into rotor speeds, with
+``mixer_priority`` saying who gives way at the low end of the collective
+(:class:`quad_common.mixer.Mixer`). With ``adaptive.hold_when_saturated`` the mixer's roll/pitch
+saturation holds the roll and pitch adaptation, its yaw saturation the yaw adaptation, each in
+the direction of the axis's commanded torque.
 
 The paper needs dTheta_d and ddTheta_d but does not say where they come from. Here a
 second-order command filter per axis (natural frequency ``filter_frequency``, damping
@@ -26,7 +30,7 @@ from typing import NamedTuple
 from quad_common.adaptive import AdaptiveBound, AdaptiveParams
 from quad_common.failsafe import FailsafeParams
 from quad_common.frames import Vec3
-from quad_common.mixer import Mixer, MixResult
+from quad_common.mixer import Mixer, MixResult, Priority
 from quad_common.params import ParameterError, Params, check_len, check_nonneg, check_range
 from quad_common.vehicle import VehicleParams
 from quad_common.wire import Adaptation, AttitudeSetpoint, Odom, RotorSpeeds, ThrustSetpoint, WrenchCmd
@@ -51,6 +55,10 @@ class AttitudeCtrlParams(Params):
     """Damping ratio of the command filter."""
     mixer_limits: bool = False
     """Saturate rotor speeds to the nominal vehicle's limits, with priorities."""
+    mixer_priority: Priority = "thrust"
+    """With ``mixer_limits``, who gives way when the collective is too low for the roll/pitch
+    torque: ``thrust`` (the torque is scaled down, the collective never raised) or ``roll_pitch``
+    (the collective is raised to make room, "airmode"; what the mixer did before this key)."""
     idle_at_zero_thrust: bool = False
     """A thrust setpoint of 0 (a landed vehicle, ``controller.position.ground_idle``) commands no
     torque and holds the adaptive estimate: every rotor at its minimum speed (0 without
@@ -145,6 +153,17 @@ class AttitudeOutput(NamedTuple):
     """Failsafe mode (quad_common.failsafe.Mode value)."""
 
 
+def _sign(x: float) -> float:
+    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
+
+
+def _clamps(mix: MixResult, u2: float, u3: float, u4: float) -> Vec3:
+    """Which way each axis's torque is clamped by the mixer (+1 above, -1 below, 0 free): roll and
+    pitch when it scaled them, yaw when it cut it, each in the direction of its commanded torque."""
+    rp = mix.roll_pitch_saturated
+    return (_sign(u2) if rp else 0.0, _sign(u3) if rp else 0.0, _sign(u4) if mix.yaw_saturated else 0.0)
+
+
 class AttitudeController:
     """The inner loop of one vehicle. ``update`` is called at ``params.rate``."""
 
@@ -153,7 +172,7 @@ class AttitudeController:
         self.nominal = nominal
         self.dt = 1.0 / params.rate
         self.bound = AdaptiveBound(params.adaptive, params.kp, params.kd)
-        self.mixer = Mixer(nominal, params.mixer_limits)
+        self.mixer = Mixer(nominal, params.mixer_limits, params.mixer_priority)
         self.filter = (
             CommandFilter(params.filter_frequency, params.filter_damping, self.dt)
             if params.filter_frequency > 0.0
@@ -223,12 +242,13 @@ class AttitudeController:
         v0 = ddxd[0] + kp[0] * e3[0] + kd[0] * e4[0] + rob[0]
         v1 = ddxd[1] + kp[1] * e3[1] + kd[1] * e4[1] + rob[1]
         v2 = ddxd[2] + kp[2] * e3[2] + kd[2] * e4[2] + rob[2]
-        bound.update(s, self.dt)
         ix, iy, iz = self.nominal.inertia
         u2 = ix * (v0 - st * v2)
         u3 = iy * (cf * v1 + ct * sf * v2)
         u4 = iz * (-sf * v1 + cf * ct * v2)
         mix = self.mixer.mix(u1, u2, u3, u4)
+        if not bound.held_on_ground(odom.position[2]):
+            bound.update(s, self.dt, _clamps(mix, u2, u3, u4) if bound.holds else None)
         return AttitudeOutput(
             RotorSpeeds(stamp_ns, mix.speeds),
             WrenchCmd(stamp_ns, u1, (u2, u3, u4)),

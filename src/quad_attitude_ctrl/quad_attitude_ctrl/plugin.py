@@ -19,7 +19,7 @@ from typing import Any
 
 from quad_attitude_ctrl.controller import AttitudeOutput
 from quad_common.controllers import ControllerFault, Harness, RotorCommand, WrenchCommand, check_finite
-from quad_common.mixer import Mixer, MixResult, wrench_from_speeds
+from quad_common.mixer import Mixer, MixResult, Priority, wrench_from_speeds
 from quad_common.vehicle import VehicleParams
 from quad_common.wire import Adaptation, RotorSpeeds, WrenchCmd
 
@@ -33,9 +33,12 @@ class AttitudeHarness(Harness):
 
     __slots__ = ("_arm", "_drag", "_lift", "_limits", "_wmax", "_wmin", "mixer")
 
-    def __init__(self, law: Any, spec: str, step_ns: int, nominal: VehicleParams, limits: bool) -> None:
+    def __init__(
+        self, law: Any, spec: str, step_ns: int, nominal: VehicleParams, limits: bool,
+        priority: Priority = "thrust",
+    ) -> None:  # fmt: skip
         super().__init__(law, spec, step_ns)
-        self.mixer = Mixer(nominal, limits)
+        self.mixer = Mixer(nominal, limits, priority)
         """The nominal vehicle's inverse mixer (for :class:`WrenchCommand`)."""
         self._limits = limits
         self._wmin, self._wmax = nominal.min_rotor_speed, nominal.max_rotor_speed

@@ -73,7 +73,7 @@ class Se3AttitudeController:
         self.loop = loop
         self.nominal = nominal
         self.dt = 1.0 / loop.rate
-        self.mixer = Mixer(nominal, loop.mixer_limits)
+        self.mixer = Mixer(nominal, loop.mixer_limits, loop.mixer_priority)
         self.filter = (
             CommandFilter(loop.filter_frequency, loop.filter_damping, self.dt)
             if loop.filter_frequency > 0.0

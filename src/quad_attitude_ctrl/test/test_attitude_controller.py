@@ -4,6 +4,7 @@ unwrapping) and the yaw wrap of the error."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -245,7 +246,62 @@ def test_zero_thrust_idles_every_rotor_and_holds_the_estimate() -> None:
     out = ctrl.update(0, tilted, sp, ThrustSetpoint(0, 0.0))
     assert out.motor.speeds == (100.0, 100.0, 100.0, 100.0)
     assert out.wrench.torque == (0.0, 0.0, 0.0) and ctrl.bound.estimate == before
-    # the same errors with the idle off: torques, so the rotors leave their minimum
-    plain = AttitudeController(AttitudeCtrlParams(mixer_limits=True, adaptive=AdaptiveParams(gamma=10.0)), v)
-    out = plain.update(0, tilted, sp, ThrustSetpoint(0, 0.0))
-    assert max(out.motor.speeds) > 100.0 and any(abs(t) > 0 for t in out.wrench.torque)
+    # the same errors with the idle off: torques, so with airmode the rotors leave their minimum
+    # (the thrust-first mixer keeps them there: no collective to take the torque from)
+    for priority, leaves in (("roll_pitch", True), ("thrust", False)):
+        prm = AttitudeCtrlParams(
+            mixer_limits=True, mixer_priority=priority, adaptive=AdaptiveParams(gamma=10.0)
+        )
+        out = AttitudeController(prm, v).update(0, tilted, sp, ThrustSetpoint(0, 0.0))
+        assert any(abs(t) > 0 for t in out.wrench.torque)
+        assert (max(out.motor.speeds) > 100.0) is leaves
+
+
+# --------------------------------------------------------------------------------------------
+# Mixer priority and anti-windup
+# --------------------------------------------------------------------------------------------
+
+LIMITED = VehicleParams(min_rotor_speed=100.0, max_rotor_speed=950.0)
+HOLDING = AdaptiveParams(gamma=10.0, hold_when_saturated=True, maximum=(50.0, 50.0, 50.0))
+
+
+def test_mixer_priority_passes_through() -> None:
+    # A low collective with a roll error: thrust first keeps the collective, airmode raises it.
+    thrust = 3.0
+    got = {}
+    for priority in ("thrust", "roll_pitch"):
+        prm = AttitudeCtrlParams(
+            mixer_limits=True, mixer_priority=priority, adaptive=PD_ONLY, filter_frequency=0.0
+        )
+        out = update(AttitudeController(prm, LIMITED), setpoint=(0.5, 0.0, 0.0), thrust=thrust)
+        assert out.mix.saturated
+        got[priority] = wrench_from_speeds(
+            *out.motor.speeds, LIMITED.arm_length, LIMITED.lift_coefficient, LIMITED.drag_torque_coefficient
+        )[0]
+    assert got["thrust"] == pytest.approx(thrust, rel=1e-12)
+    assert got["roll_pitch"] > 1.5 * thrust
+
+
+def test_mixer_saturation_holds_the_axes_it_clamps() -> None:
+    # A 1 rad roll error at hover saturates roll/pitch: roll is held (S_phi > 0 pushes the
+    # clamped torque further); without the key it adapts through the saturation.
+    prm = AttitudeCtrlParams(mixer_limits=True, adaptive=HOLDING, filter_frequency=0.0)
+    ctrl = AttitudeController(prm, LIMITED)
+    out = update(ctrl, setpoint=(1.0, 0.0, 0.0), thrust=LIMITED.weight)
+    assert out.mix.roll_pitch_saturated
+    assert ctrl.bound.estimate[0] == 0.0
+    free = dataclasses.replace(prm, adaptive=dataclasses.replace(HOLDING, hold_when_saturated=False))
+    ctrl = AttitudeController(free, LIMITED)
+    update(ctrl, setpoint=(1.0, 0.0, 0.0), thrust=LIMITED.weight)
+    assert ctrl.bound.estimate[0] > 0.0
+    # A small error the mixer gives in full: not held.
+    ctrl = AttitudeController(prm, LIMITED)
+    out = update(ctrl, setpoint=(0.01, 0.0, 0.0), thrust=LIMITED.weight)
+    assert not out.mix.saturated and ctrl.bound.estimate[0] > 0.0
+
+
+def test_ground_hold_in_the_attitude_loop() -> None:
+    prm = AttitudeCtrlParams(adaptive=AdaptiveParams(gamma=10.0, ground_hold_height=0.02))
+    ctrl = AttitudeController(prm, NOMINAL)
+    update(ctrl, setpoint=(0.1, 0.1, 0.1))  # odom() sits at z = 0: on the ground
+    assert ctrl.bound.estimate == (0.0, 0.0, 0.0)

@@ -29,6 +29,17 @@ docs/paper-departures.md gives the stability argument):
   the layer leaves on purpose does not drive it to its bound.
 - ``robust_term: super_twisting`` (a second-order sliding term, Levant 1993, measured and not used):
   ``theta_hat sign(S) min(1, |S|/eps)^(1/2) + d_hat`` with ``d d_hat / dt = gamma_I sign(S)``.
+
+Around the law (not in the paper, off by default; docs/paper-departures.md):
+
+- anti-windup, ``hold_when_saturated``: on an axis whose output a clamp holds, theta_hat and d_hat
+  stop while S drives that output further into the clamp (conditional integration). The loop that
+  owns the clamp says which way each axis is held (:meth:`AdaptiveBound.update`'s ``sat``).
+- ``ground_hold_height``: theta_hat and d_hat are held while the measured altitude is below it
+  (on the ground the error is the ground's reaction, not an uncertainty to learn).
+- ``leakage`` sigma: ``d theta_hat / dt = Gamma |S| - sigma (theta_hat - initial)`` (sigma-modification,
+  Ioannou & Kokotovic 1984): without it theta_hat only grows, and after a transient it stays at
+  whatever it reached.
 """
 
 from __future__ import annotations
@@ -108,12 +119,26 @@ class AdaptiveParams(Params):
     robust_term: Literal["sat", "super_twisting"] = "sat"
     """``sat``: theta_hat sat(S/eps) (sign(S) at eps = 0), as printed with the optional layer;
     ``super_twisting``: theta_hat sign(S) min(1, |S|/eps)^(1/2), d_hat driven by gamma_I sign(S)."""
+    hold_when_saturated: bool = False
+    """Anti-windup: on an axis whose output is clamped (position: the tilt clamp, the vertical-force
+    floor, a collective outside the rotors' range; attitude: the mixer's roll/pitch or yaw
+    saturation), theta_hat and d_hat are held while S drives that output further into the clamp.
+    False: they integrate through it, as printed."""
+    ground_hold_height: float = 0.0
+    """theta_hat and d_hat are held while the measured altitude is below this, m (the vehicle on
+    the ground); 0: never, as printed."""
+    leakage: float = 0.0
+    """sigma of ``d theta_hat / dt = Gamma |S| - sigma (theta_hat - initial)``, 1/s; 0: none, as
+    printed (theta_hat only grows)."""
 
     def validate(self) -> None:
         for name in ("initial", "minimum", "maximum", "integral_gain", "integral_limit"):
             check_len(self, name, 3)
         check_positive(self, "lyapunov_weight")
-        check_nonneg(self, "gamma", "boundary_layer", "minimum", "integral_gain", "integral_limit")
+        check_nonneg(
+            self, "gamma", "boundary_layer", "minimum", "integral_gain", "integral_limit",
+            "ground_hold_height", "leakage",
+        )  # fmt: skip
         for i in range(3):
             if not self.minimum[i] <= self.initial[i] <= self.maximum[i]:
                 raise ParameterError(
@@ -157,8 +182,8 @@ class AdaptiveBound:
     """State and law of one loop's robust adaptive term (plain floats)."""
 
     __slots__ = (
-        "_dz", "_eps", "_gamma", "_gi", "_hi", "_il", "_integral_on", "_lo", "_scalar", "_sgn", "_st",
-        "estimate", "integral", "on", "p12", "p22", "params",
+        "_dz", "_eps", "_gamma", "_gi", "_hi", "_il", "_integral_on", "_leak", "_lo", "_scalar", "_sgn",
+        "_st", "estimate", "ground_height", "holds", "integral", "on", "p12", "p22", "params",
     )  # fmt: skip
 
     def __init__(self, params: AdaptiveParams, kp: Vec3, kd: Vec3) -> None:
@@ -182,6 +207,15 @@ class AdaptiveBound:
         self._il = params.integral_limit
         self._dz = params.dead_zone
         self._st = params.robust_term == "super_twisting"
+        self._leak = params.leakage
+        self.holds = params.enabled and params.hold_when_saturated
+        """The loop should pass the directions of its clamps to :meth:`update`."""
+        self.ground_height = params.ground_hold_height if params.enabled else 0.0
+        """Measured altitude below which :meth:`held_on_ground` is true, m (0: never)."""
+
+    def held_on_ground(self, altitude: float) -> bool:
+        """The estimates are held at measured ``altitude`` (m): the vehicle is on the ground."""
+        return self.ground_height > 0.0 and altitude < self.ground_height
 
     def sliding(self, e1: Vec3, e2: Vec3) -> Vec3:
         """S per axis."""
@@ -215,11 +249,21 @@ class AdaptiveBound:
             return (sgn * th0 * w0 + d0, sgn * th1 * w1 + d1, sgn * th2 * w2 + d2)
         return (sgn * th0 * w0, sgn * th1 * w1, sgn * th2 * w2)
 
-    def update(self, s: Vec3, dt: float) -> None:
-        """theta_hat += Gamma |S| dt (not inside the layer with ``dead_zone``), projected onto
-        [minimum, maximum]; d_hat += gamma_I S dt (sign(S) for super-twisting), projected."""
+    def update(self, s: Vec3, dt: float, sat: Vec3 | None = None) -> None:
+        """theta_hat += Gamma |S| dt (not inside the layer with ``dead_zone``), less the leakage,
+        projected onto [minimum, maximum]; d_hat += gamma_I S dt (sign(S) for super-twisting),
+        projected.
+
+        ``sat`` (with ``hold_when_saturated``): per axis, +1 when the output this axis feeds is
+        clamped from above, -1 from below, 0 free; an axis with sat_i S_i > 0 is held (S_i would
+        push the output further into the clamp: both terms move the control along S)."""
         if not self.on:
             return
+        if sat is not None and self.holds:
+            held = (sat[0] * s[0] > 0.0, sat[1] * s[1] > 0.0, sat[2] * s[2] > 0.0)
+            if held[0] or held[1] or held[2]:
+                self._update_held(s, dt, held)
+                return
         g = self._gamma * dt
         s0, s1, s2 = s
         # |S| without calls to abs (x + 0.0 turns -0.0 into 0.0, as abs does)
@@ -240,12 +284,31 @@ class AdaptiveBound:
         lo0, lo1, lo2 = self._lo
         hi0, hi1, hi2 = self._hi
         th0, th1, th2 = self.estimate
+        if self._leak > 0.0:
+            r = self._leak * dt
+            c0, c1, c2 = self.params.initial
+            i0 -= r * (th0 - c0)
+            i1 -= r * (th1 - c1)
+            i2 -= r * (th2 - c2)
         v0, v1, v2 = th0 + i0, th1 + i1, th2 + i2
         self.estimate = (
             lo0 if v0 < lo0 else (hi0 if v0 > hi0 else v0),
             lo1 if v1 < lo1 else (hi1 if v1 > hi1 else v1),
             lo2 if v2 < lo2 else (hi2 if v2 > hi2 else v2),
         )
+
+    def _update_held(self, s: Vec3, dt: float, held: tuple[bool, bool, bool]) -> None:
+        """:meth:`update` with the axes in ``held`` frozen (estimate and integral); the scalar
+        shape's estimate is held when any axis is."""
+        before, integral = self.estimate, self.integral
+        self.update(s, dt)
+        if self._scalar:
+            self.estimate = before
+        else:
+            e = self.estimate
+            self.estimate = tuple(b if h else v for b, v, h in zip(before, e, held, strict=True))  # type: ignore[assignment]
+        d = self.integral
+        self.integral = tuple(b if h else v for b, v, h in zip(integral, d, held, strict=True))  # type: ignore[assignment]
 
     def _integrate(self, s: Vec3, dt: float) -> None:
         out = []

@@ -27,11 +27,17 @@ The rotors' angular momentum about body z is ``I_r (-w1 + w2 - w3 + w4)``.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Literal, NamedTuple
 
 from quad_common.vehicle import VehicleParams
 
-__all__ = ["SPIN", "MixResult", "Mixer", "wrench_from_speeds"]
+__all__ = ["PRIORITIES", "SPIN", "MixResult", "Mixer", "Priority", "collective_range", "wrench_from_speeds"]
+
+Priority = Literal["thrust", "roll_pitch"]
+"""Who gives way at the low end of the collective: ``thrust`` (the collective is never raised:
+roll/pitch torque is scaled down to what it leaves, PX4's ``MC_AIRMODE`` 0) or ``roll_pitch``
+(the collective is raised to make room for the torque, PX4's airmode)."""
+PRIORITIES: tuple[str, ...] = ("thrust", "roll_pitch")
 
 SPIN: tuple[float, float, float, float] = (-1.0, 1.0, -1.0, 1.0)
 """Spin direction of each rotor about body +z (+1 = counter-clockwise seen from above)."""
@@ -48,6 +54,13 @@ def wrench_from_speeds(
         arm * alpha * (s3 - s1),
         alpha_d * (s1 - s2 + s3 - s4),
     )
+
+
+def collective_range(vehicle: VehicleParams) -> tuple[float, float]:
+    """(lowest, highest) collective thrust, N, the rotor limits of ``vehicle`` allow with no torque:
+    4 alpha w_min^2 and 4 alpha w_max^2 (what a limited mixer clamps U1 to, whatever its priority)."""
+    k = 4.0 * vehicle.lift_coefficient
+    return k * vehicle.min_rotor_speed**2, k * vehicle.max_rotor_speed**2
 
 
 class MixResult(NamedTuple):
@@ -72,16 +85,25 @@ class Mixer:
     """Inverse mixer of a nominal vehicle: wrench -> rotor speed commands.
 
     With ``limits=False`` the exact inverse (signed speeds). With ``limits=True`` the squared
-    speeds are kept in [w_min^2, w_max^2] by priorities: roll/pitch torque first (collective
-    thrust is shifted to make room; if even the full range cannot hold it, roll/pitch are scaled
-    down together, keeping their direction), then collective thrust (clamped), then yaw (cut to
-    what is left). This is what keeps the paper's huge alpha_d from turning a clipped rotor into
-    a yaw torque of thousands of N m.
+    speeds are kept in [w_min^2, w_max^2] by priorities, then yaw is cut to what is left (this is
+    what keeps the paper's huge alpha_d from turning a clipped rotor into a yaw torque of thousands
+    of N m). Roll/pitch torque that does not fit the full range is scaled down, keeping its
+    direction. Then the collective and roll/pitch share the range as ``priority`` says:
+
+    - ``thrust`` (the default): the collective is clamped to [w_min^2, w_max^2] and never raised;
+      at the low end the roll/pitch torque is scaled down to the room above w_min^2 the collective
+      leaves; at the high end the collective is lowered to make room for it. A collective the
+      position loop did not ask for never lifts the vehicle.
+    - ``roll_pitch`` ("airmode"): the collective is shifted up or down to make room for the torque.
+      At low commanded thrust (a light vehicle, an updraft) it adds thrust nobody asked for.
     """
 
-    __slots__ = ("_kr", "_kt", "_ky", "_limits", "_smax", "_smin")
+    __slots__ = ("_kr", "_kt", "_ky", "_limits", "_smax", "_smin", "_thrust_first")
 
-    def __init__(self, vehicle: VehicleParams, limits: bool) -> None:
+    def __init__(self, vehicle: VehicleParams, limits: bool, priority: Priority = "thrust") -> None:
+        if priority not in PRIORITIES:
+            raise ValueError(f"mixer priority must be one of {', '.join(PRIORITIES)}, got {priority!r}")
+        self._thrust_first = priority == "thrust"
         self._kt = 1.0 / (4.0 * vehicle.lift_coefficient)
         self._kr = 1.0 / (2.0 * vehicle.arm_length * vehicle.lift_coefficient)
         self._ky = (
@@ -129,11 +151,23 @@ class Mixer:
             b *= scale
             m = 0.5 * room
             rp_sat = True
-        # 2. collective thrust inside the room roll/pitch leave.
+        # 2. collective thrust inside the room roll/pitch leave; with thrust first, roll/pitch
+        # inside the room above w_min^2 the collective leaves.
         lo, hi = smin + m, smax - m
         if t < lo:
-            t = lo
-            thrust_sat = True
+            if self._thrust_first:
+                if t < smin:
+                    t = smin
+                    thrust_sat = True
+                room_lo = t - smin
+                if m > room_lo:
+                    scale = room_lo / m
+                    a *= scale
+                    b *= scale
+                    rp_sat = True
+            else:
+                t = lo
+                thrust_sat = True
         elif t > hi:
             t = hi
             thrust_sat = True

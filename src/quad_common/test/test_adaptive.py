@@ -347,3 +347,74 @@ def test_integral_dead_zone_and_super_twisting_are_the_written_forms() -> None:
     with pytest.raises(ParameterError) as exc:
         AdaptiveParams(integral_limit=(1.0, -1.0, 0.0))
     assert exc.value.key == "integral_limit[1]"
+
+
+# --------------------------------------------------------------------------------------------
+# Around the law: anti-windup holds and leakage
+# --------------------------------------------------------------------------------------------
+
+
+def _bound(**kw: object) -> AdaptiveBound:
+    prm = AdaptiveParams(gamma=10.0, maximum=(50.0, 50.0, 50.0), **kw)  # type: ignore[arg-type]
+    return AdaptiveBound(prm, KP, KD)
+
+
+def test_an_axis_is_held_only_while_s_drives_its_output_into_the_clamp() -> None:
+    s = (0.5, -0.5, 0.5)
+    b = _bound(hold_when_saturated=True, integral_gain=(4.0, 4.0, 4.0), integral_limit=(9.0, 9.0, 9.0))
+    # x clamped from above with S_x > 0: held; y clamped from above with S_y < 0: S pulls it out,
+    # not held; z free.
+    b.update(s, 0.1, sat=(1.0, 1.0, 0.0))
+    assert b.estimate == (0.0, pytest.approx(0.5), pytest.approx(0.5))
+    assert b.integral == (0.0, pytest.approx(-0.2), pytest.approx(0.2))
+    # Clamped from below: S < 0 holds, S > 0 does not.
+    b.update(s, 0.1, sat=(-1.0, -1.0, -1.0))
+    assert b.estimate == (pytest.approx(0.5), pytest.approx(0.5), pytest.approx(1.0))
+    # Without the key the directions are ignored: as printed, it integrates through the clamp.
+    plain = _bound()
+    plain.update(s, 0.1, sat=(1.0, 1.0, 1.0))
+    assert plain.estimate == pytest.approx((0.5, 0.5, 0.5))
+
+
+def test_the_scalar_estimate_is_held_when_any_axis_is() -> None:
+    b = _bound(hold_when_saturated=True, shape="scalar")
+    b.update((0.5, -0.5, 0.5), 0.1, sat=(0.0, -1.0, 0.0))
+    assert b.estimate == (0.0, 0.0, 0.0)
+    b.update((0.5, -0.5, 0.5), 0.1, sat=(0.0, 1.0, 0.0))
+    assert b.estimate == pytest.approx((1.5, 1.5, 1.5))
+
+
+def test_ground_hold_height() -> None:
+    b = _bound(ground_hold_height=0.02)
+    assert b.held_on_ground(0.0) and b.held_on_ground(0.019)
+    assert not b.held_on_ground(0.02)
+    # 0 holds never, even below the ground plane (contact leaves z at -1e-12 and the like)
+    assert not _bound().held_on_ground(-1e-9)
+    # switched off with the adaptation
+    assert not _bound(ground_hold_height=0.02, enabled=False).held_on_ground(0.0)
+
+
+def test_leakage_decays_the_estimate_geometrically_and_balances_gamma_abs_s() -> None:
+    sigma, dt = 2.0, 0.01
+    b = _bound(leakage=sigma, initial=(1.0, 1.0, 1.0))
+    b.estimate = (11.0, 6.0, 1.0)
+    for _ in range(50):
+        b.update((0.0, 0.0, 0.0), dt)
+    # theta - initial shrinks by (1 - sigma dt) per step; at the initial value it stays
+    r = (1.0 - sigma * dt) ** 50
+    assert b.estimate == pytest.approx((1.0 + 10.0 * r, 1.0 + 5.0 * r, 1.0), rel=1e-12)
+    # Under a constant |S| the estimate settles where Gamma |S| = sigma (theta - initial).
+    for _ in range(5000):
+        b.update((0.3, -0.3, 0.0), dt)
+    assert b.estimate == pytest.approx((1.0 + 10.0 * 0.3 / sigma, 1.0 + 10.0 * 0.3 / sigma, 1.0), rel=1e-9)
+    # Without leakage it only grows.
+    plain = _bound()
+    plain.estimate = (11.0, 6.0, 1.0)
+    plain.update((0.0, 0.0, 0.0), dt)
+    assert plain.estimate == (11.0, 6.0, 1.0)
+
+
+def test_hold_and_leakage_parameters_are_validated() -> None:
+    for key in ("ground_hold_height", "leakage"):
+        with pytest.raises(ParameterError, match=key):
+            AdaptiveParams(**{key: -1.0})  # type: ignore[arg-type]

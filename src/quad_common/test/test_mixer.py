@@ -190,7 +190,7 @@ def test_yaw_that_fits_is_kept() -> None:
 
 
 def test_roll_pitch_scaled_keeping_direction() -> None:
-    mixer = Mixer(LIMITED, limits=True)
+    mixer = Mixer(LIMITED, limits=True, priority="roll_pitch")
     d, a = LIMITED.arm_length, LIMITED.lift_coefficient
     smin, smax = LIMITED.min_rotor_speed**2, LIMITED.max_rotor_speed**2
     u = np.array([LIMITED.weight, 40.0, -25.0, 0.0])  # 40 N m > d alpha (smax - smin) = 15.7 N m
@@ -205,6 +205,40 @@ def test_roll_pitch_scaled_keeping_direction() -> None:
     assert np.all(w >= LIMITED.min_rotor_speed * (1 - 1e-12)) and np.all(
         w <= LIMITED.max_rotor_speed * (1 + 1e-12)
     )
+
+
+def test_thrust_first_never_raises_the_collective() -> None:
+    # Hover thrust with a roll/pitch demand that needs more room below the collective than the
+    # w_min floor leaves: the collective stays what was asked, the torque is scaled down (its
+    # direction kept) to 2 d alpha (t - w_min^2), t = U1 / (4 alpha), and a rotor sits at w_min.
+    mixer = Mixer(LIMITED, limits=True)
+    d, a = LIMITED.arm_length, LIMITED.lift_coefficient
+    smin = LIMITED.min_rotor_speed**2
+    for u in ([LIMITED.weight, 40.0, -25.0, 0.0], [2.0, -0.3, 0.1, 0.0]):
+        res = mixer.mix(*u)
+        assert res.roll_pitch_saturated and not res.thrust_saturated
+        out = wrench(res.speeds, LIMITED)
+        assert out[0] == pytest.approx(u[0], rel=1e-12)
+        assert out[1] / out[2] == pytest.approx(u[1] / u[2], rel=1e-12)
+        assert abs(out[1]) == pytest.approx(2.0 * d * a * (u[0] / (4.0 * a) - smin), rel=1e-9)
+        assert min(res.speeds) == pytest.approx(LIMITED.min_rotor_speed, rel=1e-12)
+        # airmode instead raises the collective above what was asked
+        raised = wrench(Mixer(LIMITED, limits=True, priority="roll_pitch").mix(*u).speeds, LIMITED)
+        assert raised[0] > u[0] * (1.0 + 1e-6)
+
+
+def test_thrust_first_below_idle_gives_no_torque() -> None:
+    # Less collective than 4 alpha w_min^2: every rotor at w_min, the collective clamped up to that
+    # floor (counted as thrust saturation), no roll/pitch room at all.
+    mixer = Mixer(LIMITED, limits=True)
+    res = mixer.mix(0.5, 1.0, -1.0, 0.0)
+    assert res.thrust_saturated and res.roll_pitch_saturated
+    assert res.speeds == pytest.approx((LIMITED.min_rotor_speed,) * 4, rel=1e-12)
+
+
+def test_unknown_priority_is_refused() -> None:
+    with pytest.raises(ValueError, match="mixer priority must be one of thrust, roll_pitch, got 'air'"):
+        Mixer(LIMITED, limits=True, priority="air")  # type: ignore[arg-type]
 
 
 def test_thrust_clamped_inside_the_room_roll_pitch_leave() -> None:
@@ -237,7 +271,9 @@ def test_alpha_d_blow_up_of_naive_clipping_is_avoided() -> None:
 # --------------------------------------------------------------------------------------------
 
 
-def textbook_mix(v: VehicleParams, limits: bool, u1: float, u2: float, u3: float, u4: float):
+def textbook_mix(
+    v: VehicleParams, limits: bool, u1: float, u2: float, u3: float, u4: float, priority: str = "thrust"
+):
     """The mixer as the docstring states it, with abs, min and max (the form Mixer.mix unrolls)."""
 
     def ssqrt(s: float) -> float:
@@ -256,7 +292,13 @@ def textbook_mix(v: VehicleParams, limits: bool, u1: float, u2: float, u3: float
         scale = (smax - smin) / (2.0 * m)
         a, b, m, rp = a * scale, b * scale, 0.5 * (smax - smin), True
     lo, hi = smin + m, smax - m
-    if t < lo:
+    if t < lo and priority == "thrust":
+        if t < smin:
+            t, ts = smin, True
+        if m > t - smin:
+            scale = (t - smin) / m
+            a, b, rp = a * scale, b * scale, True
+    elif t < lo:
         t, ts = lo, True
     elif t > hi:
         t, ts = hi, True
@@ -271,13 +313,13 @@ def textbook_mix(v: VehicleParams, limits: bool, u1: float, u2: float, u3: float
     return w, ts, rp, ys
 
 
-@pytest.mark.parametrize("limits", [False, True])
-def test_mix_is_the_textbook_form_float_for_float(limits: bool) -> None:
+@pytest.mark.parametrize(("limits", "priority"), [(False, "thrust"), (True, "thrust"), (True, "roll_pitch")])
+def test_mix_is_the_textbook_form_float_for_float(limits: bool, priority: str) -> None:
     rng = np.random.default_rng(SEED + limits)
     v = VehicleParams(
         inertia=(0.2, 0.3, 0.5), drag_torque_coefficient=5.6e-7, min_rotor_speed=100.0, max_rotor_speed=950.0
     )
-    mixer = Mixer(v, limits)
+    mixer = Mixer(v, limits, priority)  # type: ignore[arg-type]
     hover = v.weight
     flags = set()
     for i in range(3000):
@@ -289,11 +331,14 @@ def test_mix_is_the_textbook_form_float_for_float(limits: bool) -> None:
         elif i % 50 == 25:  # roll torque beyond the rotors' reach, no yaw asked
             u = [hover, 100.0 * rng.uniform(0.5, 1.0), 0.0, 0.0]
         got = mixer.mix(*u)
-        want = textbook_mix(v, limits, *u)
+        want = textbook_mix(v, limits, *u, priority=priority)
         assert got.speeds == want[0]
         assert [math.copysign(1.0, w) for w in got.speeds] == [math.copysign(1.0, w) for w in want[0]]
         assert (got.thrust_saturated, got.roll_pitch_saturated, got.yaw_saturated) == want[1:]
         flags.add(want[1:])
-    if limits:  # every priority level was exercised (roll/pitch saturated always clamps thrust too)
+    if limits and priority == "roll_pitch":  # every level exercised (roll/pitch saturated clamps thrust)
         levels = {(False, False, False), (True, False, False), (False, False, True), (True, True, False)}
         assert levels | {(True, True, True)} <= flags
+    elif limits:  # thrust first: roll/pitch give way alone at the low end
+        levels = {(False, False, False), (True, False, False), (False, False, True), (False, True, False)}
+        assert levels <= flags

@@ -19,7 +19,9 @@ Arcsin mapping (paper section III, corrected): with u = F / |F| and psi_d the de
 so that R(phi_d, theta_d, psi_d) e3 = u. The paper divides by cos psi_d (a typo) and feeds
 raw force components (not a unit vector). Before the mapping the tilt of F is clamped to
 ``max_tilt`` (keeping its horizontal direction) and F_z is kept positive; ``tilt_clamped``
-reports when that acts.
+reports when that acts. With ``adaptive.hold_when_saturated`` these clamps and a collective
+outside what the nominal rotors can give (:func:`quad_common.mixer.collective_range`) hold the
+adaptation of the axes they clamp (x, y: the tilt clamp; z: the floor and the collective).
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from typing import Literal, NamedTuple
 from quad_common.adaptive import AdaptiveBound, AdaptiveParams
 from quad_common.failsafe import FailsafeParams
 from quad_common.frames import Vec3, matrix_from_quat
+from quad_common.mixer import collective_range
 from quad_common.params import ParameterError, Params, check_len, check_nonneg, check_range
 from quad_common.vehicle import VehicleParams
 from quad_common.wire import Adaptation, AttitudeSetpoint, Odom, ReferencePoint, ThrustSetpoint
@@ -171,6 +174,7 @@ class PositionController:
         self.bound = AdaptiveBound(params.adaptive, params.kp, params.kd)
         self._tan_tilt = math.tan(params.max_tilt)
         self._measured_yaw = params.mapping_yaw == "measured"
+        self._u1_range = collective_range(nominal)
 
     def set_gains(self, kp: Vec3, kd: Vec3, k1: Vec3) -> None:
         """Change gains in flight (the adaptive estimate and integral term are kept)."""
@@ -213,7 +217,7 @@ class PositionController:
         fx = m * (ad[0] + k1[0] * v[0] + kp[0] * e1[0] + kd[0] * e2[0] + rob[0])
         fy = m * (ad[1] + k1[1] * v[1] + kp[1] * e1[1] + kd[1] * e2[1] + rob[1])
         fz = m * (ad[2] + k1[2] * v[2] + kp[2] * e1[2] + kd[2] * e2[2] + rob[2] + g)
-        bound.update(s, self.dt)
+        fx0, fy0, fz0 = fx, fy, fz
         fx, fy, fz, clamped = tilt_clamp(fx, fy, fz, prm.min_vertical_force * m * g, self._tan_tilt)
         psi_d = desired_yaw(ref)
         psi_map = math.atan2(r10, r00) if self._measured_yaw else psi_d
@@ -221,6 +225,8 @@ class PositionController:
         u1 = fx * r02 + fy * r12 + fz * r22
         if u1 < 0.0:
             u1 = 0.0
+        if not bound.held_on_ground(p[2]):
+            bound.update(s, self.dt, self._clamps(fx0, fy0, fz0, fz, u1) if bound.holds else None)
         stamp = stamp_ns
         return PositionOutput(
             AttitudeSetpoint(stamp, (phi_d, theta_d, psi_d)),
@@ -229,3 +235,16 @@ class PositionController:
             clamped,
             e1,
         )
+
+    def _clamps(self, fx0: float, fy0: float, fz0: float, fz: float, u1: float) -> Vec3:
+        """Which way each axis's output is clamped (+1 above, -1 below, 0 free), from the force
+        before (``fx0``, ``fy0``, ``fz0``) and after (``fz``) :func:`tilt_clamp`: x, y by the tilt
+        clamp (the horizontal force scaled: each held in the direction of its own component), z by
+        the vertical-force floor or a collective ``u1`` outside the nominal rotors' range."""
+        sx = sy = 0.0
+        if math.sqrt(fx0 * fx0 + fy0 * fy0) > fz * self._tan_tilt:
+            sx = 1.0 if fx0 > 0.0 else (-1.0 if fx0 < 0.0 else 0.0)
+            sy = 1.0 if fy0 > 0.0 else (-1.0 if fy0 < 0.0 else 0.0)
+        lo, hi = self._u1_range
+        sz = -1.0 if (fz != fz0 or u1 < lo) else (1.0 if u1 > hi else 0.0)
+        return (sx, sy, sz)

@@ -3,6 +3,7 @@ of the measured velocity, the PD-only altitude sag and the sign of the robust te
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -297,3 +298,56 @@ def test_without_ground_idle_the_law_asks_for_weight_on_the_ground() -> None:
     )
     v = VehicleParams()
     assert out.thrust.thrust > 0.5 * v.mass * v.gravity
+
+
+# --------------------------------------------------------------------------------------------
+# Anti-windup: the clamps hold the adaptation of the axes they clamp
+# --------------------------------------------------------------------------------------------
+
+HOLDING = AdaptiveParams(gamma=10.0, hold_when_saturated=True, maximum=(50.0, 50.0, 50.0))
+LIMITED_NOMINAL = VehicleParams(mass=1.25, min_rotor_speed=100.0, max_rotor_speed=950.0)
+"""Floor 0.05 m g = 0.61 N below the rotors' 4 alpha w_min^2 = 1.4 N; at most 4 alpha w_max^2 = 126 N."""
+
+
+def _estimate_after(prm: PositionCtrlParams, o: Odom, r: ReferencePoint, nominal=NOMINAL) -> tuple:
+    ctrl = PositionController(prm, nominal)
+    ctrl.update(0, o, r)
+    return ctrl.bound.estimate
+
+
+def test_tilt_clamp_holds_x_and_y_only() -> None:
+    prm = PositionCtrlParams(max_tilt=0.6, adaptive=HOLDING)
+    # 20 m ahead in x and 1 cm low in z: the tilt clamp acts, S_x > 0 drives it further.
+    est = _estimate_after(prm, odom(), ref((20.0, 0.0, 0.01)))
+    assert est[0] == 0.0 and est[1] == 0.0 and est[2] > 0.0
+    # The same without the hold: x adapts through the clamp.
+    plain = dataclasses.replace(HOLDING, hold_when_saturated=False)
+    free = _estimate_after(PositionCtrlParams(max_tilt=0.6, adaptive=plain), odom(), ref((20.0, 0.0, 0.01)))
+    assert free[0] > 0.0
+
+
+def test_vertical_force_floor_holds_z() -> None:
+    prm = PositionCtrlParams(adaptive=HOLDING)
+    est = _estimate_after(prm, odom((0.0, 0.0, 10.0)), ref((0.01, 0.0, 0.0)))  # floor acts, S_z < 0
+    assert est[2] == 0.0 and est[0] > 0.0
+
+
+def test_collective_outside_the_rotors_range_holds_z() -> None:
+    # 0.36 m too high: F_z = m (g - 9) = 1.01 N stays above the floor but below what the rotors
+    # give at w_min: the mixer will not give it, so z is held; 12 m too low asks more than
+    # 4 alpha w_max^2; 0.2 m too low is inside the range.
+    prm = PositionCtrlParams(adaptive=HOLDING)
+    out = PositionController(prm, LIMITED_NOMINAL).update(0, odom((0.0, 0.0, 0.36)), ref(ZERO3))
+    assert not out.tilt_clamped and 0.61 < out.thrust.thrust < 1.4
+    est = _estimate_after(prm, odom((0.0, 0.0, 0.36)), ref(ZERO3), LIMITED_NOMINAL)
+    assert est[2] == 0.0
+    est = _estimate_after(prm, odom((0.0, 0.0, -12.0)), ref(ZERO3), LIMITED_NOMINAL)
+    assert est[2] == 0.0
+    est = _estimate_after(prm, odom((0.0, 0.0, -0.2)), ref(ZERO3), LIMITED_NOMINAL)
+    assert est[2] > 0.0  # inside the range: adapts
+
+
+def test_ground_hold_in_the_position_loop() -> None:
+    prm = PositionCtrlParams(adaptive=AdaptiveParams(gamma=10.0, ground_hold_height=0.02))
+    assert _estimate_after(prm, odom((0.0, 0.0, 0.01)), ref((0.0, 0.0, 1.0))) == (0.0, 0.0, 0.0)
+    assert _estimate_after(prm, odom((0.0, 0.0, 0.03)), ref((0.0, 0.0, 1.0)))[2] > 0.0

@@ -249,7 +249,43 @@ VARIANTS = {
             "t_descend": 0.5,
         },
     },
+    # anti-windup: the holds on both loops, on the ground and while a clamp acts, the leakage
+    "holds-ground-leakage": {
+        "controller.position.adaptive.hold_when_saturated": True,
+        "controller.attitude.adaptive.hold_when_saturated": True,
+        "controller.position.adaptive.ground_hold_height": 0.05,
+        "controller.attitude.adaptive.ground_hold_height": 0.05,
+        "controller.position.adaptive.leakage": 2.0,
+        "controller.attitude.adaptive.leakage": 0.5,
+        "controller.position.max_tilt": 0.2,
+    },
+    "airmode-holds-scalar": {
+        "controller.attitude.mixer_priority": "roll_pitch",
+        "controller.position.adaptive.hold_when_saturated": True,
+        "controller.attitude.adaptive.hold_when_saturated": True,
+        "controller.position.adaptive.shape": "scalar",
+        "controller.position.max_tilt": 0.2,
+    },
 }
+
+
+def test_the_hold_variants_do_hold() -> None:
+    """The anti-windup variants above change the flight (so their equality is not vacuous)."""
+    for variant in ("holds-ground-leakage", "airmode-holds-scalar"):
+        sc = _sample(np.random.default_rng(len(variant)), 0, 1.5, payload=True, overrides=VARIANTS[variant])
+        plain = dataclasses.replace(
+            sc,
+            controller=dataclasses.replace(
+                sc.controller,
+                position=dataclasses.replace(
+                    sc.controller.position,
+                    adaptive=dataclasses.replace(
+                        sc.controller.position.adaptive, hold_when_saturated=False, ground_hold_height=0.0
+                    ),
+                ),
+            ),
+        )
+        assert fly(sc).log.pos_estimate != fly(plain).log.pos_estimate, variant
 
 
 @pytest.mark.parametrize("variant", list(VARIANTS))

@@ -116,10 +116,12 @@ _KNOWN_FIELDS: dict[type, frozenset[str]] = {
     # se3: the gains of ``type: se3`` (being added), unused by the adaptive and pd laws
     ControllerParams: _names("type nominal position attitude se3 integral"),
     PositionCtrlParams: _names("rate kp kd k1 adaptive max_tilt min_vertical_force mapping_yaw"),
-    AttitudeCtrlParams: _names("rate kp kd adaptive filter_frequency filter_damping mixer_limits"),
+    AttitudeCtrlParams: _names(
+        "rate kp kd adaptive filter_frequency filter_damping mixer_limits mixer_priority"
+    ),
     AdaptiveParams: _names(
         "enabled gamma lyapunov_weight shape boundary_layer robust_sign initial minimum maximum"
-        " integral_gain integral_limit dead_zone"
+        " integral_gain integral_limit dead_zone hold_when_saturated ground_hold_height leakage"
     ),
     ConstantTerm: _names("axis kind value"),
     StepTerm: _names("axis kind t0 value"),
@@ -216,6 +218,10 @@ def _layer(eps: float) -> str:
     return "sat(S/eps)" if eps > 0.0 else "sign(S)"
 
 
+def _on(x: float) -> str:
+    return "on" if x > 0.0 else "off"
+
+
 def _integral(a: AdaptiveParams) -> str:
     on = any(g > 0.0 and lim > 0.0 for g, lim in zip(a.integral_gain, a.integral_limit, strict=True))
     return "on" if a.enabled and on else "off"
@@ -254,14 +260,21 @@ def structure(scenario: Scenario) -> Hashable:
         ("controller.position.adaptive.boundary_layer", _layer(pa.boundary_layer)),
         ("controller.position.adaptive.integral", _integral(pa)),
         ("controller.position.adaptive.dead_zone", pa.dead_zone),
+        ("controller.position.adaptive.hold_when_saturated", pa.hold_when_saturated),
+        ("controller.position.adaptive.ground_hold_height", _on(pa.ground_hold_height)),
+        ("controller.position.adaptive.leakage", _on(pa.leakage)),
         ("controller.position.mapping_yaw", ctrl.position.mapping_yaw),
         ("controller.attitude.adaptive.enabled", aa.enabled),
         ("controller.attitude.adaptive.shape", aa.shape),
         ("controller.attitude.adaptive.boundary_layer", _layer(aa.boundary_layer)),
         ("controller.attitude.adaptive.integral", _integral(aa)),
         ("controller.attitude.adaptive.dead_zone", aa.dead_zone),
+        ("controller.attitude.adaptive.hold_when_saturated", aa.hold_when_saturated),
+        ("controller.attitude.adaptive.ground_hold_height", _on(aa.ground_hold_height)),
+        ("controller.attitude.adaptive.leakage", _on(aa.leakage)),
         ("controller.attitude.filter_frequency", "on" if ctrl.attitude.filter_frequency > 0.0 else "off"),
         ("controller.attitude.mixer_limits", ctrl.attitude.mixer_limits),
+        ("controller.attitude.mixer_priority", ctrl.attitude.mixer_priority),
         ("plant.motor.lag_enabled", p.motor.lag_enabled),
         ("plant.motor.limits_enabled", p.motor.limits_enabled),
         ("plant.ground", p.ground),
@@ -382,8 +395,17 @@ class _Adaptive:
         self.gidt = _cols([tuple(g * dt for g in b._gi) for b, dt in zip(bounds, dts, strict=True)])
         self.il = _cols([b._il for b in bounds])
         self.integral = _cols([b.integral for b in bounds])
+        self.holds = b0.holds
+        self.ground = b0.ground_height > 0.0
+        self.ground_height = _col([b.ground_height for b in bounds])
+        self.leak = b0._leak > 0.0
+        self.leakdt = _col([b._leak * dt for b, dt in zip(bounds, dts, strict=True)])
+        self.initial = _cols([b.params.initial for b in bounds])
 
-    fields = ("p12", "p22", "eps", "gdt", "lo", "hi", "sgn", "estimate", "gidt", "il", "integral")
+    fields = (
+        "p12", "p22", "eps", "gdt", "lo", "hi", "sgn", "estimate", "gidt", "il", "integral",
+        "ground_height", "leakdt", "initial",
+    )  # fmt: skip
 
     def compact(self, keep: np.ndarray) -> None:
         for name in self.fields:
@@ -400,17 +422,33 @@ class _Adaptive:
         r = self.sgn * self.estimate * w
         return r + self.integral if self.integral_on else r
 
-    def update(self, s: np.ndarray) -> None:
-        """``AdaptiveBound.update`` (estimate += Gamma |S| dt, projected; the integral term)."""
+    def update(self, s: np.ndarray, sat: np.ndarray | None, z: np.ndarray) -> None:
+        """``AdaptiveBound.update`` (estimate += Gamma |S| dt less the leakage, projected; the
+        integral term), held where ``sat`` (3, N) S > 0 and where the altitude ``z`` (N,) is below
+        the ground hold height (``AdaptiveBound.held_on_ground``)."""
         if not self.on:
             return
+        est0, int0 = self.estimate, self.integral
         a = np.abs(s)
         if self.integral_on:
             self.integral = _clip(self.integral + self.gidt * s, -self.il, self.il)
         if self.dead_zone:
             a = np.where(a > self.eps, a, 0.0)
         inc = self.gdt * (a[0] + a[1] + a[2]) if self.scalar else self.gdt * a
-        self.estimate = _clip(self.estimate + inc, self.lo, self.hi)
+        if self.leak:
+            inc = inc - self.leakdt * (est0 - self.initial)
+        self.estimate = _clip(est0 + inc, self.lo, self.hi)
+        held = None
+        if self.holds and sat is not None:
+            held = sat * s > 0.0
+            if self.scalar:
+                held = np.broadcast_to(held.any(axis=0), held.shape)
+        if self.ground:
+            grounded = z < self.ground_height
+            held = grounded if held is None else held | grounded
+        if held is not None:
+            self.estimate = np.where(held, est0, self.estimate)
+            self.integral = np.where(held, int0, self.integral)
 
 
 def _cached(cache: dict, key: Any, make: Callable[[], Any]) -> Any:
@@ -663,6 +701,8 @@ class _Batch:
         self.pos_k1 = _cols([c.params.k1 for c in pcs])
         self.fz_min = _col([c.params.min_vertical_force * c.nominal.mass * c.nominal.gravity for c in pcs])
         self.tan_tilt = _col([c._tan_tilt for c in pcs])
+        self.u1_lo = _col([c._u1_range[0] for c in pcs])
+        self.u1_hi = _col([c._u1_range[1] for c in pcs])
         self.pos_bound = _Adaptive([c.bound for c in pcs], [c.dt for c in pcs])
         self.sp = np.zeros((3, len(pcs)))  # phi_d, theta_d, psi_d
         self.thrust_sp = np.zeros(len(pcs))
@@ -674,6 +714,8 @@ class _Batch:
             "pos_k1",
             "fz_min",
             "tan_tilt",
+            "u1_lo",
+            "u1_hi",
             "sp",
             "thrust_sp",
         ]
@@ -686,6 +728,7 @@ class _Batch:
         self.att_bound = _Adaptive([c.bound for c in acs], [c.dt for c in acs])
         mx = [c.mixer for c in acs]
         self.mix_limits = mx[0]._limits
+        self.thrust_first = mx[0]._thrust_first
         self.kt = _col([m._kt for m in mx])
         self.kr = _col([m._kr for m in mx])
         self.ky = _col([m._ky for m in mx])
@@ -747,18 +790,18 @@ class _Batch:
         fx = m * inner[0]
         fy = m * inner[1]
         fz = m * (inner[2] + self.pos_g)
-        bound.update(s)
+        fx0, fy0 = fx, fy
         fz_min = self.fz_min
-        clamped = fz < fz_min
-        fz = np.where(clamped, fz_min, fz)
+        floored = fz < fz_min
+        fz = np.where(floored, fz_min, fz)
         fh = np.sqrt(fx * fx + fy * fy)
         fh_max = fz * self.tan_tilt
         over = fh > fh_max
+        clamped = floored | over
         if over.any():
             scale = fh_max / fh
             fx = np.where(over, fx * scale, fx)
             fy = np.where(over, fy * scale, fy)
-            clamped |= over
         # arcsin mapping
         if self.measured_yaw:
             psi_map = _atan2(r10, r00)
@@ -771,6 +814,11 @@ class _Batch:
         theta_d = _asin(_clip((ux * cp + uy * sp) / _cos(phi_d), -1.0, 1.0))
         u1 = fx * r02 + fy * r12 + fz * r22
         u1 = np.where(u1 < 0.0, 0.0, u1)
+        sat = None
+        if bound.holds:
+            sz = np.where(floored | (u1 < self.u1_lo), -1.0, np.where(u1 > self.u1_hi, 1.0, 0.0))
+            sat = np.stack((np.where(over, np.sign(fx0), 0.0), np.where(over, np.sign(fy0), 0.0), sz))
+        bound.update(s, sat, pz)
         self.sp[0] = phi_d
         self.sp[1] = theta_d
         self.sp[2] = psi_d
@@ -829,13 +877,18 @@ class _Batch:
         s = bound.p12 * e3 + bound.p22 * e4
         rob = bound.robust(s)
         v = ddxd + self.att_kp * e3 + self.att_kd * e4 + rob
-        bound.update(s)
         v0, v1, v2 = v
         ix, iy, iz = self.att_i
         u2 = ix * (v0 - st * v2)
         u3 = iy * (cf * v1 + ct * sf * v2)
         u4 = iz * (-sf * v1 + cf * ct * v2)
         sat = self._mix(self.thrust_sp, u2, u3, u4)
+        clamps = None
+        if bound.holds and sat is not None:
+            rp, yaw = self.rp_sat, self.yaw_sat
+            sg, w = np.sign, np.where
+            clamps = np.stack((w(rp, sg(u2), 0.0), w(rp, sg(u3), 0.0), w(yaw, sg(u4), 0.0)))
+        bound.update(s, clamps, o[2])
         ids = self.ids
         sel = slice(None) if ids.size == self.n_total else ids
         self.attitude_updates[sel] += 1
@@ -870,7 +923,20 @@ class _Batch:
         lo, hi = smin + m, smax - m
         low = t < lo
         high = ~low & (t > hi)
-        t = np.where(low, lo, np.where(high, hi, t))
+        if self.thrust_first:
+            under = t < smin
+            t = np.where(under, smin, np.where(high, hi, t))
+            room_lo = t - smin
+            need = low & (m > room_lo)
+            if need.any():
+                scale = room_lo / np.where(need, m, 1.0)
+                a = np.where(need, a * scale, a)
+                b = np.where(need, b * scale, b)
+                rp_sat = rp_sat | need
+            thrust_sat = under | high
+        else:
+            t = np.where(low, lo, np.where(high, hi, t))
+            thrust_sat = low | high
         s1 = t - b
         s2 = t - a
         s3 = t + b
@@ -890,7 +956,8 @@ class _Batch:
         c = np.where(up, c_hi, np.where(down, c_lo, c))
         sq = np.stack((s1 + c, s2 - c, s3 + c, s4 - c))
         np.sqrt(np.where(sq < 0.0, 0.0, sq), out=cmd)
-        return rp_sat | low | high | up | down
+        self.rp_sat, self.yaw_sat = rp_sat, up | down
+        return rp_sat | thrust_sat | up | down
 
     # ---------------------------------------------------------------------------- plant
 

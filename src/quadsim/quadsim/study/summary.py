@@ -162,7 +162,8 @@ def result_from_bag(
         )
     }
     key_of = {v: k for k, v in names.items()}
-    mixer = Mixer(g.attitude.nominal, g.attitude.controller.mixer_limits)
+    ctl = g.attitude.controller
+    mixer = Mixer(g.attitude.nominal, ctl.mixer_limits, ctl.mixer_priority)
     max_tilt = g.position.controller.max_tilt
     truth: dict[int, tuple] = {}
     rotors: dict[int, tuple] = {}
