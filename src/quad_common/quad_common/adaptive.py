@@ -161,11 +161,15 @@ class IntegralTerms(Params):
     """Projection bound of d_hat per axis, units of the estimate."""
     dead_zone: bool = True
     """theta_hat adapts only outside the layer."""
+    hold_when_saturated: bool = False
+    """Anti-windup of theta_hat and d_hat while a clamp acts (:attr:`AdaptiveParams.hold_when_saturated`)."""
+    ground_hold_height: float = 0.02
+    """theta_hat and d_hat held below this measured altitude, m (:attr:`AdaptiveParams.ground_hold_height`)."""
 
     def validate(self) -> None:
         check_len(self, "integral_gain", 3)
         check_len(self, "integral_limit", 3)
-        check_nonneg(self, "boundary_layer", "integral_gain", "integral_limit")
+        check_nonneg(self, "boundary_layer", "integral_gain", "integral_limit", "ground_hold_height")
 
     def apply(self, adaptive: AdaptiveParams) -> AdaptiveParams:
         """``adaptive`` with these settings."""
@@ -175,6 +179,8 @@ class IntegralTerms(Params):
             integral_gain=self.integral_gain,
             integral_limit=self.integral_limit,
             dead_zone=self.dead_zone,
+            hold_when_saturated=self.hold_when_saturated,
+            ground_hold_height=self.ground_hold_height,
         )
 
 

@@ -13,7 +13,9 @@
 # - rotational air velocity 2 rad/s -> 0: with M it is a constant torque of 6 to 10 N m, beyond any
 #   rotor authority; the translational wind [2, 2, 2] m/s is kept.
 # - motor lag (20 ms) and rotor-speed limits [100, 950] rad/s on (~2.6x hover thrust), with the
-#   prioritising mixer; starts on the ground.
+#   prioritising mixer (thrust first at a low collective, the default mixer_priority: the roll/pitch
+#   first "airmode" raised the collective above what the position loop asked, and that lift turned a
+#   strong updraft into a vertical runaway, docs/paper-departures.md); starts on the ground.
 # - the horizontal circle starts at t = 2 s (reference.lateral_delay) and opens with c = 1 s^-3 instead
 #   of 5 (reference.lateral_rate; the climb keeps c = 5): the vehicle lifts off in ~1 s, and opened at
 #   once with c = 5 the circle asked for up to 6 m/s^2 of radial acceleration while the vehicle was
@@ -39,6 +41,17 @@
 # - the arcsin mapping uses the measured yaw: with real yaw authority the 1 rad yaw step takes ~2 s,
 #   and mapping with psi_d would point the thrust the wrong way meanwhile.
 # - k1 = L/m_nom: the printed 25 leaves the position loop almost undamped (kd - (k1 - L/m) = 0.4).
+# - tilt limit (controller.position.max_tilt) 0.6 rad (34 deg), what the wind needs with little to
+#   spare. The thrust that holds the circle is m (a_d + g e3) - L (w - v) - d; with the [2, 2, 2] m/s
+#   wind the updraft's drag carries 12 N of the weight while the cross wind and the disturbances ask up
+#   to 23 N sideways: up to 0.57 rad of tilt in steady flight. Over the README's Monte Carlo set (200
+#   samples) the steady need reaches 0.89 rad (p90 0.67), and every run that fails at 0.6 (31 of 200,
+#   adaptive) is one of the 52 samples that need more than 0.6. The vehicle could tilt further (at
+#   0.8 rad its 126 N still hold 88 N vertically), and 0.8 takes the Monte Carlo's failures from 15.5 %
+#   to 2.5 % (adaptive) and from 13 % to 10.5 % (adaptive_integral; 4 % with the clamp holds), but it
+#   costs the integral variant its nominal tracking (RMSE after 5 s 5.4 / 6.6 cm in x / y against
+#   4.7 / 4.7 at 0.6: the lateral loop, near its ringing edge at eps = 0.01, rings more when the clamp
+#   no longer caps it), so 0.6 stays: `--set controller.position.max_tilt=0.8` flies the other choice.
 name: paper-sim-feasible
 description: The paper's study with a 1 rad/s trajectory, consistent inertia, motor limits and lag; 4x model error.
 duration: 20.0
@@ -106,6 +119,9 @@ controller:
   # super-twisting (robust_term: super_twisting) saturated the mixer in 47-97 % of the updates for
   # every gain tried; a layer set in position units (eps = p12 eps_x, eps_x 2-10 cm) in 49-77 %.
   # The attitude loop keeps the paper's term (an integral there changed no position RMSE by 1 mm).
+  # Anti-windup (the variant's default): d_hat and theta_hat held on the ground (ground_hold_height
+  # 0.02 m, both loops); on the README's Monte Carlo set (200 samples) 26 failures with it, 32 without.
+  # Measured and not used: the holds while a clamp acts (hold_when_saturated) gave 35 (16 at tilt 0.8).
   integral:
     position: {boundary_layer: 0.01, integral_gain: [1000.0, 1000.0, 1000.0],
                integral_limit: [15.0, 15.0, 40.0], dead_zone: true}
