@@ -356,6 +356,14 @@ def test_ground_idle_without_the_attitude_idle_is_refused_naming_the_key():
         load_scenario("hover", ["controller.position.ground_idle=true"])
 
 
+def test_a_ground_hold_without_a_ground_is_refused_naming_the_key():
+    with pytest.raises(ScenarioError, match=r"controller\.integral\.position\.ground_hold_height: must be 0 without"):
+        load_scenario("paper-sim-feasible", ["plant.ground=false"], controller="adaptive_integral")
+    with pytest.raises(ScenarioError, match=r"controller\.attitude\.adaptive\.ground_hold_height: must be 0"):
+        load_scenario("paper-sim", ["controller.attitude.adaptive.ground_hold_height=0.02"])
+    load_scenario("paper-sim", controller="adaptive_integral")  # its file turns the variant's hold off
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(set(shipped_scenarios()) - set(DIVERGES)))
 def test_se3_flies_every_flyable_scenario_with_its_gains(name: str) -> None:

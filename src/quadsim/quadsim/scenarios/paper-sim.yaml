@@ -64,6 +64,12 @@ controller:
     kd: [50.0, 50.0, 50.0]
     mixer_limits: false
     adaptive: {gamma: 1.0, shape: scalar, boundary_layer: 0.0, maximum: [1.0e+6, 1.0e+6, 1.0e+6]}
+  # adaptive_integral's ground hold off: there is no ground to rest on (the vehicle sags below the
+  # hold height from the start, and the hold would keep its estimates for the whole run).
+  integral:
+    position: {ground_hold_height: 0.0}
+    attitude: {boundary_layer: 0.02, integral_gain: [0.0, 0.0, 0.0], integral_limit: [0.0, 0.0, 0.0],
+               dead_zone: false, ground_hold_height: 0.0}
 envelope: {max_distance: 100.0, max_speed: 50.0, max_body_rate: 50.0}
 # With --plant rotorpy: RotorPy 3.0.0's aerodynamics for this 5 kg vehicle, scaled from RotorPy's
 # AscTec Hummingbird (0.5 kg; rotorpy.vehicles.hummingbird_params): parasitic drag with the frontal

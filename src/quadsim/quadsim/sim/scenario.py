@@ -241,10 +241,27 @@ class Scenario(Params):
         if self.seed < 0:
             raise ParameterError("seed", f"must be >= 0, got {self.seed}")
         self.rates()
+        if not self.plant.ground:
+            self._check_no_ground_hold()
         try:  # sensor rates and latencies must fit the step: the suite checks them on construction
             SensorSuite(self.sensors, np.random.default_rng(0), self.dt, self.plant.vehicle.gravity)
         except ParameterError as exc:
             raise exc.prefixed("sensors") from None
+
+    def _check_no_ground_hold(self) -> None:
+        """Without a ground (``plant.ground: false``) there is nothing to rest on: a ground hold would
+        hold the estimates for as long as the vehicle flies below its height (it sags there)."""
+        c = self.controller
+        eff = c.effective()
+        for loop in ("position", "attitude"):
+            a = getattr(eff, loop).adaptive
+            if a.enabled and a.ground_hold_height > 0.0:
+                own = getattr(c, loop).adaptive.ground_hold_height > 0.0
+                key = f"controller.{loop}.adaptive" if own else f"controller.integral.{loop}"
+                raise ParameterError(
+                    f"{key}.ground_hold_height",
+                    f"must be 0 without a ground (plant.ground is false), got {a.ground_hold_height}",
+                )
 
     def rates(self) -> Rates:
         """The loop decimations; ParameterError naming the key when a rate does not divide dt."""
