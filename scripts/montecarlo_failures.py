@@ -23,13 +23,14 @@ from pathlib import Path
 import numpy as np
 
 from quadsim.sim.flight import fly
+from quadsim.sim.scenario import Scenario
 from quadsim.study.analysis import default_transient
 from quadsim.study.sweep_files import load_sweep
 
 _T = np.arange(2.0, 20.0, 0.01)
 
 
-def steady_tilt_need(scenario) -> float:  # noqa: ANN001 - a quadsim.sim.scenario.Scenario
+def steady_tilt_need(scenario: Scenario) -> float:
     """Peak tilt (rad) of the thrust that holds a 1 m, 1 rad/s circle in ``scenario``'s wind and
     sinusoidal force terms (paper-sim-feasible's model: linear drag, constant mean wind)."""
     p = scenario.plant
@@ -74,12 +75,13 @@ def main() -> None:
             clamp.append(float(table[i]["tilt_clamp_fraction"]))
             away.append(float(np.mean(e[t >= transient] > dist)))
         n = int(failed.sum())
-        print(f"{d}: {n} of {failed.size} failed ({envelope} left the envelope, {n - envelope} strayed > {dist} m)")
+        print(f"{d}: {n} of {failed.size} failed", end=" ")
+        print(f"({envelope} left the envelope, {n - envelope} strayed > {dist} m)")
         if n:
             tf = np.array(t_fail)
             print(
                 f"  first |e| > {dist} m at {np.median(tf):.1f} s median ({tf.min():.1f}-{tf.max():.1f}),"
-                f" farther than that in {100 * np.median(away):.0f} % of the time after {transient} s (median);"
+                f" farther in {100 * np.median(away):.0f} % of the time after {transient} s (median);"
                 f" mixer saturated in {100 * np.median(sat):.0f} % of the inner-loop updates until then,"
                 f" tilt clamp acting in {100 * np.median(clamp):.0f} % of the position updates (medians)"
             )

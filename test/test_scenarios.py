@@ -357,7 +357,8 @@ def test_ground_idle_without_the_attitude_idle_is_refused_naming_the_key():
 
 
 def test_a_ground_hold_without_a_ground_is_refused_naming_the_key():
-    with pytest.raises(ScenarioError, match=r"controller\.integral\.position\.ground_hold_height: must be 0 without"):
+    key = r"controller\.integral\.position\.ground_hold_height"
+    with pytest.raises(ScenarioError, match=key + ": must be 0 without"):
         load_scenario("paper-sim-feasible", ["plant.ground=false"], controller="adaptive_integral")
     with pytest.raises(ScenarioError, match=r"controller\.attitude\.adaptive\.ground_hold_height: must be 0"):
         load_scenario("paper-sim", ["controller.attitude.adaptive.ground_hold_height=0.02"])

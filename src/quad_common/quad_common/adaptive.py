@@ -164,7 +164,8 @@ class IntegralTerms(Params):
     hold_when_saturated: bool = False
     """Anti-windup of theta_hat and d_hat while a clamp acts (:attr:`AdaptiveParams.hold_when_saturated`)."""
     ground_hold_height: float = 0.02
-    """theta_hat and d_hat held below this measured altitude, m (:attr:`AdaptiveParams.ground_hold_height`)."""
+    """theta_hat and d_hat held below this measured altitude, m
+    (:attr:`AdaptiveParams.ground_hold_height`)."""
 
     def validate(self) -> None:
         check_len(self, "integral_gain", 3)
