@@ -182,7 +182,10 @@ def test_the_other_generated_tables_have_their_scripts_headers_and_rows() -> Non
     assert _keys(rows_under(plants_doc, pt.ABLATION_HEADER), 1) == [(label,) for label, _, _ in pt.ABLATION]
     results_doc = (REPO / "docs/results.md").read_text()
     mc = _script("montecarlo_table")
-    assert _keys(rows_under(results_doc, mc.HEADER), 1) == [("adaptive",), ("adaptive_integral",), ("pd",)]
+    shipped = ("adaptive", "adaptive_integral", "pd")
+    assert _keys(rows_under(results_doc, mc.HEADER), 1) == [
+        *((c,) for c in shipped), *((f"{c}, before",) for c in shipped)
+    ]
     bl = _script("boundary_layer_study")
     assert {k[0] for k in _keys(rows_under(results_doc, bl.HEADER), 1)} == set(bl.STYLE)
 
