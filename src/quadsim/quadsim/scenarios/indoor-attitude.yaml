@@ -25,6 +25,12 @@
 # sample): at the IMU's 333 Hz default the node graph drops a run's last step whenever
 # (steps - 1) mod 3 = 1 (seen at 0.5 s and 0.503 s; reported).
 # Departures from the paper's design parameters, and why:
+# - mixer priority roll_pitch ("airmode", controller.attitude.mixer_priority; the default is thrust
+#   first): the pushes exceed the rotors' roll authority, and raising the collective for roll/pitch
+#   room is what recovers from them; with thrust first the position RMSE after the transient grows
+#   from 0.037 to 0.052 m (adaptive; PD 0.050 -> 0.065) and the peak tilt from 9.5 to 12.8 deg. The
+#   vehicle has an exact model and holds 1 m, so no uncommanded climb follows (the reason for the
+#   default, docs/paper-departures.md).
 # - position kp1 = kd1 = 6.25 on x, y (printed 25), 25 on z. With an exact nominal model the printed
 #   25 puts the lateral velocity loop's crossover near 25 rad/s, faster than the attitude chain
 #   (command filter, 20 ms motor lag) can follow: PD then swings to 0.43 rad and saturates the mixer
@@ -90,6 +96,7 @@ controller:
     kd: [50.0, 50.0, 50.0]
     filter_frequency: 20.0
     mixer_limits: true
+    mixer_priority: roll_pitch
     adaptive: {gamma: 1000.0, shape: per_axis, boundary_layer: 0.01, maximum: [25.0, 25.0, 25.0]}
   # --controller adaptive_integral (not in the paper; docs/paper-departures.md): the same laws with the
   # integral term d_hat' = gamma_I S on every axis of the position loop, theta_hat adapting only outside
