@@ -4,7 +4,9 @@ rclpy publishers accept serialized bytes (``publisher.publish(b)``) and raw subs
 over the received bytes (``create_subscription(..., raw=True)``); this module replaces the message
 object path of :mod:`quad_common.msgs` (fill + ``serialize_message``, ``deserialize_message`` +
 ``*_from_msg``) on the contract topics with precompiled :class:`struct.Struct` calls. Pure
-``struct`` code: no rclpy, no message package.
+``struct`` code: no rclpy, no message package. Every codec is derived from the topic's layout in
+:mod:`quad_common.layouts` (the encoder and the fast decoder's tuple builder are generated Python,
+one ``Struct`` call each; the general reader walks the layout's items).
 
 Wire format (what ``rmw_fastrtps`` writes in Jazzy): the 4-byte encapsulation header
 ``00 01 00 00`` (little-endian plain CDR), then the payload in XCDR1 rules -- every primitive
@@ -25,20 +27,23 @@ elements (a sequence of float64 aligns its elements only when it has some), fixe
   counts our encoder writes (padding and ignored fields not compared), one ``unpack_from``.
   Otherwise a general reader walks the actual lengths (another frame id, other joint names, more
   trajectory points, big-endian CDR), checks each against the buffer and raises
-  :class:`CdrDecodeError` naming the type and what is wrong.
+  :class:`CdrDecodeError` naming the type and what is wrong. :data:`DECODE_ALL` is the same for
+  every contract key (what a bag's reader needs).
 - :func:`decode_with_frame` -- the wire tuple and the header's ``frame_id`` (``""`` for clock).
+- :func:`decode_padded` -- :data:`DECODE_ALL`, except that a float64 sequence shorter than its
+  wire field (a JointState with three velocities) gives NaN for the missing components.
 
 Why hand-made (issue 17; ``benchmarks/cdr_codec.py``, section ``codec`` of ``benchmarks/run``,
-measured 2026-12-20 in one run on a shared 2-core machine, over the graph's message mix): the
-libraries' codecs are the message path of rclpy (``msgs.FILL`` + ``serialize_message``: 23x the
-time of :data:`ENCODE`; ``deserialize_message`` + ``msgs.FROM_MSG``: 42x the time of
-:data:`DECODE`) and rosbags' typestore (``serialize_cdr`` of an object built beforehand: 10x;
-``deserialize_cdr`` + ``FROM_MSG``: 11x). Every node encodes every message it publishes and
-decodes every message it takes, per simulation step, so the margin is kept while it stays above
-2x. The general reader (another publisher's layout, off the per-step path of our own graph) is
-within 2x of rosbags + ``FROM_MSG`` (1.9x); it stays because it names the field and the byte
-where a message is short or wrong (the nodes log that line for bad input) and because the nodes
-would otherwise need rosbags, which is not a ROS package, at run time.
+over the graph's message mix): the libraries' codecs are the message path of rclpy
+(``msgs.FILL`` + ``serialize_message``: about 20x the time of :data:`ENCODE`;
+``deserialize_message`` + ``msgs.FROM_MSG``: about 40x the time of :data:`DECODE`) and rosbags'
+typestore (``serialize_cdr`` of an object built beforehand: about 10x; ``deserialize_cdr`` +
+``FROM_MSG``: about 10x). Every node encodes every message it publishes and decodes every message
+it takes, per simulation step, so the margin is kept while it stays above 2x. The general reader
+(another publisher's layout, off the per-step path of our own graph) is within 2x of rosbags +
+``FROM_MSG``; it stays because it names the field and the byte where a message is short or wrong
+(the nodes log that line for bad input) and because the nodes would otherwise need rosbags, which
+is not a ROS package, at run time.
 
 Stamps: integer ns <-> builtin_interfaces/Time ``(sec int32, nanosec uint32)`` by
 ``divmod(ns, 10**9)`` and ``sec * 10**9 + nanosec``, as ``msgs.set_stamp``/``msgs.stamp_ns``.
@@ -56,35 +61,36 @@ replacement characters (as rclpy converts it).
 
 from __future__ import annotations
 
+import math
 import struct
 from collections.abc import Callable
 from operator import itemgetter
 from typing import Any
 
-from quad_common.topics import by_key
-from quad_common.wire import (
-    Accel,
-    Adaptation,
-    AttitudeSetpoint,
-    BaroSample,
-    Disturbance,
-    GpsSample,
-    ImuSample,
-    MocapSample,
-    Odom,
-    ReferencePoint,
-    RotorSpeeds,
-    ThrustSetpoint,
-    WrenchCmd,
+from quad_common.layouts import (
+    DECODED,
+    F64,
+    LAYOUTS,
+    ROTOR_NAMES,
+    Const,
+    F64Seq,
+    Layout,
+    Stamp,
+    StructSeq,
+    Text,
+    Texts,
+    text_value,
 )
 
 __all__ = [
     "DECODE",
+    "DECODE_ALL",
     "ENCODE",
     "HEADER",
     "ROTOR_NAMES",
     "CdrDecodeError",
     "CdrEncodeError",
+    "decode_padded",
     "decode_with_frame",
     "leading_stamp_ns",
 ]
@@ -92,16 +98,9 @@ __all__ = [
 HEADER = b"\x00\x01\x00\x00"
 """The encapsulation header the encoders write: plain CDR, little-endian, no options."""
 
-ROTOR_NAMES = ("rotor_1", "rotor_2", "rotor_3", "rotor_4")
-"""JointState names of the rotor topics (as ``msgs.ROTOR_NAMES``)."""
-
 _NS = 1_000_000_000
 _new = tuple.__new__  # builds a NamedTuple from a tuple without its Python-level __new__
-
-# sensor_msgs/NavSatStatus and NavSatFix constants that msgs.new_message sets.
-_STATUS_FIX = 0
-_SERVICE_GPS = 1
-_COVARIANCE_TYPE_DIAGONAL_KNOWN = 2
+_SEC = "sec"  # the slot of a bound stamp's seconds (its nanoseconds follow)
 
 
 class CdrDecodeError(ValueError):
@@ -148,24 +147,60 @@ class CdrEncodeError(ValueError):
         super().__init__(f"{type_name}: cannot encode {value!r}: {reason}")
 
 
+
 # --------------------------------------------------------------------------------------------
-# Layout of one fixed-shape message: one Struct to encode, one to decode
+# The fixed byte layout of one message as our encoder writes it: one Struct to encode, one to decode
 # --------------------------------------------------------------------------------------------
 
+_Slot = tuple[str, Any]  # (wire field, component index | None) or ("stamp_ns", "sec" | "nanosec")
 
-class _Layout:
+
+class _Fixed:
     """The byte layout of a message whose strings and sequence counts are the constants we write.
 
     Tokens, in payload order: ``check`` (string lengths and contents, sequence counts and the
     encapsulation header: constants that fix the layout and that a fast decode compares),
     ``data`` (other constant field values: zero covariances, unused components), ``pad``
-    (alignment) and ``var`` (one struct code per wire value). Offsets count from the payload start.
+    (alignment) and ``var`` (one struct code per wire value, with its slot). Offsets count from
+    the payload start.
     """
 
-    def __init__(self, type_name: str) -> None:
-        self.type_name = type_name
-        self.tokens: list[tuple[str, Any, str | None]] = [("check", HEADER, None)]
+    def __init__(self, layout: Layout) -> None:
+        self.tokens: list[tuple[str, Any, _Slot | None]] = [("check", HEADER, None)]
         self.offset = 0
+        self._items(layout, layout.items)
+
+    def _items(self, layout: Layout, items: tuple[Any, ...]) -> None:
+        for it in items:
+            if isinstance(it, Stamp):
+                if it.bound:
+                    self.var("i", ("stamp_ns", _SEC))
+                    self.var("I", ("stamp_ns", "nanosec"))
+                else:
+                    self.data("i", 0)
+                    self.data("I", 0)
+            elif isinstance(it, Text):
+                self.string(text_value(layout, it))
+            elif isinstance(it, Texts):
+                self.count(len(it.values))
+                for value in it.values:
+                    self.string(value)
+            elif isinstance(it, Const):
+                self.data(it.code, it.value)
+            elif isinstance(it, F64):
+                if it.field is None:
+                    self.data("d", 0.0)
+                else:
+                    self.var("d", (it.field, it.index))
+            elif isinstance(it, F64Seq):
+                self.count(it.count)
+                for i in range(it.count):
+                    self.var("d", (it.field, i))  # type: ignore[arg-type]
+            elif isinstance(it, StructSeq):
+                self.count(1)
+                self._items(layout, it.items)
+            else:  # pragma: no cover - a new item kind needs a case here
+                raise TypeError(f"{layout.key}: unknown layout item {it!r}")
 
     def _align(self, size: int) -> None:
         pad = -self.offset % size
@@ -173,25 +208,18 @@ class _Layout:
             self.tokens.append(("pad", bytes(pad), None))
             self.offset += pad
 
-    def var(self, code: str, n: int = 1, name: str | None = None) -> None:
-        """``n`` variable primitives of struct ``code``; ``name`` labels the first one."""
+    def var(self, code: str, slot: _Slot) -> None:
         size = struct.calcsize(code)
         self._align(size)
-        for i in range(n):
-            self.tokens.append(("var", code, name if i == 0 else None))
-        self.offset += size * n
+        self.tokens.append(("var", code, slot))
+        self.offset += size
 
-    def data(self, code: str, *values: float) -> None:
-        """Constant primitives (the same every message, not read by the decoders)."""
+    def data(self, code: str, value: float) -> None:
+        """A constant primitive (the same every message, not read by the decoders)."""
         size = struct.calcsize(code)
         self._align(size)
-        raw = struct.pack(f"<{len(values)}{code}", *values)
-        self.tokens.append(("data", raw, None))
-        self.offset += len(raw)
-
-    def zeros(self, n: int) -> None:
-        """``n`` constant float64 zeros (covariances, unused components)."""
-        self.data("d", *([0.0] * n))
+        self.tokens.append(("data", struct.pack(f"<{code}", value), None))
+        self.offset += size
 
     def count(self, n: int) -> None:
         """A sequence count (uint32)."""
@@ -206,56 +234,48 @@ class _Layout:
         self.tokens.append(("check", struct.pack("<I", len(raw)) + raw, None))
         self.offset += 4 + len(raw)
 
-    def header(self, frame_id: str) -> None:
-        """std_msgs/Header: stamp (variables ``sec``, ``nanosec``) and the constant frame_id."""
-        self.var("i", name="sec")
-        self.var("I")
-        self.string(frame_id)
-
-    def encoder(self) -> tuple[struct.Struct, tuple[bytes, ...]]:
-        """The Struct of the whole message and its constant runs, in the order ``pack`` takes them.
-
-        Each run of constant bytes between two variables is one ``Ns`` item (a ``pack`` argument),
-        or ``Nx`` when it is all zeros.
-        """
+    def encoder(self) -> tuple[struct.Struct, list[bytes | _Slot]]:
+        """The Struct of the whole message and its ``pack`` arguments in order: a constant run
+        (``bytes``, one ``Ns`` item; a run of zeros is an ``Nx`` pad instead) or a slot."""
         fmt = ["<"]
-        consts: list[bytes] = []
+        args: list[bytes | _Slot] = []
         run = bytearray()
 
         def flush() -> None:
             if run:
                 if any(run):
                     fmt.append(f"{len(run)}s")
-                    consts.append(bytes(run))
+                    args.append(bytes(run))
                 else:
                     fmt.append(f"{len(run)}x")
                 run.clear()
 
-        for kind, value, _ in self.tokens:
+        for kind, value, slot in self.tokens:
             if kind == "var":
                 flush()
                 fmt.append(value)
+                args.append(slot)  # type: ignore[arg-type]
             else:
                 run.extend(value)
         flush()
-        return struct.Struct("".join(fmt)), tuple(consts)
+        return struct.Struct("".join(fmt)), args
 
-    def decoder(self) -> tuple[struct.Struct, Callable[[tuple], Any], Any, dict[str, int]]:
+    def decoder(self) -> tuple[struct.Struct, Callable[[tuple], Any], Any, dict[_Slot, int]]:
         """``(Struct, pick, expected, index)`` of the fast decode.
 
         The Struct unpacks each run of adjacent ``check`` tokens as one ``Ns`` item, skips
         padding and constant data (``x``: their bytes are not compared) and unpacks the
-        variables; ``pick(t) == expected`` tells that the checked items are ours; ``index[name]``
-        is the position in the unpacked tuple of a named variable.
+        variables; ``pick(t) == expected`` tells that the checked items are ours; ``index[slot]``
+        is the position of a variable in the unpacked tuple.
         """
         fmt: list[str] = []
         checks: list[int] = []  # tuple positions of the checked runs
         expected: list[bytes] = []
-        index: dict[str, int] = {}
+        index: dict[_Slot, int] = {}
         items = 0  # values the Struct yields so far
         skip = 0
         last = None
-        for kind, value, name in self.tokens:
+        for kind, value, slot in self.tokens:
             if kind in ("pad", "data"):
                 skip += len(value)
                 continue
@@ -272,8 +292,7 @@ class _Layout:
                 expected.append(value)
                 fmt.append(f"{len(value)}s")
             else:
-                if name is not None:
-                    index[name] = items
+                index[slot] = items  # type: ignore[index]
                 fmt.append(value)
             items += 1
             last = kind
@@ -288,12 +307,93 @@ class _Layout:
         )
 
 
-def _type_name(key: str) -> str:
-    return by_key(key).type_name
-
-
 def _encode_error(type_name: str, value: Any, exc: Exception) -> CdrEncodeError:
     return CdrEncodeError(type_name, value, f"{type(exc).__name__}: {exc}")
+
+
+def _fields(layout: Layout) -> tuple[str, ...]:
+    return ("stamp_ns",) if layout.wire is None else layout.wire._fields
+
+
+def _compile(name: str, src: str, namespace: dict[str, Any]) -> Callable:
+    exec(compile(src, f"<cdr {name}>", "exec"), namespace)
+    fn = namespace[name]
+    fn.source = src  # type: ignore[attr-defined]
+    return fn
+
+
+def _make_encoder(layout: Layout) -> Callable[[Any], bytes]:
+    """``wire -> bytes`` of one key, generated: unpack the tuple, one ``pack`` call.
+
+    A tuple field whose components are packed in their own order, one after the other, is passed
+    as ``*f``; one packed in another order (a quaternion) is unpacked first.
+    """
+    s, args = _Fixed(layout).encoder()
+    fields = _fields(layout)
+    pos = {f: i for i, f in enumerate(fields)}
+    slots = [a for a in args if isinstance(a, tuple) and a[0] != "stamp_ns"]
+    width = {f: sum(1 for g, _ in slots if g == f) for f in fields}
+    starred = set()
+    for f in fields[1:]:
+        run = [j for j, a in enumerate(args) if isinstance(a, tuple) and a[0] == f]
+        in_order = [args[j][1] for j in run] == list(range(len(run)))  # type: ignore[index]
+        if in_order and run == list(range(run[0], run[0] + len(run))):
+            starred.add(f)
+    body = ["def encode(w):", "    try:"]
+    if layout.wire is None:
+        body.append("        sec, nanosec = divmod(w, NS)")
+    else:
+        body.append(f"        {', '.join(f'f{i}' for i in range(len(fields)))}, = w")
+        body.append("        sec, nanosec = divmod(f0, NS)")
+        for f in fields[1:]:
+            if f not in starred and (f, None) not in slots:
+                names = ", ".join(f"f{pos[f]}_{k}" for k in range(width[f]))
+                body.append(f"        {names}, = f{pos[f]}")
+    call: list[str] = []
+    namespace: dict[str, Any] = {"NS": _NS, "pack": s.pack, "error": _encode_error, "struct": struct}
+    done: set[str] = set()
+    consts: list[bytes] = []
+    for a in args:
+        if isinstance(a, bytes):
+            name = f"c{len(consts)}"
+            consts.append(a)
+            namespace[name] = a
+            call.append(name)
+        elif a[0] == "stamp_ns":
+            call.append("sec" if a[1] == _SEC else "nanosec")
+        elif a[0] in starred:
+            if a[0] not in done:
+                call.append(f"*f{pos[a[0]]}")
+                done.add(a[0])
+        elif a[1] is None:
+            call.append(f"f{pos[a[0]]}")
+        else:
+            call.append(f"f{pos[a[0]]}_{a[1]}")
+    body.append(f"        return pack({', '.join(call)})")
+    body.append("    except (struct.error, TypeError, ValueError, IndexError) as exc:")
+    body.append(f"        raise error({layout.type_name!r}, w, exc) from None")
+    return _compile("encode", "\n".join(body), namespace)
+
+
+def _make_builder(layout: Layout, index: dict[_Slot, int]) -> Callable[[tuple], Any]:
+    """``t -> wire`` from the values at ``index[slot]`` of a tuple, generated (slices where the
+    components are in order)."""
+    sec = index[("stamp_ns", _SEC)]
+    stamp = f"t[{sec}] * NS + t[{index[('stamp_ns', 'nanosec')]}]"
+    if layout.wire is None:
+        return _compile("build", f"def build(t):\n    return {stamp}", {"NS": _NS})
+    parts = [stamp]
+    for f in layout.wire._fields[1:]:
+        if (f, None) in index:
+            parts.append(f"t[{index[(f, None)]}]")
+            continue
+        ps = [index[(f, i)] for i in range(sum(1 for s in index if s[0] == f))]
+        if ps == list(range(ps[0], ps[0] + len(ps))):
+            parts.append(f"t[{ps[0]}:{ps[0] + len(ps)}]")
+        else:
+            parts.append("(" + ", ".join(f"t[{p}]" for p in ps) + ")")
+    src = f"def build(t):\n    return new(W, ({', '.join(parts)}))"
+    return _compile("build", src, {"NS": _NS, "new": _new, "W": layout.wire})
 
 
 # --------------------------------------------------------------------------------------------
@@ -302,17 +402,33 @@ def _encode_error(type_name: str, value: Any, exc: Exception) -> CdrEncodeError:
 
 _I32U32 = {"<": struct.Struct("<iI").unpack_from, ">": struct.Struct(">iI").unpack_from}
 _U32 = {"<": struct.Struct("<I").unpack_from, ">": struct.Struct(">I").unpack_from}
-_F64 = {e: {n: struct.Struct(f"{e}{n}d").unpack_from for n in (1, 3, 4, 6, 7)} for e in "<>"}
+
+
+class _F64Unpackers(dict):
+    """``n -> unpack_from`` of ``n`` float64 in one byte order, made on first use."""
+
+    def __init__(self, order: str) -> None:
+        super().__init__()
+        self.order = order
+
+    def __missing__(self, n: int) -> Callable[..., tuple[float, ...]]:
+        fn = self[n] = struct.Struct(f"{self.order}{n}d").unpack_from
+        return fn
+
+
+_F64 = {e: _F64Unpackers(e) for e in "<>"}
 
 
 class _Reader:
     """A cursor over one CDR buffer that checks every read against the buffer's end."""
 
-    __slots__ = ("data", "end", "f64", "i32u32", "o", "type_name", "u32")
+    __slots__ = ("data", "end", "f64", "frame", "i32u32", "o", "type_name", "u32")
 
     def __init__(self, data: bytes | bytearray | memoryview, type_name: str) -> None:
         self.type_name = type_name
         self.data = data
+        self.frame = ""
+        """``header.frame_id`` once read."""
         self.end = len(data)
         if self.end < 4:
             raise CdrDecodeError(
@@ -409,507 +525,215 @@ class _Reader:
         return n, self.need(8 * width * n, f"{what} ({n} elements)")
 
 
+
 # --------------------------------------------------------------------------------------------
-# Codec factories, one per message type
+# The general reader of one layout: its items walked over the actual lengths
 # --------------------------------------------------------------------------------------------
 
-_Decoder = Callable[[Any], Any]
+_SIZE = {"b": 1, "B": 1, "h": 2, "H": 2, "i": 4, "I": 4, "q": 8, "Q": 8, "d": 8}
+
+
+def _least_bytes(items: tuple[Any, ...]) -> int:
+    """The fewest payload bytes ``items`` can take (padding not counted)."""
+    n = 0
+    for it in items:
+        if isinstance(it, Stamp | F64):
+            n += 8
+        elif isinstance(it, Text):
+            n += 5
+        elif isinstance(it, Const):
+            n += _SIZE[it.code]
+        else:  # Texts, F64Seq, StructSeq: a count
+            n += 4
+    return n
+
+
+def _path_of(paths: list[str]) -> str:
+    """A run's name: the common parent of its items' paths (``pose.covariance``, ``pose.pose``)."""
+    parts = [p.split("[", 1)[0].split(".") if p.endswith("]") else p.split(".") for p in paths]
+    common: list[str] = []
+    for level in zip(*parts, strict=False):
+        if any(x != level[0] for x in level):
+            break
+        common.append(level[0])
+    return ".".join(common) or f"{paths[0]}..{paths[-1]}"
+
+
+def _pairs(items: Any, slots: dict[_Slot, int]) -> tuple[tuple[int, int], ...]:
+    """(position among ``items``, position in the flat values) of each bound float64."""
+    return tuple((k, slots[(f.field, f.index)]) for k, f in enumerate(items) if f.field is not None)
+
+
+def _ops(items: tuple[Any, ...], slots: dict[_Slot, int], wire: str) -> list[tuple]:
+    """The general reader's program for ``items``: one op per field, inline float64 grouped in runs
+    (read when bound, skipped when constant). Positions are those of ``slots`` (the flat values)."""
+    ops: list[tuple] = []
+    run: list[F64] = []
+
+    def flush() -> None:
+        if run:
+            what = _path_of([f.path for f in run])
+            if any(f.field is not None for f in run):
+                ops.append(("f64s", len(run), what, _pairs(run, slots)))
+            else:
+                ops.append(("skip_f64s", len(run), what))
+            run.clear()
+
+    for it in items:
+        if isinstance(it, F64) and (not run or (run[-1].field is None) == (it.field is None)):
+            run.append(it)
+            continue
+        flush()
+        if isinstance(it, F64):
+            run.append(it)
+        elif isinstance(it, Stamp):
+            ops.append(("stamp", it.path, slots[("stamp_ns", _SEC)] if it.bound else None))
+        elif isinstance(it, Text):
+            ops.append(("string", it.path))
+        elif isinstance(it, Texts):
+            ops.append(("strings", it.path))
+        elif isinstance(it, Const):
+            ops.append(("skip", _SIZE[it.code], it.path))
+        elif isinstance(it, F64Seq):
+            ps = tuple(slots[(it.field, i)] for i in range(it.count))
+            ops.append(("f64seq", it.path, ps, it.field))
+        elif isinstance(it, StructSeq):
+            if all(isinstance(x, F64) for x in it.items):
+                ops.append(("f64structs", it.path, len(it.items), _pairs(it.items, slots), wire))
+            else:
+                ops.append(("structs", it.path, _least_bytes(it.items), _ops(it.items, slots, wire), wire))
+    flush()
+    return ops
+
+
+def _walk(r: _Reader, ops: list[tuple], prefix: str, v: list[Any], bind: bool, pad: bool) -> None:
+    """Run ``ops`` over ``r``, storing the bound values into ``v`` when ``bind``."""
+    data = r.data
+    for op in ops:
+        kind = op[0]
+        if kind == "f64s":
+            values = r.f64s(op[1], prefix + op[2])
+            if bind:
+                for k, p in op[3]:
+                    v[p] = values[k]
+        elif kind == "skip_f64s":
+            r.skip_f64s(op[1], prefix + op[2])
+        elif kind == "stamp":
+            r.align(4)
+            sec, nanosec = r.i32u32(data, r.need(8, prefix + op[1]))
+            if bind and op[2] is not None:
+                v[op[2]], v[op[2] + 1] = sec, nanosec
+        elif kind == "string":
+            text = r.string(prefix + op[1])
+            if op[1] == "header.frame_id":
+                r.frame = text
+        elif kind == "strings":
+            r.skip_strings(prefix + op[1])
+        elif kind == "skip":
+            r.align(op[1])
+            r.need(op[1], prefix + op[2])
+        elif kind == "f64seq":
+            what, ps = prefix + op[1], op[2]
+            n, o = r.f64_sequence(1, what)
+            if bind and ps:
+                if n < len(ps) and not pad:
+                    raise r.fail(f"{what} has {n} elements, the wire field {op[3]!r} needs {len(ps)}")
+                got = r.f64[min(n, len(ps))](data, o) if n else ()
+                for k, p in enumerate(ps):
+                    v[p] = got[k] if k < n else math.nan
+        elif kind == "f64structs":
+            what = prefix + op[1]
+            n, o = r.f64_sequence(op[2], what)
+            if bind and op[3]:
+                if n == 0:
+                    raise r.fail(f"{what} is empty: the {op[4]} needs one")
+                values = r.f64[op[2]](data, o)
+                for k, p in op[3]:
+                    v[p] = values[k]
+        else:  # "structs"
+            what = prefix + op[1]
+            n = r.count(what, op[2])
+            if bind and n == 0:
+                raise r.fail(f"{what} is empty: the {op[4]} needs one")
+            for i in range(n):
+                _walk(r, op[3], f"{what}[{i}].", v, bind and i == 0, pad)
+
+
 _FrameDecoder = Callable[[Any], tuple[Any, str]]
 
 
-def _decoders(
-    lay: _Layout, frame: str, build: Callable[[tuple], Any], general: _FrameDecoder
-) -> tuple[_Decoder, _FrameDecoder, _FrameDecoder]:
-    """The fast-path-first ``decode`` and ``decode_with_frame`` of one key, and ``general``."""
-    s, pick, expected, _ = lay.decoder()
-    unpack, size = s.unpack_from, s.size
-
-    def decode(data: Any) -> Any:
-        if len(data) >= size:
-            t = unpack(data)
-            if pick(t) == expected:
-                return build(t)
-        return general(data)[0]
-
-    def decode_frame(data: Any) -> tuple[Any, str]:
-        if len(data) >= size:
-            t = unpack(data)
-            if pick(t) == expected:
-                return build(t), frame
-        return general(data)
-
-    return decode, decode_frame, general
-
-
-def _clock() -> tuple[Callable, _Decoder, _FrameDecoder, _FrameDecoder]:
-    name = "rosgraph_msgs/msg/Clock"
-    lay = _Layout(name)
-    lay.var("i", name="sec")
-    lay.var("I")
-    s, (h,) = lay.encoder()
-    pack = s.pack
-
-    def encode(ns: int) -> bytes:
-        try:
-            sec, nanosec = divmod(ns, _NS)
-            return pack(h, sec, nanosec)
-        except (struct.error, TypeError) as exc:
-            raise _encode_error(name, ns, exc) from None
-
-    def build(t: tuple) -> int:
-        return t[1] * _NS + t[2]
-
-    def general(data: Any) -> tuple[int, str]:
-        return _Reader(data, name).stamp("clock"), ""
-
-    return (encode, *_decoders(lay, "", build, general))
-
-
-def _odometry(key: str) -> tuple[Callable, _Decoder, _FrameDecoder, _FrameDecoder]:
-    name = _type_name(key)
-    frame = by_key(key).frame_id
-    lay = _Layout(name)
-    lay.header(frame)
-    lay.string("base_link")  # child_frame_id
-    lay.var("d", 3, name="position")
-    lay.var("d", 4, name="orientation")  # x, y, z, w
-    lay.zeros(36)
-    lay.var("d", 3, name="linear")
-    lay.var("d", 3, name="angular")
-    lay.zeros(36)
-    s, (h, c0) = lay.encoder()
-    pack = s.pack
-
-    def encode(w: Odom) -> bytes:
-        try:
-            sec, nanosec = divmod(w.stamp_ns, _NS)
-            qw, qx, qy, qz = w.orientation
-            return pack(
-                h, sec, nanosec, c0, *w.position, qx, qy, qz, qw, *w.linear_velocity, *w.angular_velocity
-            )
-        except (struct.error, TypeError, ValueError) as exc:
-            raise _encode_error(name, w, exc) from None
-
-    ix = lay.decoder()[3]
-    s0, p, v = ix["sec"], ix["position"], ix["linear"]
-    quat = itemgetter(p + 6, p + 3, p + 4, p + 5)  # (w, x, y, z) of the message's x, y, z, w
-
-    def build(t: tuple) -> Odom:
-        return _new(
-            Odom,
-            (
-                t[s0] * _NS + t[s0 + 1],
-                t[p : p + 3],
-                quat(t),
-                t[v : v + 3],
-                t[v + 3 : v + 6],
-            ),
-        )
-
-    def general(data: Any) -> tuple[Odom, str]:
-        r = _Reader(data, name)
-        ns = r.stamp()
-        frame_id = r.string("header.frame_id")
-        r.string("child_frame_id")
-        pose = r.f64s(7, "pose.pose")
-        r.skip_f64s(36, "pose.covariance")
-        twist = r.f64s(6, "twist.twist")
-        r.skip_f64s(36, "twist.covariance")
-        return Odom(ns, pose[0:3], (pose[6], pose[3], pose[4], pose[5]), twist[0:3], twist[3:6]), frame_id
-
-    return (encode, *_decoders(lay, frame, build, general))
-
-
-def _joint_state(key: str) -> tuple[Callable, _Decoder, _FrameDecoder, _FrameDecoder]:
-    name = _type_name(key)
-    frame = by_key(key).frame_id
-    lay = _Layout(name)
-    lay.header(frame)
-    lay.count(len(ROTOR_NAMES))
-    for rotor in ROTOR_NAMES:
-        lay.string(rotor)
-    lay.count(0)  # position
-    lay.count(4)  # velocity
-    lay.var("d", 4, name="velocity")
-    lay.count(0)  # effort (all zero bytes: an x pad of the Struct)
-    s, (h, c0) = lay.encoder()
-    pack = s.pack
-
-    def encode(w: RotorSpeeds) -> bytes:
-        try:
-            sec, nanosec = divmod(w.stamp_ns, _NS)
-            return pack(h, sec, nanosec, c0, *w.speeds)
-        except (struct.error, TypeError) as exc:
-            raise _encode_error(name, w, exc) from None
-
-    ix = lay.decoder()[3]
-    s0, v = ix["sec"], ix["velocity"]
-
-    def build(t: tuple) -> RotorSpeeds:
-        return _new(RotorSpeeds, (t[s0] * _NS + t[s0 + 1], t[v : v + 4]))
-
-    def general(data: Any) -> tuple[RotorSpeeds, str]:
-        r = _Reader(data, name)
-        ns = r.stamp()
-        frame_id = r.string("header.frame_id")
-        r.skip_strings("name")
-        r.f64_sequence(1, "position")
-        n, o = r.f64_sequence(1, "velocity")
-        r.f64_sequence(1, "effort")
-        if n < 4:
-            raise r.fail(f"velocity has {n} elements, the 4 rotor speeds need 4")
-        return RotorSpeeds(ns, r.f64[4](data, o)), frame_id
-
-    return (encode, *_decoders(lay, frame, build, general))
-
-
-def _wrench_stamped(
-    key: str, kind: str
-) -> tuple[Callable, _Decoder | None, _FrameDecoder | None, _FrameDecoder | None]:
-    """``kind``: ``"disturbance"`` (force, torque), ``"thrust"`` (force.z), ``"wrench"`` (force.z,
-    torque)."""
-    name = _type_name(key)
-    frame = by_key(key).frame_id
-    lay = _Layout(name)
-    lay.header(frame)
-    if kind == "disturbance":
-        lay.var("d", 3, name="force")
-    else:
-        lay.zeros(2)
-        lay.var("d", name="thrust")
-    if kind == "thrust":
-        lay.zeros(3)
-    else:
-        lay.var("d", 3, name="torque")
-    s, (h, c0) = lay.encoder()
-    pack = s.pack
-
-    if kind == "disturbance":
-
-        def encode(w: Disturbance) -> bytes:
-            try:
-                sec, nanosec = divmod(w.stamp_ns, _NS)
-                return pack(h, sec, nanosec, c0, *w.force, *w.torque)
-            except (struct.error, TypeError) as exc:
-                raise _encode_error(name, w, exc) from None
-
-    elif kind == "thrust":
-
-        def encode(w: ThrustSetpoint) -> bytes:
-            try:
-                sec, nanosec = divmod(w.stamp_ns, _NS)
-                return pack(h, sec, nanosec, c0, w.thrust)
-            except (struct.error, TypeError) as exc:
-                raise _encode_error(name, w, exc) from None
-
-    else:
-
-        def encode(w: WrenchCmd) -> bytes:
-            try:
-                sec, nanosec = divmod(w.stamp_ns, _NS)
-                return pack(h, sec, nanosec, c0, w.thrust, *w.torque)
-            except (struct.error, TypeError) as exc:
-                raise _encode_error(name, w, exc) from None
-
-    if kind != "thrust":
-        return encode, None, None, None
-    ix = lay.decoder()[3]
-    s0, f = ix["sec"], ix["thrust"]
-
-    def build(t: tuple) -> ThrustSetpoint:
-        return _new(ThrustSetpoint, (t[s0] * _NS + t[s0 + 1], t[f]))
-
-    def general(data: Any) -> tuple[ThrustSetpoint, str]:
-        r = _Reader(data, name)
-        ns = r.stamp()
-        frame_id = r.string("header.frame_id")
-        wrench = r.f64s(6, "wrench")
-        return ThrustSetpoint(ns, wrench[2]), frame_id
-
-    return (encode, *_decoders(lay, frame, build, general))
-
-
-def _accel_stamped(key: str) -> tuple[Callable, _Decoder, _FrameDecoder, _FrameDecoder]:
-    name = _type_name(key)
-    frame = by_key(key).frame_id
-    lay = _Layout(name)
-    lay.header(frame)
-    lay.var("d", 3, name="linear")
-    lay.zeros(3)  # angular
-    s, (h, c0) = lay.encoder()
-    pack = s.pack
-
-    def encode(w: Accel) -> bytes:
-        try:
-            sec, nanosec = divmod(w.stamp_ns, _NS)
-            return pack(h, sec, nanosec, c0, *w.linear)
-        except (struct.error, TypeError) as exc:
-            raise _encode_error(name, w, exc) from None
-
-    ix = lay.decoder()[3]
-    s0, a = ix["sec"], ix["linear"]
-
-    def build(t: tuple) -> Accel:
-        return _new(Accel, (t[s0] * _NS + t[s0 + 1], t[a : a + 3]))
-
-    def general(data: Any) -> tuple[Accel, str]:
-        r = _Reader(data, name)
-        ns = r.stamp()
-        frame_id = r.string("header.frame_id")
-        accel = r.f64s(6, "accel")
-        return Accel(ns, accel[0:3]), frame_id
-
-    return (encode, *_decoders(lay, frame, build, general))
-
-
-def _vector3_stamped(key: str, wire_type: type) -> tuple[Callable, _Decoder, _FrameDecoder, _FrameDecoder]:
-    """AttitudeSetpoint (``angles``) or Adaptation (``estimate``): header + vector."""
-    name = _type_name(key)
-    frame = by_key(key).frame_id
-    lay = _Layout(name)
-    lay.header(frame)
-    lay.var("d", 3, name="vector")
-    s, (h, c0) = lay.encoder()
-    pack = s.pack
-
-    def encode(w: AttitudeSetpoint | Adaptation) -> bytes:
-        try:
-            sec, nanosec = divmod(w[0], _NS)
-            return pack(h, sec, nanosec, c0, *w[1])
-        except (struct.error, TypeError) as exc:
-            raise _encode_error(name, w, exc) from None
-
-    ix = lay.decoder()[3]
-    s0, v = ix["sec"], ix["vector"]
-
-    def build(t: tuple) -> Any:
-        return _new(wire_type, (t[s0] * _NS + t[s0 + 1], t[v : v + 3]))
+def _make_general(layout: Layout, pad: bool) -> _FrameDecoder:
+    """``bytes -> (wire, frame_id)`` of one key over the actual lengths (see :data:`DECODE`)."""
+    slots: dict[_Slot, int] = {("stamp_ns", _SEC): 0, ("stamp_ns", "nanosec"): 1}
+    for slot in _Fixed(layout).decoder()[3]:
+        slots.setdefault(slot, len(slots))
+    wire = "wire tuple" if layout.wire is None else layout.wire.__name__
+    ops = _ops(layout.items, slots, wire)
+    build = _make_builder(layout, slots)
+    name, size = layout.type_name, len(slots)
 
     def general(data: Any) -> tuple[Any, str]:
         r = _Reader(data, name)
-        ns = r.stamp()
-        frame_id = r.string("header.frame_id")
-        return wire_type(ns, r.f64s(3, "vector")), frame_id
+        v: list[Any] = [None] * size
+        _walk(r, ops, "", v, True, pad)
+        return build(tuple(v)), r.frame
 
-    return (encode, *_decoders(lay, frame, build, general))
-
-
-def _reference(key: str) -> tuple[Callable, _Decoder, _FrameDecoder, _FrameDecoder]:
-    name = _type_name(key)
-    frame = by_key(key).frame_id
-    lay = _Layout(name)
-    lay.header(frame)
-    lay.count(1)
-    lay.string("base_link")  # joint_names
-    lay.count(1)  # points
-    lay.count(1)  # transforms
-    lay.var("d", 3, name="translation")
-    lay.var("d", 4, name="rotation")  # x, y, z, w
-    lay.count(1)  # velocities
-    lay.var("d", 3, name="velocity")
-    lay.zeros(2)
-    lay.var("d", name="yaw_rate")
-    lay.count(1)  # accelerations
-    lay.var("d", 3, name="acceleration")
-    lay.zeros(2)
-    lay.var("d", name="yaw_acceleration")
-    lay.data("i", 0)  # time_from_start.sec
-    lay.data("I", 0)  # time_from_start.nanosec
-    s, (h, c0, c1, c2) = lay.encoder()
-    pack = s.pack
-
-    def encode(w: ReferencePoint) -> bytes:
-        try:
-            sec, nanosec = divmod(w.stamp_ns, _NS)
-            qw, qx, qy, qz = w.orientation
-            return pack(
-                h, sec, nanosec, c0, *w.position, qx, qy, qz, qw, c1, *w.velocity, w.yaw_rate,
-                c2, *w.acceleration, w.yaw_acceleration,
-            )  # fmt: skip
-        except (struct.error, TypeError, ValueError) as exc:
-            raise _encode_error(name, w, exc) from None
-
-    ix = lay.decoder()[3]
-    s0, p, v, a = ix["sec"], ix["translation"], ix["velocity"], ix["acceleration"]
-    quat = itemgetter(p + 6, p + 3, p + 4, p + 5)  # (w, x, y, z) of the message's x, y, z, w
-
-    def build(t: tuple) -> ReferencePoint:
-        return _new(
-            ReferencePoint,
-            (
-                t[s0] * _NS + t[s0 + 1],
-                t[p : p + 3],
-                quat(t),
-                t[v : v + 3],
-                t[a : a + 3],
-                t[v + 3],
-                t[a + 3],
-            ),
-        )
-
-    def general(data: Any) -> tuple[ReferencePoint, str]:
-        r = _Reader(data, name)
-        ns = r.stamp()
-        frame_id = r.string("header.frame_id")
-        r.skip_strings("joint_names")
-        points = r.count("points", 20)  # three counts and time_from_start
-        if points == 0:
-            raise r.fail("points is empty: the reference needs one trajectory point")
-        first: list[int] = []
-        for i in range(points):
-            for field, width in (("transforms", 7), ("velocities", 6), ("accelerations", 6)):
-                n, o = r.f64_sequence(width, f"points[{i}].{field}")
-                if i == 0:
-                    if n == 0:
-                        raise r.fail(f"points[0].{field} is empty: the reference needs one")
-                    first.append(o)
-            r.stamp(f"points[{i}].time_from_start")
-        f64 = r.f64
-        tf, vel, acc = f64[7](data, first[0]), f64[6](data, first[1]), f64[6](data, first[2])
-        wire = ReferencePoint(ns, tf[0:3], (tf[6], tf[3], tf[4], tf[5]), vel[0:3], acc[0:3], vel[5], acc[5])
-        return wire, frame_id
-
-    return (encode, *_decoders(lay, frame, build, general))
+    return general
 
 
-def _imu(key: str) -> Callable[[ImuSample], bytes]:
-    name = _type_name(key)
-    lay = _Layout(name)
-    lay.header(by_key(key).frame_id)
-    lay.var("d", 4)  # orientation x, y, z, w
-    lay.zeros(9)
-    lay.var("d", 3)  # angular_velocity
-    lay.zeros(9)
-    lay.var("d", 3)  # linear_acceleration
-    lay.zeros(9)
-    s, (h, c0) = lay.encoder()
-    pack = s.pack
+class _Codec:
+    """The encoder and decoders of one contract key, derived from its layout."""
 
-    def encode(w: ImuSample) -> bytes:
-        try:
-            sec, nanosec = divmod(w.stamp_ns, _NS)
-            qw, qx, qy, qz = w.orientation
-            return pack(h, sec, nanosec, c0, qx, qy, qz, qw, *w.angular_velocity, *w.linear_acceleration)
-        except (struct.error, TypeError, ValueError) as exc:
-            raise _encode_error(name, w, exc) from None
+    def __init__(self, layout: Layout) -> None:
+        fixed = _Fixed(layout)
+        self.encode = _make_encoder(layout)
+        s, pick, expected, index = fixed.decoder()
+        build = _make_builder(layout, index)
+        self.general = _make_general(layout, pad=False)
+        self.padded = _make_general(layout, pad=True)
+        unpack, size, frame = s.unpack_from, s.size, layout.frame_id
+        general, padded = self.general, self.padded
 
-    return encode
+        def decode(data: Any) -> Any:
+            if len(data) >= size:
+                t = unpack(data)
+                if pick(t) == expected:
+                    return build(t)
+            return general(data)[0]
 
+        def decode_frame(data: Any) -> tuple[Any, str]:
+            if len(data) >= size:
+                t = unpack(data)
+                if pick(t) == expected:
+                    return build(t), frame
+            return general(data)
 
-def _fluid_pressure(key: str) -> Callable[[BaroSample], bytes]:
-    name = _type_name(key)
-    lay = _Layout(name)
-    lay.header(by_key(key).frame_id)
-    lay.var("d", 2)  # fluid_pressure, variance
-    s, (h, c0) = lay.encoder()
-    pack = s.pack
+        def decode_pad(data: Any) -> Any:
+            if len(data) >= size:
+                t = unpack(data)
+                if pick(t) == expected:
+                    return build(t)
+            return padded(data)[0]
 
-    def encode(w: BaroSample) -> bytes:
-        try:
-            sec, nanosec = divmod(w.stamp_ns, _NS)
-            return pack(h, sec, nanosec, c0, w.pressure, w.variance)
-        except (struct.error, TypeError) as exc:
-            raise _encode_error(name, w, exc) from None
-
-    return encode
+        self.decode, self.decode_frame, self.decode_pad = decode, decode_frame, decode_pad
 
 
-def _nav_sat_fix(key: str) -> Callable[[GpsSample], bytes]:
-    name = _type_name(key)
-    lay = _Layout(name)
-    lay.header(by_key(key).frame_id)
-    lay.data("b", _STATUS_FIX)  # status.status (int8)
-    lay.data("H", _SERVICE_GPS)  # status.service (uint16)
-    lay.var("d", 3)  # latitude, longitude, altitude
-    lay.var("d")  # position_covariance: diagonal x
-    lay.zeros(3)
-    lay.var("d")  # diagonal y
-    lay.zeros(3)
-    lay.var("d")  # diagonal z
-    lay.data("B", _COVARIANCE_TYPE_DIAGONAL_KNOWN)
-    s, (h, c0, c1) = lay.encoder()
-    pack = s.pack
+_CODECS = {key: _Codec(layout) for key, layout in LAYOUTS.items()}
 
-    def encode(w: GpsSample) -> bytes:
-        try:
-            sec, nanosec = divmod(w.stamp_ns, _NS)
-            vx, vy, vz = w.variance
-            return pack(h, sec, nanosec, c0, w.latitude, w.longitude, w.altitude, vx, vy, vz, c1)
-        except (struct.error, TypeError, ValueError) as exc:
-            raise _encode_error(name, w, exc) from None
-
-    return encode
-
-
-def _pose_stamped(key: str) -> Callable[[MocapSample], bytes]:
-    name = _type_name(key)
-    lay = _Layout(name)
-    lay.header(by_key(key).frame_id)
-    lay.var("d", 3)  # position
-    lay.var("d", 4)  # orientation x, y, z, w
-    s, (h, c0) = lay.encoder()
-    pack = s.pack
-
-    def encode(w: MocapSample) -> bytes:
-        try:
-            sec, nanosec = divmod(w.stamp_ns, _NS)
-            qw, qx, qy, qz = w.orientation
-            return pack(h, sec, nanosec, c0, *w.position, qx, qy, qz, qw)
-        except (struct.error, TypeError, ValueError) as exc:
-            raise _encode_error(name, w, exc) from None
-
-    return encode
-
-
-# --------------------------------------------------------------------------------------------
-# The tables
-# --------------------------------------------------------------------------------------------
-
-
-def _build() -> tuple[dict, dict, dict, dict]:
-    encode: dict[str, Callable[[Any], bytes]] = {}
-    decode: dict[str, _Decoder] = {}
-    with_frame: dict[str, _FrameDecoder] = {}
-    general: dict[str, _FrameDecoder] = {}
-
-    def add(key: str, codec: tuple) -> None:
-        encode[key] = codec[0]
-        if codec[1] is not None:
-            decode[key], with_frame[key], general[key] = codec[1:]
-
-    add("clock", _clock())
-    add("gt_odom", _odometry("gt_odom"))
-    add("odom", _odometry("odom"))
-    add("gt_rotors", (_joint_state("gt_rotors")[0], None, None, None))
-    add("motor_cmd", _joint_state("motor_cmd"))
-    add("gt_disturbance", _wrench_stamped("gt_disturbance", "disturbance"))
-    add("gt_accel", _accel_stamped("gt_accel"))
-    add("imu", (_imu("imu"), None, None, None))
-    add("baro", (_fluid_pressure("baro"), None, None, None))
-    add("gps", (_nav_sat_fix("gps"), None, None, None))
-    add("mocap", (_pose_stamped("mocap"), None, None, None))
-    add("reference", _reference("reference"))
-    add("attitude_sp", _vector3_stamped("attitude_sp", AttitudeSetpoint))
-    add("thrust_sp", _wrench_stamped("thrust_sp", "thrust"))
-    add("wrench_cmd", _wrench_stamped("wrench_cmd", "wrench"))
-    add("pos_adapt", (_vector3_stamped("pos_adapt", Adaptation)[0], None, None, None))
-    add("att_adapt", (_vector3_stamped("att_adapt", Adaptation)[0], None, None, None))
-    return encode, decode, with_frame, general
-
-
-_TABLES = _build()
-
-ENCODE: dict[str, Callable[[Any], bytes]] = _TABLES[0]
+ENCODE: dict[str, Callable[[Any], bytes]] = {k: c.encode for k, c in _CODECS.items()}
 """Contract key -> ``wire -> bytes``: the CDR message (encapsulation header included) that
 ``serialize_message(msgs.FILL[key](msgs.new_message(key), w))`` carries, padding zeroed, cut at
 the payload's end. ``"clock"`` takes the simulation time in ns. Raises :class:`CdrEncodeError`."""
 
-DECODE: dict[str, Callable[[Any], Any]] = _TABLES[1]
-"""Contract key -> ``bytes | memoryview -> wire``: what ``msgs.FROM_MSG[key]`` gives of the
-deserialized message (``"clock"``: ns). Raises :class:`CdrDecodeError`."""
+DECODE_ALL: dict[str, Callable[[Any], Any]] = {k: c.decode for k, c in _CODECS.items()}
+"""Contract key -> ``bytes | memoryview -> wire``, every key (see :data:`DECODE`)."""
 
-_WITH_FRAME: dict[str, Callable[[Any], tuple[Any, str]]] = _TABLES[2]
-_GENERAL: dict[str, Callable[[Any], tuple[Any, str]]] = _TABLES[3]
+DECODE: dict[str, Callable[[Any], Any]] = {k: DECODE_ALL[k] for k in DECODED}
+"""Contract key -> ``bytes | memoryview -> wire`` for the keys nodes read: what ``msgs.FROM_MSG[key]``
+gives of the deserialized message (``"clock"``: ns). Raises :class:`CdrDecodeError`."""
+
+_WITH_FRAME: dict[str, _FrameDecoder] = {k: _CODECS[k].decode_frame for k in DECODED}
+_GENERAL: dict[str, _FrameDecoder] = {k: _CODECS[k].general for k in DECODED}
 """The general readers alone (no fast path): ``(wire, frame_id)``; for tests."""
 
 
@@ -921,3 +745,14 @@ def decode_with_frame(key: str, data: bytes | bytearray | memoryview) -> tuple[A
         CdrDecodeError: the bytes are not such a message (see :data:`DECODE`).
     """
     return _WITH_FRAME[key](data)
+
+
+def decode_padded(key: str, data: bytes | bytearray | memoryview) -> Any:
+    """:data:`DECODE_ALL` ``[key](data)``, except that a float64 sequence with fewer elements than
+    its wire field gives NaN for the missing components (an analysis keeps such a message).
+
+    Raises:
+        KeyError: ``key`` is not a contract key.
+        CdrDecodeError: the bytes are not such a message.
+    """
+    return _CODECS[key].decode_pad(data)
