@@ -2,39 +2,49 @@
 
 This module (and only this one in quad_common) imports message packages; the cores never do.
 Every field is copied as a float64, so a value survives the trip message -> wire -> message
-unchanged and the node graph computes what the direct loop computes.
+unchanged and the node graph computes what the direct loop computes. The conversions are
+generated from each topic's layout (:mod:`quad_common.layouts`): field path <-> wire slot.
 
-``fill_*`` functions write into a message object the caller reuses (no allocation per
-message); ``*_from_msg`` build the wire tuple from a received message.
+``FILL[key]`` writes into a message object the caller reuses (no allocation per message);
+``FROM_MSG[key]`` builds the wire tuple from a received message (the topics nodes read);
+``WIRE_FROM_MSG`` does so for every contract topic.
 """
 
 from __future__ import annotations
 
-from builtin_interfaces.msg import Time
-from geometry_msgs.msg import AccelStamped, PoseStamped, Transform, Twist, Vector3Stamped, WrenchStamped
-from nav_msgs.msg import Odometry
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import FluidPressure, Imu, JointState, NavSatFix, NavSatStatus
-from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+import importlib
+from collections import Counter
+from collections.abc import Callable
+from typing import Any
 
-from quad_common.topics import by_key
-from quad_common.wire import (
-    Accel,
-    Adaptation,
-    AttitudeSetpoint,
-    BaroSample,
-    Disturbance,
-    GpsSample,
-    ImuSample,
-    MocapSample,
-    Odom,
-    ReferencePoint,
-    RotorSpeeds,
-    ThrustSetpoint,
-    WrenchCmd,
+from builtin_interfaces.msg import Time
+
+from quad_common.layouts import (
+    DECODED,
+    F64,
+    LAYOUTS,
+    ROTOR_NAMES,
+    Const,
+    F64Seq,
+    Layout,
+    Stamp,
+    StructSeq,
+    Text,
+    Texts,
+    text_value,
+    wire_slots,
 )
 
-ROTOR_NAMES = ["rotor_1", "rotor_2", "rotor_3", "rotor_4"]
+__all__ = [
+    "FILL",
+    "FROM_MSG",
+    "ROTOR_NAMES",
+    "WIRE_FROM_MSG",
+    "message_class",
+    "new_message",
+    "set_stamp",
+    "stamp_ns",
+]
 
 _NS = 1_000_000_000
 
@@ -49,249 +59,172 @@ def stamp_ns(stamp: Time) -> int:
     return stamp.sec * _NS + stamp.nanosec
 
 
-def new_message(key: str):
-    """A message object for the contract topic ``key``, with its constant fields set."""
-    topic = by_key(key)
-    cls = {
-        "clock": Clock,
-        "gt_odom": Odometry,
-        "odom": Odometry,
-        "gt_rotors": JointState,
-        "motor_cmd": JointState,
-        "gt_disturbance": WrenchStamped,
-        "gt_accel": AccelStamped,
-        "thrust_sp": WrenchStamped,
-        "wrench_cmd": WrenchStamped,
-        "imu": Imu,
-        "baro": FluidPressure,
-        "gps": NavSatFix,
-        "mocap": PoseStamped,
-        "reference": MultiDOFJointTrajectory,
-        "attitude_sp": Vector3Stamped,
-        "pos_adapt": Vector3Stamped,
-        "att_adapt": Vector3Stamped,
-    }[key]
-    msg = cls()
-    if hasattr(msg, "header"):
-        msg.header.frame_id = topic.frame_id
-    if isinstance(msg, Odometry):
-        msg.child_frame_id = "base_link"
-    elif isinstance(msg, JointState):
-        msg.name = list(ROTOR_NAMES)
-    elif isinstance(msg, NavSatFix):
-        msg.status.status = NavSatStatus.STATUS_FIX
-        msg.status.service = NavSatStatus.SERVICE_GPS
-        msg.position_covariance_type = NavSatFix.COVARIANCE_TYPE_DIAGONAL_KNOWN
-    elif isinstance(msg, MultiDOFJointTrajectory):
-        msg.joint_names = ["base_link"]
-        point = MultiDOFJointTrajectoryPoint()
-        point.transforms = [Transform()]
-        point.velocities = [Twist()]
-        point.accelerations = [Twist()]
-        msg.points = [point]
-    return msg
-
-
-# --- wire -> message -----------------------------------------------------------------------
-
-
-def fill_clock(msg: Clock, ns: int) -> Clock:
-    set_stamp(msg.clock, ns)
-    return msg
-
-
-def fill_odom(msg: Odometry, w: Odom) -> Odometry:
-    set_stamp(msg.header.stamp, w.stamp_ns)
-    p = msg.pose.pose.position
-    p.x, p.y, p.z = w.position
-    o = msg.pose.pose.orientation
-    o.w, o.x, o.y, o.z = w.orientation
-    t = msg.twist.twist
-    t.linear.x, t.linear.y, t.linear.z = w.linear_velocity
-    t.angular.x, t.angular.y, t.angular.z = w.angular_velocity
-    return msg
-
-
-def fill_accel(msg: AccelStamped, w: Accel) -> AccelStamped:
-    set_stamp(msg.header.stamp, w.stamp_ns)
-    a = msg.accel.linear
-    a.x, a.y, a.z = w.linear
-    return msg
-
-
-def fill_rotors(msg: JointState, w: RotorSpeeds) -> JointState:
-    set_stamp(msg.header.stamp, w.stamp_ns)
-    msg.velocity = list(w.speeds)
-    return msg
-
-
-def _fill_wrench(msg: WrenchStamped, ns: int, force: tuple, torque: tuple) -> WrenchStamped:
-    set_stamp(msg.header.stamp, ns)
-    f, t = msg.wrench.force, msg.wrench.torque
-    f.x, f.y, f.z = force
-    t.x, t.y, t.z = torque
-    return msg
-
-
-def fill_disturbance(msg: WrenchStamped, w: Disturbance) -> WrenchStamped:
-    return _fill_wrench(msg, w.stamp_ns, w.force, w.torque)
-
-
-def fill_thrust(msg: WrenchStamped, w: ThrustSetpoint) -> WrenchStamped:
-    return _fill_wrench(msg, w.stamp_ns, (0.0, 0.0, w.thrust), (0.0, 0.0, 0.0))
-
-
-def fill_wrench_cmd(msg: WrenchStamped, w: WrenchCmd) -> WrenchStamped:
-    return _fill_wrench(msg, w.stamp_ns, (0.0, 0.0, w.thrust), w.torque)
-
-
-def fill_imu(msg: Imu, w: ImuSample) -> Imu:
-    set_stamp(msg.header.stamp, w.stamp_ns)
-    o = msg.orientation
-    o.w, o.x, o.y, o.z = w.orientation
-    a, b = msg.angular_velocity, msg.linear_acceleration
-    a.x, a.y, a.z = w.angular_velocity
-    b.x, b.y, b.z = w.linear_acceleration
-    return msg
-
-
-def fill_baro(msg: FluidPressure, w: BaroSample) -> FluidPressure:
-    set_stamp(msg.header.stamp, w.stamp_ns)
-    msg.fluid_pressure = w.pressure
-    msg.variance = w.variance
-    return msg
-
-
-def fill_gps(msg: NavSatFix, w: GpsSample) -> NavSatFix:
-    set_stamp(msg.header.stamp, w.stamp_ns)
-    msg.latitude, msg.longitude, msg.altitude = w.latitude, w.longitude, w.altitude
-    vx, vy, vz = w.variance
-    msg.position_covariance = [vx, 0.0, 0.0, 0.0, vy, 0.0, 0.0, 0.0, vz]
-    return msg
-
-
-def fill_mocap(msg: PoseStamped, w: MocapSample) -> PoseStamped:
-    set_stamp(msg.header.stamp, w.stamp_ns)
-    p, o = msg.pose.position, msg.pose.orientation
-    p.x, p.y, p.z = w.position
-    o.w, o.x, o.y, o.z = w.orientation
-    return msg
-
-
-def fill_reference(msg: MultiDOFJointTrajectory, w: ReferencePoint) -> MultiDOFJointTrajectory:
-    set_stamp(msg.header.stamp, w.stamp_ns)
-    point = msg.points[0]
-    tf, vel, acc = point.transforms[0], point.velocities[0], point.accelerations[0]
-    tf.translation.x, tf.translation.y, tf.translation.z = w.position
-    tf.rotation.w, tf.rotation.x, tf.rotation.y, tf.rotation.z = w.orientation
-    vel.linear.x, vel.linear.y, vel.linear.z = w.velocity
-    vel.angular.z = w.yaw_rate
-    acc.linear.x, acc.linear.y, acc.linear.z = w.acceleration
-    acc.angular.z = w.yaw_acceleration
-    return msg
-
-
-def _fill_v3(msg: Vector3Stamped, ns: int, v: tuple) -> Vector3Stamped:
-    set_stamp(msg.header.stamp, ns)
-    msg.vector.x, msg.vector.y, msg.vector.z = v
-    return msg
-
-
-def fill_attitude_sp(msg: Vector3Stamped, w: AttitudeSetpoint) -> Vector3Stamped:
-    return _fill_v3(msg, w.stamp_ns, w.angles)
-
-
-def fill_adaptation(msg: Vector3Stamped, w: Adaptation) -> Vector3Stamped:
-    return _fill_v3(msg, w.stamp_ns, w.estimate)
-
-
-FILL = {
-    "gt_odom": fill_odom,
-    "odom": fill_odom,
-    "gt_rotors": fill_rotors,
-    "motor_cmd": fill_rotors,
-    "gt_disturbance": fill_disturbance,
-    "gt_accel": fill_accel,
-    "imu": fill_imu,
-    "baro": fill_baro,
-    "gps": fill_gps,
-    "mocap": fill_mocap,
-    "reference": fill_reference,
-    "attitude_sp": fill_attitude_sp,
-    "thrust_sp": fill_thrust,
-    "wrench_cmd": fill_wrench_cmd,
-    "pos_adapt": fill_adaptation,
-    "att_adapt": fill_adaptation,
-}
-"""Contract key -> filler of that topic's message from its wire tuple."""
-
-
-# --- message -> wire -----------------------------------------------------------------------
-
-
-def odom_from_msg(msg: Odometry) -> Odom:
-    p, o = msg.pose.pose.position, msg.pose.pose.orientation
-    t = msg.twist.twist
-    return Odom(
-        stamp_ns(msg.header.stamp),
-        (p.x, p.y, p.z),
-        (o.w, o.x, o.y, o.z),
-        (t.linear.x, t.linear.y, t.linear.z),
-        (t.angular.x, t.angular.y, t.angular.z),
-    )
-
-
-def rotors_from_msg(msg: JointState) -> RotorSpeeds:
-    v = msg.velocity
-    return RotorSpeeds(stamp_ns(msg.header.stamp), (v[0], v[1], v[2], v[3]))
-
-
-def reference_from_msg(msg: MultiDOFJointTrajectory) -> ReferencePoint:
-    point = msg.points[0]
-    tf, vel, acc = point.transforms[0], point.velocities[0], point.accelerations[0]
-    return ReferencePoint(
-        stamp_ns(msg.header.stamp),
-        (tf.translation.x, tf.translation.y, tf.translation.z),
-        (tf.rotation.w, tf.rotation.x, tf.rotation.y, tf.rotation.z),
-        (vel.linear.x, vel.linear.y, vel.linear.z),
-        (acc.linear.x, acc.linear.y, acc.linear.z),
-        vel.angular.z,
-        acc.angular.z,
-    )
-
-
-def attitude_sp_from_msg(msg: Vector3Stamped) -> AttitudeSetpoint:
-    v = msg.vector
-    return AttitudeSetpoint(stamp_ns(msg.header.stamp), (v.x, v.y, v.z))
-
-
-def thrust_from_msg(msg: WrenchStamped) -> ThrustSetpoint:
-    return ThrustSetpoint(stamp_ns(msg.header.stamp), msg.wrench.force.z)
-
-
-def accel_from_msg(msg: AccelStamped) -> Accel:
-    a = msg.accel.linear
-    return Accel(stamp_ns(msg.header.stamp), (a.x, a.y, a.z))
-
-
-def clock_from_msg(msg: Clock) -> int:
-    """Simulation time of a /clock message, ns."""
-    return stamp_ns(msg.clock)
-
-
-FROM_MSG = {
-    "clock": clock_from_msg,
-    "gt_odom": odom_from_msg,
-    "odom": odom_from_msg,
-    "gt_accel": accel_from_msg,
-    "motor_cmd": rotors_from_msg,
-    "reference": reference_from_msg,
-    "attitude_sp": attitude_sp_from_msg,
-    "thrust_sp": thrust_from_msg,
-}
-"""Contract key -> builder of its wire value from a received message (the topics nodes read)."""
+def _class(type_name: str) -> type:
+    """The rclpy class of ``pkg/msg/Type`` (or ``pkg/Type``, as field types are written)."""
+    package, _, name = type_name.replace("/msg/", "/").partition("/")
+    return getattr(importlib.import_module(f"{package}.msg"), name)
 
 
 def message_class(key: str) -> type:
     """The rclpy message class of contract topic ``key``."""
-    return type(new_message(key))
+    return _class(LAYOUTS[key].type_name)
+
+
+def _walk(items: tuple[Any, ...], prefix: str = "") -> list[tuple[str, Any]]:
+    """``(full path, item)`` in payload order, a StructSeq's items under ``path[0].``."""
+    out: list[tuple[str, Any]] = []
+    for it in items:
+        if isinstance(it, StructSeq):
+            out.append((prefix + it.path, it))
+            out.extend(_walk(it.items, f"{prefix}{it.path}[0]."))
+        else:
+            out.append((prefix + it.path, it))
+    return out
+
+
+def _resolve(msg: Any, path: str) -> tuple[Any, str]:
+    """(the object holding the last field of ``path``, that field's name)."""
+    parent, _, name = path.rpartition(".")
+    obj = msg
+    for part in parent.split(".") if parent else ():
+        field, _, index = part.partition("[")
+        obj = getattr(obj, field)
+        if index:
+            obj = obj[int(index[:-1])]
+    return obj, name
+
+
+def new_message(key: str) -> Any:
+    """A message object for the contract topic ``key``, with its constant fields set (frame ids,
+    joint names, NavSatFix status, the trajectory's single point)."""
+    layout = LAYOUTS[key]
+    msg = message_class(key)()
+    for path, it in _walk(layout.items):
+        if isinstance(it, StructSeq):
+            holder, name = _resolve(msg, path)
+            kind = holder.get_fields_and_field_types()[name]  # sequence<pkg/Type>
+            setattr(holder, name, [_class(kind[len("sequence<") : -1])()])
+        elif isinstance(it, Text | Texts | Const):
+            holder, name = _resolve(msg, path)
+            value = text_value(layout, it) if isinstance(it, Text) else getattr(it, "value", None)
+            setattr(holder, name, list(it.values) if isinstance(it, Texts) else value)
+    return msg
+
+
+def _parent(path: str) -> tuple[str, str]:
+    """``"pose.pose.position.x"`` -> ``("msg.pose.pose.position", ".x")``; an array element
+    ``"position_covariance[4]"`` -> ``("msg.position_covariance", "[4]")``."""
+    if path.endswith("]"):
+        base, _, index = path.rpartition("[")
+        return f"msg.{base}", f"[{index}"
+    parent, _, name = path.rpartition(".")
+    return (f"msg.{parent}" if parent else "msg"), f".{name}"
+
+
+def _generate(name: str, lines: list[str], layout: Layout) -> Callable:
+    namespace: dict[str, Any] = {"NS": _NS, "W": layout.wire}
+    src = "\n".join(lines)
+    exec(compile(src, f"<msgs {name} {layout.key}>", "exec"), namespace)
+    fn = namespace[name]
+    fn.source = src  # type: ignore[attr-defined]
+    return fn
+
+
+def _make_fill(layout: Layout) -> Callable[[Any, Any], Any]:
+    """``(msg, wire) -> msg``: every bound field written, and the struct members the wire tuple
+    leaves constant zeroed (covariance arrays keep ``new_message``'s zeros)."""
+    fields = ("stamp_ns",) if layout.wire is None else layout.wire._fields
+    pos = {f: i for i, f in enumerate(fields)}
+    lines = ["def fill(msg, w):"]
+    names = ", ".join(f"f{i}" for i in range(len(fields)))
+    lines.append("    f0 = w" if layout.wire is None else f"    {names}, = w")
+    groups: list[tuple[str, list[str], list[str]]] = []  # (parent, members, values)
+
+    def add(parent: str, member: str, value: str) -> None:
+        if not groups or groups[-1][0] != parent:
+            groups.append((parent, [], []))
+        groups[-1][1].append(member)
+        groups[-1][2].append(value)
+
+    for path, it in _walk(layout.items):
+        if isinstance(it, Stamp) and it.bound:
+            lines.append(f"    t = msg.{path}")
+            lines.append("    t.sec, t.nanosec = divmod(f0, NS)")
+        elif isinstance(it, F64) and it.field is not None:
+            p = pos[it.field]
+            add(*_parent(path), f"f{p}" if it.index is None else f"f{p}[{it.index}]")
+        elif isinstance(it, F64) and not path.endswith("]"):
+            add(*_parent(path), "0.0")
+        elif isinstance(it, F64Seq) and it.field is not None:
+            lines.append(f"    msg.{path} = list(f{pos[it.field]})")
+    width = Counter(f for f, _ in wire_slots(layout.items))
+    for k, (parent, members, values) in enumerate(groups):
+        lines.append(f"    p{k} = {parent}")
+        whole = values[0].partition("[")[0]  # the field when the group is all of it, in order
+        field = fields[int(whole[1:])] if whole[1:].isdigit() else None
+        if field is not None and values == [f"{whole}[{i}]" for i in range(width[field])]:
+            values = [whole]  # unpacked: a tuple of another length raises ValueError
+        lines.append(f"    {', '.join(f'p{k}{m}' for m in members)} = {', '.join(values)}")
+    lines.append("    return msg")
+    return _generate("fill", lines, layout)
+
+
+def _make_from_msg(layout: Layout) -> Callable[[Any], Any]:
+    """``msg -> wire``: the wire tuple of a received message (an ``int`` of ns for ``/clock``)."""
+    lines = ["def from_msg(msg):"]
+    parents: dict[str, str] = {}
+    values: dict[tuple[str, int | None], str] = {}
+
+    def ref(parent: str) -> str:
+        if parent not in parents:
+            parents[parent] = f"p{len(parents)}"
+            lines.append(f"    {parents[parent]} = {parent}")
+        return parents[parent]
+
+    stamp = ""
+    for path, it in _walk(layout.items):
+        if isinstance(it, Stamp) and it.bound:
+            t = ref(f"msg.{path}")
+            stamp = f"{t}.sec * NS + {t}.nanosec"
+        elif isinstance(it, F64) and it.field is not None:
+            parent, member = _parent(path)
+            values[(it.field, it.index)] = ref(parent) + member
+        elif isinstance(it, F64Seq) and it.field is not None:
+            v = ref(f"msg.{path}")
+            values.update({(it.field, i): f"{v}[{i}]" for i in range(it.count)})
+    if layout.wire is None:
+        lines.append(f"    return {stamp}")
+    else:
+        parts = [stamp]
+        for f in layout.wire._fields[1:]:
+            if (f, None) in values:
+                parts.append(values[(f, None)])
+            else:
+                n = sum(1 for s in values if s[0] == f)
+                parts.append("(" + ", ".join(values[(f, i)] for i in range(n)) + ")")
+        lines.append(f"    return W({', '.join(parts)})")
+    return _generate("from_msg", lines, layout)
+
+
+FILL: dict[str, Callable[[Any, Any], Any]] = {
+    key: _make_fill(layout) for key, layout in LAYOUTS.items() if key != "clock"
+}
+"""Contract key -> filler of that topic's message from its wire tuple (``/clock``: :func:`fill_clock`)."""
+
+fill_clock = _make_fill(LAYOUTS["clock"])
+"""``(Clock, ns) -> Clock``."""
+
+WIRE_FROM_MSG: dict[str, Callable[[Any], Any]] = {key: _make_from_msg(lay) for key, lay in LAYOUTS.items()}
+"""Contract key -> builder of its wire value from a message of its type, every key."""
+
+FROM_MSG: dict[str, Callable[[Any], Any]] = {key: WIRE_FROM_MSG[key] for key in DECODED}
+"""Contract key -> builder of its wire value from a received message (the topics nodes read)."""
+
+# The converters by name, as callers and tests use them.
+fill_odom, fill_accel, fill_rotors = FILL["odom"], FILL["gt_accel"], FILL["motor_cmd"]
+fill_disturbance, fill_thrust, fill_wrench_cmd = FILL["gt_disturbance"], FILL["thrust_sp"], FILL["wrench_cmd"]
+fill_imu, fill_baro, fill_gps, fill_mocap = FILL["imu"], FILL["baro"], FILL["gps"], FILL["mocap"]
+fill_reference, fill_attitude_sp, fill_adaptation = FILL["reference"], FILL["attitude_sp"], FILL["pos_adapt"]
+clock_from_msg, odom_from_msg, accel_from_msg = FROM_MSG["clock"], FROM_MSG["odom"], FROM_MSG["gt_accel"]
+rotors_from_msg, reference_from_msg = FROM_MSG["motor_cmd"], FROM_MSG["reference"]
+attitude_sp_from_msg, thrust_from_msg = FROM_MSG["attitude_sp"], FROM_MSG["thrust_sp"]
