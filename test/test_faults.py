@@ -43,6 +43,7 @@ from quad_position_ctrl.position_ctrl_node import PositionCtrlNode
 from quad_reference.reference_node import ReferenceNode
 from quad_sensors.sensors_node import SensorsNode
 from quadsim.bags.reader import BagReader
+from quadsim.bags.rosmsg import deserialize
 
 NS = 1_000_000_000
 MS = 1_000_000
@@ -423,7 +424,7 @@ def test_the_vehicle_stays_within_0_2_m_of_its_setpoint(faulted: dict[str, Any])
     truth, ref = {}, {}
     with BagReader(faulted["single"]) as reader:
         for topic, ty, stamp, data in reader.messages({"/quad/ground_truth/odom", "/quad/reference"}):
-            m = BagReader.deserialize(ty, data)
+            m = deserialize(ty, data)
             if topic == "/quad/reference":
                 p = m.points[0].transforms[0].translation
                 ref[stamp] = (p.x, p.y, p.z)

@@ -18,6 +18,7 @@ from graph_helpers import QUADSIM, long_run_stopped_by, payloads, run_cli
 
 from quad_common.topics import CONTRACT, resolve
 from quadsim.bags.reader import BagReader
+from quadsim.bags.rosmsg import deserialize
 from quadsim.sim.config import topic_decimations
 from quadsim.sim.scenario import load_scenario
 
@@ -85,7 +86,7 @@ def test_ground_truth_positions_match_direct_to_1e9(runs: dict[str, Path]) -> No
             return [
                 (m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z)
                 for m in (
-                    BagReader.deserialize(ty, d)
+                    deserialize(ty, d)
                     for _t, ty, _s, d in reader.messages({"/quad/ground_truth/odom"})
                 )
             ]
@@ -116,7 +117,7 @@ def test_se3_controller_in_single_mode_reproduces_the_direct_loop(tmp_path: Path
     with BagReader(tmp_path / "single") as reader:
         assert reader.custom_data["quadsim.controller"] == "se3"
         thrust = [
-            BagReader.deserialize(ty, d).wrench.force.z
+            deserialize(ty, d).wrench.force.z
             for _t, ty, _s, d in reader.messages({"/quad/thrust_setpoint"})
         ]
     se3 = fly(load_scenario("hover", duration=1.0, controller="se3")).log.thrust
@@ -178,7 +179,7 @@ def test_free_running_flies_at_the_asked_pace(tmp_path: Path) -> None:
     with BagReader(tmp_path / "free") as reader:
         last = None
         for _t, ty, _s, d in reader.messages({"/quad/ground_truth/odom"}):
-            last = BagReader.deserialize(ty, d)
+            last = deserialize(ty, d)
     p = last.pose.pose.position
     assert math.dist((p.x, p.y, p.z), (0.0, 0.0, 1.0)) < 0.05
     assert wall > 3.0 / 2.0  # paced: 3 s of flight at 2x real time take at least 1.5 s

@@ -19,6 +19,8 @@ Every import is read from the source (``ast``), so a lazy import is checked as w
 from __future__ import annotations
 
 import ast
+import subprocess
+import sys
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 
@@ -168,6 +170,20 @@ def test_imports_follow_the_declared_direction() -> None:
 
 def test_no_import_circles() -> None:
     assert circles(MODULES) == []
+
+
+def test_the_sweep_and_the_analysis_import_no_ros_at_any_depth() -> None:
+    """What a sweep worker or an analysis imports, transitively: no rclpy, no message package
+    (the AST check above sees only each module's own imports)."""
+    code = (
+        "import sys\n"
+        "import quadsim.study.sweep, quadsim.study.loader, quadsim.study.metrics, quadsim.study.tables\n"
+        "import quadsim.bags.reader\n"
+        "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('rclpy', 'rosidl_parser', 'rpyutils') "
+        "or m.endswith(('.msg', '_msgs')))\n"
+        "assert not bad, bad\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
 
 
 # The checks themselves, on a made-up tree: each must find what it is there to find.

@@ -25,8 +25,9 @@ from graph_helpers import run_cli
 
 from quadsim.bags.diff import bag_difference, numeric_fields
 from quadsim.bags.reader import BagReader
+from quadsim.bags.rosmsg import deserialize
 from quadsim.sim.scenario import shipped_scenarios
-from quadsim.study.analysis import load_flight
+from quadsim.study.loader import load_flight
 
 # What RotorPy does not model the way our plant does, switched off (and the ground: see above).
 SAME_PHYSICS = [
@@ -86,7 +87,7 @@ def test_hover_on_rotorpy_equals_our_plant(tmp_path: Path) -> None:
 def _group_max(a: Path, b: Path, topic: str) -> dict[str, float]:
     def by_stamp(path: Path) -> dict[int, object]:
         with BagReader(path) as r:
-            return {s: BagReader.deserialize(ty, d) for _, ty, s, d in r.messages([topic])}
+            return {s: deserialize(ty, d) for _, ty, s, d in r.messages([topic])}
 
     ma, mb = by_stamp(a), by_stamp(b)
     out: dict[str, float] = {}

@@ -30,7 +30,7 @@ elements (a sequence of float64 aligns its elements only when it has some), fixe
   :class:`CdrDecodeError` naming the type and what is wrong. :data:`DECODE_ALL` is the same for
   every contract key (what a bag's reader needs).
 - :func:`decode_with_frame` -- the wire tuple and the header's ``frame_id`` (``""`` for clock).
-- :func:`decode_padded` -- :data:`DECODE_ALL`, except that a float64 sequence shorter than its
+- :data:`DECODE_PADDED` -- :data:`DECODE_ALL`, except that a float64 sequence shorter than its
   wire field (a JointState with three velocities) gives NaN for the missing components.
 
 Why hand-made (issue 17; ``benchmarks/cdr_codec.py``, section ``codec`` of ``benchmarks/run``,
@@ -85,12 +85,12 @@ from quad_common.layouts import (
 __all__ = [
     "DECODE",
     "DECODE_ALL",
+    "DECODE_PADDED",
     "ENCODE",
     "HEADER",
     "ROTOR_NAMES",
     "CdrDecodeError",
     "CdrEncodeError",
-    "decode_padded",
     "decode_with_frame",
     "leading_stamp_ns",
 ]
@@ -747,12 +747,7 @@ def decode_with_frame(key: str, data: bytes | bytearray | memoryview) -> tuple[A
     return _WITH_FRAME[key](data)
 
 
-def decode_padded(key: str, data: bytes | bytearray | memoryview) -> Any:
-    """:data:`DECODE_ALL` ``[key](data)``, except that a float64 sequence with fewer elements than
-    its wire field gives NaN for the missing components (an analysis keeps such a message).
-
-    Raises:
-        KeyError: ``key`` is not a contract key.
-        CdrDecodeError: the bytes are not such a message.
-    """
-    return _CODECS[key].decode_pad(data)
+DECODE_PADDED: dict[str, Callable[[Any], Any]] = {k: c.decode_pad for k, c in _CODECS.items()}
+"""Contract key -> :data:`DECODE_ALL` ``[key]``, except that a float64 sequence with fewer elements
+than its wire field gives NaN for the missing components (an analysis keeps such a message).
+Raises :class:`CdrDecodeError`."""

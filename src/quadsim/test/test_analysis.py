@@ -1,5 +1,5 @@
-"""quadsim.study.analysis / figures / report: metrics against closed forms on synthetic bags, and one
-real direct run analysed end to end."""
+"""quadsim.study.loader / metrics / tables / figures / report: metrics against closed forms on
+synthetic bags, and one real direct run analysed end to end."""
 
 from __future__ import annotations
 
@@ -34,16 +34,9 @@ from quad_common.wire import (
 from quadsim.bags.writer import BagWriter
 from quadsim.sim.record import CONTRACT_QOS_PROFILE, BagSink, open_bag
 from quadsim.sim.scenario import load_scenario
-from quadsim.study.analysis import (
-    ATTITUDE_BAND_RAD,
-    AnalysisError,
-    Flight,
-    Series,
-    load_flight,
-    lost_messages,
-    metrics,
-)
 from quadsim.study.analyze import analyze
+from quadsim.study.loader import Flight, Series, load_flight
+from quadsim.study.metrics import ATTITUDE_BAND_RAD, AnalysisError, lost_messages, metrics
 
 DT = 0.01
 """Sample interval of the synthetic bags, s."""
@@ -846,7 +839,7 @@ def _assert_same_flight(a, b) -> None:
 
 @pytest.mark.slow
 def test_fast_and_rclpy_decoding_give_identical_flights(hover_run, monkeypatch: pytest.MonkeyPatch) -> None:
-    import quadsim.study.analysis as analysis
+    import quadsim.study.loader as analysis
 
     bag, _, _ = hover_run
     calls: dict[str, int] = {}
@@ -858,8 +851,8 @@ def test_fast_and_rclpy_decoding_give_identical_flights(hover_run, monkeypatch: 
 
     monkeypatch.setattr(analysis, "_rclpy_decode", counting)
     fast = load_flight(bag)
-    # Only the two WrenchStamped topics with torques (1 kHz, 2 s each) went through rclpy.
-    assert calls == {"wrench_cmd": 2000, "gt_disturbance": 2000}
+    # No topic went through rclpy: quad_common.cdr decodes every contract type.
+    assert calls == {}
     calls.clear()
     slow = load_flight(bag, fast=False)
     per_s = {

@@ -45,6 +45,7 @@ from quadsim.bags.format import (
     qos_profiles_yaml,
 )
 from quadsim.bags.reader import BagReader
+from quadsim.bags.rosmsg import deserialize
 from quadsim.bags.schemas import CdrError, UnknownMessageTypeError
 from quadsim.bags.writer import BagWriter
 
@@ -321,7 +322,7 @@ def test_bag_reader_api(contract_bag: tuple[Path, list]) -> None:
         msgs = list(reader.messages())
         assert [(m[0], m[2]) for m in msgs] == [(w[0], w[1]) for w in written]
         for (_, _, msg), (_, type_name, _, data) in zip(written, msgs, strict=True):
-            assert reader.deserialize(type_name, data) == msg
+            assert deserialize(type_name, data) == msg
         only = list(reader.messages(["/gps", "/baro"]))
         assert [(m[0], m[2]) for m in only] == [(w[0], w[1]) for w in written if w[0] in ("/gps", "/baro")]
         assert next(iter(reader.messages("/clock")))[2] == written[9][1]

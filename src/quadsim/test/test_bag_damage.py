@@ -42,7 +42,8 @@ from quadsim.graph import player, replay
 from quadsim.sim.flight import fly
 from quadsim.sim.record import CONTRACT_QOS_PROFILE, open_bag
 from quadsim.sim.scenario import load_scenario
-from quadsim.study.analysis import load_flight, metrics
+from quadsim.study.loader import load_flight
+from quadsim.study.metrics import metrics
 
 settings.register_profile(
     "bag-fuzz",

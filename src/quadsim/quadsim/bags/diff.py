@@ -16,6 +16,7 @@ from collections.abc import Iterable, Iterator
 from typing import Any, NamedTuple
 
 from quadsim.bags.reader import BagReader
+from quadsim.bags.rosmsg import deserialize
 
 __all__ = ["TopicDifference", "bag_difference", "numeric_fields"]
 
@@ -65,7 +66,7 @@ def _stamp(msg: Any, log_ns: int) -> int:
 def _by_stamp(reader: BagReader, topics: set[str] | None) -> dict[str, dict[int, Any]]:
     out: dict[str, dict[int, Any]] = {}
     for topic, type_name, log_ns, data in reader.messages(topics):
-        msg = BagReader.deserialize(type_name, data)
+        msg = deserialize(type_name, data)
         out.setdefault(topic, {})[_stamp(msg, log_ns)] = msg
     return out
 

@@ -1,8 +1,9 @@
 """``quadsim analyze``: tracking metrics, the paper's figures and an HTML report from recorded bags.
 
-This module is the command; it puts together :mod:`quadsim.study.analysis` (a bag read into a
-:class:`~quadsim.study.analysis.Flight`, its metrics), :mod:`quadsim.study.figures` and
-:mod:`quadsim.study.report`, which import only :mod:`quadsim.study.analysis`.
+This module is the command; it puts together :mod:`quadsim.study.loader` (a bag read into a
+:class:`~quadsim.study.loader.Flight`), :mod:`quadsim.study.metrics` (its metrics),
+:mod:`quadsim.study.tables` (as text), :mod:`quadsim.study.figures` and :mod:`quadsim.study.report`,
+which import only the loader, the metrics and the tables.
 """
 
 from __future__ import annotations
@@ -17,14 +18,9 @@ from typing import Any
 from quadsim.bags.format import BagError
 from quadsim.bags.schemas import CdrError, UnknownMessageTypeError
 from quadsim.study import figures, report
-from quadsim.study.analysis import (
-    AnalysisError,
-    Flight,
-    format_comparison,
-    format_metrics,
-    load_flight,
-    metrics,
-)
+from quadsim.study.loader import Flight, load_flight
+from quadsim.study.metrics import AnalysisError, metrics
+from quadsim.study.tables import format_comparison, format_metrics
 
 __all__ = ["analyze", "default_out"]
 

@@ -36,7 +36,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 if TYPE_CHECKING:
-    from quadsim.study.analysis import Flight
+    from quadsim.study.loader import Flight
 
 __all__ = [
     "DPI",
@@ -241,7 +241,7 @@ def _paths(flight: Flight, out: Path, files: dict[str, Path]) -> None:
 
 
 def _errors(flight: Flight, m: dict[str, Any], out: Path, files: dict[str, Path]) -> None:
-    from quadsim.study.analysis import ATTITUDE_AXES, POSITION_AXES, tracking_errors
+    from quadsim.study.metrics import ATTITUDE_AXES, POSITION_AXES, tracking_errors
 
     err = tracking_errors(flight)
     if err.t_pos is None and err.t_att is None:
@@ -314,7 +314,7 @@ def _rotors(flight: Flight, out: Path, files: dict[str, Path]) -> None:
 
 
 def _adaptation(flight: Flight, m: dict[str, Any], out: Path, files: dict[str, Path]) -> None:
-    from quadsim.study.analysis import ATTITUDE_AXES, POSITION_AXES
+    from quadsim.study.metrics import ATTITUDE_AXES, POSITION_AXES
 
     loops = (
         ("position", flight.pos_estimate, POSITION_AXES, "m/s²"),
@@ -367,7 +367,7 @@ def _vector_panels(
 def flight_figures(flight: Flight, m: dict[str, Any], out: Path) -> dict[str, Path]:
     """Draw every figure the flight has data for into ``out``; name -> PNG path, in report order.
 
-    ``m`` is the flight's :func:`quadsim.study.analysis.metrics` (transient, bands, bounds).
+    ``m`` is the flight's :func:`quadsim.study.metrics.metrics` (transient, bands, bounds).
     """
     out = Path(out)
     files: dict[str, Path] = {}
@@ -391,7 +391,7 @@ def flight_figures(flight: Flight, m: dict[str, Any], out: Path) -> dict[str, Pa
     thrust = None
     torque = None
     if f.wrench is not None:
-        from quadsim.study.analysis import Series
+        from quadsim.study.loader import Series
 
         thrust = Series(f.wrench.t, f.wrench.values[:, :1], f.wrench.topic)
         torque = Series(f.wrench.t, f.wrench.values[:, 1:], f.wrench.topic)
@@ -410,7 +410,7 @@ def flight_figures(flight: Flight, m: dict[str, Any], out: Path) -> dict[str, Pa
 
 def comparison_figure(flights: Sequence[Flight], names: Sequence[str], path: Path) -> Path | None:
     """Tracking errors of several flights overlaid (3 x 2: x, y, z in m; roll, pitch, yaw in rad)."""
-    from quadsim.study.analysis import ATTITUDE_AXES, POSITION_AXES, tracking_errors
+    from quadsim.study.metrics import ATTITUDE_AXES, POSITION_AXES, tracking_errors
 
     errs = [tracking_errors(f) for f in flights]
     if all(e.t_pos is None and e.t_att is None for e in errs):
@@ -490,7 +490,7 @@ def _overlay_track(
 
 
 def _overlay_error_norm(flights: Sequence[Flight], names: Sequence[str]) -> Figure | None:
-    from quadsim.study.analysis import tracking_errors
+    from quadsim.study.metrics import tracking_errors
 
     errs = [tracking_errors(f) for f in flights]
     if all(e.t_pos is None and e.t_att is None for e in errs):

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from quadsim.study.analysis import Flight
+    from quadsim.study.loader import Flight
 
 __all__ = ["comparison_report", "flight_report", "png_data_uri"]
 
@@ -95,7 +95,7 @@ def _page(title: str, body: str) -> str:
 
 
 def _axes_table(m: dict[str, Any]) -> str:
-    from quadsim.study.analysis import ATTITUDE_AXES, POSITION_AXES
+    from quadsim.study.metrics import ATTITUDE_AXES, POSITION_AXES
 
     axes = m.get("axes") or {}
     names = POSITION_AXES + ATTITUDE_AXES
@@ -259,7 +259,7 @@ def comparison_report(
     shared axes (``overlays``: name -> PNG path, from :func:`quadsim.study.figures.overlay_figures`),
     the overlaid errors per axis and each bag's overview, with a relative link to each bag's own
     report."""
-    from quadsim.study.analysis import comparison_rows
+    from quadsim.study.tables import comparison_rows
 
     parts = ["<h1>quadsim analysis: comparison</h1>\n"]
     for name, m in zip(names, ms, strict=True):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -140,6 +141,7 @@ def result_from_bag(
     attitude setpoints whose tilt ``acos(cos phi_d cos theta_d)`` is at ``max_tilt``; the rotor
     speeds' high-band energy is filtered again from ``ground_truth/rotor_speeds`` (quadsim.sim.highband).
     """
+    from quad_common.cdr import DECODE_ALL
     from quad_common.frames import euler_from_quat
     from quad_common.mixer import Mixer
     from quadsim.bags.reader import BagReader
@@ -167,36 +169,33 @@ def result_from_bag(
     truth: dict[int, tuple] = {}
     rotors: dict[int, tuple] = {}
     saturated: dict[int, bool] = {}
-    per_stamp: dict[int, dict[str, object]] = {}
+    per_stamp: dict[int, dict[str, Any]] = {}
     log = FlightLog()
     last_clock = -1
-    last_att_adapt = None  # (type, bytes): only the last one is used, decoded once at the end
+    last_att_adapt = None  # bytes: only the last one is used, decoded once at the end
     wanted = set(names.values()) | {"/clock"}
     if not highband:
         wanted.discard(names["gt_rotors"])  # only the high-band figure reads them
     with BagReader(path) as bag:
-        for topic, type_name, stamp, data in bag.messages(wanted):
+        for topic, _type, stamp, data in bag.messages(wanted):
             if topic == "/clock":
                 last_clock = max(last_clock, stamp)
                 continue
             key = key_of[topic]
             if key == "att_adapt":
-                last_att_adapt = (type_name, data)
+                last_att_adapt = data
                 continue
-            msg = BagReader.deserialize(type_name, data)
+            w = DECODE_ALL[key](data)
             if key == "gt_odom":
-                p, o = msg.pose.pose.position, msg.pose.pose.orientation
-                truth[stamp] = ((p.x, p.y, p.z), euler_from_quat((o.w, o.x, o.y, o.z)))
+                truth[stamp] = (w.position, euler_from_quat(w.orientation))
             elif key == "wrench_cmd":
-                f, t = msg.wrench.force, msg.wrench.torque
-                saturated[stamp] = mixer.mix(f.z, t.x, t.y, t.z).saturated
+                saturated[stamp] = mixer.mix(w.thrust, *w.torque).saturated
             elif key == "gt_rotors":
-                rotors[stamp] = tuple(msg.velocity)
+                rotors[stamp] = w.speeds
             else:
-                per_stamp.setdefault(stamp, {})[key] = msg
+                per_stamp.setdefault(stamp, {})[key] = w
     if last_att_adapt is not None:
-        v = BagReader.deserialize(*last_att_adapt).vector
-        log.att_estimate = (v.x, v.y, v.z)
+        log.att_estimate = DECODE_ALL["att_adapt"](last_att_adapt).estimate
     updates = sorted(saturated)
     u = 0  # inner-loop updates before the current stamp
     for stamp in sorted(per_stamp):
@@ -208,19 +207,18 @@ def result_from_bag(
             u += 1
         log.saturated.append(log.mixer_saturations)
         log.updates.append(u)
-        ref = item["reference"].points[0].transforms[0].translation
-        sp = item["attitude_sp"].vector
+        ref = item["reference"].position
+        sp = item["attitude_sp"].angles
         log.t.append(stamp * 1e-9)
         log.position.append(truth[stamp][0])
         log.euler.append(truth[stamp][1])
-        log.reference.append((ref.x, ref.y, ref.z))
-        log.setpoint.append((sp.x, sp.y, sp.z))
-        log.thrust.append(item["thrust_sp"].wrench.force.z)
-        if math.acos(max(-1.0, min(1.0, math.cos(sp.x) * math.cos(sp.y)))) >= max_tilt - 1e-9:
+        log.reference.append(ref)
+        log.setpoint.append(sp)
+        log.thrust.append(item["thrust_sp"].thrust)
+        if math.acos(max(-1.0, min(1.0, math.cos(sp[0]) * math.cos(sp[1])))) >= max_tilt - 1e-9:
             log.tilt_clamps += 1
         if "pos_adapt" in item:
-            v = item["pos_adapt"].vector
-            log.pos_estimate = (v.x, v.y, v.z)
+            log.pos_estimate = item["pos_adapt"].estimate
     log.mixer_saturations = sum(saturated.values())
     log.attitude_updates = len(saturated)
     if highband:

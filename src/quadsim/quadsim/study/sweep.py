@@ -66,7 +66,7 @@ from quadsim.sim.scenario import (
     scenario_from_mapping,
     shipped_scenarios,
 )
-from quadsim.study.analysis import default_transient
+from quadsim.study.metrics import default_transient
 
 __all__ = [
     "Distribution",
