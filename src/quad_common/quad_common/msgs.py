@@ -188,7 +188,9 @@ def _make_from_msg(layout: Layout) -> Callable[[Any], Any]:
             stamp = f"{t}.sec * NS + {t}.nanosec"
         elif isinstance(it, F64) and it.field is not None:
             parent, member = _parent(path)
-            values[(it.field, it.index)] = ref(parent) + member
+            value = ref(parent) + member
+            # An element of a fixed array (numpy in rclpy) as a Python float, as every other field.
+            values[(it.field, it.index)] = f"float({value})" if member.startswith("[") else value
         elif isinstance(it, F64Seq) and it.field is not None:
             v = ref(f"msg.{path}")
             values.update({(it.field, i): f"{v}[{i}]" for i in range(it.count)})

@@ -498,3 +498,92 @@ def test_decoded_values_keep_every_bit() -> None:
         )
 
     assert bits(got) == bits(ref) == bits(w)
+
+
+# --- every contract key: DECODE_ALL, DECODE_PADDED, msgs.WIRE_FROM_MSG (from the one layout) -----
+
+
+@pytest.mark.parametrize("key", sorted(WIRE))
+@FAST
+@given(data=st.data())
+def test_every_key_decodes_what_it_encodes_as_rclpy_reads_it(key: str, data: st.DataObject) -> None:
+    w = data.draw(wire_strategy(WIRE[key]))
+    b = cdr.ENCODE[key](w)
+    back = msgs.WIRE_FROM_MSG[key](deserialize_message(b, msgs.message_class(key)))
+    assert same(back, w)
+    raw = serialize_message(filled(key, w))  # stray padding, maybe bytes past the end
+    for got in (cdr.DECODE_ALL[key](b), cdr.DECODE_ALL[key](raw), cdr.DECODE_PADDED[key](raw)):
+        assert same(got, w)
+
+
+def test_decode_all_is_decode_on_the_keys_nodes_read() -> None:
+    assert set(cdr.DECODE_ALL) == set(cdr.ENCODE)
+    assert all(cdr.DECODE[k] is cdr.DECODE_ALL[k] for k in cdr.DECODE)
+
+
+def test_decode_padded_fills_a_short_joint_state_with_nan() -> None:
+    for key in ("motor_cmd", "gt_rotors"):
+        msg = filled(key, RotorSpeeds(5, (1.0, 2.0, 3.0, 4.0)))
+        msg.name = ["a", "b", "c"]
+        msg.velocity = [1.5, -2.5, 3.5]
+        b = serialize_message(msg)
+        with pytest.raises(cdr.CdrDecodeError, match="velocity has 3 elements"):
+            cdr.DECODE_ALL[key](b)
+        got = cdr.DECODE_PADDED[key](b)
+        assert got.stamp_ns == 5 and got.speeds[:3] == (1.5, -2.5, 3.5) and math.isnan(got.speeds[3])
+        msg.velocity = []
+        assert all(math.isnan(v) for v in cdr.DECODE_PADDED[key](serialize_message(msg)).speeds)
+
+
+def test_other_frames_on_the_keys_nodes_do_not_read() -> None:
+    """The general reader of a type no node reads (WrenchStamped with torques, Imu, NavSatFix)."""
+    w = WrenchCmd(3, 9.5, (0.25, -0.5, 1.0))
+    msg = filled("wrench_cmd", w)
+    msg.header.frame_id = "fcu"
+    msg.wrench.force.x = 7.0  # a field the wire tuple does not carry
+    assert same(cdr.DECODE_ALL["wrench_cmd"](serialize_message(msg)), w)
+    g = GpsSample(4, 47.0, 8.5, 400.0, (0.5, 0.25, 2.0))
+    msg = filled("gps", g)
+    msg.header.frame_id = "gps_link"
+    assert same(cdr.DECODE_ALL["gps"](serialize_message(msg)), g)
+    i = ImuSample(6, (1.0, 0.0, 0.0, 0.0), (0.1, 0.2, 0.3), (0.0, 0.0, 9.81))
+    msg = filled("imu", i)
+    msg.header.frame_id = "imu_link"
+    assert same(cdr.DECODE_ALL["imu"](serialize_message(msg)), i)
+    with pytest.raises(cdr.CdrDecodeError, match="sensor_msgs/msg/Imu: too short"):
+        cdr.DECODE_ALL["imu"](serialize_message(msg)[:60])
+
+
+def test_new_message_sets_the_layout_constants() -> None:
+    gps = msgs.new_message("gps")
+    assert (gps.status.status, gps.status.service, gps.position_covariance_type) == (0, 1, 2)
+    assert gps.header.frame_id == "base_link"
+    assert list(msgs.new_message("motor_cmd").name) == list(cdr.ROTOR_NAMES)
+    ref = msgs.new_message("reference")
+    assert ref.joint_names == ["base_link"] and len(ref.points) == 1
+    point = ref.points[0]
+    assert [len(point.transforms), len(point.velocities), len(point.accelerations)] == [1, 1, 1]
+    assert msgs.new_message("odom").child_frame_id == "base_link"
+
+
+def test_every_bound_field_of_the_layouts_has_a_unit_and_a_message_path() -> None:
+    from quad_common.layouts import F64, LAYOUTS, F64Seq, StructSeq
+
+    def walk(items: tuple, prefix: str = "") -> typing.Iterator[tuple[str, object]]:
+        for it in items:
+            if isinstance(it, StructSeq):
+                yield from walk(it.items, f"{prefix}{it.path}[0].")
+            else:
+                yield prefix + it.path, it
+
+    for key, layout in LAYOUTS.items():
+        msg = msgs.new_message(key)
+        for path, it in walk(layout.items):
+            if isinstance(it, F64 | F64Seq) and it.field is not None:
+                assert it.unit, (key, path)
+            obj = msg
+            for part in path.split("."):
+                name, _, index = part.partition("[")
+                obj = getattr(obj, name)  # AttributeError: a path the message does not have
+                if index:
+                    obj = obj[int(index[:-1])]
