@@ -36,7 +36,16 @@ from quadsim.sim.record import CONTRACT_QOS_PROFILE, BagSink, open_bag
 from quadsim.sim.scenario import load_scenario
 from quadsim.study.analyze import analyze
 from quadsim.study.loader import Flight, Series, load_flight
-from quadsim.study.metrics import ATTITUDE_BAND_RAD, AnalysisError, lost_messages, metrics
+from quadsim.study.metrics import (
+    ATTITUDE_BAND_RAD,
+    AnalysisError,
+    AxisMetrics,
+    Effort,
+    Metrics,
+    flight_metrics,
+    lost_messages,
+    metrics,
+)
 
 DT = 0.01
 """Sample interval of the synthetic bags, s."""
@@ -337,6 +346,25 @@ def test_effort_of_constant_thrust_and_torque() -> None:
     assert e["torque_abs_integral_Nms"]["pitch"] == pytest.approx(0.4 * t_run, rel=1e-12)
     assert e["torque_abs_integral_Nms"]["yaw"] == 0.0
     assert m["peak_thrust_N"] == pytest.approx(u1)
+
+
+def test_the_typed_metrics_and_their_json_form() -> None:
+    """flight_metrics is frozen dataclasses; to_dict is the metrics dict, keys in field order, the
+    optional keys left out as metrics.json has always had them."""
+    flight = synthetic_flight(thrust=lambda t: 49.05, torque=lambda t: (0.3, -0.4, 0.0))
+    m = flight_metrics(flight)
+    d = m.to_dict()
+    assert d == metrics(flight) and list(d) == [f.name for f in dataclasses.fields(Metrics)]
+    assert isinstance(m.axes["x"], AxisMetrics) and d["axes"]["x"]["whole"]["rmse"] == m.axes["x"].whole.rmse
+    assert isinstance(m.effort, Effort)
+    assert m.effort.torque_abs_integral_Nms == d["effort"]["torque_abs_integral_Nms"]
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        m.bag = "other"  # type: ignore[misc]
+    no_wrench = flight_metrics(dataclasses.replace(flight, wrench=None))
+    assert no_wrench.effort is not None and no_wrench.effort.torque_abs_integral_Nms is None
+    effort = no_wrench.to_dict()["effort"]
+    assert list(effort) == ["thrust_integral_Ns", "thrust_topic", "torque_norm_integral_Nms"]
+    assert d["adaptation"]["position"] is None or "bounds" not in d["adaptation"]["position"]  # no scenario
 
 
 def test_saturation_tilt_clamp_and_adaptation_with_the_scenario() -> None:

@@ -31,8 +31,9 @@ are ``None`` and listed under ``not_available`` with the reason; nothing is inve
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -44,9 +45,21 @@ __all__ = [
     "ATTITUDE_BAND_RAD",
     "POSITION_AXES",
     "POSITION_BAND_M",
+    "AdaptationLoop",
     "AnalysisError",
+    "AxisMetrics",
+    "AxisStats",
+    "Bands",
+    "Effort",
+    "Messages",
+    "Metrics",
+    "RotorSaturation",
+    "Saturation",
+    "TiltClamps",
+    "TopicMessages",
     "TrackingErrors",
     "default_transient",
+    "flight_metrics",
     "lost_messages",
     "metrics",
     "tracking_errors",
@@ -89,18 +102,22 @@ class AnalysisError(ValueError):
     """An analysis argument is not acceptable (e.g. a negative transient)."""
 
 
+def _topic_messages(stamps_ns: np.ndarray) -> TopicMessages:
+    s = np.unique(stamps_ns)
+    count, duplicates = int(stamps_ns.size), int(stamps_ns.size - s.size)
+    if s.size < 2:
+        return TopicMessages(count, duplicates, None, 0)
+    d = np.diff(s).astype(float)
+    period = float(np.median(d))
+    missing = np.rint(d / period).astype(np.int64) - 1
+    return TopicMessages(count, duplicates, period * 1e-9, int(np.clip(missing, 0, None).sum()))
+
+
 def lost_messages(stamps_ns: np.ndarray) -> dict[str, Any]:
     """Gaps in one topic's stamp grid: ``count``, ``period_s`` (median interval; ``None`` with
     fewer than two distinct stamps), ``lost`` (each interval of m periods, rounded, counts
     m - 1) and ``duplicates`` (repeated stamps)."""
-    s = np.unique(stamps_ns)
-    out: dict[str, Any] = {"count": int(stamps_ns.size), "duplicates": int(stamps_ns.size - s.size)}
-    if s.size < 2:
-        return {**out, "period_s": None, "lost": 0}
-    d = np.diff(s).astype(float)
-    period = float(np.median(d))
-    missing = np.rint(d / period).astype(np.int64) - 1
-    return {**out, "period_s": period * 1e-9, "lost": int(np.clip(missing, 0, None).sum())}
+    return _topic_messages(stamps_ns).to_dict()
 
 
 def _hold_weights(t: np.ndarray) -> np.ndarray:
@@ -159,11 +176,210 @@ def _f(x: float | np.floating | None) -> float | None:
     return x if math.isfinite(x) else None
 
 
-def _axis_stats(t: np.ndarray, e: np.ndarray, band: float, t_from: float) -> dict[str, Any]:
+# --------------------------------------------------------------------------------------------
+# The metrics value
+# --------------------------------------------------------------------------------------------
+
+_OMIT_NONE = {"omit_none": True}
+"""Field metadata: the key is left out of :meth:`Metrics.to_dict` when the value is None."""
+
+
+def _plain(value: Any) -> Any:
+    """The JSON form of a metrics value: dataclasses as dicts in field order, recursively."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {
+            f.name: _plain(getattr(value, f.name))
+            for f in dataclasses.fields(value)
+            if not (f.metadata.get("omit_none") and getattr(value, f.name) is None)
+        }
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_plain(v) for v in value]
+    return value
+
+
+class _Plain:
+    """:meth:`to_dict`: the JSON-ready dict of the value (what ``metrics.json`` holds)."""
+
+    def to_dict(self) -> dict[str, Any]:
+        return _plain(self)
+
+
+@dataclass(frozen=True)
+class AxisStats(_Plain):
+    """One axis over a window: RMSE, max |e|, final e (the axis' unit), settling time (s)."""
+
+    rmse: float | None
+    max_abs: float | None
+    final: float | None
+    settling_time_s: float | None
+    """None: outside the band at the end (or no samples)."""
+    samples: int
+
+
+@dataclass(frozen=True)
+class AxisMetrics(_Plain):
+    """One axis' statistics over the whole run and after the transient."""
+
+    unit: str
+    """``"m"`` (x, y, z) or ``"rad"`` (roll, pitch, yaw)."""
+    band: float
+    """Settling band, in ``unit``."""
+    whole: AxisStats
+    after_transient: AxisStats
+
+
+@dataclass(frozen=True)
+class Bands(_Plain):
+    """The settling bands."""
+
+    position_m: float
+    attitude_rad: float
+    attitude_deg: float
+
+
+@dataclass(frozen=True)
+class Effort(_Plain):
+    """Control effort: integrals of the zero-order-held samples."""
+
+    thrust_integral_Ns: float | None
+    thrust_topic: str
+    """The topic U1 was taken from (``wrench_cmd``, else ``thrust_setpoint``)."""
+    torque_norm_integral_Nms: float | None
+    """None without ``wrench_cmd``."""
+    torque_abs_integral_Nms: dict[str, float | None] | None = field(default=None, metadata=_OMIT_NONE)
+    """Per attitude axis (absent without ``wrench_cmd``)."""
+
+
+@dataclass(frozen=True)
+class Saturation(_Plain):
+    """Time rotor speeds spend at or beyond their limits (rad/s), s."""
+
+    limits_rad_s: list[float]
+    time_s: float
+    """Any rotor at a limit."""
+    fraction: float | None
+    """Of the run (None: a run of no duration)."""
+    time_at_max_s: float
+    time_at_min_s: float
+    per_rotor_s: list[float]
+    samples: int
+    topic: str
+
+
+@dataclass(frozen=True)
+class RotorSaturation(_Plain):
+    """Commanded speeds against the controller's nominal limits, actual ones against the plant's."""
+
+    mixer_limits: Any
+    """The attitude controller's ``mixer_limits`` setting."""
+    commanded: Saturation
+    actual: Saturation | None
+    """None when the plant does not clip rotor speeds or ``ground_truth/rotor_speeds`` lacks."""
+
+
+@dataclass(frozen=True)
+class TiltClamps(_Plain):
+    """Attitude setpoints at the position controller's tilt limit."""
+
+    max_tilt_rad: float
+    count: int
+    of: int
+    time_s: float
+
+
+@dataclass(frozen=True)
+class AdaptationLoop(_Plain):
+    """One loop's adaptive bound estimates at the end of the run."""
+
+    unit: str
+    final: dict[str, float | None]
+    converged: dict[str, bool]
+    enabled: bool | None
+    """None without the scenario."""
+    at_bound: dict[str, bool] | None
+    bounds: list[list[float]] | None = field(default=None, metadata=_OMIT_NONE)
+    """``[minimum, maximum]`` per axis (absent without the scenario)."""
+
+
+@dataclass(frozen=True)
+class TopicMessages(_Plain):
+    """One topic's stamp grid (see :func:`lost_messages`)."""
+
+    count: int
+    duplicates: int
+    period_s: float | None
+    lost: int
+
+
+@dataclass(frozen=True)
+class Messages(_Plain):
+    """Message counts and losses over every topic of the bag."""
+
+    total: int
+    topics: int
+    lost_total: int
+    per_topic: dict[str, TopicMessages]
+
+
+@dataclass(frozen=True)
+class Metrics(_Plain):
+    """The metrics of one flight (see the module docstring for the rules); :meth:`to_dict` is its
+    JSON form, the keys in this order. Errors per axis are dicts ``{x, y, z}`` (m) or ``{roll,
+    pitch, yaw}`` (rad), None when the topics lack."""
+
+    bag: str
+    scenario: str | None
+    controller: str | None
+    mode: str | None
+    namespace: str | None
+    recovered: bool
+    damage: list[str]
+    lost: int | None
+    duration_s: float
+    start_s: float
+    end_s: float
+    scenario_duration_s: float | None
+    complete: bool | None
+    transient_s: float
+    transient_rule: str
+    bands: Bands
+    position_rmse_m: dict[str, float | None] | None
+    position_rmse_after_transient_m: dict[str, float | None] | None
+    position_max_error_m: dict[str, float | None] | None
+    position_max_error_after_transient_m: dict[str, float | None] | None
+    position_final_error_m: dict[str, float | None] | None
+    position_final_error_after_transient_m: dict[str, float | None] | None
+    attitude_rmse_rad: dict[str, float | None] | None
+    attitude_rmse_after_transient_rad: dict[str, float | None] | None
+    attitude_max_error_rad: dict[str, float | None] | None
+    attitude_max_error_after_transient_rad: dict[str, float | None] | None
+    attitude_final_error_rad: dict[str, float | None] | None
+    attitude_final_error_after_transient_rad: dict[str, float | None] | None
+    axes: dict[str, AxisMetrics]
+    peak_thrust_N: float | None
+    peak_tilt_rad: float | None
+    effort: Effort | None
+    rotor_saturation: RotorSaturation | None
+    tilt_clamps: TiltClamps | None
+    adaptation: dict[str, AdaptationLoop | None]
+    """``position`` (m/s^2) and ``attitude`` (rad/s^2); None when the topic lacks."""
+    messages: Messages
+    lockstep_timeouts: int | None
+    not_available: dict[str, str]
+    """Metric -> why it is None."""
+    warnings: list[str]
+    """What makes the metrics cover less than the run (truncated, damaged, ended early)."""
+    notes: list[str]
+    rules: dict[str, str]
+
+
+def _axis_stats(t: np.ndarray, e: np.ndarray, band: float, t_from: float) -> AxisStats:
     """RMSE, max |e|, final e, settling time (s) of one axis over the samples at t >= t_from."""
     mask = t >= t_from - 1e-12
     if not mask.any():
-        return {"rmse": None, "max_abs": None, "final": None, "settling_time_s": None, "samples": 0}
+        return AxisStats(None, None, None, None, 0)
     tt, ee = t[mask], e[mask]
     outside = np.abs(ee) > band
     if not outside.any():
@@ -172,13 +388,9 @@ def _axis_stats(t: np.ndarray, e: np.ndarray, band: float, t_from: float) -> dic
         settle = None
     else:
         settle = float(tt[np.flatnonzero(outside)[-1] + 1])
-    return {
-        "rmse": _f(np.sqrt(np.mean(ee**2))),
-        "max_abs": _f(np.max(np.abs(ee))),
-        "final": _f(ee[-1]),
-        "settling_time_s": settle,
-        "samples": int(tt.size),
-    }
+    return AxisStats(
+        _f(np.sqrt(np.mean(ee**2))), _f(np.max(np.abs(ee))), _f(ee[-1]), settle, int(tt.size)
+    )
 
 
 def _converged(t: np.ndarray, v: np.ndarray, window_start: float) -> list[bool]:
@@ -190,23 +402,23 @@ def _converged(t: np.ndarray, v: np.ndarray, window_start: float) -> list[bool]:
     return [bool(s <= CONVERGENCE_TOLERANCE * abs(f)) for s, f in zip(spread, w[-1], strict=True)]
 
 
-def _saturation(s: Series, lo: float, hi: float, run: float) -> dict[str, Any]:
+def _saturation(s: Series, lo: float, hi: float, run: float) -> Saturation:
     """Time (s) any rotor (and each rotor) is at or beyond [lo, hi] (rad/s)."""
     w = _hold_weights(s.t)
     at_hi = s.values >= hi - LIMIT_TOLERANCE
     at_lo = s.values <= lo + LIMIT_TOLERANCE
     any_sat = (at_hi | at_lo).any(axis=1)
     time = float(np.sum(w[any_sat]))
-    return {
-        "limits_rad_s": [lo, hi],
-        "time_s": time,
-        "fraction": _f(time / run) if run > 0 else None,
-        "time_at_max_s": float(np.sum(w[at_hi.any(axis=1)])),
-        "time_at_min_s": float(np.sum(w[at_lo.any(axis=1)])),
-        "per_rotor_s": [float(np.sum(w[at_hi[:, i] | at_lo[:, i]])) for i in range(s.values.shape[1])],
-        "samples": int(np.count_nonzero(any_sat)),
-        "topic": s.topic,
-    }
+    return Saturation(
+        limits_rad_s=[lo, hi],
+        time_s=time,
+        fraction=_f(time / run) if run > 0 else None,
+        time_at_max_s=float(np.sum(w[at_hi.any(axis=1)])),
+        time_at_min_s=float(np.sum(w[at_lo.any(axis=1)])),
+        per_rotor_s=[float(np.sum(w[at_hi[:, i] | at_lo[:, i]])) for i in range(s.values.shape[1])],
+        samples=int(np.count_nonzero(any_sat)),
+        topic=s.topic,
+    )
 
 
 def default_transient(duration: float) -> float:
@@ -241,20 +453,138 @@ def _warnings(flight: Flight, complete: bool | None, duration: float) -> list[st
     return out
 
 
-def metrics(flight: Flight, *, transient: float | None = None) -> dict[str, Any]:
-    """The metrics of one flight as a JSON-ready dict (see the module docstring for the rules).
+_STATS = (("rmse", "rmse"), ("max_error", "max_abs"), ("final_error", "final"))
+_PARTS = (("", "whole"), ("_after_transient", "after_transient"))
 
-    Top level: ``bag``, ``scenario``, ``controller``, ``mode``, ``namespace``, ``recovered``,
-    ``damage`` (one line per damaged part), ``lost``,
-    ``duration_s``, ``start_s``, ``end_s``, ``complete``, ``transient_s``, ``bands``,
-    ``position_rmse_m``/``position_max_error_m``/``position_final_error_m`` ({x, y, z}, m, whole
-    run), ``attitude_rmse_rad``/``attitude_max_error_rad``/``attitude_final_error_rad`` ({roll,
-    pitch, yaw}, rad), the same after the transient (``*_after_transient``), ``axes`` (every
-    statistic per axis, ``whole`` and ``after_transient``), ``peak_thrust_N``, ``peak_tilt_rad``,
-    ``effort``, ``rotor_saturation``, ``tilt_clamps``, ``adaptation``, ``messages``,
-    ``not_available`` (metric -> reason), ``warnings`` (the bag is truncated / the run ended
-    before the scenario's duration: the metrics cover less than the run), ``notes`` (what the
-    reader noticed), ``rules``.
+
+def _tracking(
+    flight: Flight, t_from: float, na: dict[str, str]
+) -> tuple[dict[str, dict[str, float | None] | None], dict[str, AxisMetrics]]:
+    """(the per-group error dicts ``position_rmse_m``..., the statistics per axis)."""
+    err = tracking_errors(flight)
+    groups = (
+        ("position", POSITION_AXES, err.t_pos, err.position, POSITION_BAND_M, "m",
+         "reference, ground_truth/odom"),
+        ("attitude", ATTITUDE_AXES, err.t_att, err.attitude, ATTITUDE_BAND_RAD, "rad",
+         "attitude_setpoint, ground_truth/odom"),
+    )  # fmt: skip
+    out: dict[str, dict[str, float | None] | None] = {}
+    axes: dict[str, AxisMetrics] = {}
+    for group, names, t, e, band, unit, needs in groups:
+        if t is None or e is None or t.size == 0:
+            for stat, _ in _STATS:
+                for suffix, _ in _PARTS:
+                    out[f"{group}_{stat}{suffix}_{unit}"] = None
+            na[f"{group}_errors"] = f"{group}_*_{unit} need the topics {needs}"
+            continue
+        for i, axis in enumerate(names):
+            axes[axis] = AxisMetrics(
+                unit, band, _axis_stats(t, e[:, i], band, -math.inf), _axis_stats(t, e[:, i], band, t_from)
+            )
+        for stat, attr in _STATS:
+            for suffix, part in _PARTS:
+                values = {a: getattr(getattr(axes[a], part), attr) for a in names}
+                out[f"{group}_{stat}{suffix}_{unit}"] = values
+    return out, axes
+
+
+def _effort(flight: Flight, na: dict[str, str]) -> Effort | None:
+    u1 = flight.wrench if flight.wrench is not None else flight.thrust
+    if u1 is None:
+        na["effort"] = "needs wrench_cmd or thrust_setpoint"
+        return None
+    thrust = _f(np.sum(_hold_weights(u1.t) * u1.values[:, 0]))
+    if flight.wrench is None:
+        na["effort.torque_norm_integral_Nms"] = "needs wrench_cmd"
+        return Effort(thrust, u1.topic, None)
+    w = _hold_weights(flight.wrench.t)
+    tau = flight.wrench.values[:, 1:4]
+    return Effort(
+        thrust,
+        u1.topic,
+        _f(np.sum(w * np.linalg.norm(tau, axis=1))),
+        {a: _f(np.sum(w * np.abs(tau[:, i]))) for i, a in enumerate(ATTITUDE_AXES)},
+    )
+
+
+def _limits(
+    flight: Flight, g: Any, duration: float, na: dict[str, str]
+) -> tuple[RotorSaturation | None, TiltClamps | None]:
+    """Rotor saturation and tilt clamps, against the scenario's limits (``g``: its graph config)."""
+    if g is None:
+        na["rotor_saturation"] = "no scenario in the bag (the limits are the scenario's)"
+        na["tilt_clamps"] = "no scenario in the bag (max_tilt is the scenario's)"
+        return None, None
+    sc = flight.scenario
+    assert sc is not None
+    sat = tilt = None
+    if flight.motor_cmd is not None:
+        nom = g.attitude.nominal
+        commanded = _saturation(flight.motor_cmd, nom.min_rotor_speed, nom.max_rotor_speed, duration)
+        actual = None
+        if sc.plant.motor.limits_enabled and flight.rotor_speeds is not None:
+            v = sc.plant.vehicle
+            actual = _saturation(flight.rotor_speeds, v.min_rotor_speed, v.max_rotor_speed, duration)
+        else:
+            na["rotor_saturation.actual"] = (
+                "the plant does not clip rotor speeds"
+                if not sc.plant.motor.limits_enabled
+                else "needs ground_truth/rotor_speeds"
+            )
+        sat = RotorSaturation(g.attitude.controller.mixer_limits, commanded, actual)
+    else:
+        na["rotor_saturation"] = "needs motor_cmd"
+    if flight.setpoint is not None:
+        max_tilt = g.position.controller.max_tilt
+        sp = flight.setpoint.values
+        at = np.arccos(np.clip(np.cos(sp[:, 0]) * np.cos(sp[:, 1]), -1, 1)) >= max_tilt - LIMIT_TOLERANCE
+        held = float(np.sum(_hold_weights(flight.setpoint.t)[at]))
+        tilt = TiltClamps(max_tilt, int(np.count_nonzero(at)), len(flight.setpoint), held)
+    else:
+        na["tilt_clamps"] = "needs attitude_setpoint"
+    return sat, tilt
+
+
+def _adaptation(
+    flight: Flight, g: Any, duration: float, na: dict[str, str]
+) -> dict[str, AdaptationLoop | None]:
+    out: dict[str, AdaptationLoop | None] = {}
+    window_start = flight.end_s - CONVERGENCE_WINDOW * duration
+    for loop, s, unit, names in (
+        ("position", flight.pos_estimate, "m/s^2", POSITION_AXES),
+        ("attitude", flight.att_estimate, "rad/s^2", ATTITUDE_AXES),
+    ):
+        if s is None:
+            out[loop] = None
+            na[f"adaptation.{loop}"] = (
+                f"needs {'position_ctrl' if loop == 'position' else 'attitude_ctrl'}/adaptation"
+            )
+            continue
+        final = s.values[-1]
+        enabled = at_bound = bounds = None
+        if g is not None:
+            ap = (g.position if loop == "position" else g.attitude).controller.adaptive
+            enabled = ap.enabled
+            bounds = [list(ap.minimum), list(ap.maximum)]
+            at_bound = {
+                a: bool(
+                    final[i] >= ap.maximum[i] - LIMIT_TOLERANCE or final[i] <= ap.minimum[i] + LIMIT_TOLERANCE
+                )
+                for i, a in enumerate(names)
+            }
+        out[loop] = AdaptationLoop(
+            unit,
+            {a: _f(final[i]) for i, a in enumerate(names)},
+            dict(zip(names, _converged(s.t, s.values, window_start), strict=True)),
+            enabled,
+            at_bound,
+            bounds,
+        )
+    return out
+
+
+def flight_metrics(flight: Flight, *, transient: float | None = None) -> Metrics:
+    """The metrics of one flight (see the module docstring for the rules).
 
     Args:
         transient: start transient, s (>= 0); default ``min(5 s, 25 % of the run)``.
@@ -269,205 +599,79 @@ def metrics(flight: Flight, *, transient: float | None = None) -> dict[str, Any]
     start = flight.start_s
     tr = default_transient(duration) if transient is None else float(transient)
     sc = flight.scenario
-    out: dict[str, Any] = {
-        "bag": str(flight.path),
-        "scenario": flight.scenario_name,
-        "controller": flight.controller,
-        "mode": flight.mode,
-        "namespace": None if flight.namespace is None else (flight.namespace or "/"),
-        "recovered": flight.recovered,
-        "damage": list(flight.damage),
-        "lost": flight.lost,
-        "duration_s": duration,
-        "start_s": start,
-        "end_s": flight.end_s,
-        "scenario_duration_s": sc.duration if sc else None,
-        "complete": None,
-        "transient_s": tr,
-        "transient_rule": "given" if transient is not None else _RULES["transient"],
-        "bands": {"position_m": POSITION_BAND_M, "attitude_rad": ATTITUDE_BAND_RAD, "attitude_deg": 2.0},
-    }
+    complete = None
     if sc is not None:
-        out["complete"] = bool(duration >= sc.duration - 0.5 * max(flight.step_s, sc.dt))
+        complete = bool(duration >= sc.duration - 0.5 * max(flight.step_s, sc.dt))
     else:
         na["complete"] = "no scenario in the bag"
-
-    # -- tracking ---------------------------------------------------------------------------
-    err = tracking_errors(flight)
-    axes: dict[str, Any] = {}
-    groups = (
-        (
-            "position",
-            POSITION_AXES,
-            err.t_pos,
-            err.position,
-            POSITION_BAND_M,
-            "m",
-            "reference, ground_truth/odom",
-        ),
-        (
-            "attitude",
-            ATTITUDE_AXES,
-            err.t_att,
-            err.attitude,
-            ATTITUDE_BAND_RAD,
-            "rad",
-            "attitude_setpoint, ground_truth/odom",
-        ),
-    )
-    for group, names, t, e, band, unit, needs in groups:
-        if t is None or e is None or t.size == 0:
-            for stat in ("rmse", "max_error", "final_error"):
-                for suffix in ("", "_after_transient"):
-                    out[f"{group}_{stat}{suffix}_{unit}"] = None
-            na[f"{group}_errors"] = f"{group}_*_{unit} need the topics {needs}"
-            continue
-        for i, axis in enumerate(names):
-            axes[axis] = {
-                "unit": unit,
-                "band": band,
-                "whole": _axis_stats(t, e[:, i], band, -math.inf),
-                "after_transient": _axis_stats(t, e[:, i], band, start + tr),
-            }
-        for stat, key in (("rmse", "rmse"), ("max_error", "max_abs"), ("final_error", "final")):
-            for suffix, part in (("", "whole"), ("_after_transient", "after_transient")):
-                out[f"{group}_{stat}{suffix}_{unit}"] = {a: axes[a][part][key] for a in names}
-    out["axes"] = axes
-
-    out["peak_thrust_N"] = None
+    errors, axes = _tracking(flight, start + tr, na)
+    peak_thrust = peak_tilt = None
     src = flight.thrust if flight.thrust is not None else flight.wrench
     if src is not None:
-        out["peak_thrust_N"] = _f(np.max(src.values[:, 0]))
+        peak_thrust = _f(np.max(src.values[:, 0]))
     else:
         na["peak_thrust_N"] = "needs thrust_setpoint or wrench_cmd"
-    out["peak_tilt_rad"] = None
     if flight.attitude is not None:
         a = flight.attitude.values
-        out["peak_tilt_rad"] = _f(np.max(np.arccos(np.clip(np.cos(a[:, 0]) * np.cos(a[:, 1]), -1, 1))))
+        peak_tilt = _f(np.max(np.arccos(np.clip(np.cos(a[:, 0]) * np.cos(a[:, 1]), -1, 1))))
     else:
         na["peak_tilt_rad"] = "needs ground_truth/odom"
-
-    # -- effort -------------------------------------------------------------------------------
-    effort: dict[str, Any] | None = None
-    if flight.wrench is not None or flight.thrust is not None:
-        effort = {}
-        u1 = flight.wrench if flight.wrench is not None else flight.thrust
-        assert u1 is not None
-        effort["thrust_integral_Ns"] = _f(np.sum(_hold_weights(u1.t) * u1.values[:, 0]))
-        effort["thrust_topic"] = u1.topic
-        if flight.wrench is not None:
-            w = _hold_weights(flight.wrench.t)
-            tau = flight.wrench.values[:, 1:4]
-            effort["torque_norm_integral_Nms"] = _f(np.sum(w * np.linalg.norm(tau, axis=1)))
-            effort["torque_abs_integral_Nms"] = {
-                a: _f(np.sum(w * np.abs(tau[:, i]))) for i, a in enumerate(ATTITUDE_AXES)
-            }
-        else:
-            effort["torque_norm_integral_Nms"] = None
-            na["effort.torque_norm_integral_Nms"] = "needs wrench_cmd"
-    else:
-        na["effort"] = "needs wrench_cmd or thrust_setpoint"
-    out["effort"] = effort
-
-    # -- limits (need the scenario) -------------------------------------------------------------
-    sat: dict[str, Any] | None = None
-    tilt: dict[str, Any] | None = None
+    effort = _effort(flight, na)
     g = None
     if sc is not None:
         from quadsim.sim.config import graph_config
 
         g = graph_config(sc, plugins=False)
-    if g is None:
-        na["rotor_saturation"] = "no scenario in the bag (the limits are the scenario's)"
-        na["tilt_clamps"] = "no scenario in the bag (max_tilt is the scenario's)"
-    else:
-        assert sc is not None
-        if flight.motor_cmd is not None:
-            nom = g.attitude.nominal
-            sat = {
-                "mixer_limits": g.attitude.controller.mixer_limits,
-                "commanded": _saturation(
-                    flight.motor_cmd, nom.min_rotor_speed, nom.max_rotor_speed, duration
-                ),
-            }
-            if sc.plant.motor.limits_enabled and flight.rotor_speeds is not None:
-                v = sc.plant.vehicle
-                sat["actual"] = _saturation(
-                    flight.rotor_speeds, v.min_rotor_speed, v.max_rotor_speed, duration
-                )
-            else:
-                sat["actual"] = None
-                na["rotor_saturation.actual"] = (
-                    "the plant does not clip rotor speeds"
-                    if not sc.plant.motor.limits_enabled
-                    else "needs ground_truth/rotor_speeds"
-                )
-        else:
-            na["rotor_saturation"] = "needs motor_cmd"
-        if flight.setpoint is not None:
-            max_tilt = g.position.controller.max_tilt
-            sp = flight.setpoint.values
-            at = np.arccos(np.clip(np.cos(sp[:, 0]) * np.cos(sp[:, 1]), -1, 1)) >= max_tilt - LIMIT_TOLERANCE
-            tilt = {
-                "max_tilt_rad": max_tilt,
-                "count": int(np.count_nonzero(at)),
-                "of": len(flight.setpoint),
-                "time_s": float(np.sum(_hold_weights(flight.setpoint.t)[at])),
-            }
-        else:
-            na["tilt_clamps"] = "needs attitude_setpoint"
-    out["rotor_saturation"] = sat
-    out["tilt_clamps"] = tilt
-
-    # -- adaptation ---------------------------------------------------------------------------
-    adaptation: dict[str, Any] = {}
-    window_start = flight.end_s - CONVERGENCE_WINDOW * duration
-    for loop, s, unit, names in (
-        ("position", flight.pos_estimate, "m/s^2", POSITION_AXES),
-        ("attitude", flight.att_estimate, "rad/s^2", ATTITUDE_AXES),
-    ):
-        if s is None:
-            adaptation[loop] = None
-            na[f"adaptation.{loop}"] = (
-                f"needs {'position_ctrl' if loop == 'position' else 'attitude_ctrl'}/adaptation"
-            )
-            continue
-        final = s.values[-1]
-        entry: dict[str, Any] = {
-            "unit": unit,
-            "final": {a: _f(final[i]) for i, a in enumerate(names)},
-            "converged": dict(zip(names, _converged(s.t, s.values, window_start), strict=True)),
-            "enabled": None,
-            "at_bound": None,
-        }
-        if g is not None:
-            ap = (g.position if loop == "position" else g.attitude).controller.adaptive
-            entry["enabled"] = ap.enabled
-            entry["bounds"] = [list(ap.minimum), list(ap.maximum)]
-            entry["at_bound"] = {
-                a: bool(
-                    final[i] >= ap.maximum[i] - LIMIT_TOLERANCE or final[i] <= ap.minimum[i] + LIMIT_TOLERANCE
-                )
-                for i, a in enumerate(names)
-            }
-        adaptation[loop] = entry
-    out["adaptation"] = adaptation
-
-    # -- messages -----------------------------------------------------------------------------
-    per_topic = {name: lost_messages(st) for name, st in flight.stamps.items()}
-    out["messages"] = {
-        "total": int(sum(v["count"] for v in per_topic.values())),
-        "topics": len(per_topic),
-        "lost_total": int(sum(v["lost"] for v in per_topic.values())),
-        "per_topic": per_topic,
-    }
-    out["lockstep_timeouts"] = flight.lockstep_timeouts
+    sat, tilt = _limits(flight, g, duration, na)
+    adaptation = _adaptation(flight, g, duration, na)
+    per_topic = {name: _topic_messages(st) for name, st in flight.stamps.items()}
+    messages = Messages(
+        int(sum(v.count for v in per_topic.values())),
+        len(per_topic),
+        int(sum(v.lost for v in per_topic.values())),
+        per_topic,
+    )
     if flight.lockstep_timeouts is None:
         na["lockstep_timeouts"] = "not in the bag (direct mode has no lockstep; not a quadsim graph run)"
-    out["not_available"] = na
-    out["warnings"] = _warnings(flight, out["complete"], duration)
-    out["notes"] = list(flight.notes)
-    out["rules"] = dict(_RULES)
-    return out
+    return Metrics(
+        bag=str(flight.path),
+        scenario=flight.scenario_name,
+        controller=flight.controller,
+        mode=flight.mode,
+        namespace=None if flight.namespace is None else (flight.namespace or "/"),
+        recovered=flight.recovered,
+        damage=list(flight.damage),
+        lost=flight.lost,
+        duration_s=duration,
+        start_s=start,
+        end_s=flight.end_s,
+        scenario_duration_s=sc.duration if sc else None,
+        complete=complete,
+        transient_s=tr,
+        transient_rule="given" if transient is not None else _RULES["transient"],
+        bands=Bands(POSITION_BAND_M, ATTITUDE_BAND_RAD, 2.0),
+        **errors,  # type: ignore[arg-type]
+        axes=axes,
+        peak_thrust_N=peak_thrust,
+        peak_tilt_rad=peak_tilt,
+        effort=effort,
+        rotor_saturation=sat,
+        tilt_clamps=tilt,
+        adaptation=adaptation,
+        messages=messages,
+        lockstep_timeouts=flight.lockstep_timeouts,
+        not_available=na,
+        warnings=_warnings(flight, complete, duration),
+        notes=list(flight.notes),
+        rules=dict(_RULES),
+    )
 
 
+def metrics(flight: Flight, *, transient: float | None = None) -> dict[str, Any]:
+    """:func:`flight_metrics` as its JSON-ready dict (:meth:`Metrics.to_dict`: what ``metrics.json``
+    holds, what the report, the figures and :mod:`quadsim.study.tables` read).
+
+    Raises:
+        AnalysisError: ``transient`` negative or not finite.
+    """
+    return flight_metrics(flight, transient=transient).to_dict()
