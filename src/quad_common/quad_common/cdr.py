@@ -559,126 +559,133 @@ def _path_of(paths: list[str]) -> str:
     return ".".join(common) or f"{paths[0]}..{paths[-1]}"
 
 
-def _pairs(items: Any, slots: dict[_Slot, int]) -> tuple[tuple[int, int], ...]:
-    """(position among ``items``, position in the flat values) of each bound float64."""
-    return tuple((k, slots[(f.field, f.index)]) for k, f in enumerate(items) if f.field is not None)
+class _GeneralSource:
+    """Straight-line Python of one layout's general reader: one or two lines per field, in payload
+    order; a sequence of messages is its first element (bound) then a loop over the rest (read,
+    not kept). The values land in locals ``v<position>`` (positions of ``slots``)."""
 
+    def __init__(self, layout: Layout, slots: dict[_Slot, int], pad: bool) -> None:
+        self.slots, self.pad = slots, pad
+        self.wire = "wire tuple" if layout.wire is None else layout.wire.__name__
+        self.lines: list[str] = []
+        self.loops = 0
+        self.items(layout.items, "", 1, True)
 
-def _ops(items: tuple[Any, ...], slots: dict[_Slot, int], wire: str) -> list[tuple]:
-    """The general reader's program for ``items``: one op per field, inline float64 grouped in runs
-    (read when bound, skipped when constant). Positions are those of ``slots`` (the flat values)."""
-    ops: list[tuple] = []
-    run: list[F64] = []
+    def emit(self, depth: int, line: str) -> None:
+        self.lines.append("    " * depth + line)
 
-    def flush() -> None:
-        if run:
-            what = _path_of([f.path for f in run])
-            if any(f.field is not None for f in run):
-                ops.append(("f64s", len(run), what, _pairs(run, slots)))
+    def names(self, items: Any) -> tuple[list[str], list[int]]:
+        """(``v<pos>`` of each bound float64, its position among ``items``)."""
+        bound = [(k, f) for k, f in enumerate(items) if f.field is not None]
+        return [f"v{self.slots[(f.field, f.index)]}" for _, f in bound], [k for k, _ in bound]
+
+    def items(self, items: tuple[Any, ...], prefix: str, depth: int, bind: bool) -> None:
+        """``prefix``: the path so far, an f-string body (``points[{i0}].``)."""
+        run: list[F64] = []
+        for k, it in enumerate(items):
+            if isinstance(it, F64):
+                run.append(it)
+                nxt = items[k + 1] if k + 1 < len(items) else None
+                if isinstance(nxt, F64) and (nxt.field is None) == (it.field is None):
+                    continue
+                self.f64s(run, prefix, depth, bind)
+                run = []
             else:
-                ops.append(("skip_f64s", len(run), what))
-            run.clear()
+                self.item(it, prefix, depth, bind)
 
-    for it in items:
-        if isinstance(it, F64) and (not run or (run[-1].field is None) == (it.field is None)):
-            run.append(it)
-            continue
-        flush()
-        if isinstance(it, F64):
-            run.append(it)
-        elif isinstance(it, Stamp):
-            ops.append(("stamp", it.path, slots[("stamp_ns", _SEC)] if it.bound else None))
+    def f64s(self, run: list[F64], prefix: str, depth: int, bind: bool) -> None:
+        what = f'f"{prefix}{_path_of([f.path for f in run])}"'
+        if not bind or run[0].field is None:
+            self.emit(depth, f"r.skip_f64s({len(run)}, {what})")
+        else:
+            self.emit(depth, f"{', '.join(self.names(run)[0])}, = r.f64s({len(run)}, {what})")
+
+    def item(self, it: Any, prefix: str, depth: int, bind: bool) -> None:
+        what = f'f"{prefix}{it.path}"'
+        if isinstance(it, Stamp):
+            if bind and it.bound:
+                sec = self.slots[("stamp_ns", _SEC)]
+                self.emit(depth, "r.align(4)")
+                self.emit(depth, f"v{sec}, v{sec + 1} = r.i32u32(data, r.need(8, {what}))")
+            else:
+                self.emit(depth, f"r.stamp({what})")
         elif isinstance(it, Text):
-            ops.append(("string", it.path))
+            frame = prefix == "" and it.path == "header.frame_id"
+            self.emit(depth, f"{'frame = ' if frame else ''}r.string({what})")
         elif isinstance(it, Texts):
-            ops.append(("strings", it.path))
+            self.emit(depth, f"r.skip_strings({what})")
         elif isinstance(it, Const):
-            ops.append(("skip", _SIZE[it.code], it.path))
+            if _SIZE[it.code] > 1:
+                self.emit(depth, f"r.align({_SIZE[it.code]})")
+            self.emit(depth, f"r.need({_SIZE[it.code]}, {what})")
         elif isinstance(it, F64Seq):
-            ps = tuple(slots[(it.field, i)] for i in range(it.count))
-            ops.append(("f64seq", it.path, ps, it.field))
+            self.emit(depth, f"n, o = r.f64_sequence(1, {what})")
+            if bind and it.count:
+                names = ", ".join(f"v{self.slots[(it.field, i)]}" for i in range(it.count))
+                c = it.count
+                if self.pad:
+                    got = f"*(r.f64[min(n, {c})](data, o) if n else ())"  # NaN for the missing ones
+                    self.emit(depth, f"{names}, = ({got}, *[NAN] * ({c} - n))[:{c}]")
+                else:
+                    self.emit(depth, f"if n < {c}:")
+                    reason = f'f" has {{n}} elements, the wire field {it.field!r} needs {c}"'
+                    self.emit(depth + 1, f"raise r.fail({what} + {reason})")
+                    self.emit(depth, f"{names}, = r.f64[{c}](data, o)")
         elif isinstance(it, StructSeq):
-            if all(isinstance(x, F64) for x in it.items):
-                ops.append(("f64structs", it.path, len(it.items), _pairs(it.items, slots), wire))
-            else:
-                ops.append(("structs", it.path, _least_bytes(it.items), _ops(it.items, slots, wire), wire))
-    flush()
-    return ops
+            self.structs(it, prefix, depth, bind)
+        else:  # pragma: no cover - a new item kind needs a case here
+            raise TypeError(f"unknown layout item {it!r}")
+
+    def structs(self, it: StructSeq, prefix: str, depth: int, bind: bool) -> None:
+        what = f'f"{prefix}{it.path}"'
+        needed = bind and any(True for _ in _bound(it.items))
+        if all(isinstance(x, F64) for x in it.items):
+            self.emit(depth, f"n, o = r.f64_sequence({len(it.items)}, {what})")
+            if needed:
+                self.emit(depth, "if n == 0:")
+                self.emit(depth + 1, f'raise r.fail({what} + " is empty: the {self.wire} needs one")')
+                names, at = self.names(it.items)
+                self.emit(depth, f"t = r.f64[{len(it.items)}](data, o)")
+                self.emit(depth, f"{', '.join(names)}, = {', '.join(f't[{k}]' for k in at)},")
+            return
+        i, count = f"i{self.loops}", f"count{self.loops}"  # the sequence's own count: n is reused inside
+        self.loops += 1
+        self.emit(depth, f"{count} = r.count({what}, {_least_bytes(it.items)})")
+        first = 0
+        if needed:
+            self.emit(depth, f"if {count} == 0:")
+            self.emit(depth + 1, f'raise r.fail({what} + " is empty: the {self.wire} needs one")')
+            self.items(it.items, f"{prefix}{it.path}[0].", depth, True)
+            first = 1
+        self.emit(depth, f"for {i} in range({first}, {count}):" if first else f"for {i} in range({count}):")
+        self.items(it.items, f"{prefix}{it.path}[{{{i}}}].", depth + 1, False)
 
 
-def _walk(r: _Reader, ops: list[tuple], prefix: str, v: list[Any], bind: bool, pad: bool) -> None:
-    """Run ``ops`` over ``r``, storing the bound values into ``v`` when ``bind``."""
-    data = r.data
-    for op in ops:
-        kind = op[0]
-        if kind == "f64s":
-            values = r.f64s(op[1], prefix + op[2])
-            if bind:
-                for k, p in op[3]:
-                    v[p] = values[k]
-        elif kind == "skip_f64s":
-            r.skip_f64s(op[1], prefix + op[2])
-        elif kind == "stamp":
-            r.align(4)
-            sec, nanosec = r.i32u32(data, r.need(8, prefix + op[1]))
-            if bind and op[2] is not None:
-                v[op[2]], v[op[2] + 1] = sec, nanosec
-        elif kind == "string":
-            text = r.string(prefix + op[1])
-            if op[1] == "header.frame_id":
-                r.frame = text
-        elif kind == "strings":
-            r.skip_strings(prefix + op[1])
-        elif kind == "skip":
-            r.align(op[1])
-            r.need(op[1], prefix + op[2])
-        elif kind == "f64seq":
-            what, ps = prefix + op[1], op[2]
-            n, o = r.f64_sequence(1, what)
-            if bind and ps:
-                if n < len(ps) and not pad:
-                    raise r.fail(f"{what} has {n} elements, the wire field {op[3]!r} needs {len(ps)}")
-                got = r.f64[min(n, len(ps))](data, o) if n else ()
-                for k, p in enumerate(ps):
-                    v[p] = got[k] if k < n else math.nan
-        elif kind == "f64structs":
-            what = prefix + op[1]
-            n, o = r.f64_sequence(op[2], what)
-            if bind and op[3]:
-                if n == 0:
-                    raise r.fail(f"{what} is empty: the {op[4]} needs one")
-                values = r.f64[op[2]](data, o)
-                for k, p in op[3]:
-                    v[p] = values[k]
-        else:  # "structs"
-            what = prefix + op[1]
-            n = r.count(what, op[2])
-            if bind and n == 0:
-                raise r.fail(f"{what} is empty: the {op[4]} needs one")
-            for i in range(n):
-                _walk(r, op[3], f"{what}[{i}].", v, bind and i == 0, pad)
+def _bound(items: tuple[Any, ...]) -> Any:
+    """The bound float64 items and sequences among ``items``, at any depth."""
+    for it in items:
+        if isinstance(it, StructSeq):
+            yield from _bound(it.items)
+        elif isinstance(it, F64 | F64Seq) and it.field is not None:
+            yield it
 
 
 _FrameDecoder = Callable[[Any], tuple[Any, str]]
 
 
 def _make_general(layout: Layout, pad: bool) -> _FrameDecoder:
-    """``bytes -> (wire, frame_id)`` of one key over the actual lengths (see :data:`DECODE`)."""
+    """``bytes -> (wire, frame_id)`` of one key over the actual lengths (see :data:`DECODE`),
+    generated from the layout (:class:`_GeneralSource`)."""
     slots: dict[_Slot, int] = {("stamp_ns", _SEC): 0, ("stamp_ns", "nanosec"): 1}
     for slot in _Fixed(layout).decoder()[3]:
         slots.setdefault(slot, len(slots))
-    wire = "wire tuple" if layout.wire is None else layout.wire.__name__
-    ops = _ops(layout.items, slots, wire)
+    body = _GeneralSource(layout, slots, pad).lines
+    values = ", ".join(f"v{i}" for i in range(len(slots)))
+    head = ["def general(data):", "    r = Reader(data, NAME)", '    frame = ""']
+    src = "\n".join([*head, *body, f"    return build(({values},)), frame"])
     build = _make_builder(layout, slots)
-    name, size = layout.type_name, len(slots)
-
-    def general(data: Any) -> tuple[Any, str]:
-        r = _Reader(data, name)
-        v: list[Any] = [None] * size
-        _walk(r, ops, "", v, True, pad)
-        return build(tuple(v)), r.frame
-
-    return general
+    namespace = {"Reader": _Reader, "NAME": layout.type_name, "NAN": math.nan, "build": build}
+    return _compile("general", src, namespace)
 
 
 class _Codec:

@@ -16,16 +16,17 @@ prefix's ``share/<pkg>/msg/<Type>.msg``, ``.idl`` and ``.json`` files) and cache
 - :func:`cdr_fixer` -- a compiled function that finds the true end of a CDR payload and zeroes
   its alignment padding (see below).
 
-Why hand-made (issue 17, measured 2026-12-20 with ``benchmarks/cdr_codec.py`` in one run on a
-shared 2-core machine). The definition text: rosbags' ``generate_msgdef`` builds a definition
-from its typestore, not the installed files: comments and blank lines gone, dependencies in
-another order, nested names written in full, so not the text ``ros2 bag record`` stores (which a
-bag of ours must equal); nothing else installed builds rosbag2's text. The hashes are the
-message packages' own (their ``.json`` files; rosbags' ``hash_rihs01`` gives the same values,
-``test_bag`` checks). The fixer: the library way to the same bytes, rosbags'
-``serialize_cdr(deserialize_cdr(b))``, takes 10x its time over the graph's mix (the bag writer
-runs it on every message the recorder hands over) and refuses what it exists for: the bytes of
-``serialize_message`` with the length bug below.
+Why hand-made (``benchmarks/cdr_codec.py``). The definition text: rosbags' ``generate_msgdef``
+builds a definition from its typestore, not the installed files: comments and blank lines gone,
+dependencies in another order, nested names written in full, so not the text ``ros2 bag record``
+stores (which a bag of ours must equal); nothing else installed builds rosbag2's text. The hashes
+are the message packages' own (their ``.json`` files; rosbags' ``hash_rihs01`` gives the same
+values, ``test_bag`` checks). The fixer: the library way to the same bytes, rosbags'
+``serialize_cdr(deserialize_cdr(b))``, takes about 10x its time over the graph's mix (the bag
+writer runs it on every message the recorder hands over) and refuses what it exists for: the
+bytes of ``serialize_message`` with the length bug below. It is generated from the installed type
+support (``SLOT_TYPES``), for any message type, not from :mod:`quad_common.layouts` (which declares
+only the contract's topics, with the values our encoder writes).
 
 Why the CDR fixer exists. ``rclpy.serialization.serialize_message`` (``rmw_serialize`` of
 rmw_fastrtps in Jazzy) returns as many bytes as the *estimate* of the generated
