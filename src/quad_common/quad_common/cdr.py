@@ -4,9 +4,9 @@ rclpy publishers accept serialized bytes (``publisher.publish(b)``) and raw subs
 over the received bytes (``create_subscription(..., raw=True)``); this module replaces the message
 object path of :mod:`quad_common.msgs` (fill + ``serialize_message``, ``deserialize_message`` +
 ``*_from_msg``) on the contract topics with precompiled :class:`struct.Struct` calls. Pure
-``struct`` code: no rclpy, no message package. Every codec is derived from the topic's layout in
-:mod:`quad_common.layouts` (the encoder and the fast decoder's tuple builder are generated Python,
-one ``Struct`` call each; the general reader walks the layout's items).
+``struct`` code: no rclpy, no message package. Every codec is generated Python derived from the
+topic's layout in :mod:`quad_common.layouts`: the encoder (one ``Struct.pack``), the fast decoder's
+tuple builder (after one ``unpack_from``) and the general reader (one line or two per field).
 
 Wire format (what ``rmw_fastrtps`` writes in Jazzy): the 4-byte encapsulation header
 ``00 01 00 00`` (little-endian plain CDR), then the payload in XCDR1 rules -- every primitive
