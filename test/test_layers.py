@@ -10,6 +10,11 @@ The declared direction (each room's ``__init__`` docstring says it in words):
   ``quadsim.sim`` and do not import each other; ``quadsim.cli`` imports any of them;
 - ``quadsim.sim`` and ``quadsim.study`` import no rclpy and no message package themselves (the
   ROS-free paths); the pure cores of every package neither (``test_packaging.py``);
+- ROS-free is transitive: no module of a ROS-free room (``quadsim.sim``, ``quadsim.study``, the
+  pure cores: every module of the node packages but their nodes and the runtime modules named in
+  ``ROS_RUNTIME``) reaches rclpy or a message package through any chain of our modules, lazy
+  imports and the packages' ``__init__`` included, except through an edge of ``KNOWN_ROS_EDGES``,
+  each of which must still be there (strict: a fixed one fails until its entry goes);
 - no module imports itself back through others (no circle), lazy imports inside functions
   included: a circle through a function-level import is still a circle of the design.
 
@@ -52,9 +57,40 @@ ALLOWED: dict[str, frozenset[str]] = {
 ROS_FREE = ("quadsim.sim", "quadsim.study")
 
 
+ROS_RUNTIME = frozenset(
+    {
+        "quad_common.msgs",
+        "quad_common.rosnode",
+        "quad_common.rosparams",
+        "quad_rotorpy.start",  # the RotorPy plant node's start handshake (rclpy services)
+    }
+)
+"""Modules outside ``*_node`` that are ROS by design: the node runtime, not a pure core."""
+
+KNOWN_ROS_EDGES: dict[tuple[str, str], str] = {
+    ("quadsim.bags.reader", "rclpy.serialization"): (
+        "the bag reader decodes CDR with rclpy's deserialize_message (BagReader.deserialize), so "
+        "quadsim.study (analysis, sweep: a Dask worker) needs rclpy; to go with the reader's split"
+    ),
+    ("quadsim.bags.writer", "rclpy.serialization"): (
+        "the bag writer serialises rclpy message objects (BagWriter.write), so quadsim.sim.record "
+        "needs rclpy even for the direct loop's CDR bytes"
+    ),
+}
+"""(our module, ROS module) -> why: the import edges through which a ROS-free room still reaches
+ROS today. Each must still be found (the check fails when one is gone and its entry stays)."""
+
+
 def _is_ros(name: str) -> bool:
     top = name.split(".")[0]
-    return top in {"rclpy", "rosidl_runtime_py", "builtin_interfaces"} or top.endswith(("_msgs", "_srvs"))
+    return top in {
+        "rclpy",
+        "rosidl_runtime_py",
+        "builtin_interfaces",
+        "rcl_interfaces",
+        "ament_index_python",
+        "rosbag2_py",
+    } or top.endswith(("_msgs", "_srvs"))
 
 
 def module_sources(src: Path) -> dict[str, Path]:
@@ -117,6 +153,63 @@ def violations(modules: Mapping[str, Path]) -> list[str]:
     return bad
 
 
+def ros_free(modules: Iterable[str]) -> list[str]:
+    """The modules that must reach no ROS, transitively: ``quadsim.sim``, ``quadsim.study`` and
+    the pure cores (the core packages' modules but their ``*_node`` and :data:`ROS_RUNTIME`)."""
+    return sorted(
+        m
+        for m in modules
+        if room_of(m) in {"quadsim.sim", "quadsim.study"}
+        or (room_of(m) in CORE and not m.endswith("_node") and m not in ROS_RUNTIME)
+    )
+
+
+def _containing_packages(module: str) -> list[str]:
+    """``a.b.c`` -> ``a``, ``a.b``: the packages whose ``__init__`` importing ``a.b.c`` runs."""
+    parts = module.split(".")
+    return [".".join(parts[:i]) for i in range(1, len(parts))]
+
+
+def ros_paths(modules: Mapping[str, Path], start: str) -> dict[tuple[str, str], list[str]]:
+    """(our module, ROS module) -> the shortest chain of imports from ``start`` through that edge,
+    for every ROS module ``start`` reaches: every import followed (module level and inside
+    functions alike), each with the ``__init__`` of the packages around it."""
+    edges = {m: sorted(imports_of(p, m, modules)) for m, p in modules.items()}
+    came_from: dict[str, str | None] = {start: None}
+    queue = [start]
+    found: dict[tuple[str, str], list[str]] = {}
+    for here in queue:  # breadth first: the first chain found to a module is a shortest one
+        for target in edges[here]:
+            if _is_ros(target):
+                if (here, target) not in found:
+                    chain = [here]
+                    while (back := came_from[chain[-1]]) is not None:
+                        chain.append(back)
+                    found[here, target] = [*reversed(chain), target]
+                continue
+            for mod in (*_containing_packages(target), target):
+                if mod in modules and mod not in came_from:
+                    came_from[mod] = here
+                    queue.append(mod)
+    return found
+
+
+def transitive_ros(
+    modules: Mapping[str, Path], known: Mapping[tuple[str, str], str] = KNOWN_ROS_EDGES
+) -> tuple[list[str], set[tuple[str, str]]]:
+    """One line per ROS-free module reaching ROS through an edge not in ``known`` (its chain),
+    and the edges of ``known`` that were found."""
+    bad: list[str] = []
+    seen: set[tuple[str, str]] = set()
+    for start in ros_free(modules):
+        for edge, chain in sorted(ros_paths(modules, start).items()):
+            if edge in known:
+                seen.add(edge)
+            else:
+                bad.append(" -> ".join(chain))
+    return bad, seen
+
+
 def circles(modules: Mapping[str, Path]) -> list[list[str]]:
     """The import circles among ``modules`` (strongly connected components of more than one
     module, or a module importing itself), each as a sorted list of names."""
@@ -170,6 +263,24 @@ def test_no_import_circles() -> None:
     assert circles(MODULES) == []
 
 
+def test_ros_free_rooms_reach_no_ros_transitively() -> None:
+    bad, seen = transitive_ros(MODULES)
+    assert bad == []
+    # Strict: a known edge that is gone must leave KNOWN_ROS_EDGES too.
+    assert seen == set(KNOWN_ROS_EDGES), f"fixed, remove from KNOWN_ROS_EDGES: {set(KNOWN_ROS_EDGES) - seen}"
+
+
+def test_the_sweep_reaches_rclpy_through_the_bag_reader() -> None:
+    """The known path, as the check finds it on this tree (until the reader decodes without rclpy)."""
+    paths = ros_paths(MODULES, "quadsim.study.sweep")
+    assert paths[("quadsim.bags.reader", "rclpy.serialization")] == [
+        "quadsim.study.sweep",
+        "quadsim.study.analysis",
+        "quadsim.bags.reader",
+        "rclpy.serialization",
+    ]
+
+
 # The checks themselves, on a made-up tree: each must find what it is there to find.
 
 
@@ -218,3 +329,40 @@ def test_check_finds_rclpy_in_a_ros_free_room_and_a_circle_inside_a_room(tree) -
     )
     assert violations(modules) == ["quadsim.sim.flight imports rclpy.node (quadsim.sim is a ROS-free room)"]
     assert circles(modules) == [["quadsim.sim.batch", "quadsim.sim.flight", "quadsim.sim.highband"]]
+
+
+def test_check_follows_imports_transitively_lazy_ones_and_package_inits_included(tree) -> None:
+    modules = tree(
+        {
+            "quadsim/quadsim/study/sweep.py": "from quadsim.study import analysis\n",
+            "quadsim/quadsim/study/analysis.py": "def load():\n    from quadsim.bags.reader import read\n",
+            "quadsim/quadsim/bags/reader.py": "from rclpy.serialization import deserialize_message\n",
+            "quadsim/quadsim/sim/flight.py": "import quad_common.frames\n",
+            "quad_common/quad_common/__init__.py": "from quad_common import msgs\n",
+            "quad_common/quad_common/frames.py": "import math\n",
+            "quad_common/quad_common/msgs.py": "def f():\n    import geometry_msgs.msg\n",
+        }
+    )
+    assert ros_paths(modules, "quadsim.study.sweep") == {
+        ("quadsim.bags.reader", "rclpy.serialization"): [
+            "quadsim.study.sweep",
+            "quadsim.study.analysis",
+            "quadsim.bags.reader",
+            "rclpy.serialization",
+        ]
+    }
+    # quad_common.frames runs quad_common/__init__, which imports msgs.
+    assert ros_paths(modules, "quadsim.sim.flight")[("quad_common.msgs", "geometry_msgs.msg")] == [
+        "quadsim.sim.flight",
+        "quad_common",
+        "quad_common.msgs",
+        "geometry_msgs.msg",
+    ]
+    bad, seen = transitive_ros(modules, known={("quadsim.bags.reader", "rclpy.serialization"): "known"})
+    assert seen == {("quadsim.bags.reader", "rclpy.serialization")}
+    assert "quadsim.sim.flight -> quad_common -> quad_common.msgs -> geometry_msgs.msg" in bad
+    assert not any("rclpy.serialization" in line for line in bad)
+    # Unknown edges are reported whole, the known one excused.
+    bad, _ = transitive_ros(modules, known={})
+    sweep = "quadsim.study.sweep -> quadsim.study.analysis -> quadsim.bags.reader -> rclpy.serialization"
+    assert sweep in bad
