@@ -10,7 +10,7 @@ PYTHON ?= python3
 PIP_VERSION := 26.3
 VENV := .venv
 VPY := $(VENV)/bin/python
-PKGS := quad_common quad_dynamics quad_sensors quad_reference quad_position_ctrl quad_attitude_ctrl quad_rotorpy quadsim
+PKGS := quad_common quad_ros quad_dynamics quad_sensors quad_reference quad_position_ctrl quad_attitude_ctrl quad_rotorpy quadsim
 
 # Every target (and every test) runs against the ROS installed in .venv.
 export AMENT_PREFIX_PATH := $(abspath $(VENV))

@@ -48,8 +48,8 @@ _GRAPH_MODULES = (
     "concurrent.futures.process",
     "graph_helpers",
     "quadsim.graph",
-    "quad_common.forkstart",
-    "quad_common.rosnode",
+    "quad_ros.forkstart",
+    "quad_ros.rosnode",
     "distributed",
 )
 # ... except these parts of rclpy, which need no participant (messages, serialisation, QoS values).

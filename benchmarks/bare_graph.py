@@ -16,7 +16,6 @@ import sys
 from typing import Any
 
 from quad_common.lockstep import InputSpec, Step
-from quad_common.rosnode import GraphNode, main_for
 from quad_common.wire import (
     Accel,
     Adaptation,
@@ -32,6 +31,7 @@ from quad_common.wire import (
     ThrustSetpoint,
     WrenchCmd,
 )
+from quad_ros.rosnode import GraphNode, main_for
 
 Z3 = (0.0, 0.0, 0.0)
 Q = (1.0, 0.0, 0.0, 0.0)
@@ -67,7 +67,7 @@ class BareDynamics(_Bare):
         if self.window:
             from rosgraph_msgs.msg import Clock
 
-            from quad_common.rosnode import CONTRACT_QOS
+            from quad_ros.rosnode import CONTRACT_QOS
 
             self.create_subscription(Clock, "recorder/progress", self._on_progress, CONTRACT_QOS)
         self.setup_inputs(1, [InputSpec("motor_cmd", _p(self, "motor_cmd_decimation", 1))])

@@ -58,8 +58,8 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))  # `benchmarks.figures` importable when run as a script
 
 from benchmarks.figures import Figure, emit  # noqa: E402
-from quad_common.forkstart import die_with_parent  # noqa: E402
 from quad_common.memory import status_kib  # noqa: E402
+from quad_ros.forkstart import die_with_parent  # noqa: E402
 from quadsim.bags.reader import BagReader  # noqa: E402
 from quadsim.graph.launch import DomainLease  # noqa: E402
 from quadsim.graph.player import PlayOptions, play  # noqa: E402

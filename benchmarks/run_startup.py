@@ -24,8 +24,8 @@ and each start would compile 150 source files again in the launcher and the node
 of CPU each), which is not what the code costs.
 
 Ours is measured twice: as shipped (the nodes forked from the launcher's pre-imported server,
-quad_common.forkstart) and with ``QUADSIM_FORK=0`` (each node ``python -m <module>``, joining the
-graph at the launcher's barrier, quad_common.joinbarrier): the second is what a launcher without
+quad_ros.forkstart) and with ``QUADSIM_FORK=0`` (each node ``python -m <module>``, joining the
+graph at the launcher's barrier, quad_ros.joinbarrier): the second is what a launcher without
 the server would get, and the figure the target does not judge. Runs alternate the three, so all
 see the same load. Targets: start-up within 1.5x of its anchor (issue 15), the whole run within
 1.5x of its anchor (issue 24). This is a shared 2-core machine: only the ratios mean anything.

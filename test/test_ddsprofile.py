@@ -1,4 +1,4 @@
-"""The graph's Fast DDS profile (quad_common.ddsprofile, issue 24): Fast DDS reads it without a
+"""The graph's Fast DDS profile (quad_ros.ddsprofile, issue 24): Fast DDS reads it without a
 complaint, the launcher uses it for the graph it starts, and a user's own profile is left as it is."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from pathlib import Path
 
 from graph_helpers import QUADSIM
 
-from quad_common import ddsprofile
+from quad_ros import ddsprofile
 
 _PUBLISH = r"""
 import rclpy
@@ -54,7 +54,7 @@ def test_the_profile_sets_the_heartbeat_period_and_nothing_else() -> None:
     for policy in ("reliability", "durability", "history", "qos"):
         assert f"<{policy}" not in xml
     printed = subprocess.run(
-        [sys.executable, "-m", "quad_common.ddsprofile"], capture_output=True, text=True, check=True
+        [sys.executable, "-m", "quad_ros.ddsprofile"], capture_output=True, text=True, check=True
     ).stdout
     assert printed == xml
 

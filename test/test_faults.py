@@ -31,8 +31,7 @@ from rclpy.parameter import Parameter
 
 from quad_attitude_ctrl.attitude_ctrl_node import AttitudeCtrlNode
 from quad_attitude_ctrl.config import AttitudeCtrlConfig
-from quad_common import cdr, rosnode
-from quad_common.rosnode import make_executor
+from quad_common import cdr
 from quad_common.topics import by_key, resolve
 from quad_common.validate import FIELDS, Reason
 from quad_common.wire import AttitudeSetpoint, Odom, ThrustSetpoint
@@ -41,6 +40,8 @@ from quad_dynamics.dynamics_node import DynamicsNode
 from quad_position_ctrl.config import PositionCtrlConfig
 from quad_position_ctrl.position_ctrl_node import PositionCtrlNode
 from quad_reference.reference_node import ReferenceNode
+from quad_ros import rosnode
+from quad_ros.rosnode import make_executor
 from quad_sensors.sensors_node import SensorsNode
 from quadsim.bags.reader import BagReader
 

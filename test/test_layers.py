@@ -2,17 +2,19 @@
 
 The declared direction (each room's ``__init__`` docstring says it in words):
 
-- ``quad_common`` imports none of our packages; each node package (``quad_dynamics`` ...
-  ``quad_rotorpy``) imports only ``quad_common`` (``quad_rotorpy`` also ``quad_reference``: the
-  RotorPy controller template's jerk and snap);
+- ``quad_common`` (the math and the contract as data) imports none of our packages;
+  ``quad_ros`` (the node runtime) imports only ``quad_common``; each node package
+  (``quad_dynamics`` ... ``quad_rotorpy``) imports only those two (``quad_rotorpy`` also
+  ``quad_reference``: the RotorPy controller template's jerk and snap);
 - ``quadsim.bags`` imports only ``quad_common`` of ours; ``quadsim.sim`` adds the core packages
-  and ``quadsim.bags``; ``quadsim.graph``, ``quadsim.study`` and ``quadsim.live`` add
-  ``quadsim.sim`` and do not import each other; ``quadsim.cli`` imports any of them;
+  (not ``quad_ros``) and ``quadsim.bags``; ``quadsim.graph``, ``quadsim.study`` and
+  ``quadsim.live`` add ``quadsim.sim`` (the graph and the live view ``quad_ros`` too) and do not
+  import each other; ``quadsim.cli`` imports any of them;
 - ``quadsim.sim`` and ``quadsim.study`` import no rclpy and no message package themselves (the
   ROS-free paths); the pure cores of every package neither (``test_packaging.py``);
 - ROS-free is transitive: no module of a ROS-free room (``quadsim.sim``, ``quadsim.study``, the
-  pure cores: every module of the node packages but their nodes and the runtime modules named in
-  ``ROS_RUNTIME``) reaches rclpy or a message package through any chain of our modules, lazy
+  pure cores: every module of ``quad_common`` and of the node packages but their nodes and the
+  modules named in ``ROS_RUNTIME``) reaches rclpy or a message package through any chain of our modules, lazy
   imports and the packages' ``__init__`` included, except through an edge of ``KNOWN_ROS_EDGES``,
   each of which must still be there (strict: a fixed one fails until its entry goes);
 - no module imports itself back through others (no circle), lazy imports inside functions
@@ -31,26 +33,34 @@ import pytest
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 
+RUNTIME = "quad_ros"
+"""The ROS node runtime: the node base, ROS parameters, message conversion, process start and stop."""
 NODE_PKGS = tuple(
-    sorted(p.name for p in SRC.iterdir() if p.name.startswith("quad_") and p.name != "quad_common")
+    sorted(
+        p.name
+        for p in SRC.iterdir()
+        if p.name.startswith("quad_") and p.name not in ("quad_common", RUNTIME)
+    )
 )
 """Every node package under ``src/`` (a new one is checked without editing this file)."""
 CORE = ("quad_common", *NODE_PKGS)
+"""The packages of the pure cores (their nodes aside): ROS-free."""
 ROOMS = ("quadsim.bags", "quadsim.sim", "quadsim.graph", "quadsim.study", "quadsim.live", "quadsim.cli")
 
 ALLOWED: dict[str, frozenset[str]] = {
     "quad_common": frozenset(),
-    **{pkg: frozenset({"quad_common"}) for pkg in NODE_PKGS},
+    RUNTIME: frozenset({"quad_common"}),
+    **{pkg: frozenset({"quad_common", RUNTIME}) for pkg in NODE_PKGS},
     # RotorPy's controller template needs jerk and snap, which the reference message does not
     # carry: its adapter (quad_rotorpy.template) samples the reference core for them.
-    "quad_rotorpy": frozenset({"quad_common", "quad_reference"}),
+    "quad_rotorpy": frozenset({"quad_common", RUNTIME, "quad_reference"}),
     "quadsim": frozenset(),  # the package's __init__
     "quadsim.bags": frozenset({"quad_common"}),
     "quadsim.sim": frozenset({*CORE, "quadsim.bags"}),
-    "quadsim.graph": frozenset({*CORE, "quadsim.bags", "quadsim.sim"}),
+    "quadsim.graph": frozenset({*CORE, RUNTIME, "quadsim.bags", "quadsim.sim"}),
     "quadsim.study": frozenset({*CORE, "quadsim.bags", "quadsim.sim"}),
-    "quadsim.live": frozenset({*CORE, "quadsim.bags", "quadsim.sim"}),
-    "quadsim.cli": frozenset({*CORE, *ROOMS}),
+    "quadsim.live": frozenset({*CORE, RUNTIME, "quadsim.bags", "quadsim.sim"}),
+    "quadsim.cli": frozenset({*CORE, RUNTIME, *ROOMS}),
 }
 """Room -> the other rooms it may import (a room always imports itself)."""
 
@@ -60,8 +70,6 @@ ROS_FREE = ("quadsim.sim", "quadsim.study")
 ROS_RUNTIME = frozenset(
     {
         "quad_common.msgs",
-        "quad_common.rosnode",
-        "quad_common.rosparams",
         "quad_rotorpy.start",  # the RotorPy plant node's start handshake (rclpy services)
     }
 )
@@ -125,7 +133,7 @@ def imports_of(path: Path, module: str, known: Iterable[str]) -> set[str]:
 def room_of(module: str) -> str | None:
     """The room of one of our modules, or None for a library."""
     top = module.split(".")[0]
-    if top in CORE:
+    if top in CORE or top == RUNTIME:
         return top
     if top != "quadsim":
         return None

@@ -73,7 +73,7 @@ def _start_outside(
     that fails or is killed cannot leave it publishing on a domain the next test leases. ``matched``:
     it is ready once every subscription of a running graph has matched it (at most 5 s, within
     the graph's lockstep timeout); ``wait``: return when it is ready (else call :func:`_ready`)."""
-    from quad_common.forkstart import die_with_parent
+    from quad_ros.forkstart import die_with_parent
 
     extra = _graph_readers() if matched else []
     proc = subprocess.Popen(
@@ -601,8 +601,8 @@ def test_an_override_changes_its_own_endpoint_only() -> None:
     from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 
     from quad_attitude_ctrl.attitude_ctrl_node import AttitudeCtrlNode
-    from quad_common.rosnode import CONTRACT_QOS, SUBSCRIPTION_QOS
     from quad_position_ctrl.position_ctrl_node import PositionCtrlNode
+    from quad_ros.rosnode import CONTRACT_QOS, SUBSCRIPTION_QOS
 
     shared = (SUBSCRIPTION_QOS.reliability, CONTRACT_QOS.durability)
     ctx = Context()

@@ -1,4 +1,4 @@
-"""The eight ament_python packages: metadata, layout rules, the .venv install and a colcon build.
+"""The nine ament_python packages: metadata, layout rules, the .venv install and a colcon build.
 
 Metadata tests parse package.xml, setup.py (run with ``setuptools.setup`` replaced by a recorder:
 nothing is built or installed) and setup.cfg. The install tests check the project's ``.venv`` as
@@ -36,7 +36,7 @@ NODE_PKGS = (
     "quad_attitude_ctrl",
     "quad_rotorpy",
 )
-PKGS = ("quad_common", *NODE_PKGS, "quadsim")
+PKGS = ("quad_common", "quad_ros", *NODE_PKGS, "quadsim")
 MSG_PKGS = {
     "builtin_interfaces",
     "std_msgs",
@@ -72,7 +72,7 @@ def _setup_kwargs(pkg: str, monkeypatch: pytest.MonkeyPatch) -> dict[str, Any]:
     return recorded[0]
 
 
-def test_src_holds_exactly_the_eight_packages() -> None:
+def test_src_holds_exactly_the_nine_packages() -> None:
     found = sorted(p.parent.name for p in SRC.glob("*/package.xml"))
     assert found == sorted(PKGS)
 
@@ -103,16 +103,19 @@ def test_package_xml(pkg: str) -> None:
 
 def test_dependency_structure() -> None:
     deps = {pkg: set(_deps(_package_xml(pkg), "exec_depend")) for pkg in PKGS}
-    # The shared code's ROS dependencies: the message packages of quad_common.msgs, and the node
-    # runtime of its node support (rosnode, rosparams).
+    # The shared math and contract: no node runtime; the message packages of quad_common.msgs.
     assert {"python3-numpy", "python3-scipy", "python3-yaml"} <= deps["quad_common"]
+    assert deps["quad_common"] - {"python3-numpy", "python3-scipy", "python3-yaml"} <= MSG_PKGS
+    # The node runtime: rclpy, its parameter messages, the message packages of quad_ros.msgs and
+    # the diagnostics, and the shared code.
     node_runtime = {"rclpy", "rcl_interfaces"}
-    assert deps["quad_common"] - {"python3-numpy", "python3-scipy", "python3-yaml"} <= MSG_PKGS | node_runtime
+    assert {"quad_common", *node_runtime} <= deps["quad_ros"]
+    assert deps["quad_ros"] - {"quad_common"} <= MSG_PKGS | node_runtime
     for pkg in NODE_PKGS:
-        assert {"quad_common", "rclpy"} <= deps[pkg], pkg
+        assert {"quad_common", "quad_ros", "rclpy"} <= deps[pkg], pkg
         assert deps[pkg] & MSG_PKGS, f"{pkg} depends on no message package"
         # RotorPy's controller template takes jerk and snap from the reference core (test_layers).
-        allowed = {"quad_common", "quad_reference"} if pkg == "quad_rotorpy" else {"quad_common"}
+        allowed = {"quad_common", "quad_ros"} | ({"quad_reference"} if pkg == "quad_rotorpy" else set())
         assert not deps[pkg] & set(PKGS) - allowed, f"{pkg} depends on another node package"
     assert {*PKGS} - {"quadsim"} <= deps["quadsim"]
     assert {"rclpy", "python3-matplotlib", "mcap"} <= deps["quadsim"]
@@ -174,6 +177,7 @@ def test_setup_cfg(pkg: str) -> None:
 # Package -> console script -> entry point: what `ros2 run <pkg> <exe>` starts.
 EXECUTABLES = {
     "quad_common": {},
+    "quad_ros": {},
     "quad_dynamics": {"dynamics_node": "quad_dynamics.dynamics_node:main"},
     "quad_sensors": {"sensors_node": "quad_sensors.sensors_node:main"},
     "quad_reference": {"reference_node": "quad_reference.reference_node:main"},
@@ -198,12 +202,10 @@ IMPORT_KEYS = {
     "rotorpy": "rotorpy",
 }
 # docs/conventions.md: pure cores never import rclpy or a message package; node modules
-# (``*_node.py``), quadsim, the one conversion module quad_common.msgs and the node support
-# of quad_common (rosnode: the lockstep node base; rosparams: ROS parameters of a dataclass) do.
+# (``*_node.py``), quadsim and the node runtime quad_ros (the lockstep node base, ROS parameters
+# of a dataclass, the one conversion module msgs) do.
 ROS_MODULES_ALLOWED = {
     "quad_common/quad_common/msgs.py",
-    "quad_common/quad_common/rosnode.py",
-    "quad_common/quad_common/rosparams.py",
     "quad_rotorpy/quad_rotorpy/start.py",  # the RotorPy plant node's start handshake (rclpy services)
 }
 
@@ -251,7 +253,7 @@ def test_imports_are_declared(pkg: str) -> None:
     assert missing == {}
 
 
-@pytest.mark.parametrize("pkg", PKGS[:-1])
+@pytest.mark.parametrize("pkg", [p for p in PKGS if p not in ("quad_ros", "quadsim")])
 def test_pure_cores_import_no_ros(pkg: str) -> None:
     offenders = {
         rel: sorted(found)

@@ -174,7 +174,7 @@ def test_the_graph_started_by_hand_flies_rotorpy_from_quadsim_params(tmp_path: P
 
     import yaml
 
-    from quad_common.forkstart import die_with_parent
+    from quad_ros.forkstart import die_with_parent
     from quadsim.graph.launch import DomainLease
     from quadsim.graph.nodes import MODULES
 

@@ -119,7 +119,7 @@ def test_the_recorder_marks_when_time_started(writer) -> None:
     plant = rclpy.create_node("dynamics_node", namespace="quad", context=ctx)
     executor = SingleThreadedExecutor(context=ctx)
     try:
-        from quad_common.rosnode import CONTRACT_QOS
+        from quad_ros.rosnode import CONTRACT_QOS
 
         pub = plant.create_publisher(Odometry, "ground_truth/odom", CONTRACT_QOS)
         executor.add_node(rec)
@@ -148,7 +148,7 @@ def test_the_recorder_marks_when_time_started(writer) -> None:
 
 
 def test_the_forking_thread_hands_back_what_the_forking_raised(monkeypatch, tmp_path: Path) -> None:
-    from quad_common import forkstart
+    from quad_ros import forkstart
 
     started: list[str] = []
 

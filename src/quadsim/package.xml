@@ -8,6 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>quad_common</exec_depend>
+  <exec_depend>quad_ros</exec_depend>
   <exec_depend>quad_dynamics</exec_depend>
   <exec_depend>quad_sensors</exec_depend>
   <exec_depend>quad_reference</exec_depend>

@@ -22,11 +22,11 @@ import sys
 
 from quad_attitude_ctrl.config import AttitudeCtrlConfig
 from quad_common.lockstep import InputSpec, Step
-from quad_common.rosnode import GraphNode, main_for
-from quad_common.rosparams import ParamBinding
 from quad_common.schedule import decimation
 from quad_common.validate import Limits
 from quad_common.wire import RotorSpeeds
+from quad_ros.rosnode import GraphNode, main_for
+from quad_ros.rosparams import ParamBinding
 
 __all__ = ["AttitudeCtrlNode", "main"]
 

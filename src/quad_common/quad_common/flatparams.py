@@ -15,7 +15,7 @@ read-only. Kinds come from the resolved type hints, never from the value::
 :func:`~quad_common.params.to_mapping` / :func:`~quad_common.params.from_mapping` so that every
 check of the dataclasses runs and every error names the dotted key. :func:`params_yaml` writes
 a ROS 2 params file (``--ros-args --params-file``). Pure: no rclpy, no message packages
-(:mod:`quad_common.rosparams` is the ROS side).
+(:mod:`quad_ros.rosparams` is the ROS side).
 
 Field metadata read here (build it with :func:`meta`)::
 
@@ -226,7 +226,7 @@ def prime(module_suffix: str = ".config") -> int:
     so far whose name ends with ``module_suffix`` (their leaves and field docstrings, cached per
     class); returns how many classes.
 
-    For a process that forks others (:mod:`quad_common.forkstart`): a forked node inherits the
+    For a process that forks others (:mod:`quad_ros.forkstart`): a forked node inherits the
     result instead of parsing its configuration's source files itself (0.07 s of CPU per node,
     issue 15). The nodes' configurations live in each package's ``config`` module."""
     n = 0

@@ -22,7 +22,7 @@ __all__ = [
 
 QOS_DEPTH = 1000
 """History depth of every contract topic, offered and requested (keep last): one second of the
-fastest topic buffered for a slow reader. rclpy's profiles (quad_common.rosnode.CONTRACT_QOS,
+fastest topic buffered for a slow reader. rclpy's profiles (quad_ros.rosnode.CONTRACT_QOS,
 SUBSCRIPTION_QOS) and the one bags record (quadsim.sim.record.CONTRACT_QOS_PROFILE) take it from here."""
 
 
@@ -144,7 +144,7 @@ LOCKSTEP_READERS: dict[str, tuple[str, ...]] = {
 whichever node it is). The recorder reads every topic besides. Before its first lockstep step a
 node waits until each of its publishers has matched that many subscriptions (plus the recorder's),
 so that no first message is published before its reader is there to take it
-(quad_common.rosnode, ``wait_for_readers``)."""
+(quad_ros.rosnode, ``wait_for_readers``)."""
 
 
 def lockstep_readers(position_loop: bool = True) -> dict[str, tuple[str, ...]]:

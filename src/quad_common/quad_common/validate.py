@@ -2,7 +2,7 @@
 
 Pure (no rclpy): a node calls :func:`check` (or the compiled :func:`checker`) on each decoded wire
 value with the header's ``frame_id`` (``quad_common.cdr.decode_with_frame``); a message that fails
-is dropped before the lockstep gate or the handler, counted and reported (``quad_common.rosnode``).
+is dropped before the lockstep gate or the handler, counted and reported (``quad_ros.rosnode``).
 
 The rules, in the order they are tried (the first failure is reported, with the field named as in
 the :mod:`quad_common.wire` tuple, ``position[2]``, ``orientation``, ``stamp_ns``, ``frame_id``):
@@ -13,7 +13,7 @@ the :mod:`quad_common.wire` tuple, ``position[2]``, ``orientation``, ``stamp_ns`
    one publisher, reliable QoS, delivers in order) and not more than ``max_ahead`` ahead of the
    node's current time (:attr:`Reason.STAMP_FUTURE`). In lockstep the node judges the stamp by its
    producer's sequence instead (``quad_common.lockstep.StampSequence``: :attr:`Reason.STAMP_PAST`,
-   :attr:`Reason.STAMP_AHEAD`, :attr:`Reason.STAMP_CONFLICT`, in ``quad_common.rosnode``);
+   :attr:`Reason.STAMP_AHEAD`, :attr:`Reason.STAMP_CONFLICT`, in ``quad_ros.rosnode``);
 2. ``frame_id``: the contract's (:data:`quad_common.topics.CONTRACT`) (:attr:`Reason.WRONG_FRAME`);
 3. every numeric field, in message order: each component finite (:attr:`Reason.NOT_FINITE`,
    naming the component), then the field's physical range (:class:`Limits`; positions per

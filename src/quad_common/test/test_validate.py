@@ -139,7 +139,7 @@ def test_each_rule_rejects_its_field(key: str, field: str, bad: float, reason: R
 def test_every_reason_a_decoded_message_can_have_is_covered() -> None:
     covered = {case[3] for case in CASES} | {Reason.STAMP_PAST, Reason.STAMP_FUTURE, Reason.WRONG_FRAME}
     # DOES_NOT_DECODE comes from the codec; STAMP_AHEAD, STAMP_CONFLICT and BEFORE_START from the node:
-    # the lockstep stamp sequence and the time not yet started (quad_common.rosnode; test/test_faults).
+    # the lockstep stamp sequence and the time not yet started (quad_ros.rosnode; test/test_faults).
     sequence = {Reason.STAMP_AHEAD, Reason.STAMP_CONFLICT, Reason.BEFORE_START}
     assert covered == set(Reason) - {Reason.DOES_NOT_DECODE, Reason.MALFORMED} - sequence
 

@@ -10,7 +10,7 @@ attitude step <= k has arrived. Time does not start until the graph is complete 
 ``start``: ``graph`` waits until every node named in ``wait_for_nodes`` is up and every topic it
 exchanges has both ends; ``service`` waits for a call of ``~/start`` (std_srvs/srv/Trigger);
 ``now`` starts at once); with ``graph`` and ``service`` it then also waits until its publishers
-have matched their readers (``wait_for_readers``, quad_common.rosnode), so that no first message
+have matched their readers (``wait_for_readers``, quad_ros.rosnode), so that no first message
 is lost. Free-running (``lockstep: false``): a wall-clock timer steps the plant
 at ``realtime_factor`` times real time with whatever motor command arrived last.
 
@@ -26,14 +26,14 @@ from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
 from quad_common.lockstep import InputSpec, Step
-from quad_common.rosnode import SUBSCRIPTION_QOS, GraphNode, all_fields, create_subscription, main_for
-from quad_common.rosparams import ParamBinding
 from quad_common.seeds import STREAM_DYNAMICS, stream
 from quad_common.topics import start_topics
 from quad_common.validate import Limits
 from quad_common.wire import Accel
 from quad_dynamics.config import DynamicsConfig
 from quad_dynamics.core import DynamicsCore, Status
+from quad_ros.rosnode import SUBSCRIPTION_QOS, GraphNode, all_fields, create_subscription, main_for
+from quad_ros.rosparams import ParamBinding
 
 __all__ = ["DynamicsNode", "main"]
 

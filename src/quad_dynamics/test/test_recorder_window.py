@@ -21,9 +21,9 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from quad_common.rosnode import SUBSCRIPTION_QOS
 from quad_dynamics import dynamics_node
 from quad_dynamics.dynamics_node import DynamicsNode
+from quad_ros.rosnode import SUBSCRIPTION_QOS
 
 WINDOW = 5
 STEP_NS = 1_000_000  # the default scenario's 1 ms step

@@ -19,11 +19,11 @@ from __future__ import annotations
 import sys
 
 from quad_common.lockstep import InputSpec, Step
-from quad_common.rosnode import GraphNode, main_for
-from quad_common.rosparams import ParamBinding
 from quad_common.schedule import decimation
 from quad_common.validate import Limits
 from quad_position_ctrl.config import PositionCtrlConfig
+from quad_ros.rosnode import GraphNode, main_for
+from quad_ros.rosparams import ParamBinding
 
 __all__ = ["PositionCtrlNode", "main"]
 

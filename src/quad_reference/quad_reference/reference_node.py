@@ -11,10 +11,10 @@ from __future__ import annotations
 import sys
 
 from quad_common.lockstep import InputSpec, Step
-from quad_common.rosnode import GraphNode, all_fields, main_for
-from quad_common.rosparams import ParamBinding
 from quad_reference.config import ReferenceConfig
 from quad_reference.trajectories import make_reference, to_wire
+from quad_ros.rosnode import GraphNode, all_fields, main_for
+from quad_ros.rosparams import ParamBinding
 
 __all__ = ["ReferenceNode", "main"]
 

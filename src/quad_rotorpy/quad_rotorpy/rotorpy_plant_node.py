@@ -49,11 +49,11 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from quad_common.joinbarrier import wait_for_release
 from quad_common.lockstep import Gate, InputSpec
-from quad_common.rosnode import QOS_OVERRIDES, check_overrides, init, make_executor, own_profile, spin_nodes
-from quad_common.rosparams import ParamBinding
 from quad_common.topics import start_topics
+from quad_ros.joinbarrier import wait_for_release
+from quad_ros.rosnode import QOS_OVERRIDES, check_overrides, init, make_executor, own_profile, spin_nodes
+from quad_ros.rosparams import ParamBinding
 from quad_rotorpy.config import RotorPyPlantConfig
 from quad_rotorpy.plant import ROTORPY_VERSION, RotorPyPlant, Status
 from quad_rotorpy.start import StartHandshake
@@ -209,7 +209,7 @@ class RotorPyPlantNode(Node):
 
     def reject_unknown_parameters(self) -> None:
         """ValueError naming every given parameter this node does not declare, but for those the
-        ROS 2 rules give it for other nodes (quad_common.rosnode.check_overrides)."""
+        ROS 2 rules give it for other nodes (quad_ros.rosnode.check_overrides)."""
         endpoints = [(p.topic_name, "publisher") for p in self._pubs.values()]
         endpoints.append((self._cmd_sub.topic_name, "subscription"))
         check_overrides(self, endpoints)
@@ -459,7 +459,7 @@ def main(args: Sequence[str] | None = None) -> int:
         wait_for_release()  # under quadsim's launcher: join the graph with the other nodes at once
     except KeyboardInterrupt:
         return 0
-    # Signals only note the stop (quad_common.rosnode.init): with rclpy's own handler a Ctrl-C
+    # Signals only note the stop (quad_ros.rosnode.init): with rclpy's own handler a Ctrl-C
     # that came while the node was being built shut the context down under it, and the next
     # create_publisher raised "rcl node's context is invalid" (a traceback, exit code 1).
     init(args)

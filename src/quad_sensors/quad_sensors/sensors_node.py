@@ -13,9 +13,9 @@ from __future__ import annotations
 import sys
 
 from quad_common.lockstep import InputSpec, Step
-from quad_common.rosnode import GraphNode, all_fields, main_for
-from quad_common.rosparams import ParamBinding
 from quad_common.seeds import STREAM_SENSORS, stream
+from quad_ros.rosnode import GraphNode, all_fields, main_for
+from quad_ros.rosparams import ParamBinding
 from quad_sensors.config import SensorsConfig
 from quad_sensors.sensors import SensorSuite
 

@@ -1027,8 +1027,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_OK
     finally:
-        if "quad_common.forkstart" in sys.modules:  # the node server, if it was started: reaped
-            sys.modules["quad_common.forkstart"].shutdown()
+        if "quad_ros.forkstart" in sys.modules:  # the node server, if it was started: reaped
+            sys.modules["quad_ros.forkstart"].shutdown()
         if argv is None:  # the command itself, which exits next (not a caller's test process)
             # The collector's passes over every object (numpy, rclpy, the bag's) at interpreter
             # exit took 0.2-0.8 s of a short run's end (issue 24); frozen, the objects are

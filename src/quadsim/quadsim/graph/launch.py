@@ -25,10 +25,10 @@ Both modes:
   (PR_SET_PDEATHSIG; one whose launcher died before it could ask ends at once), so nothing
   survives it.
 - **The end** is as short as the start (issue 24): the nodes and the recorder use the Fast DDS
-  profile of :mod:`quad_common.ddsprofile` (unless ``FASTRTPS_DEFAULT_PROFILES_FILE`` is the
+  profile of :mod:`quad_ros.ddsprofile` (unless ``FASTRTPS_DEFAULT_PROFILES_FILE`` is the
   user's), so a node's wait for acknowledgements at exit takes ~50 ms, not up to 3 s; and when
   ``run_graph`` returns, the node server and the resource tracker it started have been stopped
-  and reaped (:func:`quad_common.forkstart.shutdown`): no process of the run is left, not even a
+  and reaped (:func:`quad_ros.forkstart.shutdown`): no process of the run is left, not even a
   zombie. :class:`GraphRun` gives the flight (``wall_time``, first step to last) apart from
   start-up and end.
 """
@@ -54,11 +54,11 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
-from quad_common import ddsprofile
 from quad_common.controllers import ControllerFault
 from quad_common.flatparams import flatten, params_yaml
-from quad_common.forkstart import die_with_parent
-from quad_common.stopsignal import StopRequest
+from quad_ros import ddsprofile
+from quad_ros.forkstart import die_with_parent
+from quad_ros.stopsignal import StopRequest
 from quadsim.graph.nodes import FORK_ENV, FORKED_MODULES, MODULES, warm_up
 from quadsim.sim.config import NODE_NAMES, graph_config, topic_decimations
 from quadsim.sim.scenario import Scenario
@@ -72,7 +72,7 @@ RECORDER_ACK_EVERY = 50
 """Steps between the recorder's acknowledgements."""
 JOIN_TIMEOUT = 20.0
 """Seconds the launcher waits for every node to finish its imports before it lets them join the
-graph anyway (quad_common.joinbarrier)."""
+graph anyway (quad_ros.joinbarrier)."""
 EXIT_DIVERGED = 3
 """Exit code of the dynamics node when the plant left its envelope."""
 
@@ -250,7 +250,7 @@ class GraphRun:
 @contextlib.contextmanager
 def _stop_signals() -> Iterator[StopRequest]:
     """SIGINT/SIGTERM to the launcher, for the length of a run: remembered, acted on by the
-    monitor loop (:mod:`quad_common.stopsignal`: the handler takes no lock, so a second Ctrl-C
+    monitor loop (:mod:`quad_ros.stopsignal`: the handler takes no lock, so a second Ctrl-C
     inside the first cannot hang it). Handled only on the main thread, where Python allows it."""
     request = StopRequest()
     if threading.current_thread() is threading.main_thread():
@@ -348,9 +348,9 @@ def run_graph(
                 _run_single(run, plan, classes, plant=next(iter(params)))
     finally:
         if mode == "processes":
-            # The node server and the resource tracker (quad_common.forkstart): stopped and
+            # The node server and the resource tracker (quad_ros.forkstart): stopped and
             # reaped, so that nothing this run started outlives it, not even as a zombie.
-            from quad_common import forkstart
+            from quad_ros import forkstart
 
             forkstart.shutdown()
         for key, value in saved_env.items():
@@ -370,7 +370,7 @@ def _init_context(args: list[str] | None = None) -> Any:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from quad_common.rosnode import remember_args
+    from quad_ros.rosnode import remember_args
 
     ctx = rclpy.Context()
     rclpy.init(args=args, context=ctx, signal_handler_options=SignalHandlerOptions.NO)
@@ -518,9 +518,9 @@ class _Plan:
 
 
 def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> None:
-    from quad_common.joinbarrier import ENV as JOIN_BARRIER_ENV
-    from quad_common.joinbarrier import JoinBarrier
     from quad_common.memory import peak_rss_mib
+    from quad_ros.joinbarrier import ENV as JOIN_BARRIER_ENV
+    from quad_ros.joinbarrier import JoinBarrier
 
     recorder = watch = executor = ctx = spinner = None
     stopping: set[str] = set()  # nodes already sent SIGINT
@@ -570,9 +570,9 @@ def _run_processes(run: GraphRun, plan: _Plan, argv: dict[str, list[str]]) -> No
         # The recorder (the launcher's own rclpy context) is made once the nodes are starting: its
         # imports overlap theirs instead of delaying them (issue 15). Every node waits after its
         # imports until all have arrived; then all, and the recorder's context, join the graph at
-        # once (Fast DDS discovers a late joiner seconds later: quad_common.joinbarrier). The
+        # once (Fast DDS discovers a late joiner seconds later: quad_ros.joinbarrier). The
         # plant waits for the recorder (wait_for_nodes) before time starts.
-        from quad_common.rosnode import make_executor, spin_nodes
+        from quad_ros.rosnode import make_executor, spin_nodes
 
         if not fork:
             _prepare_recorder(plan.writer)  # (a Popen node is importing its modules meanwhile)
@@ -699,13 +699,13 @@ def _forkable(argv: dict[str, list[str]]) -> bool:
     if not all(len(a) == 1 and a[0] in FORKED_MODULES for a in argv.values()):
         return False
     warm_up()
-    from quad_common import forkstart
+    from quad_ros import forkstart
 
     return forkstart.available()
 
 
 class _ForkAll(threading.Thread):
-    """Forks every node from the server (quad_common.forkstart) in a thread of its own, into
+    """Forks every node from the server (quad_ros.forkstart) in a thread of its own, into
     ``children`` in order; :meth:`join` re-raises what the forking raised."""
 
     def __init__(
@@ -719,7 +719,7 @@ class _ForkAll(threading.Thread):
         self.start()
 
     def run(self) -> None:
-        from quad_common import forkstart
+        from quad_ros import forkstart
 
         try:
             for name, module, log_path in self._jobs:
@@ -839,10 +839,10 @@ def _run_single(
 ) -> None:
     from quad_attitude_ctrl.attitude_ctrl_node import AttitudeCtrlNode
     from quad_common.memory import peak_rss_mib
-    from quad_common.rosnode import make_executor
     from quad_dynamics.dynamics_node import DynamicsNode
     from quad_position_ctrl.position_ctrl_node import PositionCtrlNode
     from quad_reference.reference_node import ReferenceNode
+    from quad_ros.rosnode import make_executor
     from quad_sensors.sensors_node import SensorsNode
 
     ctx = _init_context(["--ros-args", "--params-file", str(plan.params_file)])

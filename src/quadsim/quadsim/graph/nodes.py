@@ -23,16 +23,16 @@ MODULES = {
 
 FORK_ENV = "QUADSIM_FORK"
 """``0``: start every node with ``python -m`` (and the join barrier) instead of forking it from
-the pre-imported server (quad_common.forkstart)."""
+the pre-imported server (quad_ros.forkstart)."""
 FORKED_MODULES = tuple(m for n, m in MODULES.items() if n != "rotorpy_plant_node")
 """The modules the server imports: those of our own five nodes (RotorPy's starts with
 ``python -m``: it imports RotorPy, which our nodes do not need)."""
 
 
 def warm_up() -> None:
-    """Start the server that forks the node processes (quad_common.forkstart) now, so that its
+    """Start the server that forks the node processes (quad_ros.forkstart) now, so that its
     imports overlap the caller's work; nothing when forking is off or unavailable."""
-    from quad_common import forkstart
+    from quad_ros import forkstart
 
     if os.environ.get(FORK_ENV, "1") != "0" and forkstart.available():
         # quadsim.cli too: a forked child re-runs the parent's main module (multiprocessing's

@@ -123,7 +123,7 @@ def play(
     from rclpy.serialization import serialize_message
     from rosgraph_msgs.msg import Clock
 
-    from quad_common.rosnode import create_publisher
+    from quad_ros.rosnode import create_publisher
 
     stats = PlayStats()
     with BagReader(bag) as reader:
@@ -216,7 +216,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     import rclpy
     from rclpy.parameter import Parameter
 
-    from quad_common.rosnode import init, stop_requested
+    from quad_ros.rosnode import init, stop_requested
     from quadsim.bags.format import BagError
 
     init(argv)

@@ -45,14 +45,14 @@ from rclpy.node import Node
 from quad_common import msgs
 from quad_common.cdr import leading_stamp_ns
 from quad_common.lockstep import Arrival, StampSequence
-from quad_common.rosnode import (
+from quad_common.topics import CONTRACT, resolve
+from quad_ros.rosnode import (
     CONTRACT_QOS,
     SUBSCRIPTION_QOS,
     create_publisher,
     create_subscription,
     sole_producer,
 )
-from quad_common.topics import CONTRACT, resolve
 from quadsim.bags.format import BagWriteError
 from quadsim.bags.writer import BagWriter
 from quadsim.sim.record import CONTRACT_QOS_PROFILE
@@ -431,7 +431,7 @@ def main(args: list[str] | None = None) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
-    from quad_common.rosnode import init, make_executor, spin_nodes
+    from quad_ros.rosnode import init, make_executor, spin_nodes
 
     init(args)
     probe = rclpy.create_node("recorder_args", namespace="quad")

@@ -201,7 +201,7 @@ def _replay_one(
     from rclpy.serialization import deserialize_message
     from rclpy.signals import SignalHandlerOptions
 
-    from quad_common.rosnode import CONTRACT_QOS, SUBSCRIPTION_QOS, make_executor
+    from quad_ros.rosnode import CONTRACT_QOS, SUBSCRIPTION_QOS, make_executor
     from quadsim.graph.launch import DomainLease, node_parameters, write_params_file
 
     params = node_parameters(scenario)

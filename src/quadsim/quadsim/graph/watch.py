@@ -3,7 +3,7 @@
 A node reports ERROR when its plant left the envelope, when an input has delivered only invalid
 messages for a second, when an endpoint of another node has QoS incompatible with its own (a
 best-effort driver on a reliable input, say), or when two publishers sent one step of a lockstep
-input (quad_common.rosnode). Those are things a user must see while the run goes on, not only in a
+input (quad_ros.rosnode). Those are things a user must see while the run goes on, not only in a
 node's log afterwards.
 """
 
@@ -18,7 +18,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
-from quad_common.rosnode import DIAGNOSTICS_TOPIC, HARDWARE_ID, create_subscription
+from quad_ros.rosnode import DIAGNOSTICS_TOPIC, HARDWARE_ID, create_subscription
 
 __all__ = ["DiagnosticsWatch"]
 

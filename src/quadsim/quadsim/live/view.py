@@ -48,8 +48,8 @@ def run_view(args: argparse.Namespace) -> int:
     from rclpy.signals import SignalHandlerOptions
 
     from quad_common import msgs
-    from quad_common.rosnode import make_executor, spin_nodes
-    from quad_common.stopsignal import StopRequest
+    from quad_ros.rosnode import make_executor, spin_nodes
+    from quad_ros.stopsignal import StopRequest
     from quadsim.live import LiveError, open_live, scene_for
     from quadsim.sim.scenario import ScenarioError, load_scenario
 

@@ -21,7 +21,7 @@ from quadsim.sim.scenario import Scenario
 __all__ = ["CONTRACT_QOS_PROFILE", "LOCKSTEP", "BagSink", "free_running", "is_free_running", "open_bag"]
 
 CONTRACT_QOS_PROFILE = QosProfile(durability="transient_local", depth=QOS_DEPTH)
-"""The QoS every contract publisher offers (quad_common.rosnode.CONTRACT_QOS), as a bag records it."""
+"""The QoS every contract publisher offers (quad_ros.rosnode.CONTRACT_QOS), as a bag records it."""
 
 
 LOCKSTEP = "lockstep"

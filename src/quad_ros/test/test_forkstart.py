@@ -1,4 +1,4 @@
-"""Node processes forked from the pre-imported server (quad_common.forkstart), across processes.
+"""Node processes forked from the pre-imported server (quad_ros.forkstart), across processes.
 
 Real node modules are forked: one refusing a parameter (its exit code and error line come back
 through the server), one left waiting for a graph that never completes and stopped by SIGINT
@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from quad_common import forkstart
+from quad_ros import forkstart
 
 pytestmark = pytest.mark.skipif(not forkstart.available(), reason="needs Linux and fork")
 
@@ -104,7 +104,7 @@ def test_type_supports_are_loaded_for_every_imported_message_class() -> None:
 
 _ORPHAN_SCRIPT = r"""
 import ctypes, os, signal, sys
-from quad_common.forkstart import die_with_parent
+from quad_ros.forkstart import die_with_parent
 
 libc = ctypes.CDLL("libc.so.6", use_errno=True)
 libc.prctl(36, 1)  # PR_SET_CHILD_SUBREAPER: an orphan below this process comes back to it

@@ -80,7 +80,7 @@ def warm_up(modules: Sequence[str]) -> None:
 
     _own_tracker = getattr(resource_tracker._resource_tracker, "_pid", None) is None
     ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload([*modules, "quad_common.forkstart_warm"])
+    ctx.set_forkserver_preload([*modules, "quad_ros.forkstart_warm"])
     saved = {k: os.environ.get(k) for k in _SERVER_ENV}
     os.environ.update(_SERVER_ENV)
     try:

@@ -1,4 +1,4 @@
-"""The launcher's join barrier across processes (quad_common.joinbarrier).
+"""The launcher's join barrier across processes (quad_ros.joinbarrier).
 
 Children are real processes started as the launcher starts its nodes (``pass_fds``, the variable
 in the environment). No sleeps: each child reports what it did on its stdout, and the order is
@@ -13,11 +13,11 @@ import sys
 
 import pytest
 
-from quad_common.joinbarrier import ENV, JoinBarrier, wait_for_release
+from quad_ros.joinbarrier import ENV, JoinBarrier, wait_for_release
 
 CHILD = r"""
 import os, sys
-from quad_common.joinbarrier import ENV, wait_for_release
+from quad_ros.joinbarrier import ENV, wait_for_release
 print("arrived", flush=True)
 took_part = wait_for_release()
 print("released" if took_part else "no barrier", ENV in os.environ, flush=True)

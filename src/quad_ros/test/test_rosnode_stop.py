@@ -1,8 +1,8 @@
 """Ctrl-C reaches a node whose executor is never idle.
 
 The EventsExecutor looks at its timeout only when it runs out of ready events; a node under a steady
-flood of messages never does. ``quad_common.rosnode.init``'s signal handler therefore wakes the spin
-loop itself (:func:`quad_common.rosnode.spin_nodes`) instead of waiting for the executor to return.
+flood of messages never does. ``quad_ros.rosnode.init``'s signal handler therefore wakes the spin
+loop itself (:func:`quad_ros.rosnode.spin_nodes`) instead of waiting for the executor to return.
 Before it did, such a node took about 30 s to notice SIGINT. The flooded node runs in a child
 process (its own signal handlers; no discovery: ROS_AUTOMATIC_DISCOVERY_RANGE=OFF).
 """
@@ -18,7 +18,7 @@ import time
 FLOODED = r"""
 import time, rclpy
 from std_msgs.msg import String
-from quad_common import rosnode
+from quad_ros import rosnode
 rosnode.init()
 node = rclpy.create_node("flooded")
 pub = node.create_publisher(String, "x", 10)

@@ -20,9 +20,9 @@ from rclpy.parameter import Parameter
 from quad_common.adaptive import AdaptiveParams
 from quad_common.flatparams import Kind, flatten, meta, params_yaml
 from quad_common.params import ParameterError, Params
-from quad_common.rosparams import ROS_TYPES, ParamBinding, descriptor
 from quad_common.vehicle import VehicleParams
 from quad_position_ctrl.controller import PositionCtrlParams
+from quad_ros.rosparams import ROS_TYPES, ParamBinding, descriptor
 
 
 @dataclass(frozen=True)

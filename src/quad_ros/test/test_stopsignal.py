@@ -1,4 +1,4 @@
-"""quad_common.stopsignal: the stop request's handler takes no lock, so a signal that arrives
+"""quad_ros.stopsignal: the stop request's handler takes no lock, so a signal that arrives
 while the main thread holds a lock the handler would need (the case of a second signal inside
 the first handler's ``Event.set``) cannot deadlock it. Each case runs in a child process, so its
 signal handlers are its own and a deadlock shows as a timeout, not a hung test run."""
@@ -22,7 +22,7 @@ def test_a_signal_while_the_main_thread_holds_the_events_lock_is_noted_at_once()
     r = _run(
         """
 import os, signal
-from quad_common.stopsignal import StopRequest
+from quad_ros.stopsignal import StopRequest
 req = StopRequest()
 req.install()
 with req.event._cond:
@@ -41,7 +41,7 @@ def test_callbacks_run_once_off_the_main_thread_and_late_ones_at_once() -> None:
     r = _run(
         """
 import os, signal, threading
-from quad_common.stopsignal import StopRequest
+from quad_ros.stopsignal import StopRequest
 req = StopRequest()
 calls = []
 req.on_stop(lambda: calls.append(threading.current_thread().name))
@@ -62,7 +62,7 @@ print("ok")
 
 
 def test_no_signal_no_request() -> None:
-    from quad_common.stopsignal import StopRequest
+    from quad_ros.stopsignal import StopRequest
 
     req = StopRequest()
     assert not req.requested and req.signal == 0 and not req.event.is_set()
@@ -73,7 +73,7 @@ def test_the_first_signal_is_the_one_named(sig: str) -> None:
     r = _run(
         f"""
 import os, signal
-from quad_common.stopsignal import StopRequest
+from quad_ros.stopsignal import StopRequest
 req = StopRequest()
 req.install()
 os.kill(os.getpid(), signal.{sig})
@@ -90,7 +90,7 @@ def test_restore_ends_the_reader_and_keeps_nothing_open() -> None:
     r = _run(
         """
 import os, signal, threading
-from quad_common.stopsignal import StopRequest
+from quad_ros.stopsignal import StopRequest
 def fds():
     return len(os.listdir("/proc/self/fd"))
 before = fds()
@@ -117,7 +117,7 @@ def test_a_signal_to_a_forked_child_is_not_the_parents_stop() -> None:
     r = _run(
         """
 import os, signal
-from quad_common.stopsignal import StopRequest
+from quad_ros.stopsignal import StopRequest
 req = StopRequest()
 req.install()
 pid = os.fork()

@@ -95,12 +95,12 @@ from rclpy.time import Time
 
 from quad_common import cdr, msgs
 from quad_common.controllers import ControllerFault
-from quad_common.joinbarrier import wait_for_release
 from quad_common.lockstep import Arrival, Gate, InputSpec, StampSequence, Step
 from quad_common.memory import peak_rss_mib
-from quad_common.stopsignal import StopRequest
 from quad_common.topics import QOS_DEPTH, by_key, lockstep_readers
 from quad_common.validate import Limits, Reason, checker, view
+from quad_ros.joinbarrier import wait_for_release
+from quad_ros.stopsignal import StopRequest
 
 __all__ = [
     "CONTRACT_QOS",
@@ -1102,7 +1102,7 @@ def make_executor(context: Any = None) -> Any:
 
 
 _STOP = StopRequest()
-"""SIGINT/SIGTERM to an executable started with :func:`init` (:mod:`quad_common.stopsignal`:
+"""SIGINT/SIGTERM to an executable started with :func:`init` (:mod:`quad_ros.stopsignal`:
 its handler takes no lock, so a second signal inside the first cannot deadlock the node)."""
 _WAKERS: list[Future] = []
 """The futures the spin loops wait on (:func:`spin_nodes`): a stop request completes them, so an

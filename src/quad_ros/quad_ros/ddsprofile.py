@@ -3,7 +3,7 @@
 A reliable DDS writer learns that its readers hold a message only when they answer one of its
 heartbeats, and Fast DDS (2.14, what rmw_fastrtps_cpp of Jazzy links) sends them every 3 s by
 default. A node that waits for its subscribers' acknowledgements before it exits
-(:meth:`quad_common.rosnode.GraphNode.flush`, rclpy's ``wait_for_all_acked``) therefore waits up
+(:meth:`quad_ros.rosnode.GraphNode.flush`, rclpy's ``wait_for_all_acked``) therefore waits up
 to 3 s after its last message, however short the flight: a 0.1 s hover ended 3.3 s after its last
 step (issue 24). This profile sets the heartbeat period of every data writer to
 :data:`HEARTBEAT_PERIOD` and changes nothing else (the QoS policies still come from ROS: rmw_fastrtps
@@ -13,7 +13,7 @@ The launcher (quadsim.graph.launch) writes it into the run's log directory and p
 ``FASTRTPS_DEFAULT_PROFILES_FILE`` at it, for its nodes and its own recorder, unless that variable
 is already set: a user's own profile is used as it is. For a graph started by hand::
 
-    python -m quad_common.ddsprofile > quadsim-dds.xml
+    python -m quad_ros.ddsprofile > quadsim-dds.xml
     export FASTRTPS_DEFAULT_PROFILES_FILE=$PWD/quadsim-dds.xml     # before every ros2 run
 
 Pure (no rclpy): importable by the launcher before anything heavy.
@@ -77,5 +77,5 @@ def write(path: str | Path) -> Path:
     return path
 
 
-if __name__ == "__main__":  # python -m quad_common.ddsprofile > quadsim-dds.xml
+if __name__ == "__main__":  # python -m quad_ros.ddsprofile > quadsim-dds.xml
     sys.stdout.write(PROFILE_XML)
