@@ -45,7 +45,7 @@ from rclpy.serialization import deserialize_message, serialize_message  # noqa: 
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
 from benchmarks.figures import Figure, emit  # noqa: E402
-from quad_common import cdr, msgs  # noqa: E402
+from quad_common import cdr  # noqa: E402
 from quad_common.topics import by_key  # noqa: E402
 from quad_common.wire import (  # noqa: E402
     Accel,
@@ -62,6 +62,7 @@ from quad_common.wire import (  # noqa: E402
     ThrustSetpoint,
     WrenchCmd,
 )
+from quad_ros import msgs  # noqa: E402
 from quadsim.bags import schemas  # noqa: E402
 
 STAMP = 12_345_678_901_234

@@ -69,7 +69,6 @@ ROS_FREE = ("quadsim.sim", "quadsim.study")
 
 ROS_RUNTIME = frozenset(
     {
-        "quad_common.msgs",
         "quad_rotorpy.start",  # the RotorPy plant node's start handshake (rclpy services)
     }
 )

@@ -17,11 +17,11 @@ import rclpy
 from rclpy.context import Context
 from rclpy.parameter import Parameter
 
-from quad_common import msgs
 from quad_common.vehicle import VehicleParams
 from quad_common.wire import Odom, ReferencePoint
 from quad_position_ctrl.controller import PositionController, PositionCtrlParams
 from quad_position_ctrl.position_ctrl_node import PositionCtrlNode
+from quad_ros import msgs
 from quad_ros.rosnode import CONTRACT_QOS, make_executor
 
 

@@ -103,9 +103,8 @@ def test_package_xml(pkg: str) -> None:
 
 def test_dependency_structure() -> None:
     deps = {pkg: set(_deps(_package_xml(pkg), "exec_depend")) for pkg in PKGS}
-    # The shared math and contract: no node runtime; the message packages of quad_common.msgs.
-    assert {"python3-numpy", "python3-scipy", "python3-yaml"} <= deps["quad_common"]
-    assert deps["quad_common"] - {"python3-numpy", "python3-scipy", "python3-yaml"} <= MSG_PKGS
+    # The shared math and contract: no ROS at all, only what its modules import.
+    assert deps["quad_common"] == {"python3-numpy", "python3-scipy", "python3-yaml"}
     # The node runtime: rclpy, its parameter messages, the message packages of quad_ros.msgs and
     # the diagnostics, and the shared code.
     node_runtime = {"rclpy", "rcl_interfaces"}
@@ -205,7 +204,6 @@ IMPORT_KEYS = {
 # (``*_node.py``), quadsim and the node runtime quad_ros (the lockstep node base, ROS parameters
 # of a dataclass, the one conversion module msgs) do.
 ROS_MODULES_ALLOWED = {
-    "quad_common/quad_common/msgs.py",
     "quad_rotorpy/quad_rotorpy/start.py",  # the RotorPy plant node's start handshake (rclpy services)
 }
 

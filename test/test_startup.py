@@ -24,8 +24,8 @@ from nav_msgs.msg import Odometry
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
-from quad_common import msgs
 from quad_common.topics import CONTRACT, resolve
+from quad_ros import msgs
 from quadsim.cli import _may_fork_nodes
 from quadsim.graph import launch
 from quadsim.graph.nodes import FORKED_MODULES, MODULES

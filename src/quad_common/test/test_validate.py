@@ -78,7 +78,7 @@ def test_module_imports_no_ros() -> None:
     code = (
         "import sys, quad_common.validate\n"
         "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('rclpy', 'rosidl_parser') "
-        "or m.endswith('.msg') or m.endswith('_msgs') or m == 'quad_common.msgs')\n"
+        "or m.endswith('.msg') or m.endswith('_msgs') or m == 'quad_ros.msgs')\n"
         "assert not bad, bad\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)

@@ -93,12 +93,13 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from rclpy.time import Time
 
-from quad_common import cdr, msgs
+from quad_common import cdr
 from quad_common.controllers import ControllerFault
 from quad_common.lockstep import Arrival, Gate, InputSpec, StampSequence, Step
 from quad_common.memory import peak_rss_mib
 from quad_common.topics import QOS_DEPTH, by_key, lockstep_readers
 from quad_common.validate import Limits, Reason, checker, view
+from quad_ros import msgs
 from quad_ros.joinbarrier import wait_for_release
 from quad_ros.stopsignal import StopRequest
 

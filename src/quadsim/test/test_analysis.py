@@ -19,7 +19,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from quad_common import msgs
 from quad_common.frames import euler_from_quat
 from quad_common.topics import CONTRACT, by_key, resolve
 from quad_common.wire import (
@@ -31,6 +30,7 @@ from quad_common.wire import (
     ThrustSetpoint,
     WrenchCmd,
 )
+from quad_ros import msgs
 from quadsim.bags.writer import BagWriter
 from quadsim.sim.record import CONTRACT_QOS_PROFILE, BagSink, open_bag
 from quadsim.sim.scenario import load_scenario

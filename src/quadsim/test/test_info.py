@@ -7,7 +7,7 @@ import re
 import sys
 from pathlib import Path
 
-from quad_common import msgs
+from quad_ros import msgs
 from quadsim.bags.info import bag_info
 from quadsim.bags.reader import BagReader
 from quadsim.bags.writer import BagWriter

@@ -5,9 +5,10 @@ from __future__ import annotations
 import pytest
 from rclpy.serialization import serialize_message
 
-from quad_common import cdr, msgs
+from quad_common import cdr
 from quad_common.vehicle import VehicleParams
 from quad_common.wire import AttitudeSetpoint, Odom, RotorSpeeds
+from quad_ros import msgs
 from quadsim.bags.reader import BagReader
 from quadsim.bags.writer import BagWriter
 from quadsim.live.feed import ATTITUDE_TOPIC, MAX_SCENE_HZ, LiveFeed, LiveSink, TappedWriter

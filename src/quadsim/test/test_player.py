@@ -14,7 +14,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from quad_common import msgs
+from quad_ros import msgs
 from quadsim.bags.reader import BagReader
 from quadsim.graph.launch import DomainLease
 from quadsim.graph.player import PlayOptions, parse_remaps

@@ -42,10 +42,10 @@ from typing import Any
 
 from rclpy.node import Node
 
-from quad_common import msgs
 from quad_common.cdr import leading_stamp_ns
 from quad_common.lockstep import Arrival, StampSequence
 from quad_common.topics import CONTRACT, resolve
+from quad_ros import msgs
 from quad_ros.rosnode import (
     CONTRACT_QOS,
     SUBSCRIPTION_QOS,

@@ -25,8 +25,8 @@ from typing import Any
 
 import yaml
 
-from quad_common import msgs
 from quad_common.topics import by_key, node_topics
+from quad_ros import msgs
 from quadsim.bags.reader import BagReader
 from quadsim.sim.config import plugin_of, same_controller
 from quadsim.sim.record import is_free_running

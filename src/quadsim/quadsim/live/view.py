@@ -47,7 +47,7 @@ def run_view(args: argparse.Namespace) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    from quad_common import msgs
+    from quad_ros import msgs
     from quad_ros.rosnode import make_executor, spin_nodes
     from quad_ros.stopsignal import StopRequest
     from quadsim.live import LiveError, open_live, scene_for

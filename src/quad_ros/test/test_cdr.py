@@ -17,7 +17,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from rclpy.serialization import deserialize_message, serialize_message
 
-from quad_common import cdr, msgs
+from quad_common import cdr
 from quad_common.topics import by_key
 from quad_common.wire import (
     Accel,
@@ -34,6 +34,7 @@ from quad_common.wire import (
     ThrustSetpoint,
     WrenchCmd,
 )
+from quad_ros import msgs
 from quadsim.bags import schemas
 
 NS = 1_000_000_000
@@ -114,7 +115,7 @@ def test_module_imports_no_ros() -> None:
     code = (
         "import sys, quad_common.cdr\n"
         "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('rclpy', 'rosidl_parser') "
-        "or m.endswith('.msg') or m.endswith('_msgs') or m == 'quad_common.msgs')\n"
+        "or m.endswith('.msg') or m.endswith('_msgs') or m == 'quad_ros.msgs')\n"
         "assert not bad, bad\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
