@@ -104,7 +104,7 @@ def test_package_xml(pkg: str) -> None:
 def test_dependency_structure() -> None:
     deps = {pkg: set(_deps(_package_xml(pkg), "exec_depend")) for pkg in PKGS}
     # The shared math and contract: no ROS at all, only what its modules import.
-    assert deps["quad_common"] == {"python3-numpy", "python3-scipy", "python3-yaml"}
+    assert deps["quad_common"] == {"python3-numpy", "python3-yaml"}
     # The node runtime: rclpy, its parameter messages, the message packages of quad_ros.msgs and
     # the diagnostics, and the shared code.
     node_runtime = {"rclpy", "rcl_interfaces"}
@@ -231,7 +231,7 @@ def test_imports_are_declared(pkg: str) -> None:
     """Each package's modules import only what its package.xml declares.
 
     ROS and workspace packages must be declared directly; a third-party Python library may also
-    come through a workspace dependency (quad_common brings numpy, scipy and yaml).
+    come through a workspace dependency (quad_common brings numpy and yaml).
     """
     direct = set(_deps(_package_xml(pkg), "exec_depend"))
     closure, todo = set(direct), [d for d in direct if d in PKGS]
