@@ -42,7 +42,7 @@ def _xml(period: float) -> str:
     sec = int(period)
     nanosec = round((period - sec) * 1e9)
     return f"""<?xml version="1.0" encoding="UTF-8"?>
-<!-- quadsim's Fast DDS profile (quad_common/ddsprofile.py): every data writer sends its
+<!-- quadsim's Fast DDS profile (quad_ros/ddsprofile.py): every data writer sends its
      heartbeats every {period:g} s instead of 3 s, so that waiting for acknowledgements at
      exit takes about that long. QoS policies still come from ROS. -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
