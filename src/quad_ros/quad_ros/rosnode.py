@@ -1,56 +1,11 @@
-"""What every node of the graph shares: QoS, the lockstep gate driven by messages, timeouts,
-the common parameters, and ``main``.
+"""The base of the graph's nodes (:class:`GraphNode`) and what their executables share: QoS,
+endpoints with ROS 2's QoS overrides, the lockstep gate driven by messages and its timeouts, the
+common parameters, ``/diagnostics``, and ``main``.
 
-Only the nodes import this module (it imports rclpy); the cores never do.
-
-A node built on :class:`GraphNode` declares its inputs (contract keys with their producers'
-decimations) and implements :meth:`GraphNode.compute`, called once per due step with each
-input's value at that step, in step order:
-
-- **lockstep** (parameter ``lockstep``, default true): a step is computed when every input's
-  required message is held (:class:`quad_common.lockstep.Gate`); when the graph has started and
-  the node has waited ``lockstep_timeout`` seconds of wall time without progress, it proceeds
-  with what it holds, counts the step and the missing inputs, and logs a warning;
-- **free-running**: the node computes at each due step of ``/clock`` with the latest input of
-  each kind, whatever its stamp (as on a real vehicle).
-
-Every input message is validated after decoding (:mod:`quad_common.validate`, with the node's
-:attr:`GraphNode.limits` and the header's frame id): an invalid one is dropped before the gate or
-the handler (the node keeps its last valid input), counted in :attr:`GraphNode.rejected` by topic
-and reason, and logged once per topic and reason naming the field. In lockstep an invalid message
-with a sound stamp still tells the gate that its producer reached that step
-(:meth:`quad_common.lockstep.Gate.offer_unusable`): the step goes on at once with the previous
-value instead of waiting for the timeout.
-
-Each node publishes a ``diagnostic_msgs/DiagnosticStatus`` on the global ``/diagnostics`` every
-``diagnostics_period`` s of wall time (steady clock) and once when it is destroyed: steps,
-lockstep timeouts, rejected messages per topic and reason, and the node's own counters; level OK,
-WARN when a count grew since the last report, ERROR when the node reports a failure (the plant left
-its envelope) or an input has delivered only invalid messages for more than
-:data:`STARVED_AFTER` s.
-
-Contract topics are relative names under the node's namespace (``/quad`` unless remapped with
-``-r __ns:=/other``): two vehicles can share one graph.
-
-QoS: publishers offer :data:`CONTRACT_QOS` (reliable, transient local, keep last 1000) and
-subscriptions request :data:`SUBSCRIPTION_QOS` (reliable, volatile, keep last 1000), so any
-reliable publisher meets them, rclpy's default one included; every endpoint takes ROS 2's
-standard overrides (``qos_overrides.<topic>.<publisher|subscription>.<policy>``: history, depth,
-reliability, durability), so a best-effort sensor driver is met with
-``qos_overrides./quad/odom.subscription.reliability:=best_effort``. An endpoint that meets an
-incompatible one (rclpy's incompatible-QoS event) logs it and makes the node's diagnostics ERROR,
-naming the topic, the policy and the other node.
-
-Lockstep without transient-local subscriptions: a volatile subscription receives what a publisher
-sends once the publisher has matched it, and nothing before. So before its first step a lockstep
-node waits until each of its publishers has matched every reader the graph has for it
-(:data:`quad_common.topics.LOCKSTEP_READERS`, plus the recorder with ``wait_for_recorder``) and each
-of its inputs has a publisher (``wait_for_readers``); the plant starts time only then. Every
-message of the run is therefore published after its readers matched, whatever order the nodes
-started in. In lockstep each input follows its producer's stamp sequence
-(:class:`quad_common.lockstep.StampSequence`): only the producer's next stamp is taken, so a
-message of another publisher stamped behind, ahead of or repeating the sequence never reaches the
-gate, and a second publisher on a lockstep input is reported.
+Only the nodes import this module (it imports rclpy). What it decides is pure and lives beside the
+gate: which input message is taken (:mod:`quad_common.admission`), the level of a report
+(:mod:`quad_common.health`), the lockstep rule (:mod:`quad_common.lockstep`). How a node steps,
+validates, reports and meets its peers: ``docs/graph.md``, "The node base".
 """
 
 from __future__ import annotations
@@ -94,8 +49,10 @@ from rclpy.task import Future
 from rclpy.time import Time
 
 from quad_common import cdr
+from quad_common.admission import Verdict, admit_free, admit_lockstep, resumes_after_timeout
 from quad_common.controllers import ControllerFault
-from quad_common.lockstep import Arrival, Gate, InputSpec, StampSequence, Step
+from quad_common.health import STARVED_AFTER, Counts, Level, assess, starved, status_values, tally
+from quad_common.lockstep import Gate, InputSpec, StampSequence, Step
 from quad_common.memory import peak_rss_mib
 from quad_common.topics import QOS_DEPTH, by_key, lockstep_readers
 from quad_common.validate import Limits, Reason, checker, view
@@ -144,7 +101,8 @@ SUBSCRIPTION_QOS = QoSProfile(
 """What every subscription of the graph requests: reliable, keep last 1000, volatile. Volatile is
 compatible with volatile and transient-local publishers alike (rclpy's default publisher, a bridge,
 another simulator); reliable keeps lockstep lossless and is what rclpy's default publisher offers.
-A best-effort publisher needs the override ``reliability: best_effort`` (see the module docstring)."""
+A best-effort publisher needs the override ``reliability: best_effort`` (``docs/graph.md``, "The node
+base")."""
 
 QOS_OVERRIDES = QoSOverridingOptions(
     policy_kinds=(
@@ -165,9 +123,6 @@ DIAGNOSTICS_TOPIC = "/diagnostics"
 """The ROS standard diagnostics topic (global; not part of the vehicle's topic contract)."""
 HARDWARE_ID = "quadsim"
 """``hardware_id`` of every node's DiagnosticStatus."""
-STARVED_AFTER = 1.0
-"""Wall time after which an input that has delivered only invalid messages (since its last valid
-one, or since the start) makes the node's diagnostics level ERROR, s."""
 
 
 def _descriptor(
@@ -292,7 +247,7 @@ class GraphNode(Node):
     - ``duration`` (s): the run length; the node computes no step at or after it (0: no end);
     - ``lockstep`` (bool), ``lockstep_timeout`` (s of wall time);
     - ``wait_for_readers`` (bool), ``wait_for_recorder`` (bool): what a lockstep node waits for
-      before its first step (see the module docstring); ``position_loop`` (bool): whether the
+      before its first step (``docs/graph.md``, "The node base"); ``position_loop`` (bool): whether the
       graph has its position loop (quad_common.topics.lockstep_readers);
     - ``diagnostics_period`` (s of wall time between two ``/diagnostics`` reports).
 
@@ -385,7 +340,7 @@ class GraphNode(Node):
         not CDR of the topic's type; the others: failed quad_common.validate.check)."""
         self._invalid_since: dict[str, float] = {}
         """Topic -> time.monotonic() of its first invalid message since its last valid one."""
-        self._reported_counts = (0, 0, 0)
+        self._reported_counts = Counts(0, 0, 0)
         self._final_report_sent = False
         self.last_step_ns = -1
         """Stamp of the last step computed, ns (-1: none yet)."""
@@ -551,6 +506,14 @@ class GraphNode(Node):
         """Free-running: the newest stamp taken."""
         gate = self.gate
         ahead_ns = round(self.max_stamp_ahead * 1e9)
+        take, unusable = Verdict.TAKE, Verdict.UNUSABLE
+
+        def sole() -> bool:
+            return sole_producer(self, resolved, producer)
+
+        def resumes(stamp_ns: int) -> bool:
+            assert gate is not None
+            return resumes_after_timeout(gate, key, stamp_ns, ahead_ns)
 
         def on_free(data: bytes) -> None:
             try:
@@ -558,22 +521,18 @@ class GraphNode(Node):
             except cdr.CdrDecodeError as exc:
                 reject(name, Reason.DOES_NOT_DECODE, str(exc), producer=False)
                 return
-            now = now_ns()
-            if now is None:  # simulated time has not started: no stamp can be judged yet
-                reject(name, Reason.BEFORE_START, f"{value!r} (no /clock yet)", producer=False)
-                return
-            fault = check_free(value, frame_id, now, newest[0])
-            if fault is None:
+            verdict = admit_free(value, frame_id, now_ns(), newest[0], check_free)
+            if verdict.verdict is take:
                 newest[0] = value if is_clock else value[0]
                 if name in invalid_since:
                     del invalid_since[name]
                 handler(value)
                 return
-            detail = f"{fault.field} in {value!r} (frame {frame_id!r})"
-            reject(name, fault.reason, detail, producer=fault.stamp_usable)
+            assert verdict.reason is not None
+            reject(name, verdict.reason, verdict.detail, producer=verdict.producer)
 
         def on_lockstep(data: bytes) -> None:
-            assert sequence is not None and gate is not None
+            assert sequence is not None
             try:
                 value, frame_id = decode(data)
             except cdr.CdrDecodeError as exc:
@@ -584,45 +543,29 @@ class GraphNode(Node):
                 return
             stamp = value if is_clock else value[0]
             used = read(value)  # what the node reads of it: a copy that differs elsewhere is no conflict
-            if type(stamp) is int and stamp >= 0:
-                arrival = sequence.classify(stamp, used)
-                if arrival is not Arrival.NEXT and not (
-                    arrival is Arrival.AHEAD
-                    and sequence.on_grid(stamp)
-                    and (
-                        (gate.is_lost(key) and stamp <= gate.next_k * gate.step_ns + ahead_ns)
-                        or sole_producer(self, resolved, producer)
-                    )
-                ):
-                    # A second message of the step taken last is judged by its content first: an
-                    # invalid copy is only that; a valid one that differs is a conflict; one equal
-                    # to it (in what the node reads) changes nothing and is let go.
-                    fault = check(value, frame_id, None, None) if arrival in _SAME_STEP else None
-                    if fault is None and arrival is Arrival.REPEATED:
-                        return
-                    if fault is not None:
-                        detail = f"{fault.field} in {value!r} (frame {frame_id!r})"
-                        reject(name, fault.reason, detail, producer=False)
-                    else:
-                        detail = f"stamp_ns {stamp} (the producer's next: {sequence.expected})"
-                        reject(name, _ARRIVAL_REASON[arrival], detail, producer=False)
-                    return
-            fault = check(value, frame_id, None, None)
-            if fault is None and not sequence.started and not sole_producer(self, resolved, producer):
-                fault = check_whole(value, frame_id, None, None)
-                if fault is not None:  # not the producer's: it does not start the sequence
-                    detail = f"{fault.field} in {value!r} (first message, shared topic)"
-                    reject(name, fault.reason, detail, producer=False)
-                    return
-            if fault is None:
+            verdict = admit_lockstep(
+                value,
+                frame_id,
+                stamp,
+                used,
+                sequence,
+                check=check,
+                check_whole=check_whole,
+                sole_producer=sole,
+                resumes=resumes,
+            )
+            v = verdict.verdict
+            if v is take:
                 sequence.take(stamp, used)
                 if name in invalid_since:
                     del invalid_since[name]
                 handler(value)
                 return
-            ours = fault.stamp_usable and (sequence.started or sole_producer(self, resolved, producer))
-            reject(name, fault.reason, f"{fault.field} in {value!r} (frame {frame_id!r})", producer=ours)
-            if ours:
+            if v is Verdict.IGNORE:
+                return
+            assert verdict.reason is not None
+            reject(name, verdict.reason, verdict.detail, producer=verdict.producer)
+            if v is unusable:
                 sequence.take(stamp, used)
                 if on_unusable is not None:
                     on_unusable(stamp)
@@ -902,60 +845,30 @@ class GraphNode(Node):
         another node has QoS incompatible with ours (while it is there), or a lockstep input got a
         conflicting message since the last report (two publishers sent one step: the step may have
         used the other's). WARN, besides, while a lockstep input has more than one publisher."""
-        now = time.monotonic()
-        rejected = sum(n for by_reason in self.rejected.values() for n in by_reason.values())
-        conflicts = sum(by.get(Reason.STAMP_CONFLICT, 0) for by in self.rejected.values())
-        counts = (rejected, self.timeouts, conflicts)
-        new_rejected = counts[0] - self._reported_counts[0]
-        new_timeouts = counts[1] - self._reported_counts[1]
-        new_conflicts = counts[2] - self._reported_counts[2]
+        counts = tally(self.rejected, self.timeouts)
+        new = counts.since(self._reported_counts)
         self._reported_counts = counts
         errors = []
         failure = self.diagnostic_error()
         if failure:
             errors.append(failure)
-        for topic, since in sorted(self._invalid_since.items()):
-            if now - since > STARVED_AFTER:
-                errors.append(f"{topic}: only invalid messages for {now - since:.1f} s")
+        errors += starved(self._invalid_since, time.monotonic(), STARVED_AFTER)
         for (topic, side), policy in sorted(self.incompatible.items()):
             qos = self._endpoint_qos(topic, side)
             if qos is not None and incompatible_peers(self, topic, side, qos):
                 errors.append(self._incompatible_text(topic, side, policy))
-        if new_conflicts:
-            errors.append(
-                f"{new_conflicts} conflicting messages (a second publisher sent a step of a lockstep input)"
-            )
-        shared = self.shared_inputs()
-        waiting = bool(self.no_first_input) and not self._started
+        no_input = self.no_first_input if not self._started else []
+        level, message = assess(errors, new, self.shared_inputs(), no_input)
         st = DiagnosticStatus(name=self.get_fully_qualified_name(), hardware_id=HARDWARE_ID)
-        if errors:
-            st.level, st.message = DiagnosticStatus.ERROR, "; ".join(errors)
-        elif new_rejected or new_timeouts or shared or waiting:
-            parts = [f"{topic}: {n} publishers on a lockstep input" for topic, n in shared]
-            if waiting:
-                parts.append(f"no input yet: {', '.join(self.no_first_input)}")
-            if new_rejected or new_timeouts:
-                parts.insert(
-                    0,
-                    f"{new_rejected} input messages rejected, {new_timeouts} lockstep timeouts "
-                    "since the last report",
-                )
-            st.level, st.message = DiagnosticStatus.WARN, "; ".join(parts)
-        else:
-            st.level, st.message = DiagnosticStatus.OK, "ok"
-        values = [
-            ("steps computed", str(self.steps)),
-            ("last step time", f"{max(self.last_step_ns, 0) * 1e-9:.9f}"),
-            ("lockstep timeouts", str(self.timeouts)),
-            ("rejected messages", str(rejected)),
-        ]
-        for topic in sorted(self.rejected):
-            for reason, n in sorted(self.rejected[topic].items(), key=lambda item: item[0].value):
-                values.append((f"rejected {topic}: {reason.value}", str(n)))
-        for topic, n in sorted(self.publishers_matched.items()):
-            values.append((f"publishers {topic}", str(n)))
-        for (topic, side), policy in sorted(self.incompatible.items()):
-            values.append((f"incompatible QoS {topic} ({side})", policy))
+        st.level, st.message = _LEVEL[level], message
+        values = status_values(
+            steps=self.steps,
+            last_step_ns=self.last_step_ns,
+            counts=counts,
+            rejected=self.rejected,
+            publishers=self.publishers_matched,
+            incompatible=self.incompatible,
+        )
         values.extend(self.diagnostic_values())
         st.values = [KeyValue(key=k, value=v) for k, v in values]
         return st
@@ -1025,11 +938,10 @@ class GraphNode(Node):
         return []
 
 
-_SAME_STEP = (Arrival.REPEATED, Arrival.CONFLICT)
-_ARRIVAL_REASON = {
-    Arrival.PAST: Reason.STAMP_PAST,
-    Arrival.AHEAD: Reason.STAMP_AHEAD,
-    Arrival.CONFLICT: Reason.STAMP_CONFLICT,
+_LEVEL = {
+    Level.OK: DiagnosticStatus.OK,
+    Level.WARN: DiagnosticStatus.WARN,
+    Level.ERROR: DiagnosticStatus.ERROR,
 }
 
 
