@@ -734,27 +734,26 @@ def _cmd_rerun(args: argparse.Namespace) -> int:
 
 
 def _run_direct(args: argparse.Namespace, scenario, on_result=None, live=None) -> int:
-    from quadsim.sim.flight import fly
+    from quadsim.sim.record import BagSink, fly_recorded
     from quadsim.study.summary import format_summary, summarize
 
     sink = None
     if args.bag:
         from quadsim.bags.format import BagError
-        from quadsim.sim.record import BagSink
 
         try:
             sink = BagSink(args.bag, scenario, overwrite=args.overwrite)
         except (BagError, OSError) as exc:
             print(f"quadsim: cannot write bag: {exc}", file=sys.stderr)
             return EXIT_USAGE
-    flight_sink = sink
+    live_sink = None
     if live is not None:
         from quadsim.live.feed import LiveSink
 
         if sink is not None:
             sink.writer = live.tapped(sink.writer)
         else:
-            flight_sink = LiveSink(live.tap)
+            live_sink = LiveSink(live.tap)
 
     progress = None
     if not args.quiet and sys.stderr.isatty():
@@ -766,14 +765,7 @@ def _run_direct(args: argparse.Namespace, scenario, on_result=None, live=None) -
     from quadsim.bags.format import BagWriteError
 
     try:
-        try:
-            result = fly(scenario, sink=flight_sink, progress=progress)
-            if sink is not None:
-                modes = sorted((round(t, 3), loop, mode) for t, loop, mode in result.log.modes)
-                sink.writer.set_custom_data("quadsim.failsafe_modes", _modes_text(modes))
-        finally:
-            if sink is not None:
-                sink.close()
+        result = fly_recorded(scenario, sink, sink=live_sink, progress=progress)
     except BagWriteError as exc:
         if progress is not None:
             print(file=sys.stderr)
@@ -835,9 +827,9 @@ def _run_graph(args: argparse.Namespace, scenario, on_result=None, live=None) ->
     import shutil
     import tempfile
 
-    from quad_dynamics.core import Status
     from quadsim.bags.format import BagError
-    from quadsim.graph.launch import LaunchError, run_graph
+    from quadsim.graph.fly import fly_graph
+    from quadsim.graph.launch import LaunchError
     from quadsim.graph.plants import plant_choice
     from quadsim.sim.record import LOCKSTEP, free_running, open_bag
     from quadsim.study.summary import format_summary, result_from_bag, summarize
@@ -856,20 +848,16 @@ def _run_graph(args: argparse.Namespace, scenario, on_result=None, live=None) ->
     except (BagError, OSError) as exc:
         print(f"quadsim: cannot write bag: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    for key, value in plant.custom_data().items():
-        writer.set_custom_data(key, value)
     external = getattr(args, "external", [])
-    label = None
-    if external:  # the bag says which loops flew outside: replay-check cannot rebuild them
-        label = f"{scenario.controller.type} with {' and '.join(external)} external"
-        writer.set_custom_data("quadsim.controller", label)
-        writer.set_custom_data("quadsim.external", ",".join(external))
     progress = _progress_printer(args)
     try:
         try:
-            run = run_graph(
+            flight = fly_graph(
                 scenario,
-                writer if live is None else live.tapped(writer),
+                writer,
+                plant=plant,
+                external=external,
+                tap=None if live is None else live.tapped,
                 mode=args.mode,
                 domain_id=args.domain_id,
                 lockstep=args.rtf is None,
@@ -878,37 +866,20 @@ def _run_graph(args: argparse.Namespace, scenario, on_result=None, live=None) ->
                 progress=progress,
                 log_dir=Path(args.log_dir) if args.log_dir else None,
                 on_start=_say_started,
-                plant=plant.name,
-                external=external,
                 on_params=partial(_say_external, args, scenario) if external else None,
                 stall_timeout=args.timeout if external else None,
             )
         except LaunchError as exc:
             print(f"quadsim: {exc}", file=sys.stderr)
-            with contextlib.suppress(BagError):
-                writer.close()
             return EXIT_USAGE
-        except BaseException:
-            with contextlib.suppress(BagError):  # a full disk must not hide what happened
-                writer.close()  # whatever happened, the bag is finished and readable
-            raise
-        if writer.failed is None:
-            writer.set_custom_data("quadsim.failsafe_modes", _modes_text(run.modes))
-            writer.set_custom_data("quadsim.lockstep_timeouts", str(run.timeouts))
-            writer.set_custom_data("quadsim.messages_missing", str(sum(run.missing.values())))
-            writer.set_custom_data("quadsim.foreign_messages", json.dumps(run.foreign, sort_keys=True))
-        try:
-            writer.close()
-        except BagError as exc:  # the disk filled while the last chunk was written
-            run.status, run.exit_code = "failed", 1
-            run.reason = f"{exc}: the bag is readable up to its last complete chunk (quadsim info)"
+        run, label = flight.run, flight.label
         if writer.failed is not None:
             print(f"quadsim: {run.reason}", file=sys.stderr)
             return EXIT_FAIL
         if progress is not None:
             print(file=sys.stderr)
-        status = Status.COMPLETED if run.status == "completed" else _status_of(run.reason)
-        result = result_from_bag(bag_path, scenario, status, run.wall_time, highband=on_result is not None)
+        highband = on_result is not None
+        result = result_from_bag(bag_path, scenario, flight.status, run.wall_time, highband=highband)
         if on_result is not None and run.exit_code == 0:
             on_result(result)
         summary = summarize(result)
@@ -969,26 +940,9 @@ _T0 = time.monotonic()
 """When this module was imported (the fallback of :func:`_process_age`)."""
 
 
-def _modes_text(modes: list) -> str:
-    """The failsafe mode changes as bag custom data: JSON [[t s, loop, mode], ...] (the same in
-    every mode of running)."""
-    import json
-
-    return json.dumps([[t, loop, mode] for t, loop, mode in modes])
-
-
 def _say_started(run) -> None:
     where = f"; node logs in {run.log_dir}" if run.log_dir is not None else ""
     print(f"time started ({run.mode}{where})", flush=True)
-
-
-def _status_of(reason: str):
-    from quad_dynamics.core import Status
-
-    for st in Status:
-        if st is not Status.COMPLETED and st is not Status.RUNNING and st.value in reason:
-            return st
-    return Status.RUNNING
 
 
 def _may_fork_nodes(argv: Sequence[str]) -> bool:

@@ -6,7 +6,10 @@ direct-mode bag and a node-graph bag hold the same topics, types, frames and sta
 
 from __future__ import annotations
 
+import json
+from collections.abc import Callable, Iterable
 from pathlib import Path
+from typing import Any
 
 import yaml
 
@@ -16,9 +19,19 @@ from quad_common.topics import CONTRACT, QOS_DEPTH, resolve
 from quadsim.bags.format import DEFAULT_CHUNK_SIZE, QosProfile
 from quadsim.bags.writer import BagWriter
 from quadsim.sim.config import plugin_of
+from quadsim.sim.flight import FlightResult, Sink, fly
 from quadsim.sim.scenario import Scenario
 
-__all__ = ["CONTRACT_QOS_PROFILE", "LOCKSTEP", "BagSink", "free_running", "is_free_running", "open_bag"]
+__all__ = [
+    "CONTRACT_QOS_PROFILE",
+    "LOCKSTEP",
+    "BagSink",
+    "fly_recorded",
+    "free_running",
+    "is_free_running",
+    "modes_text",
+    "open_bag",
+]
 
 CONTRACT_QOS_PROFILE = QosProfile(durability="transient_local", depth=QOS_DEPTH)
 """The QoS every contract publisher offers (quad_ros.rosnode.CONTRACT_QOS), as a bag records it."""
@@ -111,3 +124,34 @@ class BagSink:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def modes_text(modes: Iterable[tuple[float, str, str]]) -> str:
+    """The failsafe mode changes as bag custom data ``quadsim.failsafe_modes``: JSON
+    ``[[t s, loop, mode], ...]``, the same in every mode of running."""
+    return json.dumps([[t, loop, mode] for t, loop, mode in modes])
+
+
+def fly_recorded(
+    scenario: Scenario,
+    bag: BagSink | None,
+    *,
+    sink: Sink | None = None,
+    progress: Callable[[int, Any], None] | None = None,
+) -> FlightResult:
+    """Fly ``scenario`` with the direct loop into ``bag`` (or, without one, into ``sink``: a live
+    view), store the failsafe mode changes in the bag and close it whatever happens.
+
+    Raises what :func:`quadsim.sim.flight.fly` raises (a controller's fault) and the bag's
+    :class:`quadsim.bags.format.BagWriteError` (the disk filled: the bag is readable up to its
+    last complete chunk).
+    """
+    try:
+        result = fly(scenario, sink=bag if bag is not None else sink, progress=progress)
+        if bag is not None:
+            modes = sorted((round(t, 3), loop, mode) for t, loop, mode in result.log.modes)
+            bag.writer.set_custom_data("quadsim.failsafe_modes", modes_text(modes))
+    finally:
+        if bag is not None:
+            bag.close()
+    return result
