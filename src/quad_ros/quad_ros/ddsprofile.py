@@ -3,11 +3,11 @@
 A reliable DDS writer learns that its readers hold a message only when they answer one of its
 heartbeats, and Fast DDS (2.14, what rmw_fastrtps_cpp of Jazzy links) sends them every 3 s by
 default. A node that waits for its subscribers' acknowledgements before it exits
-(:meth:`quad_ros.rosnode.GraphNode.flush`, rclpy's ``wait_for_all_acked``) therefore waits up
-to 3 s after its last message, however short the flight: a 0.1 s hover ended 3.3 s after its last
-step (issue 24). This profile sets the heartbeat period of every data writer to
-:data:`HEARTBEAT_PERIOD` and changes nothing else (the QoS policies still come from ROS: rmw_fastrtps
-overrides the profile's with each endpoint's, and the heartbeat period is not a QoS policy).
+(:meth:`quad_ros.rosnode.GraphNode.flush`, rclpy's ``wait_for_all_acked``) therefore waits up to
+3 s after its last message, however short the flight. This profile sets the heartbeat period of every
+data writer to :data:`HEARTBEAT_PERIOD` and changes nothing else (the QoS policies still come from
+ROS: rmw_fastrtps overrides the profile's with each endpoint's, and the heartbeat period is not a
+QoS policy).
 
 The launcher (quadsim.graph.launch) writes it into the run's log directory and points
 ``FASTRTPS_DEFAULT_PROFILES_FILE`` at it, for its nodes and its own recorder, unless that variable

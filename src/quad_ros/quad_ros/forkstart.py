@@ -1,18 +1,17 @@
 """Node processes forked from a server that has already imported them (the launcher's "zygote").
 
-Each node process spends most of its start-up importing: rclpy, numpy, the message packages and
-the cores, 0.45-0.55 s of CPU of the 0.6-0.8 s it needs before its first step, five times over
-on two shared cores. Here one server process (multiprocessing's ``forkserver``, started early by
-:func:`warm_up` so that its imports overlap the launcher's own work) imports the node modules
-once, and the C type support of their messages and services (:func:`import_type_supports`); each
-node is then a ``fork`` of it that only builds its node. The server imports, but never
-initialises, rclpy: no context and no DDS participant exist before the fork (numpy's OpenBLAS
-is held to one thread, :data:`_SERVER_ENV`; the only other threads are LTTng-UST's listeners,
-which ros_tracetools' library starts when rclpy loads and which idle without a tracing session
-daemon: a forked child has none, so to trace the nodes with ros2_tracing, start them with
-``QUADSIM_FORK=0``), so each child creates its own context afresh, exactly as
-``python -m <module>`` does. The node modules are unchanged: each stays a
-standalone executable (``ros2 run``); this is only how the launcher starts them.
+Each node process spends most of its start-up importing: rclpy, numpy, the message packages and the
+cores, five times over (figures: benchmarks/README.md, "Start-up"). Here one server process
+(multiprocessing's ``forkserver``, started early by :func:`warm_up` so that its imports overlap the
+launcher's own work) imports the node modules once, and the C type support of their messages and
+services (:func:`import_type_supports`); each node is then a ``fork`` of it that only builds its
+node. The server imports, but never initialises, rclpy: no context and no DDS participant exist
+before the fork (numpy's OpenBLAS is held to one thread, :data:`_SERVER_ENV`; the only other
+threads are LTTng-UST's listeners, which ros_tracetools' library starts when rclpy loads and which
+idle without a tracing session daemon: a forked child has none, so to trace the nodes with
+ros2_tracing, start them with ``QUADSIM_FORK=0``), so each child creates its own context afresh,
+exactly as ``python -m <module>`` does. The node modules are unchanged: each stays a standalone
+executable (``ros2 run``); this is only how the launcher starts them.
 
 :func:`start` returns a :class:`ForkedNode`, which the launcher handles like a
 ``subprocess.Popen`` (``pid``, ``poll``, ``wait``, ``send_signal``, ``kill``, ``returncode``; the

@@ -2,11 +2,9 @@
 
 Fast DDS (rmw_fastrtps_cpp, Jazzy) discovers participants that are created together within about
 0.1 s, but a participant created after the others have finished their initial announcements
-waits about 3 s until every endpoint of the graph is matched (measured on this machine: five
-bare rclpy processes discovering each other, 0.75 s started together, 5.4 s started 0.5 s apart;
-the same 0.1 s after the last one when they import first and create their contexts at one
-moment: benchmarks/README.md, "Start-up"). Node processes that import numpy, scipy and the cores
-on two shared cores finish their imports up to a second apart, so the launcher
+waits seconds until every endpoint of the graph is matched (figures: benchmarks/README.md,
+"Start-up"). Node processes that import numpy and the cores finish their imports up to a second
+apart, so the launcher
 (``quadsim.graph.launch``) holds each one after its imports and before ``rclpy.init`` until all have
 arrived, then releases them at once and creates its own context (the recorder's) at that moment.
 

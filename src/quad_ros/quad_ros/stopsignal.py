@@ -2,14 +2,10 @@
 
 A Python signal handler runs on the main thread between two bytecodes, wherever that thread is,
 including inside the handler itself when a second signal comes before the first is handled (a
-user presses Ctrl-C twice; a forked node whose launcher was killed gets two SIGTERMs, both from
-the dying fork server, strace shows: the server has three threads, its main one and two LTTng-UST
-listeners, and as far as I can tell the kernel hands its children on from each exiting thread to
-the next and sends the parent-death signal at each hand-over). A handler that
-takes a lock (``threading.Event.set`` takes its condition's non-reentrant lock) then waits for
-ever on the lock its own interrupted frame holds. Seen: the plant of a run whose launcher was
-killed outright, hung in ``Event.set`` inside ``Event.set`` (at least 2 runs in 10), so it never
-exited and kept the launcher's output pipe open through multiprocessing's resource tracker.
+user presses Ctrl-C twice; a forked node whose fork server dies can get the parent-death signal
+more than once). A handler that takes a lock (``threading.Event.set`` takes its condition's
+non-reentrant lock) then waits for ever on the lock its own interrupted frame holds, and the
+process never exits.
 
 So the handler here takes no lock: it stores the signal number and writes one byte to a
 non-blocking pipe (both safe anywhere). A daemon thread reads the pipe and does the rest: it sets

@@ -24,7 +24,7 @@ Both modes:
   the launcher does the same (exit code 130). Children get SIGTERM if the launcher itself dies
   (PR_SET_PDEATHSIG; one whose launcher died before it could ask ends at once), so nothing
   survives it.
-- **The end** is as short as the start (issue 24): the nodes and the recorder use the Fast DDS
+- **The end** is as short as the start: the nodes and the recorder use the Fast DDS
   profile of :mod:`quad_ros.ddsprofile` (unless ``FASTRTPS_DEFAULT_PROFILES_FILE`` is the
   user's), so a node's wait for acknowledgements at exit takes ~50 ms, not up to 3 s; and when
   ``run_graph`` returns, the node server and the resource tracker it started have been stopped

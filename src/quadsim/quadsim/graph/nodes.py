@@ -2,7 +2,7 @@
 
 Kept apart from :mod:`quadsim.graph.launch` and light to import (no numpy, no rclpy, no cores):
 ``quadsim run`` starts the fork server (:func:`warm_up`) before it imports anything heavy, so that
-the server's imports overlap the launcher's own (issue 15, start-up).
+the server's imports overlap the launcher's own.
 """
 
 from __future__ import annotations
