@@ -465,26 +465,13 @@ class GraphNode(Node):
     ) -> None:
         """Subscribe contract topic ``key`` raw; ``handler`` receives its decoded, valid wire value.
 
-        A message that does not decode (truncated, not CDR, a sequence too short) or fails
-        :func:`quad_common.validate.check` (with :attr:`limits` and its header's frame id) is
-        dropped, counted in :attr:`rejected` by topic and reason, and logged once per topic and
-        reason. Its stamp is judged first:
-
-        - with ``sequence`` (lockstep): only the producer's next stamp is taken
-          (:class:`quad_common.lockstep.StampSequence`); a message behind, ahead of or repeating the
-          sequence is dropped whatever its content. A stamp ahead on the producer's grid resumes
-          the sequence (the producer's messages in between were lost) when the contract's
-          producer is the topic's only publisher (:func:`sole_producer`), or after a lockstep
-          timeout that lost this input if it lies within ``max_stamp_ahead`` of its next step. An
-          invalid message at the next stamp is evidence that its producer reached that step:
-          ``on_unusable(stamp_ns)`` is called (the gate holds the previous value) and the sequence
-          moves on; for an input's first message only when the contract's producer is the only
-          publisher. While it is not, an input's first message must also be valid as a whole message
-          of its type (every field, not only those the node reads): an outside publisher's stamp-0
-          messages (a default header) cannot then start the run in place of the producer's;
-        - without (free-running): a stamp behind the newest accepted one, or more than
-          ``max_stamp_ahead`` (parameter) ahead of the node's clock, is dropped; so is every
-          message before the first ``/clock`` of a node on simulated time.
+        A message that does not decode (truncated, not CDR, a sequence too short) is dropped; one
+        that decodes is admitted or not by :func:`quad_common.admission.admit_lockstep` (with
+        ``sequence``: lockstep, the producer's stamp sequence; an invalid message at its next stamp
+        calls ``on_unusable(stamp_ns)``, the gate then holding the previous value) or
+        :func:`quad_common.admission.admit_free` (free-running: within ``max_stamp_ahead`` of the
+        node's clock). A dropped message is counted in :attr:`rejected` by topic and reason and
+        logged once per topic and reason.
         """
         decode = functools.partial(cdr.decode_with_frame, key)
         check = checker(self.check_as.get(key, key), self.limits)
