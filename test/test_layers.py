@@ -2,14 +2,21 @@
 
 The declared direction (each room's ``__init__`` docstring says it in words):
 
-- ``quad_common`` imports none of our packages; each node package (``quad_dynamics`` ...
-  ``quad_rotorpy``) imports only ``quad_common`` (``quad_rotorpy`` also ``quad_reference``: the
-  RotorPy controller template's jerk and snap);
+- ``quad_common`` (the math and the contract as data) imports none of our packages;
+  ``quad_ros`` (the node runtime) imports only ``quad_common``; each node package
+  (``quad_dynamics`` ... ``quad_rotorpy``) imports only those two (``quad_rotorpy`` also
+  ``quad_reference``: the RotorPy controller template's jerk and snap);
 - ``quadsim.bags`` imports only ``quad_common`` of ours; ``quadsim.sim`` adds the core packages
-  and ``quadsim.bags``; ``quadsim.graph``, ``quadsim.study`` and ``quadsim.live`` add
-  ``quadsim.sim`` and do not import each other; ``quadsim.cli`` imports any of them;
+  (not ``quad_ros``) and ``quadsim.bags``; ``quadsim.graph``, ``quadsim.study`` and
+  ``quadsim.live`` add ``quadsim.sim`` (the graph and the live view ``quad_ros`` too) and do not
+  import each other; ``quadsim.cli`` imports any of them;
 - ``quadsim.sim`` and ``quadsim.study`` import no rclpy and no message package themselves (the
   ROS-free paths); the pure cores of every package neither (``test_packaging.py``);
+- ROS-free is transitive: no module of a ROS-free room (``quadsim.sim``, ``quadsim.study``, the
+  pure cores: every module of ``quad_common`` and of the node packages but their nodes and the
+  modules named in ``ROS_RUNTIME``) reaches rclpy or a message package through any chain of our modules, lazy
+  imports and the packages' ``__init__`` included, except through an edge of ``KNOWN_ROS_EDGES``,
+  each of which must still be there (strict: a fixed one fails until its entry goes);
 - no module imports itself back through others (no circle), lazy imports inside functions
   included: a circle through a function-level import is still a circle of the design.
 
@@ -28,35 +35,67 @@ import pytest
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 
+RUNTIME = "quad_ros"
+"""The ROS node runtime: the node base, ROS parameters, message conversion, process start and stop."""
 NODE_PKGS = tuple(
-    sorted(p.name for p in SRC.iterdir() if p.name.startswith("quad_") and p.name != "quad_common")
+    sorted(
+        p.name
+        for p in SRC.iterdir()
+        if p.name.startswith("quad_") and p.name not in ("quad_common", RUNTIME)
+    )
 )
 """Every node package under ``src/`` (a new one is checked without editing this file)."""
 CORE = ("quad_common", *NODE_PKGS)
+"""The packages of the pure cores (their nodes aside): ROS-free."""
 ROOMS = ("quadsim.bags", "quadsim.sim", "quadsim.graph", "quadsim.study", "quadsim.live", "quadsim.cli")
 
 ALLOWED: dict[str, frozenset[str]] = {
     "quad_common": frozenset(),
-    **{pkg: frozenset({"quad_common"}) for pkg in NODE_PKGS},
+    RUNTIME: frozenset({"quad_common"}),
+    **{pkg: frozenset({"quad_common", RUNTIME}) for pkg in NODE_PKGS},
     # RotorPy's controller template needs jerk and snap, which the reference message does not
     # carry: its adapter (quad_rotorpy.template) samples the reference core for them.
-    "quad_rotorpy": frozenset({"quad_common", "quad_reference"}),
+    "quad_rotorpy": frozenset({"quad_common", RUNTIME, "quad_reference"}),
     "quadsim": frozenset(),  # the package's __init__
     "quadsim.bags": frozenset({"quad_common"}),
     "quadsim.sim": frozenset({*CORE, "quadsim.bags"}),
-    "quadsim.graph": frozenset({*CORE, "quadsim.bags", "quadsim.sim"}),
+    "quadsim.graph": frozenset({*CORE, RUNTIME, "quadsim.bags", "quadsim.sim"}),
     "quadsim.study": frozenset({*CORE, "quadsim.bags", "quadsim.sim"}),
-    "quadsim.live": frozenset({*CORE, "quadsim.bags", "quadsim.sim"}),
-    "quadsim.cli": frozenset({*CORE, *ROOMS}),
+    "quadsim.live": frozenset({*CORE, RUNTIME, "quadsim.bags", "quadsim.sim"}),
+    "quadsim.cli": frozenset({*CORE, RUNTIME, *ROOMS}),
 }
 """Room -> the other rooms it may import (a room always imports itself)."""
 
 ROS_FREE = ("quadsim.sim", "quadsim.study")
 
 
+ROS_RUNTIME = frozenset(
+    {
+        "quad_rotorpy.start",  # the RotorPy plant node's start handshake (rclpy services)
+    }
+)
+"""Modules outside ``*_node`` that are ROS by design: the node runtime, not a pure core."""
+
+KNOWN_ROS_EDGES: dict[tuple[str, str], str] = {
+    ("quadsim.bags.writer", "rclpy.serialization"): (
+        "the bag writer serialises rclpy message objects (BagWriter.write), so quadsim.sim.record "
+        "needs rclpy even for the direct loop's CDR bytes"
+    ),
+}
+"""(our module, ROS module) -> why: the import edges through which a ROS-free room still reaches
+ROS today. Each must still be found (the check fails when one is gone and its entry stays)."""
+
+
 def _is_ros(name: str) -> bool:
     top = name.split(".")[0]
-    return top in {"rclpy", "rosidl_runtime_py", "builtin_interfaces"} or top.endswith(("_msgs", "_srvs"))
+    return top in {
+        "rclpy",
+        "rosidl_runtime_py",
+        "builtin_interfaces",
+        "rcl_interfaces",
+        "ament_index_python",
+        "rosbag2_py",
+    } or top.endswith(("_msgs", "_srvs"))
 
 
 def module_sources(src: Path) -> dict[str, Path]:
@@ -91,7 +130,7 @@ def imports_of(path: Path, module: str, known: Iterable[str]) -> set[str]:
 def room_of(module: str) -> str | None:
     """The room of one of our modules, or None for a library."""
     top = module.split(".")[0]
-    if top in CORE:
+    if top in CORE or top == RUNTIME:
         return top
     if top != "quadsim":
         return None
@@ -117,6 +156,63 @@ def violations(modules: Mapping[str, Path]) -> list[str]:
             if room in ROS_FREE and _is_ros(target):
                 bad.append(f"{module} imports {target} ({room} is a ROS-free room)")
     return bad
+
+
+def ros_free(modules: Iterable[str]) -> list[str]:
+    """The modules that must reach no ROS, transitively: ``quadsim.sim``, ``quadsim.study`` and
+    the pure cores (the core packages' modules but their ``*_node`` and :data:`ROS_RUNTIME`)."""
+    return sorted(
+        m
+        for m in modules
+        if room_of(m) in {"quadsim.sim", "quadsim.study"}
+        or (room_of(m) in CORE and not m.endswith("_node") and m not in ROS_RUNTIME)
+    )
+
+
+def _containing_packages(module: str) -> list[str]:
+    """``a.b.c`` -> ``a``, ``a.b``: the packages whose ``__init__`` importing ``a.b.c`` runs."""
+    parts = module.split(".")
+    return [".".join(parts[:i]) for i in range(1, len(parts))]
+
+
+def ros_paths(modules: Mapping[str, Path], start: str) -> dict[tuple[str, str], list[str]]:
+    """(our module, ROS module) -> the shortest chain of imports from ``start`` through that edge,
+    for every ROS module ``start`` reaches: every import followed (module level and inside
+    functions alike), each with the ``__init__`` of the packages around it."""
+    edges = {m: sorted(imports_of(p, m, modules)) for m, p in modules.items()}
+    came_from: dict[str, str | None] = {start: None}
+    queue = [start]
+    found: dict[tuple[str, str], list[str]] = {}
+    for here in queue:  # breadth first: the first chain found to a module is a shortest one
+        for target in edges[here]:
+            if _is_ros(target):
+                if (here, target) not in found:
+                    chain = [here]
+                    while (back := came_from[chain[-1]]) is not None:
+                        chain.append(back)
+                    found[here, target] = [*reversed(chain), target]
+                continue
+            for mod in (*_containing_packages(target), target):
+                if mod in modules and mod not in came_from:
+                    came_from[mod] = here
+                    queue.append(mod)
+    return found
+
+
+def transitive_ros(
+    modules: Mapping[str, Path], known: Mapping[tuple[str, str], str] = KNOWN_ROS_EDGES
+) -> tuple[list[str], set[tuple[str, str]]]:
+    """One line per ROS-free module reaching ROS through an edge not in ``known`` (its chain),
+    and the edges of ``known`` that were found."""
+    bad: list[str] = []
+    seen: set[tuple[str, str]] = set()
+    for start in ros_free(modules):
+        for edge, chain in sorted(ros_paths(modules, start).items()):
+            if edge in known:
+                seen.add(edge)
+            else:
+                bad.append(" -> ".join(chain))
+    return bad, seen
 
 
 def circles(modules: Mapping[str, Path]) -> list[list[str]]:
@@ -186,6 +282,15 @@ def test_the_sweep_and_the_analysis_import_no_ros_at_any_depth() -> None:
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
+def test_ros_free_rooms_reach_no_ros_transitively() -> None:
+    bad, seen = transitive_ros(MODULES)
+    assert bad == []
+    # Strict: a known edge that is gone must leave KNOWN_ROS_EDGES too.
+    assert seen == set(KNOWN_ROS_EDGES), f"fixed, remove from KNOWN_ROS_EDGES: {set(KNOWN_ROS_EDGES) - seen}"
+
+
+
+
 # The checks themselves, on a made-up tree: each must find what it is there to find.
 
 
@@ -234,3 +339,40 @@ def test_check_finds_rclpy_in_a_ros_free_room_and_a_circle_inside_a_room(tree) -
     )
     assert violations(modules) == ["quadsim.sim.flight imports rclpy.node (quadsim.sim is a ROS-free room)"]
     assert circles(modules) == [["quadsim.sim.batch", "quadsim.sim.flight", "quadsim.sim.highband"]]
+
+
+def test_check_follows_imports_transitively_lazy_ones_and_package_inits_included(tree) -> None:
+    modules = tree(
+        {
+            "quadsim/quadsim/study/sweep.py": "from quadsim.study import analysis\n",
+            "quadsim/quadsim/study/analysis.py": "def load():\n    from quadsim.bags.reader import read\n",
+            "quadsim/quadsim/bags/reader.py": "from rclpy.serialization import deserialize_message\n",
+            "quadsim/quadsim/sim/flight.py": "import quad_common.frames\n",
+            "quad_common/quad_common/__init__.py": "from quad_common import msgs\n",
+            "quad_common/quad_common/frames.py": "import math\n",
+            "quad_common/quad_common/msgs.py": "def f():\n    import geometry_msgs.msg\n",
+        }
+    )
+    assert ros_paths(modules, "quadsim.study.sweep") == {
+        ("quadsim.bags.reader", "rclpy.serialization"): [
+            "quadsim.study.sweep",
+            "quadsim.study.analysis",
+            "quadsim.bags.reader",
+            "rclpy.serialization",
+        ]
+    }
+    # quad_common.frames runs quad_common/__init__, which imports msgs.
+    assert ros_paths(modules, "quadsim.sim.flight")[("quad_common.msgs", "geometry_msgs.msg")] == [
+        "quadsim.sim.flight",
+        "quad_common",
+        "quad_common.msgs",
+        "geometry_msgs.msg",
+    ]
+    bad, seen = transitive_ros(modules, known={("quadsim.bags.reader", "rclpy.serialization"): "known"})
+    assert seen == {("quadsim.bags.reader", "rclpy.serialization")}
+    assert "quadsim.sim.flight -> quad_common -> quad_common.msgs -> geometry_msgs.msg" in bad
+    assert not any("rclpy.serialization" in line for line in bad)
+    # Unknown edges are reported whole, the known one excused.
+    bad, _ = transitive_ros(modules, known={})
+    sweep = "quadsim.study.sweep -> quadsim.study.analysis -> quadsim.bags.reader -> rclpy.serialization"
+    assert sweep in bad

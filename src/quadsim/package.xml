@@ -8,6 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>quad_common</exec_depend>
+  <exec_depend>quad_ros</exec_depend>
   <exec_depend>quad_dynamics</exec_depend>
   <exec_depend>quad_sensors</exec_depend>
   <exec_depend>quad_reference</exec_depend>
@@ -24,6 +25,7 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>mcap</exec_depend>
 

@@ -78,7 +78,7 @@ def test_module_imports_no_ros() -> None:
     code = (
         "import sys, quad_common.validate\n"
         "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('rclpy', 'rosidl_parser') "
-        "or m.endswith('.msg') or m.endswith('_msgs') or m == 'quad_common.msgs')\n"
+        "or m.endswith('.msg') or m.endswith('_msgs') or m == 'quad_ros.msgs')\n"
         "assert not bad, bad\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
@@ -139,7 +139,7 @@ def test_each_rule_rejects_its_field(key: str, field: str, bad: float, reason: R
 def test_every_reason_a_decoded_message_can_have_is_covered() -> None:
     covered = {case[3] for case in CASES} | {Reason.STAMP_PAST, Reason.STAMP_FUTURE, Reason.WRONG_FRAME}
     # DOES_NOT_DECODE comes from the codec; STAMP_AHEAD, STAMP_CONFLICT and BEFORE_START from the node:
-    # the lockstep stamp sequence and the time not yet started (quad_common.rosnode; test/test_faults).
+    # the lockstep stamp sequence and the time not yet started (quad_ros.rosnode; test/test_faults).
     sequence = {Reason.STAMP_AHEAD, Reason.STAMP_CONFLICT, Reason.BEFORE_START}
     assert covered == set(Reason) - {Reason.DOES_NOT_DECODE, Reason.MALFORMED} - sequence
 

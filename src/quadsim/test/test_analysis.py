@@ -19,7 +19,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from quad_common import msgs
 from quad_common.frames import euler_from_quat
 from quad_common.topics import CONTRACT, by_key, resolve
 from quad_common.wire import (
@@ -31,6 +30,7 @@ from quad_common.wire import (
     ThrustSetpoint,
     WrenchCmd,
 )
+from quad_ros import msgs
 from quadsim.bags.writer import BagWriter
 from quadsim.sim.record import CONTRACT_QOS_PROFILE, BagSink, open_bag
 from quadsim.sim.scenario import load_scenario
@@ -867,22 +867,22 @@ def _assert_same_flight(a, b) -> None:
 
 @pytest.mark.slow
 def test_fast_and_rclpy_decoding_give_identical_flights(hover_run, monkeypatch: pytest.MonkeyPatch) -> None:
-    import quadsim.study.loader as analysis
+    from quadsim.bags import rosmsg
 
     bag, _, _ = hover_run
     calls: dict[str, int] = {}
-    rclpy_decode = analysis._rclpy_decode
+    rclpy_decode = rosmsg.contract_values
 
     def counting(key, type_name, data):
         calls[key] = calls.get(key, 0) + 1
         return rclpy_decode(key, type_name, data)
 
-    monkeypatch.setattr(analysis, "_rclpy_decode", counting)
+    monkeypatch.setattr(rosmsg, "contract_values", counting)
     fast = load_flight(bag)
     # No topic went through rclpy: quad_common.cdr decodes every contract type.
     assert calls == {}
     calls.clear()
-    slow = load_flight(bag, fast=False)
+    slow = load_flight(bag, reference=counting)
     per_s = {
         "gt_odom": 1000,
         "gt_rotors": 1000,
@@ -926,7 +926,9 @@ def test_bytes_the_cdr_decoders_do_not_take_fall_back_to_rclpy(tmp_path: Path) -
             est = msgs.fill_adaptation(msgs.new_message("att_adapt"), Adaptation(ns, (0.5, i * 0.25, -1.0)))
             est.header.frame_id = "somewhere_else"
             w.write(names["att_adapt"], ns, est)
-    fast, slow = load_flight(path), load_flight(path, fast=False)
+    from quadsim.bags import rosmsg
+
+    fast, slow = load_flight(path), load_flight(path, reference=rosmsg.contract_values)
     _assert_same_flight(fast, slow)
     assert fast.position.values[0] == pytest.approx([1.0, 2.0, 3.0])
     assert fast.attitude.values[7] == pytest.approx([0.1, 0.2, 0.3], abs=1e-12)

@@ -25,8 +25,8 @@ from typing import Any
 
 import yaml
 
-from quad_common import msgs
 from quad_common.topics import by_key, node_topics
+from quad_ros import msgs
 from quadsim.bags.reader import BagReader
 from quadsim.sim.config import plugin_of, same_controller
 from quadsim.sim.record import is_free_running
@@ -201,7 +201,7 @@ def _replay_one(
     from rclpy.serialization import deserialize_message
     from rclpy.signals import SignalHandlerOptions
 
-    from quad_common.rosnode import CONTRACT_QOS, SUBSCRIPTION_QOS, make_executor
+    from quad_ros.rosnode import CONTRACT_QOS, SUBSCRIPTION_QOS, make_executor
     from quadsim.graph.launch import DomainLease, node_parameters, write_params_file
 
     params = node_parameters(scenario)

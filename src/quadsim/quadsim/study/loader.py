@@ -8,7 +8,6 @@ are wire fields of its topic's layout (:data:`quad_common.layouts.LAYOUTS`), dec
 
 from __future__ import annotations
 
-import math
 import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -189,42 +188,16 @@ def _values_of(key: str) -> Callable[[Any], tuple[int, tuple[float, ...]]]:
 _VALUES = {key: _values_of(key) for key in _FIELDS}
 
 
-def _rclpy_decode(key: str, type_name: str, data: bytes | memoryview) -> tuple[int, tuple[float, ...]]:
-    """:func:`decode` through the rclpy message (:func:`quadsim.bags.rosmsg.deserialize`), field by
-    field: the reference the ROS-free path is tested against (``fast=False``; needs rclpy)."""
-    from quadsim.bags.rosmsg import deserialize
-
-    msg = deserialize(type_name, data)
-    st = msg.header.stamp
-    stamp = st.sec * 1_000_000_000 + st.nanosec
-    if key == "gt_odom":
-        p, o = msg.pose.pose.position, msg.pose.pose.orientation
-        return stamp, (p.x, p.y, p.z, *euler_from_quat((o.w, o.x, o.y, o.z)))
-    if key == "reference":
-        tf = msg.points[0].transforms[0]
-        r, q = tf.translation, tf.rotation
-        return stamp, (r.x, r.y, r.z, euler_from_quat((q.w, q.x, q.y, q.z))[2])
-    if key in ("attitude_sp", "pos_adapt", "att_adapt"):
-        v = msg.vector
-        return stamp, (v.x, v.y, v.z)
-    if key == "thrust_sp":
-        return stamp, (msg.wrench.force.z,)
-    if key == "wrench_cmd":
-        f, t = msg.wrench.force, msg.wrench.torque
-        return stamp, (f.z, t.x, t.y, t.z)
-    if key in ("motor_cmd", "gt_rotors"):
-        v = list(msg.velocity)
-        return stamp, tuple(v[:4]) + (math.nan,) * (4 - len(v[:4]))
-    if key == "gt_disturbance":
-        f, t = msg.wrench.force, msg.wrench.torque
-        return stamp, (f.x, f.y, f.z, t.x, t.y, t.z)
-    raise KeyError(key)
+Reference = Callable[[str, str, "bytes | memoryview"], tuple[int, tuple[float, ...]]]
+"""A decoder ``(key, type name, CDR bytes) -> (stamp ns, values)`` used instead of the layouts' (e.g.
+:func:`quadsim.bags.rosmsg.contract_values`, through the rclpy message: the reference the ROS-free
+path is tested against)."""
 
 
-def _decoder(key: str, type_name: str, fast: bool = True) -> _Decoder:
+def _decoder(key: str, type_name: str, reference: Reference | None = None) -> _Decoder:
     """The decoder of one topic: bytes -> ``(stamp ns, values)`` (see :func:`decode`)."""
-    if not fast:
-        return lambda data: _rclpy_decode(key, type_name, data)
+    if reference is not None:
+        return lambda data: reference(key, type_name, data)
     if type_name != LAYOUTS[key].type_name:
         raise CdrDecodeError(type_name, f"not the type of contract topic {key} ({LAYOUTS[key].type_name})")
     cdr_decode, values = DECODE_PADDED[key], _VALUES[key]
@@ -232,22 +205,22 @@ def _decoder(key: str, type_name: str, fast: bool = True) -> _Decoder:
 
 
 def decode(
-    key: str, type_name: str, data: bytes | memoryview, *, fast: bool = True
+    key: str, type_name: str, data: bytes | memoryview, *, reference: Reference | None = None
 ) -> tuple[int, tuple[float, ...]]:
     """The one decoder of the analysis: ``(header stamp ns, values)`` of one message of contract
     topic ``key``, the values in the column order of :data:`SERIES` (see :class:`Flight`).
 
-    ``fast``: decode with :data:`quad_common.cdr.DECODE_PADDED` (struct unpacking, no message
-    object, no rclpy; a JointState with fewer than 4 velocities gives NaN for the missing ones);
-    ``fast=False``: through the rclpy message, field by field (the reference the ROS-free path is
-    tested against). Both give the same numbers bit for bit.
+    By default with :data:`quad_common.cdr.DECODE_PADDED` (struct unpacking, no message object, no
+    rclpy; a JointState with fewer than 4 velocities gives NaN for the missing ones); with
+    ``reference`` (a :data:`Reference`, e.g. :func:`quadsim.bags.rosmsg.contract_values`, through
+    the rclpy message) by that function instead. Both give the same numbers bit for bit.
 
     Raises:
-        CdrDecodeError: the bytes are not the CDR of the contract topic's type (``fast``).
+        CdrDecodeError: the bytes are not the CDR of the contract topic's type (the default).
         UnknownMessageTypeError, CdrError: the type is not installed / the bytes are not its CDR
-            (``fast=False``).
+            (``contract_values``).
     """
-    return _decoder(key, type_name, fast)(data)
+    return _decoder(key, type_name, reference)(data)
 
 
 def _find_namespace(topics: Sequence[TopicInfo], namespace: str | None) -> tuple[str | None, dict, list]:
@@ -288,13 +261,15 @@ def _stamp_of(data: bytes | memoryview, log_time: int) -> int:
 
 
 
-def load_flight(bag: str | os.PathLike[str], *, namespace: str | None = None, fast: bool = True) -> Flight:
+def load_flight(
+    bag: str | os.PathLike[str], *, namespace: str | None = None, reference: Reference | None = None
+) -> Flight:
     """Read a bag (directory or ``.mcap`` file) into a :class:`Flight`.
 
     The contract topics are found under any namespace (``namespace`` forces one). The scenario
     is rebuilt from the bag's custom data ``quadsim.scenario`` (YAML); a bag without it, or with
-    one this version cannot load (noted), gives ``scenario=None``. ``fast``: see :func:`decode`
-    (``False``: every message through rclpy, the reference the fast path is tested against).
+    one this version cannot load (noted), gives ``scenario=None``. ``reference``: see :func:`decode`
+    (every message through that decoder: the reference the default path is tested against).
     While reading, a progress bar is drawn on stderr when it is a terminal
     (:class:`quadsim.bags.info.LoadProgress`).
 
@@ -319,7 +294,7 @@ def load_flight(bag: str | os.PathLike[str], *, namespace: str | None = None, fa
             if key is None:
                 plan[info.name] = (stamps[info.name], None, None)
             else:
-                plan[info.name] = (stamps[info.name], _decoder(key, info.type, fast), rows[key])
+                plan[info.name] = (stamps[info.name], _decoder(key, info.type, reference), rows[key])
         label = path.stem if path.suffix == ".mcap" else path.name
         undecodable: dict[str, list[Any]] = {}  # topic -> [count, first log time, reason]
         with LoadProgress(label, reader.message_count) as progress:

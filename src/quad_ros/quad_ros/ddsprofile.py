@@ -3,17 +3,17 @@
 A reliable DDS writer learns that its readers hold a message only when they answer one of its
 heartbeats, and Fast DDS (2.14, what rmw_fastrtps_cpp of Jazzy links) sends them every 3 s by
 default. A node that waits for its subscribers' acknowledgements before it exits
-(:meth:`quad_common.rosnode.GraphNode.flush`, rclpy's ``wait_for_all_acked``) therefore waits up
-to 3 s after its last message, however short the flight: a 0.1 s hover ended 3.3 s after its last
-step (issue 24). This profile sets the heartbeat period of every data writer to
-:data:`HEARTBEAT_PERIOD` and changes nothing else (the QoS policies still come from ROS: rmw_fastrtps
-overrides the profile's with each endpoint's, and the heartbeat period is not a QoS policy).
+(:meth:`quad_ros.rosnode.GraphNode.flush`, rclpy's ``wait_for_all_acked``) therefore waits up to
+3 s after its last message, however short the flight. This profile sets the heartbeat period of every
+data writer to :data:`HEARTBEAT_PERIOD` and changes nothing else (the QoS policies still come from
+ROS: rmw_fastrtps overrides the profile's with each endpoint's, and the heartbeat period is not a
+QoS policy).
 
 The launcher (quadsim.graph.launch) writes it into the run's log directory and points
 ``FASTRTPS_DEFAULT_PROFILES_FILE`` at it, for its nodes and its own recorder, unless that variable
 is already set: a user's own profile is used as it is. For a graph started by hand::
 
-    python -m quad_common.ddsprofile > quadsim-dds.xml
+    python -m quad_ros.ddsprofile > quadsim-dds.xml
     export FASTRTPS_DEFAULT_PROFILES_FILE=$PWD/quadsim-dds.xml     # before every ros2 run
 
 Pure (no rclpy): importable by the launcher before anything heavy.
@@ -42,7 +42,7 @@ def _xml(period: float) -> str:
     sec = int(period)
     nanosec = round((period - sec) * 1e9)
     return f"""<?xml version="1.0" encoding="UTF-8"?>
-<!-- quadsim's Fast DDS profile (quad_common/ddsprofile.py): every data writer sends its
+<!-- quadsim's Fast DDS profile (quad_ros/ddsprofile.py): every data writer sends its
      heartbeats every {period:g} s instead of 3 s, so that waiting for acknowledgements at
      exit takes about that long. QoS policies still come from ROS. -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
@@ -77,5 +77,5 @@ def write(path: str | Path) -> Path:
     return path
 
 
-if __name__ == "__main__":  # python -m quad_common.ddsprofile > quadsim-dds.xml
+if __name__ == "__main__":  # python -m quad_ros.ddsprofile > quadsim-dds.xml
     sys.stdout.write(PROFILE_XML)
