@@ -102,6 +102,8 @@ class DynamicsCore:
         )
         self._static = False
         self._cmd: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+        self._efficiency_k = plant.rotor_efficiency.first_step(dt)
+        """First step with the rotor efficiency loss acting, or None."""
         self.k = 0
         self._prepare(0)
         # Nothing exogenous depends on time: step k's inputs are those of step 0 (the wind is still
@@ -115,6 +117,8 @@ class DynamicsCore:
 
     def _prepare(self, k: int) -> None:
         """Sample the exogenous inputs of step k (held over the step)."""
+        if self._efficiency_k is not None and k >= self._efficiency_k:
+            self.plant.efficiency = self.params.rotor_efficiency.factors
         if self._static:
             self._wind_step()
             return

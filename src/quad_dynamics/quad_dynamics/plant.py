@@ -45,6 +45,7 @@ __all__ = [
     "PayloadStep",
     "Plant",
     "PlantParams",
+    "RotorEfficiency",
 ]
 
 STATE_SIZE = 17
@@ -103,6 +104,30 @@ class PayloadStep(Params):
 
 
 @dataclass(frozen=True)
+class RotorEfficiency(Params):
+    """Rotors losing efficiency in flight (a damaged propeller, a weak motor): from ``time`` on,
+    rotor i's thrust and drag torque are ``factors[i]`` times those of its speed (the speed and
+    the rotor's angular momentum are unchanged)."""
+
+    enabled: bool = False
+    time: float = 0.0
+    """When the loss starts, s."""
+    factors: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
+    """Efficiency of rotors 1..4 from ``time`` on, in [0, 1] (1: intact, 0: no thrust)."""
+
+    def validate(self) -> None:
+        check_len(self, "factors", 4)
+        check_nonneg(self, "time")
+        for i, f in enumerate(self.factors):
+            if not 0.0 <= f <= 1.0:
+                raise ParameterError(f"factors[{i}]", f"must lie in [0, 1], got {f!r}")
+
+    def first_step(self, dt: float) -> int | None:
+        """The first step k with k dt >= ``time`` (the loss acts from it on), None when disabled."""
+        return math.ceil(self.time / dt - 1e-9) if self.enabled else None
+
+
+@dataclass(frozen=True)
 class InitialState(Params):
     """Where the run starts (at rest)."""
 
@@ -135,6 +160,7 @@ class PlantParams(Params):
     inertia_drift: InertiaDrift = field(default_factory=InertiaDrift)
     payload: PayloadStep = field(default_factory=PayloadStep)
     initial: InitialState = field(default_factory=InitialState)
+    rotor_efficiency: RotorEfficiency = field(default_factory=RotorEfficiency)
 
     def validate(self) -> None:
         for name in ("linear_drag", "angular_drag", "air_angular_velocity"):
@@ -234,6 +260,9 @@ class Plant:
         self.on_ground = params.ground and init.position[2] <= 0.0
         self.thrust = 0.0
         self.torque: Vec3 = (0.0, 0.0, 0.0)
+        self.efficiency: tuple[float, float, float, float] | None = None
+        """Rotor efficiency factors acting now (None: all intact); set by the owner at
+        ``rotor_efficiency.time`` (quad_dynamics.core.DynamicsCore)."""
 
     def clip(self, w: float) -> float:
         """A commanded speed as the motor can take it (rad/s)."""
@@ -256,6 +285,9 @@ class Plant:
             w1, w2, w3, w4 = wc
             dw1 = dw2 = dw3 = dw4 = 0.0
         s1, s2, s3, s4 = w1 * abs(w1), w2 * abs(w2), w3 * abs(w3), w4 * abs(w4)
+        if self.efficiency is not None:
+            e1, e2, e3, e4 = self.efficiency
+            s1, s2, s3, s4 = s1 * e1, s2 * e2, s3 * e3, s4 * e4
         alpha = self._alpha
         u1 = alpha * (s1 + s2 + s3 + s4)
         u2 = self._arm * alpha * (s4 - s2)
@@ -350,6 +382,10 @@ class Plant:
         s2 = w2 * w2 if w2 > 0.0 else (w2 * -w2 if w2 < 0.0 else w2)
         s3 = w3 * w3 if w3 > 0.0 else (w3 * -w3 if w3 < 0.0 else w3)
         s4 = w4 * w4 if w4 > 0.0 else (w4 * -w4 if w4 < 0.0 else w4)
+        eff = self.efficiency
+        if eff is not None:
+            e1, e2, e3, e4 = eff
+            s1, s2, s3, s4 = s1 * e1, s2 * e2, s3 * e3, s4 * e4
         u1 = alpha * (s1 + s2 + s3 + s4)
         u1x2 = 2.0 * u1
         u2 = arm_alpha * (s4 - s2)
@@ -396,6 +432,8 @@ class Plant:
             s2 = w2_2 * w2_2 if w2_2 > 0.0 else (w2_2 * -w2_2 if w2_2 < 0.0 else w2_2)
             s3 = w3_2 * w3_2 if w3_2 > 0.0 else (w3_2 * -w3_2 if w3_2 < 0.0 else w3_2)
             s4 = w4_2 * w4_2 if w4_2 > 0.0 else (w4_2 * -w4_2 if w4_2 < 0.0 else w4_2)
+            if eff is not None:
+                s1, s2, s3, s4 = s1 * e1, s2 * e2, s3 * e3, s4 * e4
             u1 = alpha * (s1 + s2 + s3 + s4)
             u1x2 = 2.0 * u1
             u2 = arm_alpha * (s4 - s2)
@@ -438,6 +476,8 @@ class Plant:
             s2 = w2_3 * w2_3 if w2_3 > 0.0 else (w2_3 * -w2_3 if w2_3 < 0.0 else w2_3)
             s3 = w3_3 * w3_3 if w3_3 > 0.0 else (w3_3 * -w3_3 if w3_3 < 0.0 else w3_3)
             s4 = w4_3 * w4_3 if w4_3 > 0.0 else (w4_3 * -w4_3 if w4_3 < 0.0 else w4_3)
+            if eff is not None:
+                s1, s2, s3, s4 = s1 * e1, s2 * e2, s3 * e3, s4 * e4
             u1 = alpha * (s1 + s2 + s3 + s4)
             u1x2 = 2.0 * u1
             u2 = arm_alpha * (s4 - s2)
@@ -480,6 +520,8 @@ class Plant:
             s2 = w2_4 * w2_4 if w2_4 > 0.0 else (w2_4 * -w2_4 if w2_4 < 0.0 else w2_4)
             s3 = w3_4 * w3_4 if w3_4 > 0.0 else (w3_4 * -w3_4 if w3_4 < 0.0 else w3_4)
             s4 = w4_4 * w4_4 if w4_4 > 0.0 else (w4_4 * -w4_4 if w4_4 < 0.0 else w4_4)
+            if eff is not None:
+                s1, s2, s3, s4 = s1 * e1, s2 * e2, s3 * e3, s4 * e4
             u1 = alpha * (s1 + s2 + s3 + s4)
             u1x2 = 2.0 * u1
             u2 = arm_alpha * (s4 - s2)
@@ -585,6 +627,9 @@ class Plant:
         s2 = w2 * w2 if w2 > 0.0 else (w2 * -w2 if w2 < 0.0 else w2)
         s3 = w3 * w3 if w3 > 0.0 else (w3 * -w3 if w3 < 0.0 else w3)
         s4 = w4 * w4 if w4 > 0.0 else (w4 * -w4 if w4 < 0.0 else w4)
+        if self.efficiency is not None:
+            e1, e2, e3, e4 = self.efficiency
+            s1, s2, s3, s4 = s1 * e1, s2 * e2, s3 * e3, s4 * e4
         u1 = self._alpha * (s1 + s2 + s3 + s4)
         _, _, _, vx, vy, vz, qw, qx, qy, qz, _, _, _, _, _, _, _ = x
         (wx, wy, wz), (fx, fy, fz), _, m, _ = exo

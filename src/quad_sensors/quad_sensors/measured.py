@@ -103,6 +103,10 @@ class MeasuredParams(Params):
     angular velocity for the gyro; for ``mocap`` the orientation falls back to the IMU's AHRS
     estimate while it is fresh). None: three sample periods of the slowest source used (plus
     the mocap latency). Never acts while every sensor delivers at its rate."""
+    delay: float = 0.0
+    """Input delay D, s (a whole number of output periods): the odometry of step k is the
+    measured state of step k - D, stamped k (before D has passed, the first one), so the
+    controllers see the vehicle D late. 0: none."""
 
     def validate(self) -> None:
         if self.rate_hz is not None:
@@ -117,6 +121,7 @@ class MeasuredParams(Params):
         check_range(self, "velocity_tau", 0.0, 10.0)
         if self.timeout is not None:
             check_positive(self, "timeout")
+        check_range(self, "delay", 0.0, 1.0)
 
 
 def differentiator_lag(period: float, tau: float) -> float:

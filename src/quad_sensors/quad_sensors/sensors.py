@@ -23,6 +23,7 @@ Steps must be consecutive (k, k+1, ...): the mocap delay line records the truth 
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -37,7 +38,7 @@ from quad_sensors.faults import FaultInjector, SensorFault
 from quad_sensors.gps import Gps, GpsParams
 from quad_sensors.imu import Imu, ImuParams
 from quad_sensors.measured import MeasuredParams, MeasuredState
-from quad_sensors.mocap import Mocap, MocapParams
+from quad_sensors.mocap import Mocap, MocapParams, latency_steps
 from quad_sensors.noise import spawn
 
 __all__ = [
@@ -160,6 +161,17 @@ class SensorSuite:
         self._n_meas = self.measured.n if self.measured else 0
         self._push = self.mocap.push if self.mocap is not None and self.mocap.latency_steps else None
         self._truth_odom = self.measured is not None and p.measured.source == "truth"
+        self._delay: deque[Odom] | None = None
+        """The measured states of the last D / period outputs (MeasuredParams.delay), or None."""
+        if self.measured is not None and p.measured.delay > 0.0:
+            steps = latency_steps(p.measured.delay, dt, "measured.delay")
+            if steps % self._n_meas:
+                raise ParameterError(
+                    "measured.delay",
+                    f"{p.measured.delay!r} s is not a whole number of output periods "
+                    f"({self._n_meas * dt!r} s, measured.rate_hz)",
+                )
+            self._delay = deque(maxlen=steps // self._n_meas + 1)
 
     @property
     def decimations(self) -> dict[str, int]:
@@ -219,4 +231,8 @@ class SensorSuite:
             # (for the truth source, what MeasuredState.output returns, without the call)
             truth_odom = self._truth_odom and truth.stamp_ns == stamp
             odom = truth if truth_odom else meas.output(stamp, truth)  # type: ignore[union-attr]
+            line = self._delay
+            if line is not None and odom is not None:
+                line.append(odom)
+                odom = _new_tuple(Odom, (stamp, *line[0][1:]))
         return _new_tuple(SensorOutputs, (stamp, imu, baro, gps, mocap, odom))

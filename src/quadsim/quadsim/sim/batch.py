@@ -49,7 +49,15 @@ from quad_common.adaptive import AdaptiveParams
 from quad_common.frames import matrix_from_quat
 from quad_common.vehicle import VehicleParams
 from quad_dynamics.core import EnvelopeParams, EnvironmentParams, Status
-from quad_dynamics.plant import InertiaDrift, InitialState, MotorParams, PayloadStep, Plant, PlantParams
+from quad_dynamics.plant import (
+    InertiaDrift,
+    InitialState,
+    MotorParams,
+    PayloadStep,
+    Plant,
+    PlantParams,
+    RotorEfficiency,
+)
 from quad_dynamics.schedules import (
     ConstantTerm,
     ImpulseTerm,
@@ -98,7 +106,7 @@ _KNOWN_FIELDS: dict[type, frozenset[str]] = {
     ),
     PlantParams: _names(
         "vehicle linear_drag angular_drag rotor_inertia air_angular_velocity motor ground"
-        " inertia_drift payload initial"
+        " inertia_drift payload initial rotor_efficiency"
     ),
     VehicleParams: _names(
         "mass inertia arm_length lift_coefficient drag_torque_coefficient gravity"
@@ -108,6 +116,7 @@ _KNOWN_FIELDS: dict[type, frozenset[str]] = {
     InertiaDrift: _names("enabled t_start t_end inertia_end"),
     PayloadStep: _names("enabled time mass inertia"),
     InitialState: _names("position yaw"),
+    RotorEfficiency: _names("enabled time factors"),
     EnvironmentParams: _names("wind force torque"),
     WindParams: _names("mean gusts turbulence"),
     ScheduleParams: _names("terms"),
@@ -189,6 +198,7 @@ def unsupported(scenario: Scenario) -> str | None:
         (p.inertia_drift, "plant.inertia_drift"),
         (p.payload, "plant.payload"),
         (p.initial, "plant.initial"),
+        (p.rotor_efficiency, "plant.rotor_efficiency"),
         (sc.environment, "environment"),
         (wind, "environment.wind"),
         (sc.envelope, "envelope"),
@@ -265,6 +275,7 @@ def structure(scenario: Scenario) -> Hashable:
         ("plant.motor.lag_enabled", p.motor.lag_enabled),
         ("plant.motor.limits_enabled", p.motor.limits_enabled),
         ("plant.ground", p.ground),
+        ("plant.rotor_efficiency.enabled", p.rotor_efficiency.enabled),
         ("environment.wind.turbulence", sc.environment.wind.turbulence.enabled),
     ]
     for key, sched in _schedules(sc):
@@ -510,9 +521,15 @@ class _Batch:
         self.max_w2 = _col([e.max_body_rate**2 for e in envelopes])
         self.cmd = np.zeros((4, len(plants)))
         self._buf_n = -1
+        # Rotor efficiency (Plant.efficiency): the factors from each vehicle's first step, 1 before.
+        self.eff_on = p0.rotor_efficiency.enabled
+        self.eff_factors = _cols([p.rotor_efficiency.factors for p in params])
+        self.eff_k = np.array([p.rotor_efficiency.first_step(self.dt) or 0 for p in params], dtype=np.int64)
+        self.eff_now = np.ones_like(self.eff_factors)
         self._per_vehicle = [
             "LD", "MD", "WA", "g", "alpha", "arm_alpha", "alpha_d", "ir", "inv_tau", "wmin", "wmax",
             "S", "S_new", "on_ground", "max_d2", "max_v2", "max_w2", "cmd", "ids",
+            "eff_factors", "eff_k", "eff_now",
         ]  # fmt: skip
 
     def _setup_exogenous(self, dyn: list[Any]) -> None:
@@ -899,6 +916,8 @@ class _Batch:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(u1, 2 u1, hz) of rotor speeds w (4, N); the torques into u (3, N)."""
         np.multiply(w, np.abs(w), out=sq)
+        if self.eff_on:
+            sq *= self.eff_now  # x 1.0 before the loss: the same floats as no factor
         s1, s2, s3, s4 = sq
         u1 = self.alpha * (s1 + s2 + s3 + s4)
         np.multiply(self.arm_alpha, s4 - s2, out=u[0])
@@ -1108,6 +1127,8 @@ class _Batch:
                 j += 1
             if k % n_att == 0:
                 self._attitude_update()
+            if self.eff_on:
+                self.eff_now = np.where(k >= self.eff_k, self.eff_factors, 1.0)
             self._plant_step(self.exo[k - self.exo_start])
             code = self._check()
             if code is not None:

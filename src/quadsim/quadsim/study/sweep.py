@@ -77,6 +77,7 @@ __all__ = [
     "SweepResult",
     "Vary",
     "failure_rate",
+    "fly_scenarios",
     "load_spec",
     "parse_vary",
     "run_metrics",
@@ -664,10 +665,44 @@ def run_sweep(
         scenarios = plan.scenarios(samples)
     elif len(scenarios) != plan.total:
         raise SweepError(f"{len(scenarios)} scenarios given for {plan.total} runs")
-    tasks, reasons = plan_tasks(scenarios, workers, max_batch, plan.transient, plan.fail_distance, min_batch)
+    t0 = time.perf_counter()
+    final, reasons, engine, batched = fly_scenarios(
+        scenarios,
+        workers=workers,
+        address=address,
+        max_batch=max_batch,
+        min_batch=min_batch,
+        transient=plan.transient,
+        fail_distance=plan.fail_distance,
+        progress=None if progress is None else lambda done, total, _: progress(done, total),
+        connect_timeout=connect_timeout,
+    )
+    wall = time.perf_counter() - t0
+    steps = sum(round(r["end_time"] / sc.dt) for r, sc in zip(final, scenarios, strict=True))
+    return SweepResult(plan, samples, final, wall, steps, reasons, engine, list(scenarios), batched)
+
+
+def fly_scenarios(
+    scenarios: Sequence[Scenario],
+    *,
+    workers: int = 1,
+    address: str | None = None,
+    max_batch: int = MAX_BATCH,
+    min_batch: int = MIN_BATCH,
+    transient: float | None = None,
+    fail_distance: float = 1.0,
+    progress: Callable[[int, int, tuple[int, ...]], None] | None = None,
+    connect_timeout: float = 10.0,
+) -> tuple[list[dict], dict[str, int], str, int]:
+    """The metric rows of ``scenarios`` (in their order), flown as :func:`run_sweep` flies them.
+
+    Also, per reason, the runs that could not be batched, the engine's name and how many runs
+    flew batched. ``progress(done, total, indices)`` is called as each task (its run indices)
+    finishes. The rows do not depend on ``workers``, ``address`` or the batching.
+    """
+    tasks, reasons = plan_tasks(scenarios, workers, max_batch, transient, fail_distance, min_batch)
     rows: list[dict | None] = [None] * len(scenarios)
     done = 0
-    t0 = time.perf_counter()
 
     def collect(task: Task, out: list[dict]) -> None:
         nonlocal done
@@ -675,7 +710,7 @@ def run_sweep(
             rows[i] = row
         done += len(task.indices)
         if progress is not None:
-            progress(done, len(scenarios))
+            progress(done, len(scenarios), task.indices)
 
     engine = "local"
     if address is not None:
@@ -694,12 +729,10 @@ def run_sweep(
             futures = {pool.submit(fly_task, task): task for task in tasks}
             for fut in cf.as_completed(futures):
                 collect(futures[fut], fut.result())
-    wall = time.perf_counter() - t0
     final = [r for r in rows if r is not None]
     assert len(final) == len(scenarios)
-    steps = sum(round(r["end_time"] / sc.dt) for r, sc in zip(final, scenarios, strict=True))
     batched = sum(len(t.indices) for t in tasks if t.batched)
-    return SweepResult(plan, samples, final, wall, steps, reasons, engine, list(scenarios), batched)
+    return final, reasons, engine, batched
 
 
 def _dask_map(address: str, tasks: list[Task], timeout: float) -> Iterable[tuple[Task, list[dict]]]:
