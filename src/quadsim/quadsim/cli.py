@@ -17,6 +17,7 @@
                            [--out DIR] [--overwrite] [--transient S] [--fail-distance M]
                            [...the scenario options]
     quadsim rerun SWEEP_DIR INDEX [--mode processes|single|direct] [--bag PATH] [--overwrite]
+    quadsim bench [CONTROLLER ...] [--suite NAME | --spec FILE] [--out DIR] [--trials N] [--workers W]
 
 Exit codes: 0 the simulation ran (a vehicle that left the envelope is a result, reported in the
 summary's status line, not an error); 1 the node graph failed (a node died, a message is
@@ -180,6 +181,9 @@ def _parser() -> argparse.ArgumentParser:
     rr.add_argument("--timeout", type=float, default=10.0, metavar="S", help="lockstep wait, s")
     rr.add_argument("--tolerance", type=float, default=1e-9, help="largest accepted metric difference")
     rr.add_argument("--quiet", action="store_true", help="no progress line")
+    from quadsim.study.bench_cli import add_parser as add_bench
+
+    add_bench(sub)
     ct = sub.add_parser(
         "controllers", help="the controllers there are (shipped, registered), or what one string loads"
     )
@@ -1074,6 +1078,10 @@ def _dispatch(args: argparse.Namespace) -> int:
         return _cmd_sweep(args)
     if args.command == "rerun":
         return _cmd_rerun(args)
+    if args.command == "bench":
+        from quadsim.study.bench_cli import command
+
+        return command(args)
     if args.command == "analyze":
         from quadsim.study.analyze import analyze
 

@@ -674,7 +674,7 @@ def run_sweep(
         min_batch=min_batch,
         transient=plan.transient,
         fail_distance=plan.fail_distance,
-        progress=None if progress is None else lambda done, total, _: progress(done, total),
+        progress=None if progress is None else lambda done, total, _i, _r: progress(done, total),
         connect_timeout=connect_timeout,
     )
     wall = time.perf_counter() - t0
@@ -691,14 +691,14 @@ def fly_scenarios(
     min_batch: int = MIN_BATCH,
     transient: float | None = None,
     fail_distance: float = 1.0,
-    progress: Callable[[int, int, tuple[int, ...]], None] | None = None,
+    progress: Callable[[int, int, tuple[int, ...], list[dict]], None] | None = None,
     connect_timeout: float = 10.0,
 ) -> tuple[list[dict], dict[str, int], str, int]:
     """The metric rows of ``scenarios`` (in their order), flown as :func:`run_sweep` flies them.
 
     Also, per reason, the runs that could not be batched, the engine's name and how many runs
-    flew batched. ``progress(done, total, indices)`` is called as each task (its run indices)
-    finishes. The rows do not depend on ``workers``, ``address`` or the batching.
+    flew batched. ``progress(done, total, indices, rows)`` is called as each task finishes, with
+    its run indices and their rows. The rows do not depend on ``workers``, ``address`` or the batching.
     """
     tasks, reasons = plan_tasks(scenarios, workers, max_batch, transient, fail_distance, min_batch)
     rows: list[dict | None] = [None] * len(scenarios)
@@ -710,7 +710,7 @@ def fly_scenarios(
             rows[i] = row
         done += len(task.indices)
         if progress is not None:
-            progress(done, len(scenarios), task.indices)
+            progress(done, len(scenarios), task.indices, out)
 
     engine = "local"
     if address is not None:
