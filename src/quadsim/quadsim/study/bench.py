@@ -215,7 +215,7 @@ def _build_delay(m: Mapping[str, Any], i: float, opts: Mapping[str, Any]) -> tup
 FAMILIES: dict[str, Family] = {
     f.name: f
     for f in (
-        Family("uncertainty", "", "plant mass x U(1 - I, 1 + I), inertia x one of 101 factors in [1 - I, 1 + I]",
+        Family("uncertainty", "", "mass x U(1 - I, 1 + I), inertia x one of 101 factors in [1 - I, 1 + I]",
                {"keys": ["mass", "inertia"]}, _build_uncertainty, max_intensity=0.95),
         Family("wind", "m/s", "mean wind + U(-I, I) per axis (axes), Dryden sigma = turbulence x I",
                {"axes": ["x", "y"], "turbulence": 0.0}, _build_wind),

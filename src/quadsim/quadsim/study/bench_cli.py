@@ -143,8 +143,8 @@ def command(args: argparse.Namespace) -> int:
     rate = sp["vehicle_steps"] / sp["wall_time_s"] if sp["wall_time_s"] > 0 else float("inf")
     runs = sp["batched_runs"] + sp["single_runs"]
     print(
-        f"{runs} runs ({sp['batched_runs']} batched, {sp['single_runs']} on the single loop) in {wall:.1f} s: "
-        f"{rate:.3g} vehicle-steps/s"
+        f"{runs} runs ({sp['batched_runs']} batched, {sp['single_runs']} on the single loop) in "
+        f"{wall:.1f} s: {rate:.3g} vehicle-steps/s"
     )
     print("wrote " + ", ".join(str(p) for p in files.values()))
     return EXIT_OK
