@@ -406,15 +406,21 @@ def validate_spec(spec: BenchSpec) -> None:
     from quadsim.sim.flight import check_controllers
 
     src = spec.source or "bench"
-    for scenario in spec.scenarios:
+    for j, scenario in enumerate(spec.scenarios):
         for i, controller in enumerate(spec.controllers):
+            plan = _nominal_plan(spec, scenario, controller, 1)
             try:
-                base, _, _ = _nominal_plan(spec, scenario, controller, 1).base()
+                dataclasses.replace(plan, overrides=()).base()
+            except (SweepError, ScenarioError) as exc:
+                raise BenchError(f"{src}: scenarios[{j}]: {exc}") from None
+            try:
+                base, _, _ = plan.base()
+            except (SweepError, ScenarioError) as exc:
+                raise BenchError(f"{src}: set: {exc}") from None
+            try:
                 check_controllers(base)
             except ControllerError as exc:
                 raise BenchError(f"{src}: controllers[{i}]: {controller}: {exc}") from None
-            except (SweepError, ScenarioError) as exc:
-                raise BenchError(f"{src}: scenarios: {scenario}: {exc}") from None
             if i:
                 continue  # the experiments' keys do not depend on the controller
             for name, e in spec.experiments:
