@@ -120,6 +120,8 @@ def rotorpy_mapping(scenario: Scenario) -> RotorPyMapping:
         missing.append("inertia drift")
     if p.payload.enabled:
         missing.append("payload step")
+    if p.rotor_efficiency.enabled:
+        missing.append("rotor efficiency loss")
     if env.force.terms:
         missing.append("force disturbance schedule F_a")
     if env.torque.terms:
