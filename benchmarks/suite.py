@@ -20,7 +20,9 @@ Sections, in this order (each a module of this folder with a ``measure`` functio
 - ``scaling``  (scaling.py)      how cost grows with the inner-loop rate, the duration and the
   number of Monte Carlo runs (PNG plots);
 - ``live``     (run_live.py)     the live view: processes-mode speed with one Foxglove client
-  connected against none (and served with none), and the CPU the view and its client add.
+  connected against none (and served with none), and the CPU the view and its client add;
+- ``bench``    (run_bench.py)    the robustness benchmark's ``paper`` suite (200 trials per cell):
+  its wall time, its vehicle-steps per second beside one direct loop's steps per second.
 
 Prints each section's table when it is done and, at the end, all figures in one table (figure,
 our median with min-max, target, the anchor measured in this invocation, the ratio, met: speed
@@ -61,6 +63,7 @@ SECTIONS = (
     "scaling",
     "live",
     "controller",
+    "bench",
 )
 
 
@@ -114,6 +117,12 @@ def _section(name: str, args: argparse.Namespace) -> Callable[[], list[Figure]]:
         from benchmarks import run_controller
 
         return lambda: run_controller.measure(repeat=repeat, calls=20_000 if quick else 200_000)
+    if name == "bench":
+        from benchmarks import run_bench
+
+        if quick:
+            return lambda: run_bench.measure(suite="quick", trials=2, w2f_trials=2, duration=3.0)
+        return lambda: run_bench.measure(suite="paper", trials=200)
     raise ValueError(f"unknown section {name!r}; choose from {', '.join(SECTIONS)}")
 
 
