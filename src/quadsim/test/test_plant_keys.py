@@ -138,7 +138,29 @@ def test_measured_delay_default_changes_no_flight_and_a_delay_slows_the_response
     base = fly(load_scenario("hover", duration=3.0))
     zero = fly(load_scenario("hover", ["sensors.measured.delay=0.0"], duration=3.0))
     assert base.log.position == zero.log.position
-    late_sc = load_scenario("hover", ["sensors.measured.delay=0.03"], duration=3.0)
-    assert unsupported(late_sc) == "sensors.measured.delay is not batched"
-    late = fly(late_sc)
+    late = fly(load_scenario("hover", ["sensors.measured.delay=0.03"], duration=3.0))
     assert late.log.position != base.log.position
+
+
+@pytest.mark.parametrize("rate", [1000.0, 250.0])
+@pytest.mark.parametrize("controller", ["pd", "adaptive"])
+def test_measured_delay_batches_bit_for_bit(rate: float, controller: str) -> None:
+    """The batched loop's delay line gives the direct loop's floats: two plants per batch (one delay
+    per batch: it is part of the structure), delays 0, 20 and 60 ms."""
+    for delay in (0.0, 0.02, 0.06):
+        scs = [
+            load_scenario(
+                "hover",
+                [
+                    f"sensors.measured.rate_hz={rate}",
+                    f"sensors.measured.delay={delay}",
+                    f"plant.vehicle.mass={m}",
+                ],
+                controller=controller,
+                duration=3.0,
+            )
+            for m in (5.0, 5.4)
+        ]
+        assert unsupported(scs[0]) is None
+        for sc, rb in zip(scs, fly_batch(scs), strict=True):
+            assert run_metrics(fly(sc)) == run_metrics(rb)

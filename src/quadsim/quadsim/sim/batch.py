@@ -71,6 +71,7 @@ from quad_dynamics.wind import WindParams
 from quad_position_ctrl.controller import PositionController, PositionCtrlParams
 from quad_reference.trajectories import make_reference, to_wire
 from quad_sensors.measured import MeasuredParams
+from quad_sensors.mocap import latency_steps
 from quadsim.sim.config import graph_config
 from quadsim.sim.flight import FlightLog, FlightResult
 from quadsim.sim.highband import HighBandBatch
@@ -121,7 +122,7 @@ _KNOWN_FIELDS: dict[type, frozenset[str]] = {
     WindParams: _names("mean gusts turbulence"),
     ScheduleParams: _names("terms"),
     EnvelopeParams: _names("max_distance max_speed max_body_rate"),
-    MeasuredParams: _names("enabled rate_hz source velocity_source velocity_noise_std velocity_tau"),
+    MeasuredParams: _names("enabled rate_hz source velocity_source velocity_noise_std velocity_tau delay"),
     # se3: the gains of ``type: se3`` (being added), unused by the adaptive and pd laws
     ControllerParams: _names("type nominal position attitude se3 integral"),
     PositionCtrlParams: _names("rate kp kd k1 adaptive max_tilt min_vertical_force mapping_yaw"),
@@ -258,6 +259,7 @@ def structure(scenario: Scenario) -> Hashable:
         ("sensors.measured.rate_hz", r.measured),
         ("sensors.measured.enabled", m.enabled),
         ("sensors.measured.source", m.source),
+        ("sensors.measured.delay", m.delay),
         ("controller.type", c.type),
         ("controller.position.adaptive.enabled", pa.enabled),
         ("controller.position.adaptive.shape", pa.shape),
@@ -732,6 +734,14 @@ class _Batch:
         ]  # fmt: skip
         self.odom = np.zeros((13, n))
         self._per_vehicle += ["odom"]
+        # SensorSuite's delay line (MeasuredParams.delay): the last L measured states, oldest first.
+        d = self.scenarios[0].sensors.measured.delay
+        self.delay_len = latency_steps(d, self.dt, "measured.delay") // self.n_meas + 1 if d > 0.0 else 0
+        self.delay_line = np.zeros((self.delay_len, 13, n))
+        self.delay_count = 0
+        if self.delay_len:
+            self._per_vehicle += ["delay_line"]
+        self.use_odom = self.n_meas > 1 or self.delay_len > 0
 
     # ---------------------------------------------------------------------------- loops
 
@@ -742,7 +752,7 @@ class _Batch:
         pd, vd, ad = ref.position, ref.velocity, ref.acceleration
         rw, rz = ref.orientation[0], ref.orientation[3]
         psi_d = (2.0 * math.atan2(rz, rw) + math.pi) % (2.0 * math.pi) - math.pi
-        o = self.S if self.n_meas == 1 else self.odom
+        o = self.odom if self.use_odom else self.S
         # The measured odometry's twist is in base_link (DynamicsCore.truth) ...
         px, py, pz, vx, vy, vz, qw, qx, qy, qz = o[:10]
         vx2, vy2, vz2 = 2.0 * vx, 2.0 * vy, 2.0 * vz
@@ -815,7 +825,7 @@ class _Batch:
 
     def _attitude_update(self) -> None:
         """AttitudeController.update (filter, law (14), mixer) for every vehicle -> self.cmd."""
-        o = self.S if self.n_meas == 1 else self.odom
+        o = self.odom if self.use_odom else self.S
         qw, qx, qy, qz, p, q, r = o[6:13]
         phi = _atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
         theta = _asin(_clip(2.0 * (qw * qy - qz * qx), -1.0, 1.0))
@@ -1110,6 +1120,13 @@ class _Batch:
                     prm[key] = prm[key][keep]
         self.exo = self.exo[:, :, keep]
 
+    def _delay_push(self) -> None:
+        """Record the measured state of this step; the odometry is the oldest the line holds."""
+        n = self.delay_len
+        np.copyto(self.delay_line[self.delay_count % n], self.S[0:13])
+        self.delay_count += 1
+        np.copyto(self.odom, self.delay_line[self.delay_count % n if self.delay_count >= n else 0])
+
     def run(self) -> None:
         steps = self.steps
         n_pos, n_att, n_meas = self.n_pos, self.n_att, self.n_meas
@@ -1120,7 +1137,9 @@ class _Batch:
                 self._fill_exogenous(k)
             if hb.push(self.S[13:17]):
                 hb.flush(self.ids)
-            if n_meas > 1 and k % n_meas == 0:
+            if self.delay_len and k % n_meas == 0:
+                self._delay_push()
+            elif n_meas > 1 and k % n_meas == 0:
                 np.copyto(self.odom, self.S[0:13])
             if k % n_pos == 0:
                 self._position_update(k, j)
