@@ -135,7 +135,10 @@ def _build_uncertainty(
     varies = []
     for k in keys:
         if k == "inertia":  # one factor for the three axes: independent ones break the triangle inequality
-            grid = ", ".join(_f(1.0 - i + 2.0 * i * j / (_GRID - 1)) for j in range(_GRID))
+            # factors on a 1/1024 grid: I_x f + I_y f = I_z f exactly for a body on the triangle's edge
+            grid = ", ".join(
+                _f(round((1.0 - i + 2.0 * i * j / (_GRID - 1)) * 1024) / 1024) for j in range(_GRID)
+            )
             varies.append(f"{known[k]}*=choice({grid})")
         else:
             varies.append(_uniform(known[k], "*=", 1.0 - i, 1.0 + i))

@@ -725,10 +725,15 @@ def fly_scenarios(
         import multiprocessing
 
         ctx = multiprocessing.get_context("spawn")
-        with cf.ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=ctx) as pool:
+        pool = cf.ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=ctx)
+        try:
             futures = {pool.submit(fly_task, task): task for task in tasks}
             for fut in cf.as_completed(futures):
                 collect(futures[fut], fut.result())
+        except BaseException:  # Ctrl-C, a failed task: the tasks not started are not waited for
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        pool.shutdown()
     final = [r for r in rows if r is not None]
     assert len(final) == len(scenarios)
     batched = sum(len(t.indices) for t in tasks if t.batched)
