@@ -293,3 +293,54 @@ def test_an_unknown_suite_is_one_line(capsys, tmp_path: Path) -> None:
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "bench-nosuch.yaml" in err
     assert not (tmp_path / "o").exists()
+
+
+# ------------------------------------------------------------------ interrupting and resuming
+
+
+def _tiny(tmp_path: Path) -> Path:
+    return _spec_file(
+        tmp_path,
+        duration=1.0,
+        trials=2,
+        when_to_fail={"trials": 2, "steps": 1},
+        experiments={"force": {"intensity": 5.0, "range": [0.0, 400.0]}},
+    )
+
+
+@pytest.mark.slow
+def test_a_cache_of_flown_plans_resumes_without_flying_them_again(tmp_path: Path) -> None:
+    spec = load_bench_spec(_tiny(tmp_path))
+    kept: dict[str, list] = {}
+    first = run_bench(spec, on_evaluation=lambda key, rows: kept.setdefault(key, rows))
+    again = run_bench(spec, cache=kept)
+    assert again["_speed"]["rounds"] == 0 and first["_speed"]["rounds"] >= 2
+    strip = lambda d: {k: v for k, v in d.items() if not k.startswith("_")}  # noqa: E731
+    assert strip(again) == strip(first)
+
+
+@pytest.mark.slow
+def test_ctrl_c_keeps_the_finished_plans_and_the_same_command_resumes(
+    tmp_path: Path, capsys, monkeypatch
+) -> None:
+    import quadsim.study.bench as bench
+
+    real = bench.run_bench
+    path, out = _tiny(tmp_path), tmp_path / "out"
+
+    def interrupted(spec, **kw):
+        def stop(key, rows):
+            kw["on_evaluation"](key, rows)
+            raise KeyboardInterrupt  # after the first complete plan
+
+        return real(spec, **{**kw, "on_evaluation": stop})
+
+    monkeypatch.setattr(bench, "run_bench", interrupted)
+    assert main(["bench", "--spec", str(path), "--out", str(out), "--workers", "1", "--quiet"]) == 130
+    err = capsys.readouterr().err
+    assert "interrupted; 1 plans kept in" in err and "the same command resumes" in err
+    assert (out / ".partial" / "plans.jsonl").exists() and not (out / "bench.json").exists()
+    monkeypatch.setattr(bench, "run_bench", real)
+    assert main(["bench", "--spec", str(path), "--out", str(out), "--workers", "1", "--quiet"]) == 0
+    assert "resuming: 1 plans already flown" in capsys.readouterr().err
+    assert (out / "bench.json").exists() and not (out / ".partial").exists()
