@@ -47,7 +47,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from quadsim.sim.scenario import ScenarioError
 from quadsim.study.analysis import default_transient
@@ -57,6 +56,7 @@ from quadsim.study.sweep import (
     failure_criterion,
     failure_rate,
     parse_vary,
+    read_spec,
     scenario_is_shipped,
     worst_runs,
 )
@@ -301,14 +301,7 @@ def load_bench_spec(path: str | Path, validate: bool = True) -> BenchSpec:
     """The suite of a spec file; BenchError naming the file and the key. ``validate``: also build
     every scenario it can fly (:func:`validate_spec`)."""
     p = Path(path)
-    try:
-        data = yaml.safe_load(p.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise BenchError(f"{p}: cannot read the bench spec: {exc.strerror or exc}") from None
-    except yaml.YAMLError as exc:
-        raise BenchError(f"{p}: not valid YAML: {' '.join(str(exc).split())}") from None
-    if not isinstance(data, Mapping):
-        raise BenchError(f"{p}: a bench spec must be a mapping")
+    data = read_spec(p, "bench", BenchError)
 
     def bad(key: str, why: str) -> BenchError:
         return BenchError(f"{p}: {key}: {why}")

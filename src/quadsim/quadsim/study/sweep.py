@@ -846,17 +846,24 @@ def scenario_is_shipped(name: str) -> bool:
     return name in shipped_scenarios()
 
 
+def read_spec(path: Path, what: str, error: type[ValueError] = SweepError) -> Mapping[str, Any]:
+    """The YAML mapping of a spec file; ``error`` (one line naming the file) when it cannot be read,
+    is not YAML or not a mapping. ``what``: the kind of spec, for the message."""
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise error(f"{path}: cannot read the {what} spec: {exc.strerror or exc}") from None
+    except yaml.YAMLError as exc:
+        raise error(f"{path}: not valid YAML: {' '.join(str(exc).split())}") from None
+    if not isinstance(data, Mapping):
+        raise error(f"{path}: a {what} spec must be a mapping")
+    return data
+
+
 def load_spec(path: str | Path) -> SweepPlan:
     """The sweep of a spec file (see the module docstring); SweepError naming the file and key."""
     p = Path(path)
-    try:
-        data = yaml.safe_load(p.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise SweepError(f"{p}: cannot read the sweep spec: {exc.strerror or exc}") from None
-    except yaml.YAMLError as exc:
-        raise SweepError(f"{p}: not valid YAML: {' '.join(str(exc).split())}") from None
-    if not isinstance(data, Mapping):
-        raise SweepError(f"{p}: a sweep spec must be a mapping")
+    data = read_spec(p, "sweep")
     unknown = sorted(set(data) - _SPEC_KEYS)
     if unknown:
         raise SweepError(f"{p}: {unknown[0]}: not a sweep spec key ({', '.join(sorted(_SPEC_KEYS))})")
