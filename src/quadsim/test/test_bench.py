@@ -207,6 +207,19 @@ def test_bench_json_is_the_same_on_one_and_two_workers(tmp_path: Path) -> None:
     assert files[0]["bench.md"].read_bytes() == files[1]["bench.md"].read_bytes()
 
 
+@pytest.mark.graph
+def test_bench_json_is_the_same_on_a_dask_cluster(tmp_path: Path) -> None:
+    distributed = pytest.importorskip("distributed")
+    spec = load_bench_spec(_tiny(tmp_path))
+    local = write_bench(run_bench(spec, workers=1), tmp_path / "local", figures=False)
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None, host="127.0.0.1"
+    ) as cluster:
+        doc = run_bench(spec, workers=2, address=cluster.scheduler_address)
+    remote = write_bench(doc, tmp_path / "remote", figures=False)
+    assert remote["bench.json"].read_bytes() == local["bench.json"].read_bytes()
+
+
 @pytest.mark.slow
 def test_the_quick_suite_end_to_end(tmp_path: Path, capsys) -> None:
     """Every family on the four shipped controllers: the files, a row per controller, every cell's
@@ -239,6 +252,33 @@ def test_the_quick_suite_end_to_end(tmp_path: Path, capsys) -> None:
     assert [row.split(" | ")[0][2:] for row in table[1:5]] == ["pd", "adaptive", "adaptive_integral", "se3"]
     assert "a run fails when" in md
     assert "se3" in capsys.readouterr().out
+    worst = doc["cells"][0]
+    assert (
+        main(["rerun", str(out / "cells" / worst["name"]), str(worst["worst_run"]), "--mode", "direct"]) == 0
+    )
+    assert "matches row" in capsys.readouterr().out
+
+
+@pytest.mark.graph
+def test_a_cells_worst_run_flies_again_through_the_node_graph_with_a_bag(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "out"
+    assert (
+        main(["bench", "--spec", str(_tiny(tmp_path)), "--out", str(out), "--workers", "1", "--quiet"]) == 0
+    )
+    (cell,) = json.loads((out / "bench.json").read_text())["cells"]
+    bag = tmp_path / "worst"
+    args = [
+        "rerun",
+        str(out / "cells" / cell["name"]),
+        str(cell["worst_run"]),
+        "--mode",
+        "single",
+        "--bag",
+        str(bag),
+    ]
+    assert main([*args, "--quiet"]) == 0
+    assert "matches row" in capsys.readouterr().out
+    assert any(bag.iterdir())
 
 
 # ------------------------------------------------------------------ bad input
