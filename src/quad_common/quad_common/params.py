@@ -273,14 +273,33 @@ def from_mapping(cls: type[T], data: Mapping[str, Any]) -> T:
         raise ParameterError("", str(exc)) from None
 
 
-def to_mapping(obj: Any) -> Any:
-    """The plain (YAML-ready) form of a parameter dataclass tree."""
+OMIT_AT_DEFAULT: Mapping[str, Any] = {"omit_at_default": True}
+"""Field metadata of a key added after bags were first written: :func:`to_mapping`'s ``compact``
+form (the scenario a bag holds) leaves it out while it is at its default, so the bag of a
+scenario that does not use it keeps its bytes."""
+
+
+def _at_default(f: dataclasses.Field, value: Any) -> bool:
+    if f.default is not dataclasses.MISSING:
+        return bool(value == f.default)
+    if f.default_factory is not dataclasses.MISSING:
+        return bool(value == f.default_factory())
+    return False
+
+
+def to_mapping(obj: Any, compact: bool = False) -> Any:
+    """The plain (YAML-ready) form of a parameter dataclass tree; ``compact``: without the fields
+    marked :data:`OMIT_AT_DEFAULT` that are at their default."""
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return {f.name: to_mapping(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+        return {
+            f.name: to_mapping(getattr(obj, f.name), compact)
+            for f in dataclasses.fields(obj)
+            if not (compact and f.metadata.get("omit_at_default") and _at_default(f, getattr(obj, f.name)))
+        }
     if isinstance(obj, enum.Enum):
         return obj.value
     if isinstance(obj, tuple):
-        return [to_mapping(v) for v in obj]
+        return [to_mapping(v, compact) for v in obj]
     return obj
 
 

@@ -33,7 +33,14 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 from quad_common.frames import Vec3, quat_from_euler
-from quad_common.params import ParameterError, Params, check_len, check_nonneg, check_positive
+from quad_common.params import (
+    OMIT_AT_DEFAULT,
+    ParameterError,
+    Params,
+    check_len,
+    check_nonneg,
+    check_positive,
+)
 from quad_common.vehicle import VehicleParams
 
 __all__ = [
@@ -160,7 +167,7 @@ class PlantParams(Params):
     inertia_drift: InertiaDrift = field(default_factory=InertiaDrift)
     payload: PayloadStep = field(default_factory=PayloadStep)
     initial: InitialState = field(default_factory=InitialState)
-    rotor_efficiency: RotorEfficiency = field(default_factory=RotorEfficiency)
+    rotor_efficiency: RotorEfficiency = field(default_factory=RotorEfficiency, metadata=OMIT_AT_DEFAULT)
 
     def validate(self) -> None:
         for name in ("linear_drag", "angular_drag", "air_angular_velocity"):

@@ -50,13 +50,20 @@ all sensors are due at step 0, so the first output is at step 0).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
 
 from quad_common.frames import Quat, Vec3, quat_rotate, quat_rotate_inverse
-from quad_common.params import ParameterError, Params, check_nonneg, check_positive, check_range
+from quad_common.params import (
+    OMIT_AT_DEFAULT,
+    ParameterError,
+    Params,
+    check_nonneg,
+    check_positive,
+    check_range,
+)
 from quad_common.schedule import decimation
 from quad_common.wire import BaroSample, GpsSample, ImuSample, MocapSample, Odom
 from quad_sensors.baro import BaroParams, altitude_from_pressure
@@ -103,7 +110,7 @@ class MeasuredParams(Params):
     angular velocity for the gyro; for ``mocap`` the orientation falls back to the IMU's AHRS
     estimate while it is fresh). None: three sample periods of the slowest source used (plus
     the mocap latency). Never acts while every sensor delivers at its rate."""
-    delay: float = 0.0
+    delay: float = field(default=0.0, metadata=OMIT_AT_DEFAULT)
     """Input delay D, s (a whole number of output periods): the odometry of step k is the
     measured state of step k - D, stamped k (before D has passed, the first one), so the
     controllers see the vehicle D late. 0: none."""

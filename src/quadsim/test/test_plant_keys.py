@@ -164,3 +164,20 @@ def test_measured_delay_batches_bit_for_bit(rate: float, controller: str) -> Non
         assert unsupported(scs[0]) is None
         for sc, rb in zip(scs, fly_batch(scs), strict=True):
             assert run_metrics(fly(sc)) == run_metrics(rb)
+
+
+def test_a_bag_of_a_scenario_without_the_new_keys_holds_the_scenario_without_them() -> None:
+    """The scenario a bag holds (to_mapping's compact form) leaves out rotor_efficiency and delay at
+    their defaults, so existing scenarios' bags keep their bytes; set, they are there and load back."""
+    from quad_common.params import to_mapping
+    from quadsim.sim.scenario import scenario_from_mapping
+
+    plain = to_mapping(load_scenario("hover"), compact=True)
+    assert "rotor_efficiency" not in plain["plant"] and "delay" not in plain["sensors"]["measured"]
+    assert "rotor_efficiency" in to_mapping(load_scenario("hover"))["plant"]  # the complete form keeps it
+    used = load_scenario(
+        "hover",
+        ["sensors.measured.delay=0.01", "plant.rotor_efficiency={enabled: true, factors: [0.5, 1, 1, 1]}"],
+    )
+    back = scenario_from_mapping(to_mapping(used, compact=True), "bag")
+    assert back.sensors.measured.delay == 0.01 and back.plant.rotor_efficiency == used.plant.rotor_efficiency

@@ -56,7 +56,7 @@ def open_bag(
     lockstep bag can be replayed step for step). Refuses an existing bag unless ``overwrite``.
     ``chunk_size``: see :class:`quadsim.bags.writer.BagWriter`."""
     custom = {
-        "quadsim.scenario": yaml.safe_dump(to_mapping(scenario), sort_keys=False),
+        "quadsim.scenario": yaml.safe_dump(to_mapping(scenario, compact=True), sort_keys=False),
         "quadsim.scenario_name": scenario.name,
         "quadsim.controller": scenario.controller.type,
         "quadsim.mode": mode,
