@@ -335,6 +335,32 @@ def test_an_unknown_suite_is_one_line(capsys, tmp_path: Path) -> None:
     assert not (tmp_path / "o").exists()
 
 
+# ------------------------------------------------------------------ any controller
+
+
+@pytest.mark.slow
+def test_a_users_file_controller_is_benched_and_its_source_recorded(tmp_path: Path) -> None:
+    """A controller of one's own (examples/pid.py, by its file string) gets its cells like the shipped
+    ones, on the single loop, and its cell directory records which code flew (quadsim rerun checks it)."""
+    pid = str(Path(__file__).resolve().parents[3] / "examples" / "pid.py") + ":Pid"
+    torque = {"torque": {"intensity": 0.1, "range": [0.0, 1.0]}}
+    spec = load_bench_spec(
+        _spec_file(
+            tmp_path,
+            controllers=["pd", pid],
+            duration=1.0,
+            when_to_fail={"trials": 2, "steps": 0},
+            experiments=torque,
+        )
+    )
+    doc = run_bench(spec)
+    out = write_bench(doc, tmp_path / "out", figures=False)
+    mine = [c for c in doc["cells"] if c["controller"] == pid]
+    assert len(mine) == 1 and mine[0]["path"].startswith("single loop (controller.type")
+    sweep = json.loads((out["cells"] / mine[0]["name"] / "sweep.json").read_text())
+    assert sweep["controller_sources"][pid].startswith("sha256:")
+
+
 # ------------------------------------------------------------------ interrupting and resuming
 
 
