@@ -49,7 +49,15 @@ from quad_common.adaptive import AdaptiveParams
 from quad_common.frames import matrix_from_quat
 from quad_common.vehicle import VehicleParams
 from quad_dynamics.core import EnvelopeParams, EnvironmentParams, Status
-from quad_dynamics.plant import InertiaDrift, InitialState, MotorParams, PayloadStep, Plant, PlantParams
+from quad_dynamics.plant import (
+    InertiaDrift,
+    InitialState,
+    MotorParams,
+    PayloadStep,
+    Plant,
+    PlantParams,
+    RotorEfficiency,
+)
 from quad_dynamics.schedules import (
     ConstantTerm,
     ImpulseTerm,
@@ -63,6 +71,7 @@ from quad_dynamics.wind import WindParams
 from quad_position_ctrl.controller import PositionController, PositionCtrlParams
 from quad_reference.trajectories import make_reference, to_wire
 from quad_sensors.measured import MeasuredParams
+from quad_sensors.mocap import latency_steps
 from quadsim.sim.config import graph_config
 from quadsim.sim.flight import FlightLog, FlightResult
 from quadsim.sim.highband import HighBandBatch
@@ -98,7 +107,7 @@ _KNOWN_FIELDS: dict[type, frozenset[str]] = {
     ),
     PlantParams: _names(
         "vehicle linear_drag angular_drag rotor_inertia air_angular_velocity motor ground"
-        " inertia_drift payload initial"
+        " inertia_drift payload initial rotor_efficiency"
     ),
     VehicleParams: _names(
         "mass inertia arm_length lift_coefficient drag_torque_coefficient gravity"
@@ -108,11 +117,12 @@ _KNOWN_FIELDS: dict[type, frozenset[str]] = {
     InertiaDrift: _names("enabled t_start t_end inertia_end"),
     PayloadStep: _names("enabled time mass inertia"),
     InitialState: _names("position yaw"),
+    RotorEfficiency: _names("enabled time factors"),
     EnvironmentParams: _names("wind force torque"),
     WindParams: _names("mean gusts turbulence"),
     ScheduleParams: _names("terms"),
     EnvelopeParams: _names("max_distance max_speed max_body_rate"),
-    MeasuredParams: _names("enabled rate_hz source velocity_source velocity_noise_std velocity_tau"),
+    MeasuredParams: _names("enabled rate_hz source velocity_source velocity_noise_std velocity_tau delay"),
     # se3: the gains of ``type: se3`` (being added), unused by the adaptive and pd laws
     ControllerParams: _names("type nominal position attitude se3 integral"),
     PositionCtrlParams: _names("rate kp kd k1 adaptive max_tilt min_vertical_force mapping_yaw"),
@@ -191,6 +201,7 @@ def unsupported(scenario: Scenario) -> str | None:
         (p.inertia_drift, "plant.inertia_drift"),
         (p.payload, "plant.payload"),
         (p.initial, "plant.initial"),
+        (p.rotor_efficiency, "plant.rotor_efficiency"),
         (sc.environment, "environment"),
         (wind, "environment.wind"),
         (sc.envelope, "envelope"),
@@ -254,6 +265,7 @@ def structure(scenario: Scenario) -> Hashable:
         ("sensors.measured.rate_hz", r.measured),
         ("sensors.measured.enabled", m.enabled),
         ("sensors.measured.source", m.source),
+        ("sensors.measured.delay", m.delay),
         ("controller.type", c.type),
         ("controller.position.adaptive.enabled", pa.enabled),
         ("controller.position.adaptive.shape", pa.shape),
@@ -278,6 +290,7 @@ def structure(scenario: Scenario) -> Hashable:
         ("plant.motor.lag_enabled", p.motor.lag_enabled),
         ("plant.motor.limits_enabled", p.motor.limits_enabled),
         ("plant.ground", p.ground),
+        ("plant.rotor_efficiency.enabled", p.rotor_efficiency.enabled),
         ("environment.wind.turbulence", sc.environment.wind.turbulence.enabled),
     ]
     for key, sched in _schedules(sc):
@@ -548,9 +561,15 @@ class _Batch:
         self.max_w2 = _col([e.max_body_rate**2 for e in envelopes])
         self.cmd = np.zeros((4, len(plants)))
         self._buf_n = -1
+        # Rotor efficiency (Plant.efficiency): the factors from each vehicle's first step, 1 before.
+        self.eff_on = p0.rotor_efficiency.enabled
+        self.eff_factors = _cols([p.rotor_efficiency.factors for p in params])
+        self.eff_k = np.array([p.rotor_efficiency.first_step(self.dt) or 0 for p in params], dtype=np.int64)
+        self.eff_now = np.ones_like(self.eff_factors)
         self._per_vehicle = [
             "LD", "MD", "WA", "g", "alpha", "arm_alpha", "alpha_d", "ir", "inv_tau", "wmin", "wmax",
             "S", "S_new", "on_ground", "max_d2", "max_v2", "max_w2", "cmd", "ids",
+            "eff_factors", "eff_k", "eff_now",
         ]  # fmt: skip
 
     def _setup_exogenous(self, dyn: list[Any]) -> None:
@@ -758,6 +777,14 @@ class _Batch:
         ]  # fmt: skip
         self.odom = np.zeros((13, n))
         self._per_vehicle += ["odom"]
+        # SensorSuite's delay line (MeasuredParams.delay): the last L measured states, oldest first.
+        d = self.scenarios[0].sensors.measured.delay
+        self.delay_len = latency_steps(d, self.dt, "measured.delay") // self.n_meas + 1 if d > 0.0 else 0
+        self.delay_line = np.zeros((self.delay_len, 13, n))
+        self.delay_count = 0
+        if self.delay_len:
+            self._per_vehicle += ["delay_line"]
+        self.use_odom = self.n_meas > 1 or self.delay_len > 0
 
     # ---------------------------------------------------------------------------- loops
 
@@ -768,7 +795,7 @@ class _Batch:
         pd, vd, ad = ref.position, ref.velocity, ref.acceleration
         rw, rz = ref.orientation[0], ref.orientation[3]
         psi_d = (2.0 * math.atan2(rz, rw) + math.pi) % (2.0 * math.pi) - math.pi
-        o = self.S if self.n_meas == 1 else self.odom
+        o = self.odom if self.use_odom else self.S
         # The measured odometry's twist is in base_link (DynamicsCore.truth) ...
         px, py, pz, vx, vy, vz, qw, qx, qy, qz = o[:10]
         vx2, vy2, vz2 = 2.0 * vx, 2.0 * vy, 2.0 * vz
@@ -846,7 +873,7 @@ class _Batch:
 
     def _attitude_update(self) -> None:
         """AttitudeController.update (filter, law (14), mixer) for every vehicle -> self.cmd."""
-        o = self.S if self.n_meas == 1 else self.odom
+        o = self.odom if self.use_odom else self.S
         qw, qx, qy, qz, p, q, r = o[6:13]
         phi = _atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
         theta = _asin(_clip(2.0 * (qw * qy - qz * qx), -1.0, 1.0))
@@ -966,6 +993,8 @@ class _Batch:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(u1, 2 u1, hz) of rotor speeds w (4, N); the torques into u (3, N)."""
         np.multiply(w, np.abs(w), out=sq)
+        if self.eff_on:
+            sq *= self.eff_now  # x 1.0 before the loss: the same floats as no factor
         s1, s2, s3, s4 = sq
         u1 = self.alpha * (s1 + s2 + s3 + s4)
         np.multiply(self.arm_alpha, s4 - s2, out=u[0])
@@ -1158,6 +1187,13 @@ class _Batch:
                     prm[key] = prm[key][keep]
         self.exo = self.exo[:, :, keep]
 
+    def _delay_push(self) -> None:
+        """Record the measured state of this step; the odometry is the oldest the line holds."""
+        n = self.delay_len
+        np.copyto(self.delay_line[self.delay_count % n], self.S[0:13])
+        self.delay_count += 1
+        np.copyto(self.odom, self.delay_line[self.delay_count % n if self.delay_count >= n else 0])
+
     def run(self) -> None:
         steps = self.steps
         n_pos, n_att, n_meas = self.n_pos, self.n_att, self.n_meas
@@ -1168,13 +1204,17 @@ class _Batch:
                 self._fill_exogenous(k)
             if hb.push(self.S[13:17]):
                 hb.flush(self.ids)
-            if n_meas > 1 and k % n_meas == 0:
+            if self.delay_len and k % n_meas == 0:
+                self._delay_push()
+            elif n_meas > 1 and k % n_meas == 0:
                 np.copyto(self.odom, self.S[0:13])
             if k % n_pos == 0:
                 self._position_update(k, j)
                 j += 1
             if k % n_att == 0:
                 self._attitude_update()
+            if self.eff_on:
+                self.eff_now = np.where(k >= self.eff_k, self.eff_factors, 1.0)
             self._plant_step(self.exo[k - self.exo_start])
             code = self._check()
             if code is not None:

@@ -77,6 +77,7 @@ __all__ = [
     "SweepResult",
     "Vary",
     "failure_rate",
+    "fly_scenarios",
     "load_spec",
     "parse_vary",
     "run_metrics",
@@ -664,10 +665,44 @@ def run_sweep(
         scenarios = plan.scenarios(samples)
     elif len(scenarios) != plan.total:
         raise SweepError(f"{len(scenarios)} scenarios given for {plan.total} runs")
-    tasks, reasons = plan_tasks(scenarios, workers, max_batch, plan.transient, plan.fail_distance, min_batch)
+    t0 = time.perf_counter()
+    final, reasons, engine, batched = fly_scenarios(
+        scenarios,
+        workers=workers,
+        address=address,
+        max_batch=max_batch,
+        min_batch=min_batch,
+        transient=plan.transient,
+        fail_distance=plan.fail_distance,
+        progress=None if progress is None else lambda done, total, _i, _r: progress(done, total),
+        connect_timeout=connect_timeout,
+    )
+    wall = time.perf_counter() - t0
+    steps = sum(round(r["end_time"] / sc.dt) for r, sc in zip(final, scenarios, strict=True))
+    return SweepResult(plan, samples, final, wall, steps, reasons, engine, list(scenarios), batched)
+
+
+def fly_scenarios(
+    scenarios: Sequence[Scenario],
+    *,
+    workers: int = 1,
+    address: str | None = None,
+    max_batch: int = MAX_BATCH,
+    min_batch: int = MIN_BATCH,
+    transient: float | None = None,
+    fail_distance: float = 1.0,
+    progress: Callable[[int, int, tuple[int, ...], list[dict]], None] | None = None,
+    connect_timeout: float = 10.0,
+) -> tuple[list[dict], dict[str, int], str, int]:
+    """The metric rows of ``scenarios`` (in their order), flown as :func:`run_sweep` flies them.
+
+    Also, per reason, the runs that could not be batched, the engine's name and how many runs
+    flew batched. ``progress(done, total, indices, rows)`` is called as each task finishes, with
+    its run indices and their rows. The rows do not depend on ``workers``, ``address`` or the batching.
+    """
+    tasks, reasons = plan_tasks(scenarios, workers, max_batch, transient, fail_distance, min_batch)
     rows: list[dict | None] = [None] * len(scenarios)
     done = 0
-    t0 = time.perf_counter()
 
     def collect(task: Task, out: list[dict]) -> None:
         nonlocal done
@@ -675,7 +710,7 @@ def run_sweep(
             rows[i] = row
         done += len(task.indices)
         if progress is not None:
-            progress(done, len(scenarios))
+            progress(done, len(scenarios), task.indices, out)
 
     engine = "local"
     if address is not None:
@@ -690,16 +725,19 @@ def run_sweep(
         import multiprocessing
 
         ctx = multiprocessing.get_context("spawn")
-        with cf.ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=ctx) as pool:
+        pool = cf.ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=ctx)
+        try:
             futures = {pool.submit(fly_task, task): task for task in tasks}
             for fut in cf.as_completed(futures):
                 collect(futures[fut], fut.result())
-    wall = time.perf_counter() - t0
+        except BaseException:  # Ctrl-C, a failed task: the tasks not started are not waited for
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        pool.shutdown()
     final = [r for r in rows if r is not None]
     assert len(final) == len(scenarios)
-    steps = sum(round(r["end_time"] / sc.dt) for r, sc in zip(final, scenarios, strict=True))
     batched = sum(len(t.indices) for t in tasks if t.batched)
-    return SweepResult(plan, samples, final, wall, steps, reasons, engine, list(scenarios), batched)
+    return final, reasons, engine, batched
 
 
 def _dask_map(address: str, tasks: list[Task], timeout: float) -> Iterable[tuple[Task, list[dict]]]:
@@ -808,17 +846,24 @@ def scenario_is_shipped(name: str) -> bool:
     return name in shipped_scenarios()
 
 
+def read_spec(path: Path, what: str, error: type[ValueError] = SweepError) -> Mapping[str, Any]:
+    """The YAML mapping of a spec file; ``error`` (one line naming the file) when it cannot be read,
+    is not YAML or not a mapping. ``what``: the kind of spec, for the message."""
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise error(f"{path}: cannot read the {what} spec: {exc.strerror or exc}") from None
+    except yaml.YAMLError as exc:
+        raise error(f"{path}: not valid YAML: {' '.join(str(exc).split())}") from None
+    if not isinstance(data, Mapping):
+        raise error(f"{path}: a {what} spec must be a mapping")
+    return data
+
+
 def load_spec(path: str | Path) -> SweepPlan:
     """The sweep of a spec file (see the module docstring); SweepError naming the file and key."""
     p = Path(path)
-    try:
-        data = yaml.safe_load(p.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise SweepError(f"{p}: cannot read the sweep spec: {exc.strerror or exc}") from None
-    except yaml.YAMLError as exc:
-        raise SweepError(f"{p}: not valid YAML: {' '.join(str(exc).split())}") from None
-    if not isinstance(data, Mapping):
-        raise SweepError(f"{p}: a sweep spec must be a mapping")
+    data = read_spec(p, "sweep")
     unknown = sorted(set(data) - _SPEC_KEYS)
     if unknown:
         raise SweepError(f"{p}: {unknown[0]}: not a sweep spec key ({', '.join(sorted(_SPEC_KEYS))})")
