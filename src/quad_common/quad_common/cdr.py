@@ -2,7 +2,7 @@
 
 rclpy publishers accept serialized bytes (``publisher.publish(b)``) and raw subscriptions hand
 over the received bytes (``create_subscription(..., raw=True)``); this module replaces the message
-object path of :mod:`quad_common.msgs` (fill + ``serialize_message``, ``deserialize_message`` +
+object path of :mod:`quad_ros.msgs` (fill + ``serialize_message``, ``deserialize_message`` +
 ``*_from_msg``) on the contract topics with precompiled :class:`struct.Struct` calls. Pure
 ``struct`` code: no rclpy, no message package. Every codec is generated Python derived from the
 topic's layout in :mod:`quad_common.layouts`: the encoder (one ``Struct.pack``), the fast decoder's

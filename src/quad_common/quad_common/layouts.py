@@ -1,7 +1,7 @@
 """Each contract message's layout, declared once: its fields in CDR payload order, each float64
 bound to a slot of its :mod:`quad_common.wire` tuple (or a constant), with its unit.
 
-The message fill and read (:mod:`quad_common.msgs`), the CDR codec (:mod:`quad_common.cdr`) and
+The message fill and read (:mod:`quad_ros.msgs`), the CDR codec (:mod:`quad_common.cdr`) and
 the analysis columns (:mod:`quadsim.study.loader`) are derived from :data:`LAYOUTS`; a new field
 or topic is one entry here (and its wire tuple). Pure: no rclpy, no message package.
 

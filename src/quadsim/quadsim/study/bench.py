@@ -10,7 +10,7 @@ A *suite* is a YAML spec (``studies/bench-<name>.yaml``, :func:`load_bench_spec`
     trials: 8               # N seeded trials per cell (controller x scenario x experiment)
     seed: 0                 # the sampler's (trial i flies with scenario seed + i)
     fail_distance: 1.0      # m, the failure criterion of quadsim sweep
-    transient: null         # s, start transient excluded from the metrics (default: analysis' rule)
+    transient: null         # s, start transient excluded from the metrics (default: the metrics' rule)
     duration: null          # s, overrides the scenarios' duration
     set: []                 # KEY=VALUE applied to every scenario
     when_to_fail: {trials: 8, steps: 4}   # trials per bisection point, bisection steps
@@ -49,7 +49,7 @@ from typing import Any
 import numpy as np
 
 from quadsim.sim.scenario import ScenarioError
-from quadsim.study.analysis import default_transient
+from quadsim.study.metrics import default_transient
 from quadsim.study.sweep import (
     SweepError,
     SweepPlan,
