@@ -30,7 +30,8 @@ docs/paper-departures.md gives the stability argument):
 - ``robust_term: super_twisting`` (a second-order sliding term, Levant 1993, measured and not used):
   ``theta_hat sign(S) min(1, |S|/eps)^(1/2) + d_hat`` with ``d d_hat / dt = gamma_I sign(S)``.
 
-Around the law (not in the paper, off by default; docs/paper-departures.md):
+Around the law (not in the paper, off by default; ``adaptive_integral`` turns the ground hold on;
+docs/paper-departures.md):
 
 - anti-windup, ``hold_when_saturated``: on an axis whose output a clamp holds, theta_hat and d_hat
   stop while S drives that output further into the clamp (conditional integration). The loop that
