@@ -27,7 +27,7 @@ import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
-from quad_common.adaptive import AdaptiveBound, AdaptiveParams
+from quad_common.adaptive import AdaptiveBound, AdaptiveParams, sign
 from quad_common.failsafe import FailsafeParams
 from quad_common.frames import Vec3
 from quad_common.mixer import Mixer, MixResult, Priority
@@ -153,15 +153,11 @@ class AttitudeOutput(NamedTuple):
     """Failsafe mode (quad_common.failsafe.Mode value)."""
 
 
-def _sign(x: float) -> float:
-    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
-
-
 def _clamps(mix: MixResult, u2: float, u3: float, u4: float) -> Vec3:
     """Which way each axis's torque is clamped by the mixer (+1 above, -1 below, 0 free): roll and
     pitch when it scaled them, yaw when it cut it, each in the direction of its commanded torque."""
     rp = mix.roll_pitch_saturated
-    return (_sign(u2) if rp else 0.0, _sign(u3) if rp else 0.0, _sign(u4) if mix.yaw_saturated else 0.0)
+    return (sign(u2) if rp else 0.0, sign(u3) if rp else 0.0, sign(u4) if mix.yaw_saturated else 0.0)
 
 
 class AttitudeController:

@@ -55,7 +55,12 @@ import numpy as np
 from quad_common.frames import Vec3
 from quad_common.params import ParameterError, Params, check_len, check_nonneg, check_positive
 
-__all__ = ["AdaptiveBound", "AdaptiveParams", "IntegralTerms", "lyapunov_matrix", "sliding_weights"]
+__all__ = ["AdaptiveBound", "AdaptiveParams", "IntegralTerms", "lyapunov_matrix", "sign", "sliding_weights"]
+
+
+def sign(x: float) -> float:
+    """+1, -1 or 0: the direction of a clamp for :meth:`AdaptiveBound.update`'s ``sat``."""
+    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
 
 
 def lyapunov_matrix(kp: float, kd: float, weight: float = 1.0) -> np.ndarray:

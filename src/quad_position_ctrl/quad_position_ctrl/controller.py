@@ -31,7 +31,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Literal, NamedTuple
 
-from quad_common.adaptive import AdaptiveBound, AdaptiveParams
+from quad_common.adaptive import AdaptiveBound, AdaptiveParams, sign
 from quad_common.failsafe import FailsafeParams
 from quad_common.frames import Vec3, matrix_from_quat
 from quad_common.mixer import collective_range
@@ -243,8 +243,7 @@ class PositionController:
         the vertical-force floor or a collective ``u1`` outside the nominal rotors' range."""
         sx = sy = 0.0
         if math.sqrt(fx0 * fx0 + fy0 * fy0) > fz * self._tan_tilt:
-            sx = 1.0 if fx0 > 0.0 else (-1.0 if fx0 < 0.0 else 0.0)
-            sy = 1.0 if fy0 > 0.0 else (-1.0 if fy0 < 0.0 else 0.0)
+            sx, sy = sign(fx0), sign(fy0)
         lo, hi = self._u1_range
         sz = -1.0 if (fz != fz0 or u1 < lo) else (1.0 if u1 > hi else 0.0)
         return (sx, sy, sz)

@@ -909,10 +909,11 @@ class _Batch:
         u2 = ix * (v0 - st * v2)
         u3 = iy * (cf * v1 + ct * sf * v2)
         u4 = iz * (-sf * v1 + cf * ct * v2)
-        sat = self._mix(self.thrust_sp, u2, u3, u4)
+        flags = self._mix(self.thrust_sp, u2, u3, u4)
+        sat = None if flags is None else flags[0]
         clamps = None
-        if bound.holds and sat is not None:
-            rp, yaw = self.rp_sat, self.yaw_sat
+        if bound.holds and flags is not None:
+            _, rp, yaw = flags
             sg, w = np.sign, np.where
             clamps = np.stack((w(rp, sg(u2), 0.0), w(rp, sg(u3), 0.0), w(yaw, sg(u4), 0.0)))
         bound.update(s, clamps, o[2])
@@ -922,8 +923,10 @@ class _Batch:
         if sat is not None:
             self.mixer_saturations[sel] += sat
 
-    def _mix(self, u1: np.ndarray, u2: np.ndarray, u3: np.ndarray, u4: np.ndarray) -> np.ndarray | None:
-        """Mixer.mix into self.cmd; the saturation flags (None without limits)."""
+    def _mix(
+        self, u1: np.ndarray, u2: np.ndarray, u3: np.ndarray, u4: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """Mixer.mix into self.cmd; the saturation flags (any, roll/pitch, yaw; None without limits)."""
         t = u1 * self.kt
         a = u2 * self.kr
         b = u3 * self.kr
@@ -983,8 +986,8 @@ class _Batch:
         c = np.where(up, c_hi, np.where(down, c_lo, c))
         sq = np.stack((s1 + c, s2 - c, s3 + c, s4 - c))
         np.sqrt(np.where(sq < 0.0, 0.0, sq), out=cmd)
-        self.rp_sat, self.yaw_sat = rp_sat, up | down
-        return rp_sat | thrust_sat | up | down
+        yaw_sat = up | down
+        return rp_sat | thrust_sat | yaw_sat, rp_sat, yaw_sat
 
     # ---------------------------------------------------------------------------- plant
 
