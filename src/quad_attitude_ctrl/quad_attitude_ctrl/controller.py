@@ -27,15 +27,40 @@ import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
-from quad_common.adaptive import AdaptiveBound, AdaptiveParams, sign
+from quad_common.adaptive import (
+    AdaptiveBound,
+    AdaptiveCoefficients,
+    AdaptiveParams,
+    adapt,
+    held_on_ground,
+    robust,
+    sign,
+    sliding,
+)
 from quad_common.failsafe import FailsafeParams
-from quad_common.frames import Vec3
-from quad_common.mixer import Mixer, MixResult, Priority
+from quad_common.frames import Quat, Vec3
+from quad_common.kernels import kernel, remainder
+from quad_common.mixer import Mixer, MixerCoefficients, MixResult, Priority, mix
 from quad_common.params import ParameterError, Params, check_len, check_nonneg, check_range
 from quad_common.vehicle import VehicleParams
 from quad_common.wire import Adaptation, AttitudeSetpoint, Odom, RotorSpeeds, ThrustSetpoint, WrenchCmd
 
-__all__ = ["AttitudeController", "AttitudeCtrlParams", "AttitudeOutput", "CommandFilter"]
+__all__ = [
+    "AttitudeCoefficients",
+    "AttitudeController",
+    "AttitudeCtrlParams",
+    "AttitudeOutput",
+    "CommandFilter",
+    "FilterCoefficients",
+    "attitude_coefficients",
+    "attitude_law",
+    "command_filter",
+    "filter_coefficients",
+]
+
+_ZERO3 = (0.0, 0.0, 0.0)
+_new_tuple = tuple.__new__
+"""Builds a NamedTuple from a tuple of its fields without the Python-level ``__new__``."""
 
 
 @dataclass(frozen=True)
@@ -107,37 +132,67 @@ def zoh_second_order(
     return ((p00, p01), (p10, p11)), (1.0 - p00, w2 * p01)
 
 
-class CommandFilter:
-    """x'' = wn^2 (r - x) - 2 zeta wn x', exact ZOH discretisation at step ``dt`` (3 axes)."""
+class FilterCoefficients(NamedTuple):
+    """The command filter's discretisation (public, frozen; :func:`filter_coefficients`)."""
 
-    __slots__ = ("_c", "_gam", "_phi", "_wn2", "started", "x", "xd")
+    phi: tuple[float, float, float, float]
+    """Phi row-major (p00, p01, p10, p11)."""
+    gam: tuple[float, float]
+    """Gamma."""
+    wn2: float
+    """wn^2, rad^2/s^2."""
+    c: float
+    """2 zeta wn, rad/s."""
+
+
+def filter_coefficients(wn: float, zeta: float, dt: float) -> FilterCoefficients:
+    """The coefficients of the filter with natural frequency ``wn`` and damping ``zeta`` at step ``dt``."""
+    (p00, p01), (p10, p11) = zoh_second_order(wn, zeta, dt)[0]
+    return FilterCoefficients((p00, p01, p10, p11), zoh_second_order(wn, zeta, dt)[1], wn * wn, 2.0 * zeta * wn)
+
+
+@kernel
+def command_filter(
+    fc: FilterCoefficients, x: Vec3, xd: Vec3, started: bool, r: Vec3
+) -> tuple[Vec3, Vec3, Vec3]:
+    """One step of the filter from state (x, x') with input r (yaw unwrapped onto the filter
+    state; a filter not ``started`` starts at r, at rest): the new (x, x', x'')."""
+    if not started:
+        x = r
+    p00, p01, p10, p11 = fc.phi
+    g0, g1 = fc.gam
+    wn2, c = fc.wn2, fc.c
+    r0, r1 = r[0], r[1]
+    r2 = x[2] + remainder(r[2] - x[2], 2.0 * math.pi)  # yaw: follow the shortest way round
+    x0 = p00 * x[0] + p01 * xd[0] + g0 * r0
+    v0 = p10 * x[0] + p11 * xd[0] + g1 * r0
+    x1 = p00 * x[1] + p01 * xd[1] + g0 * r1
+    v1 = p10 * x[1] + p11 * xd[1] + g1 * r1
+    x2 = p00 * x[2] + p01 * xd[2] + g0 * r2
+    v2 = p10 * x[2] + p11 * xd[2] + g1 * r2
+    return (
+        (x0, x1, x2),
+        (v0, v1, v2),
+        (wn2 * (r0 - x0) - c * v0, wn2 * (r1 - x1) - c * v1, wn2 * (r2 - x2) - c * v2),
+    )
+
+
+class CommandFilter:
+    """x'' = wn^2 (r - x) - 2 zeta wn x', exact ZOH discretisation at step ``dt`` (3 axes; :func:`command_filter`)."""
+
+    __slots__ = ("coefficients", "started", "x", "xd")
 
     def __init__(self, wn: float, zeta: float, dt: float) -> None:
-        self._phi, self._gam = zoh_second_order(wn, zeta, dt)
-        self._wn2 = wn * wn
-        self._c = 2.0 * zeta * wn
-        self.x = [0.0, 0.0, 0.0]
-        self.xd = [0.0, 0.0, 0.0]
+        self.coefficients = filter_coefficients(wn, zeta, dt)
+        self.x: Vec3 = (0.0, 0.0, 0.0)
+        self.xd: Vec3 = (0.0, 0.0, 0.0)
         self.started = False
 
     def step(self, r: Vec3) -> tuple[Vec3, Vec3, Vec3]:
         """Advance one step with input r (yaw unwrapped onto the filter state); (x, x', x'')."""
-        if not self.started:
-            self.x = [r[0], r[1], r[2]]
-            self.started = True
-        (p00, p01), (p10, p11) = self._phi
-        g0, g1 = self._gam
-        xs, xds = self.x, self.xd
-        acc = []
-        for i in range(3):
-            ri = r[i]
-            if i == 2:  # yaw: follow the shortest way round
-                ri = xs[2] + math.remainder(ri - xs[2], 2.0 * math.pi)
-            x0, v0 = xs[i], xds[i]
-            xs[i] = p00 * x0 + p01 * v0 + g0 * ri
-            xds[i] = p10 * x0 + p11 * v0 + g1 * ri
-            acc.append(self._wn2 * (ri - xs[i]) - self._c * xds[i])
-        return (xs[0], xs[1], xs[2]), (xds[0], xds[1], xds[2]), (acc[0], acc[1], acc[2])
+        x, xd, acc = command_filter(self.coefficients, self.x, self.xd, self.started, r)
+        self.x, self.xd, self.started = x, xd, True
+        return x, xd, acc
 
 
 class AttitudeOutput(NamedTuple):
@@ -153,11 +208,102 @@ class AttitudeOutput(NamedTuple):
     """Failsafe mode (quad_common.failsafe.Mode value)."""
 
 
-def _clamps(mix: MixResult, u2: float, u3: float, u4: float) -> Vec3:
+@kernel
+def _clamps(rp: bool, yaw: bool, u2: float, u3: float, u4: float) -> Vec3:
     """Which way each axis's torque is clamped by the mixer (+1 above, -1 below, 0 free): roll and
-    pitch when it scaled them, yaw when it cut it, each in the direction of its commanded torque."""
-    rp = mix.roll_pitch_saturated
-    return (sign(u2) if rp else 0.0, sign(u3) if rp else 0.0, sign(u4) if mix.yaw_saturated else 0.0)
+    pitch when it scaled them (``rp``), yaw when it cut it (``yaw``), each in the direction of its
+    commanded torque."""
+    return (sign(u2) if rp else 0.0, sign(u3) if rp else 0.0, sign(u4) if yaw else 0.0)
+
+
+class AttitudeCoefficients(NamedTuple):
+    """What :func:`attitude_law` needs of one inner loop besides its adaptive term, mixer and
+    filter (public, frozen; :func:`attitude_coefficients`)."""
+
+    dt: float
+    """Loop period, s."""
+    kp: Vec3
+    kd: Vec3
+    inertia: Vec3
+    """Nominal inertia, kg m^2."""
+    filter_on: bool
+    """The command filter acts (``filter_frequency`` > 0)."""
+    idle_at_zero_thrust: bool
+
+
+def attitude_coefficients(params: AttitudeCtrlParams, nominal: VehicleParams) -> AttitudeCoefficients:
+    """The coefficients of the inner loop with ``params`` around the ``nominal`` vehicle."""
+    return AttitudeCoefficients(
+        1.0 / params.rate, params.kp, params.kd, nominal.inertia, params.filter_frequency > 0.0,
+        params.idle_at_zero_thrust,
+    )  # fmt: skip
+
+
+_NO_FILTER = FilterCoefficients((1.0, 0.0, 0.0, 1.0), (0.0, 0.0), 0.0, 0.0)
+"""Stands in for the filter's coefficients when it is off (never read then)."""
+
+
+@kernel
+def attitude_law(
+    c: AttitudeCoefficients,
+    ac: AdaptiveCoefficients,
+    mc: MixerCoefficients,
+    fc: FilterCoefficients,
+    estimate: Vec3,
+    integral: Vec3,
+    fx: Vec3,
+    fxd: Vec3,
+    started: bool,
+    q: Quat,
+    rates: Vec3,
+    altitude: float,
+    angles: Vec3,
+    u1: float,
+) -> tuple[
+    tuple[tuple[float, float, float, float], bool, bool, bool], Vec3, Vec3, Vec3, Vec3, Vec3, Vec3
+]:
+    """One update of the inner loop (the module docstring) from the measured attitude ``q``, body
+    rates and ``altitude`` (m) and the setpoint ``angles`` (rad) and thrust ``u1`` (N), with the
+    filter at (``fx``, ``fxd``, ``started``): (the mixer's result (:func:`quad_common.mixer.mix`),
+    the torques (U2, U3, U4) N m, e3 rad, the new estimate, the new integral term, the filter's new
+    x and x'). With ``idle_at_zero_thrust`` and no thrust: the rotors idle, no torque, the
+    estimates held."""
+    qw, qx, qy, qz = q
+    phi = math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
+    sth = 2.0 * (qw * qy - qz * qx)
+    theta = math.asin(1.0 if sth > 1.0 else (-1.0 if sth < -1.0 else sth))
+    psi = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    p, qr, r = rates
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    # dTheta = B^-1 Omega.
+    dpsi = (sf * qr + cf * r) / ct
+    dth = cf * qr - sf * r
+    dphi = p + st * dpsi
+    if c.filter_on:
+        xd, dxd, ddxd = command_filter(fc, fx, fxd, started, angles)
+        fx, fxd = xd, dxd
+    else:
+        xd, dxd, ddxd = angles, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+    e3 = (xd[0] - phi, xd[1] - theta, remainder(xd[2] - psi, 2.0 * math.pi))
+    e4 = (dxd[0] - dphi, dxd[1] - dth, dxd[2] - dpsi)
+    if u1 <= 0.0 and c.idle_at_zero_thrust:  # landed: rotors idle, estimate held
+        return mix(mc, 0.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), e3, estimate, integral, fx, fxd
+    s = sliding(ac, e3, e4)
+    rob = robust(ac, estimate, integral, s)
+    kp, kd = c.kp, c.kd
+    v0 = ddxd[0] + kp[0] * e3[0] + kd[0] * e4[0] + rob[0]
+    v1 = ddxd[1] + kp[1] * e3[1] + kd[1] * e4[1] + rob[1]
+    v2 = ddxd[2] + kp[2] * e3[2] + kd[2] * e4[2] + rob[2]
+    ix, iy, iz = c.inertia
+    u2 = ix * (v0 - st * v2)
+    u3 = iy * (cf * v1 + ct * sf * v2)
+    u4 = iz * (-sf * v1 + cf * ct * v2)
+    m = mix(mc, u1, u2, u3, u4)
+    if not held_on_ground(ac, altitude):
+        sat = _clamps(m[2], m[3], u2, u3, u4) if ac.holds else (0.0, 0.0, 0.0)
+        estimate, integral = adapt(ac, estimate, integral, s, c.dt, sat, ac.holds)
+    return m, (u2, u3, u4), e3, estimate, integral, fx, fxd
 
 
 class AttitudeController:
@@ -169,6 +315,8 @@ class AttitudeController:
         self.dt = 1.0 / params.rate
         self.bound = AdaptiveBound(params.adaptive, params.kp, params.kd)
         self.mixer = Mixer(nominal, params.mixer_limits, params.mixer_priority)
+        self.coefficients = attitude_coefficients(params, nominal)
+        """The frozen numbers :func:`attitude_law` flies with (besides the bound's, mixer's, filter's)."""
         self.filter = (
             CommandFilter(params.filter_frequency, params.filter_damping, self.dt)
             if params.filter_frequency > 0.0
@@ -178,6 +326,7 @@ class AttitudeController:
     def set_gains(self, kp: Vec3, kd: Vec3) -> None:
         """Change gains in flight (the adaptive estimate and integral term are kept)."""
         self.params = dataclasses.replace(self.params, kp=kp, kd=kd)
+        self.coefficients = self.coefficients._replace(kp=kp, kd=kd)
         self.bound.set_gains(kp, kd)
 
     def reconfigure(self, params: AttitudeCtrlParams, nominal: VehicleParams | None = None) -> None:
@@ -201,54 +350,28 @@ class AttitudeController:
     def update(
         self, stamp_ns: int, odom: Odom, attitude: AttitudeSetpoint, thrust: ThrustSetpoint
     ) -> AttitudeOutput:
-        """One inner-loop step at ``stamp_ns`` from the latest measured state and setpoints."""
-        prm = self.params
-        qw, qx, qy, qz = odom.orientation
-        phi = math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
-        sth = 2.0 * (qw * qy - qz * qx)
-        theta = math.asin(1.0 if sth > 1.0 else (-1.0 if sth < -1.0 else sth))
-        psi = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-        p, q, r = odom.angular_velocity
-        cf, sf = math.cos(phi), math.sin(phi)
-        ct, st = math.cos(theta), math.sin(theta)
-        # dTheta = B^-1 Omega.
-        dpsi = (sf * q + cf * r) / ct
-        dth = cf * q - sf * r
-        dphi = p + st * dpsi
-        if self.filter is not None:
-            xd, dxd, ddxd = self.filter.step(attitude.angles)
-        else:
-            xd, dxd, ddxd = attitude.angles, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
-        e3 = (xd[0] - phi, xd[1] - theta, math.remainder(xd[2] - psi, 2.0 * math.pi))
-        e4 = (dxd[0] - dphi, dxd[1] - dth, dxd[2] - dpsi)
-        bound = self.bound
+        """One inner-loop step at ``stamp_ns`` from the latest measured state and setpoints (:func:`attitude_law`)."""
+        bound, filt = self.bound, self.filter
         u1 = thrust.thrust
-        if u1 <= 0.0 and prm.idle_at_zero_thrust:  # landed: rotors idle, estimate held
-            mix = self.mixer.mix(0.0, 0.0, 0.0, 0.0)
-            return AttitudeOutput(
-                RotorSpeeds(stamp_ns, mix.speeds),
-                WrenchCmd(stamp_ns, 0.0, (0.0, 0.0, 0.0)),
-                Adaptation(stamp_ns, bound.estimate),
-                mix,
-                e3,
-            )
-        s = bound.sliding(e3, e4)
-        rob = bound.robust(s)
-        kp, kd = prm.kp, prm.kd
-        v0 = ddxd[0] + kp[0] * e3[0] + kd[0] * e4[0] + rob[0]
-        v1 = ddxd[1] + kp[1] * e3[1] + kd[1] * e4[1] + rob[1]
-        v2 = ddxd[2] + kp[2] * e3[2] + kd[2] * e4[2] + rob[2]
-        ix, iy, iz = self.nominal.inertia
-        u2 = ix * (v0 - st * v2)
-        u3 = iy * (cf * v1 + ct * sf * v2)
-        u4 = iz * (-sf * v1 + cf * ct * v2)
-        mix = self.mixer.mix(u1, u2, u3, u4)
-        if not bound.held_on_ground(odom.position[2]):
-            bound.update(s, self.dt, _clamps(mix, u2, u3, u4) if bound.holds else None)
+        if filt is None:
+            m, torque, e3, bound.estimate, bound.integral, _, _ = attitude_law(
+                self.coefficients, bound.coefficients, self.mixer.coefficients, _NO_FILTER,
+                bound.estimate, bound.integral, _ZERO3, _ZERO3, True,
+                odom.orientation, odom.angular_velocity, odom.position[2], attitude.angles, u1,
+            )  # fmt: skip
+        else:
+            m, torque, e3, bound.estimate, bound.integral, filt.x, filt.xd = attitude_law(
+                self.coefficients, bound.coefficients, self.mixer.coefficients, filt.coefficients,
+                bound.estimate, bound.integral, filt.x, filt.xd, filt.started,
+                odom.orientation, odom.angular_velocity, odom.position[2], attitude.angles, u1,
+            )  # fmt: skip
+            filt.started = True
+        mixed = _new_tuple(MixResult, m)
+        idle = u1 <= 0.0 and self.params.idle_at_zero_thrust
         return AttitudeOutput(
-            RotorSpeeds(stamp_ns, mix.speeds),
-            WrenchCmd(stamp_ns, u1, (u2, u3, u4)),
+            RotorSpeeds(stamp_ns, mixed.speeds),
+            WrenchCmd(stamp_ns, 0.0 if idle else u1, torque),
             Adaptation(stamp_ns, bound.estimate),
-            mix,
+            mixed,
             e3,
         )

@@ -48,16 +48,32 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 
 from quad_common.frames import Vec3
+from quad_common.kernels import kernel
 from quad_common.params import ParameterError, Params, check_len, check_nonneg, check_positive
 
-__all__ = ["AdaptiveBound", "AdaptiveParams", "IntegralTerms", "lyapunov_matrix", "sign", "sliding_weights"]
+__all__ = [
+    "AdaptiveBound",
+    "AdaptiveCoefficients",
+    "AdaptiveParams",
+    "IntegralTerms",
+    "adapt",
+    "adaptive_coefficients",
+    "held_on_ground",
+    "lyapunov_matrix",
+    "robust",
+    "root_sat",
+    "sign",
+    "sliding",
+    "sliding_weights",
+]
 
 
+@kernel
 def sign(x: float) -> float:
     """+1, -1 or 0: the direction of a clamp for :meth:`AdaptiveBound.update`'s ``sat``."""
     return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
@@ -191,165 +207,276 @@ class IntegralTerms(Params):
         )
 
 
-class AdaptiveBound:
-    """State and law of one loop's robust adaptive term (plain floats)."""
+class AdaptiveCoefficients(NamedTuple):
+    """What the kernels of one loop's robust adaptive term need, derived once from its
+    :class:`AdaptiveParams` and gains (public, frozen; :func:`adaptive_coefficients`)."""
 
-    __slots__ = (
-        "_dz", "_eps", "_gamma", "_gi", "_hi", "_il", "_integral_on", "_leak", "_lo", "_scalar", "_sgn",
-        "_st", "estimate", "ground_height", "holds", "integral", "on", "p12", "p22", "params",
-    )  # fmt: skip
-
-    def __init__(self, params: AdaptiveParams, kp: Vec3, kd: Vec3) -> None:
-        self.params = params
-        self.p12, self.p22 = sliding_weights(kp, kd, params.lyapunov_weight)
-        self.on = params.enabled
-        self.estimate: Vec3 = params.initial if params.enabled else (0.0, 0.0, 0.0)
-        self._eps = params.boundary_layer
-        self._gamma = params.gamma
-        self._scalar = params.shape == "scalar"
-        self._lo = params.minimum
-        self._hi = params.maximum
-        self._sgn = 1.0 if params.robust_sign == "stabilising" else -1.0
-        self.integral: Vec3 = (0.0, 0.0, 0.0)
-        """d_hat, the integral term (units of the estimate)."""
-        on = params.enabled and any(
-            g > 0.0 and lim > 0.0 for g, lim in zip(params.integral_gain, params.integral_limit, strict=True)
-        )
-        self._gi = params.integral_gain if on else (0.0, 0.0, 0.0)
-        self._integral_on = on
-        self._il = params.integral_limit
-        self._dz = params.dead_zone
-        self._st = params.robust_term == "super_twisting"
-        self._leak = params.leakage
-        self.holds = params.enabled and params.hold_when_saturated
-        """The loop should pass the directions of its clamps to :meth:`update`."""
-        self.ground_height = params.ground_hold_height if params.enabled else 0.0
-        """Measured altitude below which :meth:`held_on_ground` is true, m (0: never)."""
-
-    def held_on_ground(self, altitude: float) -> bool:
-        """The estimates are held at measured ``altitude`` (m): the vehicle is on the ground."""
-        return self.ground_height > 0.0 and altitude < self.ground_height
-
-    def sliding(self, e1: Vec3, e2: Vec3) -> Vec3:
-        """S per axis."""
-        a0, a1, a2 = self.p12
-        b0, b1, b2 = self.p22
-        return (a0 * e1[0] + b0 * e2[0], a1 * e1[1] + b1 * e2[1], a2 * e1[2] + b2 * e2[2])
-
-    def robust(self, s: Vec3) -> Vec3:
-        """The robust term ``+ theta_hat sign(S)`` (or sat(S/eps)) to add to the control."""
-        if not self.on:
-            return (0.0, 0.0, 0.0)
-        th0, th1, th2 = self.estimate
-        s0, s1, s2 = s
-        eps = self._eps
-        sgn = self._sgn
-        if self._st:
-            w0, w1, w2 = (_root_sat(v, eps) for v in s)
-        elif eps > 0.0:
-            z = s0 / eps
-            w0 = 1.0 if z > 1.0 else (-1.0 if z < -1.0 else z)
-            z = s1 / eps
-            w1 = 1.0 if z > 1.0 else (-1.0 if z < -1.0 else z)
-            z = s2 / eps
-            w2 = 1.0 if z > 1.0 else (-1.0 if z < -1.0 else z)
-        else:
-            w0 = 1.0 if s0 > 0.0 else (-1.0 if s0 < 0.0 else 0.0)
-            w1 = 1.0 if s1 > 0.0 else (-1.0 if s1 < 0.0 else 0.0)
-            w2 = 1.0 if s2 > 0.0 else (-1.0 if s2 < 0.0 else 0.0)
-        if self._integral_on:
-            d0, d1, d2 = self.integral
-            return (sgn * th0 * w0 + d0, sgn * th1 * w1 + d1, sgn * th2 * w2 + d2)
-        return (sgn * th0 * w0, sgn * th1 * w1, sgn * th2 * w2)
-
-    def update(self, s: Vec3, dt: float, sat: Vec3 | None = None) -> None:
-        """theta_hat += Gamma |S| dt (not inside the layer with ``dead_zone``), less the leakage,
-        projected onto [minimum, maximum]; d_hat += gamma_I S dt (sign(S) for super-twisting),
-        projected.
-
-        ``sat`` (with ``hold_when_saturated``): per axis, +1 when the output this axis feeds is
-        clamped from above, -1 from below, 0 free; an axis with sat_i S_i > 0 is held (S_i would
-        push the output further into the clamp: both terms move the control along S)."""
-        if not self.on:
-            return
-        if sat is not None and self.holds:
-            held = (sat[0] * s[0] > 0.0, sat[1] * s[1] > 0.0, sat[2] * s[2] > 0.0)
-            if held[0] or held[1] or held[2]:
-                self._update_held(s, dt, held)
-                return
-        g = self._gamma * dt
-        s0, s1, s2 = s
-        # |S| without calls to abs (x + 0.0 turns -0.0 into 0.0, as abs does)
-        a0 = -s0 if s0 < 0.0 else s0 + 0.0
-        a1 = -s1 if s1 < 0.0 else s1 + 0.0
-        a2 = -s2 if s2 < 0.0 else s2 + 0.0
-        if self._integral_on:
-            self._integrate(s, dt)
-        if self._dz:  # the part of |S| inside the layer does not drive the estimate
-            eps = self._eps
-            a0 = a0 if a0 > eps else 0.0
-            a1 = a1 if a1 > eps else 0.0
-            a2 = a2 if a2 > eps else 0.0
-        if self._scalar:
-            i0 = i1 = i2 = g * (a0 + a1 + a2)
-        else:
-            i0, i1, i2 = g * a0, g * a1, g * a2
-        lo0, lo1, lo2 = self._lo
-        hi0, hi1, hi2 = self._hi
-        th0, th1, th2 = self.estimate
-        if self._leak > 0.0:
-            r = self._leak * dt
-            c0, c1, c2 = self.params.initial
-            i0 -= r * (th0 - c0)
-            i1 -= r * (th1 - c1)
-            i2 -= r * (th2 - c2)
-        v0, v1, v2 = th0 + i0, th1 + i1, th2 + i2
-        self.estimate = (
-            lo0 if v0 < lo0 else (hi0 if v0 > hi0 else v0),
-            lo1 if v1 < lo1 else (hi1 if v1 > hi1 else v1),
-            lo2 if v2 < lo2 else (hi2 if v2 > hi2 else v2),
-        )
-
-    def _update_held(self, s: Vec3, dt: float, held: tuple[bool, bool, bool]) -> None:
-        """:meth:`update` with the axes in ``held`` frozen (estimate and integral); the scalar
-        shape's estimate is held when any axis is."""
-        before, integral = self.estimate, self.integral
-        self.update(s, dt)
-        if self._scalar:
-            self.estimate = before
-        else:
-            e = self.estimate
-            self.estimate = tuple(b if h else v for b, v, h in zip(before, e, held, strict=True))  # type: ignore[assignment]
-        d = self.integral
-        self.integral = tuple(b if h else v for b, v, h in zip(integral, d, held, strict=True))  # type: ignore[assignment]
-
-    def _integrate(self, s: Vec3, dt: float) -> None:
-        out = []
-        for d, v, gi, lim in zip(self.integral, s, self._gi, self._il, strict=True):
-            if self._st:
-                v = 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
-            d = d + gi * dt * v
-            out.append(-lim if d < -lim else (lim if d > lim else d))
-        self.integral = (out[0], out[1], out[2])
-
-    def set_gains(self, kp: Vec3, kd: Vec3) -> None:
-        """Recompute the sliding weights after a gain change (estimate kept)."""
-        self.p12, self.p22 = sliding_weights(kp, kd, self.params.lyapunov_weight)
-
-    def keep(self, estimate: Vec3, was_on: bool, integral: Vec3 = (0.0, 0.0, 0.0)) -> None:
-        """After a reconfiguration: carry ``estimate`` over (projected onto [minimum, maximum]) and
-        the integral term (projected onto its new interval) when adaptation was and is on."""
-        if not (self.on and was_on):
-            return
-        lo, hi = self._lo, self._hi
-        self.estimate = tuple(min(max(e, lo[i]), hi[i]) for i, e in enumerate(estimate))  # type: ignore[assignment]
-        if self._integral_on:
-            il = self._il
-            self.integral = tuple(min(max(d, -il[i]), il[i]) for i, d in enumerate(integral))  # type: ignore[assignment]
+    on: bool
+    """Adaptation enabled."""
+    p12: Vec3
+    """Sliding weight on e1 per axis (:func:`sliding_weights`)."""
+    p22: Vec3
+    """Sliding weight on e2 per axis."""
+    eps: float
+    """Boundary layer, units of S (0: sign)."""
+    gamma: float
+    """Gamma."""
+    scalar: bool
+    """The scalar shape."""
+    lo: Vec3
+    """Projection minimum."""
+    hi: Vec3
+    """Projection maximum."""
+    sgn: float
+    """+1 stabilising, -1 printed."""
+    integral_on: bool
+    """The integral term d_hat acts."""
+    gi: Vec3
+    """gamma_I per axis (0 when the term is off)."""
+    il: Vec3
+    """d_hat's projection bound per axis."""
+    dead_zone: bool
+    super_twisting: bool
+    leak: float
+    """sigma, 1/s."""
+    initial: Vec3
+    """theta_hat's initial value (the leakage's target)."""
+    holds: bool
+    """The loop passes its clamps to :func:`adapt` (``hold_when_saturated`` with adaptation on)."""
+    ground_height: float
+    """Measured altitude below which the estimates are held, m (0: never)."""
 
 
-def _root_sat(s: float, eps: float) -> float:
+def adaptive_coefficients(params: AdaptiveParams, kp: Vec3, kd: Vec3) -> AdaptiveCoefficients:
+    """The coefficients of the term with ``params`` in a loop with gains ``kp``, ``kd``."""
+    p12, p22 = sliding_weights(kp, kd, params.lyapunov_weight)
+    on = params.enabled
+    integral_on = on and any(
+        g > 0.0 and lim > 0.0 for g, lim in zip(params.integral_gain, params.integral_limit, strict=True)
+    )
+    return AdaptiveCoefficients(
+        on,
+        p12,
+        p22,
+        params.boundary_layer,
+        params.gamma,
+        params.shape == "scalar",
+        params.minimum,
+        params.maximum,
+        1.0 if params.robust_sign == "stabilising" else -1.0,
+        integral_on,
+        params.integral_gain if integral_on else (0.0, 0.0, 0.0),
+        params.integral_limit,
+        params.dead_zone,
+        params.robust_term == "super_twisting",
+        params.leakage,
+        params.initial,
+        on and params.hold_when_saturated,
+        params.ground_hold_height if on else 0.0,
+    )
+
+
+@kernel
+def sliding(ac: AdaptiveCoefficients, e1: Vec3, e2: Vec3) -> Vec3:
+    """S per axis from the error e1 and its rate e2."""
+    a0, a1, a2 = ac.p12
+    b0, b1, b2 = ac.p22
+    return (a0 * e1[0] + b0 * e2[0], a1 * e1[1] + b1 * e2[1], a2 * e1[2] + b2 * e2[2])
+
+
+@kernel
+def root_sat(s: float, eps: float) -> float:
     """sign(s) min(1, |s|/eps)^(1/2) (sign(s) at eps = 0)."""
     a = -s if s < 0.0 else s
     w = 1.0 if eps <= 0.0 or a >= eps else math.sqrt(a / eps)
     return -w if s < 0.0 else (w if s > 0.0 else 0.0)
+
+
+@kernel
+def robust(ac: AdaptiveCoefficients, estimate: Vec3, integral: Vec3, s: Vec3) -> Vec3:
+    """The robust term ``+ theta_hat sign(S)`` (or sat(S/eps), or the super-twisting root), plus
+    d_hat when the integral term acts, to add to the control."""
+    if not ac.on:
+        return (0.0, 0.0, 0.0)
+    th0, th1, th2 = estimate
+    s0, s1, s2 = s
+    eps = ac.eps
+    sgn = ac.sgn
+    if ac.super_twisting:
+        w0, w1, w2 = root_sat(s0, eps), root_sat(s1, eps), root_sat(s2, eps)
+    elif eps > 0.0:
+        z = s0 / eps
+        w0 = 1.0 if z > 1.0 else (-1.0 if z < -1.0 else z)
+        z = s1 / eps
+        w1 = 1.0 if z > 1.0 else (-1.0 if z < -1.0 else z)
+        z = s2 / eps
+        w2 = 1.0 if z > 1.0 else (-1.0 if z < -1.0 else z)
+    else:
+        w0 = 1.0 if s0 > 0.0 else (-1.0 if s0 < 0.0 else 0.0)
+        w1 = 1.0 if s1 > 0.0 else (-1.0 if s1 < 0.0 else 0.0)
+        w2 = 1.0 if s2 > 0.0 else (-1.0 if s2 < 0.0 else 0.0)
+    if ac.integral_on:
+        d0, d1, d2 = integral
+        return (sgn * th0 * w0 + d0, sgn * th1 * w1 + d1, sgn * th2 * w2 + d2)
+    return (sgn * th0 * w0, sgn * th1 * w1, sgn * th2 * w2)
+
+
+@kernel
+def _integrate1(ac: AdaptiveCoefficients, d: float, v: float, gi: float, lim: float, dt: float) -> float:
+    if ac.super_twisting:
+        v = 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
+    d = d + gi * dt * v
+    return -lim if d < -lim else (lim if d > lim else d)
+
+
+@kernel
+def _adapt_free(
+    ac: AdaptiveCoefficients, estimate: Vec3, integral: Vec3, s: Vec3, dt: float
+) -> tuple[Vec3, Vec3]:
+    g = ac.gamma * dt
+    s0, s1, s2 = s
+    # |S| without calls to abs (x + 0.0 turns -0.0 into 0.0, as abs does)
+    a0 = -s0 if s0 < 0.0 else s0 + 0.0
+    a1 = -s1 if s1 < 0.0 else s1 + 0.0
+    a2 = -s2 if s2 < 0.0 else s2 + 0.0
+    if ac.integral_on:
+        gi, il = ac.gi, ac.il
+        integral = (
+            _integrate1(ac, integral[0], s0, gi[0], il[0], dt),
+            _integrate1(ac, integral[1], s1, gi[1], il[1], dt),
+            _integrate1(ac, integral[2], s2, gi[2], il[2], dt),
+        )
+    if ac.dead_zone:  # the part of |S| inside the layer does not drive the estimate
+        eps = ac.eps
+        a0 = a0 if a0 > eps else 0.0
+        a1 = a1 if a1 > eps else 0.0
+        a2 = a2 if a2 > eps else 0.0
+    if ac.scalar:
+        i0 = i1 = i2 = g * (a0 + a1 + a2)
+    else:
+        i0, i1, i2 = g * a0, g * a1, g * a2
+    lo0, lo1, lo2 = ac.lo
+    hi0, hi1, hi2 = ac.hi
+    th0, th1, th2 = estimate
+    if ac.leak > 0.0:
+        r = ac.leak * dt
+        c0, c1, c2 = ac.initial
+        i0 -= r * (th0 - c0)
+        i1 -= r * (th1 - c1)
+        i2 -= r * (th2 - c2)
+    v0, v1, v2 = th0 + i0, th1 + i1, th2 + i2
+    estimate = (
+        lo0 if v0 < lo0 else (hi0 if v0 > hi0 else v0),
+        lo1 if v1 < lo1 else (hi1 if v1 > hi1 else v1),
+        lo2 if v2 < lo2 else (hi2 if v2 > hi2 else v2),
+    )
+    return estimate, integral
+
+
+@kernel
+def adapt(
+    ac: AdaptiveCoefficients, estimate: Vec3, integral: Vec3, s: Vec3, dt: float, sat: Vec3, use_sat: bool
+) -> tuple[Vec3, Vec3]:
+    """(theta_hat, d_hat) after one step of ``dt`` s: theta_hat += Gamma |S| dt (not inside the
+    layer with ``dead_zone``), less the leakage, projected onto [minimum, maximum]; d_hat +=
+    gamma_I S dt (sign(S) for super-twisting), projected.
+
+    ``sat`` (read when ``use_sat`` and ``ac.holds``): per axis, +1 when the output this axis feeds
+    is clamped from above, -1 from below, 0 free; an axis with sat_i S_i > 0 is held (S_i would
+    push the output further into the clamp: both terms move the control along S); the scalar
+    shape's estimate is held when any axis is."""
+    if not ac.on:
+        return estimate, integral
+    e1, d1 = _adapt_free(ac, estimate, integral, s, dt)
+    if use_sat and ac.holds:
+        h0, h1, h2 = sat[0] * s[0] > 0.0, sat[1] * s[1] > 0.0, sat[2] * s[2] > 0.0
+        if h0 or h1 or h2:
+            if ac.scalar:
+                e1 = estimate
+            else:
+                e1 = (
+                    estimate[0] if h0 else e1[0],
+                    estimate[1] if h1 else e1[1],
+                    estimate[2] if h2 else e1[2],
+                )
+            d1 = (integral[0] if h0 else d1[0], integral[1] if h1 else d1[1], integral[2] if h2 else d1[2])
+    return e1, d1
+
+
+@kernel
+def held_on_ground(ac: AdaptiveCoefficients, altitude: float) -> bool:
+    """The estimates are held at measured ``altitude`` (m): the vehicle is on the ground."""
+    return ac.ground_height > 0.0 and altitude < ac.ground_height
+
+
+class AdaptiveBound:
+    """State of one loop's robust adaptive term (plain floats); the law is the kernels above."""
+
+    __slots__ = ("coefficients", "estimate", "integral", "params")
+
+    def __init__(self, params: AdaptiveParams, kp: Vec3, kd: Vec3) -> None:
+        self.params = params
+        self.coefficients = adaptive_coefficients(params, kp, kd)
+        self.estimate: Vec3 = params.initial if params.enabled else (0.0, 0.0, 0.0)
+        self.integral: Vec3 = (0.0, 0.0, 0.0)
+        """d_hat, the integral term (units of the estimate)."""
+
+    @property
+    def on(self) -> bool:
+        return self.coefficients.on
+
+    @property
+    def holds(self) -> bool:
+        """The loop should pass the directions of its clamps to :meth:`update`."""
+        return self.coefficients.holds
+
+    @property
+    def ground_height(self) -> float:
+        """Measured altitude below which :meth:`held_on_ground` is true, m (0: never)."""
+        return self.coefficients.ground_height
+
+    @property
+    def p12(self) -> Vec3:
+        return self.coefficients.p12
+
+    @property
+    def p22(self) -> Vec3:
+        return self.coefficients.p22
+
+    def held_on_ground(self, altitude: float) -> bool:
+        """The estimates are held at measured ``altitude`` (m): the vehicle is on the ground."""
+        return held_on_ground(self.coefficients, altitude)
+
+    def sliding(self, e1: Vec3, e2: Vec3) -> Vec3:
+        """S per axis."""
+        return sliding(self.coefficients, e1, e2)
+
+    def robust(self, s: Vec3) -> Vec3:
+        """The robust term to add to the control (:func:`robust`)."""
+        return robust(self.coefficients, self.estimate, self.integral, s)
+
+    def update(self, s: Vec3, dt: float, sat: Vec3 | None = None) -> None:
+        """One step of the adaptation (:func:`adapt`); ``sat`` the loop's clamp directions."""
+        self.estimate, self.integral = adapt(
+            self.coefficients, self.estimate, self.integral, s, dt, _FREE if sat is None else sat, sat is not None
+        )
+
+    def set_gains(self, kp: Vec3, kd: Vec3) -> None:
+        """Recompute the sliding weights after a gain change (estimate kept)."""
+        p12, p22 = sliding_weights(kp, kd, self.params.lyapunov_weight)
+        self.coefficients = self.coefficients._replace(p12=p12, p22=p22)
+
+    def keep(self, estimate: Vec3, was_on: bool, integral: Vec3 = (0.0, 0.0, 0.0)) -> None:
+        """After a reconfiguration: carry ``estimate`` over (projected onto [minimum, maximum]) and
+        the integral term (projected onto its new interval) when adaptation was and is on."""
+        c = self.coefficients
+        if not (c.on and was_on):
+            return
+        lo, hi = c.lo, c.hi
+        self.estimate = tuple(min(max(e, lo[i]), hi[i]) for i, e in enumerate(estimate))  # type: ignore[assignment]
+        if c.integral_on:
+            il = c.il
+            self.integral = tuple(min(max(d, -il[i]), il[i]) for i, d in enumerate(integral))  # type: ignore[assignment]
+
+
+_FREE = (0.0, 0.0, 0.0)

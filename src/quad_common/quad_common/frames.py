@@ -1,4 +1,5 @@
-"""Frames, rotations and Euler-angle kinematics (plain floats, hot-path friendly).
+"""Frames, rotations and Euler-angle kinematics (plain floats, hot-path friendly; every function
+is a kernel, :mod:`quad_common.kernels`).
 
 Conventions (REP 103):
 - World frame ``world``: ENU, z up. Body frame ``base_link``: FLU (x forward, y left, z up).
@@ -15,6 +16,8 @@ standard (corrected) matrix; ``test_frames`` checks it against composed elementa
 from __future__ import annotations
 
 import math
+
+from quad_common.kernels import kernel
 
 Vec3 = tuple[float, float, float]
 Mat3 = tuple[Vec3, Vec3, Vec3]
@@ -44,6 +47,7 @@ __all__ = [
 ]
 
 
+@kernel
 def rotation_matrix(phi: float, theta: float, psi: float) -> Mat3:
     """R_t(phi, theta, psi), body to world, ZYX (paper eq. 2, corrected)."""
     cf, sf = math.cos(phi), math.sin(phi)
@@ -56,6 +60,7 @@ def rotation_matrix(phi: float, theta: float, psi: float) -> Mat3:
     )
 
 
+@kernel
 def euler_from_matrix(r: Mat3) -> Vec3:
     """ZYX Euler angles (phi, theta, psi) of a rotation matrix; theta in [-pi/2, pi/2]."""
     s = -r[2][0]
@@ -63,6 +68,7 @@ def euler_from_matrix(r: Mat3) -> Vec3:
     return (math.atan2(r[2][1], r[2][2]), math.asin(s), math.atan2(r[1][0], r[0][0]))
 
 
+@kernel
 def quat_from_euler(phi: float, theta: float, psi: float) -> Quat:
     """Unit quaternion (w, x, y, z) of the ZYX angles."""
     cf, sf = math.cos(0.5 * phi), math.sin(0.5 * phi)
@@ -76,6 +82,7 @@ def quat_from_euler(phi: float, theta: float, psi: float) -> Quat:
     )
 
 
+@kernel
 def euler_from_quat(q: Quat) -> Vec3:
     """ZYX Euler angles (phi, theta, psi) of a unit quaternion (w, x, y, z)."""
     w, x, y, z = q
@@ -88,6 +95,7 @@ def euler_from_quat(q: Quat) -> Vec3:
     )
 
 
+@kernel
 def matrix_from_quat(q: Quat) -> Mat3:
     """Rotation matrix (body to world) of a unit quaternion (w, x, y, z)."""
     w, x, y, z = q
@@ -98,6 +106,7 @@ def matrix_from_quat(q: Quat) -> Mat3:
     )
 
 
+@kernel
 def quat_multiply(a: Quat, b: Quat) -> Quat:
     """Hamilton product a * b."""
     aw, ax, ay, az = a
@@ -110,6 +119,7 @@ def quat_multiply(a: Quat, b: Quat) -> Quat:
     )
 
 
+@kernel
 def quat_normalize(q: Quat) -> Quat:
     """q / |q|, with the sign chosen so that w >= 0."""
     w, x, y, z = q
@@ -119,16 +129,19 @@ def quat_normalize(q: Quat) -> Quat:
     return (w / n, x / n, y / n, z / n)
 
 
+@kernel
 def quat_rotate(q: Quat, v: Vec3) -> Vec3:
     """R(q) v: a body vector expressed in the world frame."""
     return mat_vec(matrix_from_quat(q), v)
 
 
+@kernel
 def quat_rotate_inverse(q: Quat, v: Vec3) -> Vec3:
     """R(q)^T v: a world vector expressed in the body frame."""
     return mat_t_vec(matrix_from_quat(q), v)
 
 
+@kernel
 def body_rates_matrix(phi: float, theta: float) -> Mat3:
     """B(Theta) of paper eq. (3): body rates Omega = B dTheta."""
     cf, sf = math.cos(phi), math.sin(phi)
@@ -136,6 +149,7 @@ def body_rates_matrix(phi: float, theta: float) -> Mat3:
     return ((1.0, 0.0, -st), (0.0, cf, ct * sf), (0.0, -sf, cf * ct))
 
 
+@kernel
 def body_rates_from_euler(phi: float, theta: float, dphi: float, dtheta: float, dpsi: float) -> Vec3:
     """Omega = B(Theta) dTheta, rad/s (body FLU)."""
     cf, sf = math.cos(phi), math.sin(phi)
@@ -143,6 +157,7 @@ def body_rates_from_euler(phi: float, theta: float, dphi: float, dtheta: float, 
     return (dphi - st * dpsi, cf * dtheta + ct * sf * dpsi, -sf * dtheta + cf * ct * dpsi)
 
 
+@kernel
 def euler_rates_from_body(phi: float, theta: float, p: float, q: float, r: float) -> Vec3:
     """dTheta = B(Theta)^-1 Omega, rad/s. Singular at theta = +-pi/2 (gimbal lock)."""
     cf, sf = math.cos(phi), math.sin(phi)
@@ -150,6 +165,7 @@ def euler_rates_from_body(phi: float, theta: float, p: float, q: float, r: float
     return (p + sf * tt * q + cf * tt * r, cf * q - sf * r, (sf * q + cf * r) / ct)
 
 
+@kernel
 def coriolis_term(phi: float, theta: float, dphi: float, dtheta: float, dpsi: float) -> Vec3:
     """D(Theta, dTheta) of paper eq. (9): dOmega = B ddTheta + D (eq. 8, corrected)."""
     cf, sf = math.cos(phi), math.sin(phi)
@@ -161,6 +177,7 @@ def coriolis_term(phi: float, theta: float, dphi: float, dtheta: float, dpsi: fl
     )
 
 
+@kernel
 def mat_vec(m: Mat3, v: Vec3) -> Vec3:
     """m v."""
     return (
@@ -170,6 +187,7 @@ def mat_vec(m: Mat3, v: Vec3) -> Vec3:
     )
 
 
+@kernel
 def mat_t_vec(m: Mat3, v: Vec3) -> Vec3:
     """m^T v."""
     return (
@@ -179,11 +197,13 @@ def mat_t_vec(m: Mat3, v: Vec3) -> Vec3:
     )
 
 
+@kernel
 def cross(a: Vec3, b: Vec3) -> Vec3:
     """a x b."""
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
+@kernel
 def wrap_angle(a: float) -> float:
     """a wrapped to [-pi, pi)."""
     return (a + math.pi) % (2.0 * math.pi) - math.pi

@@ -24,41 +24,33 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import importlib.util
 import math
 from collections.abc import Callable
-from typing import Any, TypeVar
+from typing import Any, Generic, TypeVar
 
 __all__ = ["HAVE_NUMBA", "jit", "kernel", "remainder"]
 
 F = TypeVar("F", bound=Callable[..., Any])
 
-try:  # pragma: no branch - numba is pinned in requirements.txt; the cores run without it
-    import numba
-    from numba.extending import overload, register_jitable
+HAVE_NUMBA = importlib.util.find_spec("numba") is not None
+"""numba is installed (it is pinned in requirements.txt; the cores run without it)."""
 
-    HAVE_NUMBA = True
-except ImportError:  # pragma: no cover
-    numba = None
-    HAVE_NUMBA = False
+_pending: list[Callable[..., Any]] = []
+"""Kernels defined before numba was loaded, registered with it when it is."""
+_numba: Any = None
+_register: Callable[[Callable[..., Any]], Any] | None = None
 
 
 def kernel(fn: F) -> F:
     """Mark ``fn`` a kernel: returned unchanged (a plain Python function), and registered with
-    numba so that compiled code calling it compiles it too."""
-    if HAVE_NUMBA:
-        register_jitable(fn)
+    numba, once the batched loop loads it, so that compiled code calling ``fn`` compiles it too.
+    numba is not imported here (it takes 0.3-0.5 s: the nodes do not pay it)."""
+    if _register is not None:
+        _register(fn)
+    else:
+        _pending.append(fn)
     return fn
-
-
-def jit(fn: F) -> F:
-    """``fn`` compiled by numba (nopython, no fast-math), for the batched loop's loops over vehicles.
-
-    Compiled on its first call in each process (a few seconds for the whole loop), not cached on
-    disk: numba's cache does not see a change in a kernel of another module, and a stale copy is
-    exactly the second implementation the kernels exist to remove."""
-    if not HAVE_NUMBA:  # pragma: no cover
-        raise RuntimeError("numba is not installed: the batched loop needs it (pip install numba)")
-    return numba.njit(fn)  # type: ignore[no-any-return]
 
 
 def remainder(x: float, y: float) -> float:
@@ -66,15 +58,57 @@ def remainder(x: float, y: float) -> float:
     return math.remainder(x, y)
 
 
-if HAVE_NUMBA:
-    _libm = ctypes.CDLL(ctypes.util.find_library("m"))
-    _c_remainder = _libm.remainder
-    _c_remainder.restype = ctypes.c_double
-    _c_remainder.argtypes = (ctypes.c_double, ctypes.c_double)
+def _load() -> Any:
+    """numba, imported and given the kernels defined so far."""
+    global _numba, _register
+    if _numba is not None:
+        return _numba
+    if not HAVE_NUMBA:  # pragma: no cover
+        raise RuntimeError("numba is not installed: the batched loop needs it (pip install numba)")
+    import numba
+    from numba.extending import overload, register_jitable
+
+    libm = ctypes.CDLL(ctypes.util.find_library("m"))
+    c_remainder = libm.remainder
+    c_remainder.restype = ctypes.c_double
+    c_remainder.argtypes = (ctypes.c_double, ctypes.c_double)
 
     @overload(remainder, jit_options={"nopython": True})
     def _remainder_jit(x, y):  # type: ignore[no-untyped-def]  # numba compares the signatures as written
         def impl(x, y):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
-            return _c_remainder(x, y)
+            return c_remainder(x, y)
 
         return impl
+
+    for fn in _pending:
+        register_jitable(fn)
+    _pending.clear()
+    _register = register_jitable
+    _numba = numba
+    return numba
+
+
+class _Compiled(Generic[F]):
+    """A function compiled by numba on its first call."""
+
+    def __init__(self, fn: F) -> None:
+        self.py_func = fn
+        self._compiled: Any = None
+        self.__doc__ = fn.__doc__
+        self.__name__ = fn.__name__
+
+    def __call__(self, *args: Any) -> Any:
+        c = self._compiled
+        if c is None:
+            c = self._compiled = _load().njit(self.py_func)
+        return c(*args)
+
+
+def jit(fn: F) -> F:
+    """``fn`` compiled by numba (nopython, no fast-math) on its first call, for the batched loop's
+    loops over vehicles. A jit function calls kernels, not other jit functions.
+
+    Compiled once per process (a few seconds for the whole loop), not cached on disk: numba's
+    cache does not see a change in a kernel of another module, and a stale copy is exactly the
+    second implementation the kernels exist to remove."""
+    return _Compiled(fn)  # type: ignore[return-value]

@@ -29,9 +29,21 @@ from __future__ import annotations
 import math
 from typing import Literal, NamedTuple
 
+from quad_common.kernels import kernel
 from quad_common.vehicle import VehicleParams
 
-__all__ = ["PRIORITIES", "SPIN", "MixResult", "Mixer", "Priority", "collective_range", "wrench_from_speeds"]
+__all__ = [
+    "PRIORITIES",
+    "SPIN",
+    "MixResult",
+    "Mixer",
+    "MixerCoefficients",
+    "Priority",
+    "collective_range",
+    "mix",
+    "mixer_coefficients",
+    "wrench_from_speeds",
+]
 
 Priority = Literal["thrust", "roll_pitch"]
 """Who gives way at the low end of the collective: ``thrust`` (the collective is never raised:
@@ -81,6 +93,146 @@ _new_tuple = tuple.__new__
 """Builds a NamedTuple from a tuple of its fields without the Python-level ``__new__``."""
 
 
+class MixerCoefficients(NamedTuple):
+    """What :func:`mix` needs of a nominal vehicle (public, frozen; :func:`mixer_coefficients`)."""
+
+    kt: float
+    """1 / (4 alpha), rad^2/s^2 per N."""
+    kr: float
+    """1 / (2 d alpha), rad^2/s^2 per N m."""
+    ky: float
+    """1 / (4 alpha_d) (0 without drag torque), rad^2/s^2 per N m."""
+    limits: bool
+    """Squared speeds kept in [smin, smax] by priorities."""
+    smin: float
+    """w_min^2, rad^2/s^2."""
+    smax: float
+    """w_max^2, rad^2/s^2."""
+    thrust_first: bool
+    """Priority ``thrust`` (else ``roll_pitch``)."""
+
+
+def mixer_coefficients(vehicle: VehicleParams, limits: bool, priority: Priority = "thrust") -> MixerCoefficients:
+    """The coefficients of the mixer of ``vehicle`` (ValueError naming an unknown ``priority``)."""
+    if priority not in PRIORITIES:
+        raise ValueError(f"mixer priority must be one of {', '.join(PRIORITIES)}, got {priority!r}")
+    return MixerCoefficients(
+        1.0 / (4.0 * vehicle.lift_coefficient),
+        1.0 / (2.0 * vehicle.arm_length * vehicle.lift_coefficient),
+        1.0 / (4.0 * vehicle.drag_torque_coefficient) if vehicle.drag_torque_coefficient > 0 else 0.0,
+        limits,
+        vehicle.min_rotor_speed**2,
+        vehicle.max_rotor_speed**2,
+        priority == "thrust",
+    )
+
+
+@kernel
+def mix(
+    mc: MixerCoefficients, u1: float, u2: float, u3: float, u4: float
+) -> tuple[tuple[float, float, float, float], bool, bool, bool]:
+    """(rotor speed commands rad/s, thrust saturated, roll/pitch saturated, yaw saturated) for
+    thrust u1 (N) and torques u2, u3, u4 (N m); the fields of :class:`MixResult` (the class
+    docstring of :class:`Mixer` says what gives way)."""
+    t = u1 * mc.kt
+    a = u2 * mc.kr
+    b = u3 * mc.kr
+    c = u4 * mc.ky
+    if not mc.limits:
+        s1, s2, s3, s4 = t - b + c, t - a - c, t + b + c, t + a - c
+        return (
+            (
+                math.sqrt(s1) if s1 >= 0.0 else -math.sqrt(-s1),
+                math.sqrt(s2) if s2 >= 0.0 else -math.sqrt(-s2),
+                math.sqrt(s3) if s3 >= 0.0 else -math.sqrt(-s3),
+                math.sqrt(s4) if s4 >= 0.0 else -math.sqrt(-s4),
+            ),
+            False,
+            False,
+            False,
+        )
+    smin, smax = mc.smin, mc.smax
+    room = smax - smin
+    # 1. roll/pitch: rotors 2, 4 get t -+ a, rotors 1, 3 get t -+ b.
+    m = -a if a < 0.0 else a + 0.0  # |a| (x + 0.0 turns -0.0 into 0.0, as abs does)
+    mb = -b if b < 0.0 else b + 0.0
+    if mb > m:  # max(|a|, |b|)
+        m = mb
+    rp_sat = False
+    thrust_sat = False
+    if 2.0 * m > room:
+        scale = room / (2.0 * m)
+        a *= scale
+        b *= scale
+        m = 0.5 * room
+        rp_sat = True
+    # 2. collective thrust inside the room roll/pitch leave; with thrust first, roll/pitch
+    # inside the room above w_min^2 the collective leaves.
+    lo, hi = smin + m, smax - m
+    if t < lo:
+        if mc.thrust_first:
+            if t < smin:
+                t = smin
+                thrust_sat = True
+            room_lo = t - smin
+            if m > room_lo:
+                scale = room_lo / m
+                a *= scale
+                b *= scale
+                rp_sat = True
+        else:
+            t = lo
+            thrust_sat = True
+    elif t > hi:
+        t = hi
+        thrust_sat = True
+    s1 = t - b
+    s2 = t - a
+    s3 = t + b
+    s4 = t + a
+    # 3. yaw: +c on rotors 1, 3 and -c on 2, 4, cut to the common feasible interval
+    # [max(smin - s1, smin - s3, s2 - smax, s4 - smax), min(smax - s1, smax - s3, s2 - smin, s4 - smin)],
+    # taken through the larger and smaller of each pair (the subtractions are monotonic: same floats).
+    if s1 >= s3:
+        hi13, lo13 = s1, s3
+    else:
+        hi13, lo13 = s3, s1
+    if s2 >= s4:
+        hi24, lo24 = s2, s4
+    else:
+        hi24, lo24 = s4, s2
+    c_hi = smax - hi13
+    v = lo24 - smin
+    if v < c_hi:
+        c_hi = v
+    c_lo = smin - lo13
+    v = hi24 - smax
+    if v > c_lo:
+        c_lo = v
+    yaw_sat = False
+    if c > c_hi:
+        c = c_hi
+        yaw_sat = True
+    elif c < c_lo:
+        c = c_lo
+        yaw_sat = True
+    s1 += c
+    s2 -= c
+    s3 += c
+    s4 -= c
+    return (
+        (
+            math.sqrt(0.0 if s1 < 0.0 else s1),
+            math.sqrt(0.0 if s2 < 0.0 else s2),
+            math.sqrt(0.0 if s3 < 0.0 else s3),
+            math.sqrt(0.0 if s4 < 0.0 else s4),
+        ),
+        thrust_sat,
+        rp_sat,
+        yaw_sat,
+    )
+
+
 class Mixer:
     """Inverse mixer of a nominal vehicle: wrench -> rotor speed commands.
 
@@ -98,124 +250,11 @@ class Mixer:
       At low commanded thrust (a light vehicle, an updraft) it adds thrust nobody asked for.
     """
 
-    __slots__ = ("_kr", "_kt", "_ky", "_limits", "_smax", "_smin", "_thrust_first")
+    __slots__ = ("coefficients",)
 
     def __init__(self, vehicle: VehicleParams, limits: bool, priority: Priority = "thrust") -> None:
-        if priority not in PRIORITIES:
-            raise ValueError(f"mixer priority must be one of {', '.join(PRIORITIES)}, got {priority!r}")
-        self._thrust_first = priority == "thrust"
-        self._kt = 1.0 / (4.0 * vehicle.lift_coefficient)
-        self._kr = 1.0 / (2.0 * vehicle.arm_length * vehicle.lift_coefficient)
-        self._ky = (
-            1.0 / (4.0 * vehicle.drag_torque_coefficient) if vehicle.drag_torque_coefficient > 0 else 0.0
-        )
-        self._limits = limits
-        self._smin = vehicle.min_rotor_speed**2
-        self._smax = vehicle.max_rotor_speed**2
+        self.coefficients = mixer_coefficients(vehicle, limits, priority)
 
     def mix(self, u1: float, u2: float, u3: float, u4: float) -> MixResult:
-        """Rotor speed commands for thrust u1 (N) and torques u2, u3, u4 (N m)."""
-        t = u1 * self._kt
-        a = u2 * self._kr
-        b = u3 * self._kr
-        c = u4 * self._ky
-        sqrt = math.sqrt
-        if not self._limits:
-            s1, s2, s3, s4 = t - b + c, t - a - c, t + b + c, t + a - c
-            return _new_tuple(
-                MixResult,
-                (
-                    (
-                        sqrt(s1) if s1 >= 0.0 else -sqrt(-s1),
-                        sqrt(s2) if s2 >= 0.0 else -sqrt(-s2),
-                        sqrt(s3) if s3 >= 0.0 else -sqrt(-s3),
-                        sqrt(s4) if s4 >= 0.0 else -sqrt(-s4),
-                    ),
-                    False,
-                    False,
-                    False,
-                ),
-            )
-        smin, smax = self._smin, self._smax
-        room = smax - smin
-        # 1. roll/pitch: rotors 2, 4 get t -+ a, rotors 1, 3 get t -+ b.
-        m = -a if a < 0.0 else a + 0.0  # |a| (x + 0.0 turns -0.0 into 0.0, as abs does)
-        mb = -b if b < 0.0 else b + 0.0
-        if mb > m:  # max(|a|, |b|)
-            m = mb
-        rp_sat = False
-        thrust_sat = False
-        if 2.0 * m > room:
-            scale = room / (2.0 * m)
-            a *= scale
-            b *= scale
-            m = 0.5 * room
-            rp_sat = True
-        # 2. collective thrust inside the room roll/pitch leave; with thrust first, roll/pitch
-        # inside the room above w_min^2 the collective leaves.
-        lo, hi = smin + m, smax - m
-        if t < lo:
-            if self._thrust_first:
-                if t < smin:
-                    t = smin
-                    thrust_sat = True
-                room_lo = t - smin
-                if m > room_lo:
-                    scale = room_lo / m
-                    a *= scale
-                    b *= scale
-                    rp_sat = True
-            else:
-                t = lo
-                thrust_sat = True
-        elif t > hi:
-            t = hi
-            thrust_sat = True
-        s1 = t - b
-        s2 = t - a
-        s3 = t + b
-        s4 = t + a
-        # 3. yaw: +c on rotors 1, 3 and -c on 2, 4, cut to the common feasible interval
-        # [max(smin - s1, smin - s3, s2 - smax, s4 - smax), min(smax - s1, smax - s3, s2 - smin, s4 - smin)],
-        # taken through the larger and smaller of each pair (the subtractions are monotonic: same floats).
-        if s1 >= s3:
-            hi13, lo13 = s1, s3
-        else:
-            hi13, lo13 = s3, s1
-        if s2 >= s4:
-            hi24, lo24 = s2, s4
-        else:
-            hi24, lo24 = s4, s2
-        c_hi = smax - hi13
-        v = lo24 - smin
-        if v < c_hi:
-            c_hi = v
-        c_lo = smin - lo13
-        v = hi24 - smax
-        if v > c_lo:
-            c_lo = v
-        yaw_sat = False
-        if c > c_hi:
-            c = c_hi
-            yaw_sat = True
-        elif c < c_lo:
-            c = c_lo
-            yaw_sat = True
-        s1 += c
-        s2 -= c
-        s3 += c
-        s4 -= c
-        return _new_tuple(
-            MixResult,
-            (
-                (
-                    sqrt(0.0 if s1 < 0.0 else s1),
-                    sqrt(0.0 if s2 < 0.0 else s2),
-                    sqrt(0.0 if s3 < 0.0 else s3),
-                    sqrt(0.0 if s4 < 0.0 else s4),
-                ),
-                thrust_sat,
-                rp_sat,
-                yaw_sat,
-            ),
-        )
+        """Rotor speed commands for thrust u1 (N) and torques u2, u3, u4 (N m) (:func:`mix`)."""
+        return _new_tuple(MixResult, mix(self.coefficients, u1, u2, u3, u4))

@@ -10,19 +10,28 @@ from __future__ import annotations
 
 import enum
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from quad_common.frames import Vec3
+from quad_common.frames import Quat, Vec3
+from quad_common.kernels import kernel
 from quad_common.params import Params, check_positive
 from quad_common.wire import Disturbance, Odom, RotorSpeeds
 from quad_dynamics.plant import Exogenous, Plant, PlantParams
 from quad_dynamics.schedules import ScheduleParams, make_schedule, schedule_from_mapping
 from quad_dynamics.wind import WindParams, make_wind, wind_from_mapping
 
-__all__ = ["DynamicsCore", "EnvelopeParams", "EnvironmentParams", "Status"]
+__all__ = [
+    "STATUS_CODES",
+    "DynamicsCore",
+    "EnvelopeParams",
+    "EnvironmentParams",
+    "Status",
+    "envelope_code",
+    "truth_of",
+]
 
 _new_tuple = tuple.__new__
 """Builds a NamedTuple from a tuple of its fields without the Python-level ``__new__``."""
@@ -144,16 +153,8 @@ class DynamicsCore:
         return self._exo
 
     def truth(self) -> Odom:
-        """Ground truth at the current step: twist in base_link (REP 105)."""
-        px, py, pz, vx, vy, vz, qw, qx, qy, qz, wp, wq, wr, _, _, _, _ = self.plant.x
-        # v_body = R^T v_world; (2 a) v is written a (2 v) (scaling by 2 is exact: same floats).
-        vx2, vy2, vz2 = 2.0 * vx, 2.0 * vy, 2.0 * vz
-        bvx = (1.0 - 2.0 * (qy * qy + qz * qz)) * vx + (qx * qy + qw * qz) * vy2 + (qx * qz - qw * qy) * vz2
-        bvy = (qx * qy - qw * qz) * vx2 + (1.0 - 2.0 * (qx * qx + qz * qz)) * vy + (qy * qz + qw * qx) * vz2
-        bvz = (qx * qz + qw * qy) * vx2 + (qy * qz - qw * qx) * vy2 + (1.0 - 2.0 * (qx * qx + qy * qy)) * vz
-        return _new_tuple(
-            Odom, (self.k * self.step_ns, (px, py, pz), (qw, qx, qy, qz), (bvx, bvy, bvz), (wp, wq, wr))
-        )
+        """Ground truth at the current step: twist in base_link (REP 105; :func:`truth_of`)."""
+        return _new_tuple(Odom, (self.k * self.step_ns, *truth_of(self.plant.x)))
 
     def rotor_speeds(self) -> RotorSpeeds:
         """Actual rotor speeds at the current step, rad/s."""
@@ -178,18 +179,44 @@ class DynamicsCore:
         return self.check()
 
     def check(self) -> Status:
-        """Whether the current state is inside the envelope."""
-        px, py, pz, vx, vy, vz, qw, _, _, _, wp, wq, wr, w1, w2, w3, w4 = self.plant.x
-        total = px + py + pz + vx + vy + vz + wp + wq + wr + qw + w1 + w2 + w3 + w4
-        if not math.isfinite(total):
-            return Status.NONFINITE
-        if px * px + py * py + pz * pz > self._max_distance2:
-            return Status.FLYAWAY
-        if vx * vx + vy * vy + vz * vz > self._max_speed2:
-            return Status.OVERSPEED
-        if wp * wp + wq * wq + wr * wr > self._max_rate2:
-            return Status.OVERSPIN
-        return Status.RUNNING
+        """Whether the current state is inside the envelope (:func:`envelope_code`)."""
+        return STATUS_CODES[envelope_code(self.plant.x, self._max_distance2, self._max_speed2, self._max_rate2)]
+
+
+STATUS_CODES = (Status.RUNNING, Status.NONFINITE, Status.FLYAWAY, Status.OVERSPEED, Status.OVERSPIN)
+"""The Status of each :func:`envelope_code`."""
+
+
+@kernel
+def truth_of(x: Sequence[float]) -> tuple[Vec3, Quat, Vec3, Vec3]:
+    """(position m world, quaternion body to world, velocity m/s in base_link, body rates rad/s)
+    of plant state ``x``: the fields of the ground-truth :class:`Odom`."""
+    px, py, pz, vx, vy, vz, qw, qx, qy, qz, wp, wq, wr = (
+        x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11], x[12]
+    )  # fmt: skip
+    # v_body = R^T v_world; (2 a) v is written a (2 v) (scaling by 2 is exact: same floats).
+    vx2, vy2, vz2 = 2.0 * vx, 2.0 * vy, 2.0 * vz
+    bvx = (1.0 - 2.0 * (qy * qy + qz * qz)) * vx + (qx * qy + qw * qz) * vy2 + (qx * qz - qw * qy) * vz2
+    bvy = (qx * qy - qw * qz) * vx2 + (1.0 - 2.0 * (qx * qx + qz * qz)) * vy + (qy * qz + qw * qx) * vz2
+    bvz = (qx * qz + qw * qy) * vx2 + (qy * qz - qw * qx) * vy2 + (1.0 - 2.0 * (qx * qx + qy * qy)) * vz
+    return (px, py, pz), (qw, qx, qy, qz), (bvx, bvy, bvz), (wp, wq, wr)
+
+
+@kernel
+def envelope_code(x: Sequence[float], max_distance2: float, max_speed2: float, max_rate2: float) -> int:
+    """0 while plant state ``x`` is inside the envelope, else the index in :data:`STATUS_CODES` of
+    why not (non-finite, fly-away, over-speed, over-spin; the first that holds)."""
+    px, py, pz, vx, vy, vz, qw, wp, wq, wr = x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[10], x[11], x[12]
+    total = px + py + pz + vx + vy + vz + wp + wq + wr + qw + x[13] + x[14] + x[15] + x[16]
+    if not math.isfinite(total):
+        return 1
+    if px * px + py * py + pz * pz > max_distance2:
+        return 2
+    if vx * vx + vy * vy + vz * vz > max_speed2:
+        return 3
+    if wp * wp + wq * wq + wr * wr > max_rate2:
+        return 4
+    return 0
 
 
 def _mass_model(p: PlantParams) -> tuple[float | None, Callable[[float], float]]:

@@ -31,21 +31,34 @@ import math
 from dataclasses import dataclass, field
 from typing import Literal, NamedTuple
 
-from quad_common.adaptive import AdaptiveBound, AdaptiveParams, sign
+from quad_common.adaptive import (
+    AdaptiveBound,
+    AdaptiveCoefficients,
+    AdaptiveParams,
+    adapt,
+    held_on_ground,
+    robust,
+    sign,
+    sliding,
+)
 from quad_common.failsafe import FailsafeParams
-from quad_common.frames import Vec3, matrix_from_quat
+from quad_common.frames import Quat, Vec3, matrix_from_quat
+from quad_common.kernels import kernel
 from quad_common.mixer import collective_range
 from quad_common.params import ParameterError, Params, check_len, check_nonneg, check_range
 from quad_common.vehicle import VehicleParams
 from quad_common.wire import Adaptation, AttitudeSetpoint, Odom, ReferencePoint, ThrustSetpoint
 
 __all__ = [
+    "PositionCoefficients",
     "PositionController",
     "PositionCtrlParams",
     "PositionOutput",
     "arcsin_mapping",
     "idle_output",
     "landed",
+    "position_coefficients",
+    "position_law",
 ]
 
 
@@ -92,6 +105,20 @@ class PositionCtrlParams(Params):
         check_range(self, "ground_idle_height", 0.0, 10.0)
 
 
+class PositionOutput(NamedTuple):
+    """What one outer-loop update publishes, plus its diagnostics."""
+
+    attitude: AttitudeSetpoint
+    thrust: ThrustSetpoint
+    adaptation: Adaptation
+    tilt_clamped: bool
+    position_error: Vec3
+    """e1, m (world)."""
+    mode: str = "nominal"
+    """Failsafe mode (quad_common.failsafe.Mode value)."""
+
+
+@kernel
 def tilt_clamp(
     fx: float, fy: float, fz: float, fz_min: float, tan_tilt: float
 ) -> tuple[float, float, float, bool]:
@@ -112,10 +139,15 @@ def tilt_clamp(
     return fx, fy, fz, clamped
 
 
+@kernel
+def yaw_of(rw: float, rz: float) -> float:
+    """psi of the yaw-only quaternion (rw, 0, 0, rz), rad, wrapped to [-pi, pi)."""
+    return (2.0 * math.atan2(rz, rw) + math.pi) % (2.0 * math.pi) - math.pi
+
+
 def desired_yaw(ref: ReferencePoint) -> float:
     """psi_d of the reference's yaw-only quaternion, rad, wrapped to [-pi, pi)."""
-    rw, rz = ref.orientation[0], ref.orientation[3]
-    return (2.0 * math.atan2(rz, rw) + math.pi) % (2.0 * math.pi) - math.pi
+    return yaw_of(ref.orientation[0], ref.orientation[3])
 
 
 def landed(prm: PositionCtrlParams, odom: Odom, ref: ReferencePoint) -> bool:
@@ -137,23 +169,12 @@ def idle_output(stamp_ns: int, ref: ReferencePoint, odom: Odom, estimate: Vec3) 
     )
 
 
-class PositionOutput(NamedTuple):
-    """What one outer-loop update publishes, plus its diagnostics."""
-
-    attitude: AttitudeSetpoint
-    thrust: ThrustSetpoint
-    adaptation: Adaptation
-    tilt_clamped: bool
-    position_error: Vec3
-    """e1, m (world)."""
-    mode: str = "nominal"
-    """Failsafe mode (quad_common.failsafe.Mode value)."""
-
-
+@kernel
 def _clamp1(x: float) -> float:
     return 1.0 if x > 1.0 else (-1.0 if x < -1.0 else x)
 
 
+@kernel
 def arcsin_mapping(fx: float, fy: float, fz: float, psi: float) -> tuple[float, float]:
     """(phi_d, theta_d), rad, with R(phi_d, theta_d, psi) e3 = F/|F|; needs fz > 0."""
     n = math.sqrt(fx * fx + fy * fy + fz * fz)
@@ -164,6 +185,117 @@ def arcsin_mapping(fx: float, fy: float, fz: float, psi: float) -> tuple[float, 
     return phi, theta
 
 
+class PositionCoefficients(NamedTuple):
+    """What :func:`position_law` needs of one outer loop (public, frozen; :func:`position_coefficients`)."""
+
+    dt: float
+    """Loop period, s."""
+    mass: float
+    """Nominal mass, kg."""
+    g: float
+    """Nominal gravity, m/s^2."""
+    kp: Vec3
+    kd: Vec3
+    k1: Vec3
+    fz_min: float
+    """Floor of F_z, N (``min_vertical_force`` m g)."""
+    tan_tilt: float
+    """tan(max_tilt)."""
+    measured_yaw: bool
+    """``mapping_yaw: measured``."""
+    u1_lo: float
+    """Lowest collective of the nominal rotors, N (:func:`quad_common.mixer.collective_range`)."""
+    u1_hi: float
+    """Highest, N."""
+    ground_idle: bool
+    ground_idle_height: float
+    """m."""
+
+
+def position_coefficients(params: PositionCtrlParams, nominal: VehicleParams) -> PositionCoefficients:
+    """The coefficients of the outer loop with ``params`` around the ``nominal`` vehicle."""
+    m, g = nominal.mass, nominal.gravity
+    lo, hi = collective_range(nominal)
+    return PositionCoefficients(
+        1.0 / params.rate,
+        m,
+        g,
+        params.kp,
+        params.kd,
+        params.k1,
+        params.min_vertical_force * m * g,
+        math.tan(params.max_tilt),
+        params.mapping_yaw == "measured",
+        lo,
+        hi,
+        params.ground_idle,
+        params.ground_idle_height,
+    )
+
+
+@kernel
+def _clamps(pc: PositionCoefficients, fx0: float, fy0: float, fz0: float, fz: float, u1: float) -> Vec3:
+    """Which way each axis's output is clamped (+1 above, -1 below, 0 free), from the force
+    before (``fx0``, ``fy0``, ``fz0``) and after (``fz``) :func:`tilt_clamp`: x, y by the tilt
+    clamp (the horizontal force scaled: each held in the direction of its own component), z by
+    the vertical-force floor or a collective ``u1`` outside the nominal rotors' range."""
+    sx = sy = 0.0
+    if math.sqrt(fx0 * fx0 + fy0 * fy0) > fz * pc.tan_tilt:
+        sx, sy = sign(fx0), sign(fy0)
+    sz = -1.0 if (fz != fz0 or u1 < pc.u1_lo) else (1.0 if u1 > pc.u1_hi else 0.0)
+    return (sx, sy, sz)
+
+
+@kernel
+def position_law(
+    pc: PositionCoefficients,
+    ac: AdaptiveCoefficients,
+    estimate: Vec3,
+    integral: Vec3,
+    p: Vec3,
+    q: Quat,
+    vb: Vec3,
+    pd: Vec3,
+    ref_q: Quat,
+    vd: Vec3,
+    ad: Vec3,
+) -> tuple[Vec3, float, bool, Vec3, Vec3, Vec3, bool]:
+    """One update of the outer loop (the module docstring): from the measured position ``p``,
+    attitude ``q`` and body velocity ``vb`` and the reference (position, yaw-only quaternion,
+    velocity, acceleration), ((phi_d, theta_d, psi_d) rad, U1 N, tilt clamped, e1 m, the new
+    estimate, the new integral term, landed). Landed (``ground_idle``): level at psi_d, no thrust,
+    the estimates held."""
+    psi_d = yaw_of(ref_q[0], ref_q[3])
+    e1 = (pd[0] - p[0], pd[1] - p[1], pd[2] - p[2])
+    h = pc.ground_idle_height
+    if pc.ground_idle and pd[2] <= h and vd[2] <= 0.0 and p[2] < h:
+        return (0.0, 0.0, psi_d), 0.0, False, e1, estimate, integral, True
+    m = pc.mass
+    g = pc.g
+    # Rotation matrix rows of q (body to world): world velocity = R v_body.
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = matrix_from_quat(q)
+    bx, by, bz = vb
+    v = (r00 * bx + r01 * by + r02 * bz, r10 * bx + r11 * by + r12 * bz, r20 * bx + r21 * by + r22 * bz)
+    e2 = (vd[0] - v[0], vd[1] - v[1], vd[2] - v[2])
+    s = sliding(ac, e1, e2)
+    rob = robust(ac, estimate, integral, s)
+    kp, kd, k1 = pc.kp, pc.kd, pc.k1
+    fx = m * (ad[0] + k1[0] * v[0] + kp[0] * e1[0] + kd[0] * e2[0] + rob[0])
+    fy = m * (ad[1] + k1[1] * v[1] + kp[1] * e1[1] + kd[1] * e2[1] + rob[1])
+    fz = m * (ad[2] + k1[2] * v[2] + kp[2] * e1[2] + kd[2] * e2[2] + rob[2] + g)
+    fx0, fy0, fz0 = fx, fy, fz
+    fx, fy, fz, clamped = tilt_clamp(fx, fy, fz, pc.fz_min, pc.tan_tilt)
+    psi_map = math.atan2(r10, r00) if pc.measured_yaw else psi_d
+    phi_d, theta_d = arcsin_mapping(fx, fy, fz, psi_map)
+    u1 = fx * r02 + fy * r12 + fz * r22
+    if u1 < 0.0:
+        u1 = 0.0
+    if not held_on_ground(ac, p[2]):
+        sat = _clamps(pc, fx0, fy0, fz0, fz, u1) if ac.holds else (0.0, 0.0, 0.0)
+        estimate, integral = adapt(ac, estimate, integral, s, pc.dt, sat, ac.holds)
+    return (phi_d, theta_d, psi_d), u1, clamped, e1, estimate, integral, False
+
+
 class PositionController:
     """The outer loop of one vehicle. ``update`` is called at ``params.rate``."""
 
@@ -172,13 +304,13 @@ class PositionController:
         self.params = params
         self.dt = 1.0 / params.rate
         self.bound = AdaptiveBound(params.adaptive, params.kp, params.kd)
-        self._tan_tilt = math.tan(params.max_tilt)
-        self._measured_yaw = params.mapping_yaw == "measured"
-        self._u1_range = collective_range(nominal)
+        self.coefficients = position_coefficients(params, nominal)
+        """The frozen numbers :func:`position_law` flies with."""
 
     def set_gains(self, kp: Vec3, kd: Vec3, k1: Vec3) -> None:
         """Change gains in flight (the adaptive estimate and integral term are kept)."""
         self.params = dataclasses.replace(self.params, kp=kp, kd=kd, k1=k1)
+        self.coefficients = self.coefficients._replace(kp=kp, kd=kd, k1=k1)
         self.bound.set_gains(kp, kd)
 
     def reconfigure(self, params: PositionCtrlParams, nominal: VehicleParams | None = None) -> None:
@@ -195,55 +327,25 @@ class PositionController:
         self.bound.keep(estimate, was_on, integral)
 
     def update(self, stamp_ns: int, odom: Odom, ref: ReferencePoint) -> PositionOutput:
-        """One outer-loop step at ``stamp_ns`` from the latest measured state and reference."""
-        prm = self.params
-        if prm.ground_idle and landed(prm, odom, ref):
-            return idle_output(stamp_ns, ref, odom, self.bound.estimate)
-        m = self.nominal.mass
-        g = self.nominal.gravity
-        qw, qx, qy, qz = odom.orientation
-        # Rotation matrix rows of q (body to world): world velocity = R v_body.
-        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = matrix_from_quat((qw, qx, qy, qz))
-        bx, by, bz = odom.linear_velocity
-        v = (r00 * bx + r01 * by + r02 * bz, r10 * bx + r11 * by + r12 * bz, r20 * bx + r21 * by + r22 * bz)
-        p = odom.position
-        pd, vd, ad = ref.position, ref.velocity, ref.acceleration
-        e1 = (pd[0] - p[0], pd[1] - p[1], pd[2] - p[2])
-        e2 = (vd[0] - v[0], vd[1] - v[1], vd[2] - v[2])
+        """One outer-loop step at ``stamp_ns`` from the latest measured state and reference (:func:`position_law`)."""
         bound = self.bound
-        s = bound.sliding(e1, e2)
-        rob = bound.robust(s)
-        kp, kd, k1 = prm.kp, prm.kd, prm.k1
-        fx = m * (ad[0] + k1[0] * v[0] + kp[0] * e1[0] + kd[0] * e2[0] + rob[0])
-        fy = m * (ad[1] + k1[1] * v[1] + kp[1] * e1[1] + kd[1] * e2[1] + rob[1])
-        fz = m * (ad[2] + k1[2] * v[2] + kp[2] * e1[2] + kd[2] * e2[2] + rob[2] + g)
-        fx0, fy0, fz0 = fx, fy, fz
-        fx, fy, fz, clamped = tilt_clamp(fx, fy, fz, prm.min_vertical_force * m * g, self._tan_tilt)
-        psi_d = desired_yaw(ref)
-        psi_map = math.atan2(r10, r00) if self._measured_yaw else psi_d
-        phi_d, theta_d = arcsin_mapping(fx, fy, fz, psi_map)
-        u1 = fx * r02 + fy * r12 + fz * r22
-        if u1 < 0.0:
-            u1 = 0.0
-        if not bound.held_on_ground(p[2]):
-            bound.update(s, self.dt, self._clamps(fx0, fy0, fz0, fz, u1) if bound.holds else None)
-        stamp = stamp_ns
+        angles, u1, clamped, e1, bound.estimate, bound.integral, _ = position_law(
+            self.coefficients,
+            bound.coefficients,
+            bound.estimate,
+            bound.integral,
+            odom.position,
+            odom.orientation,
+            odom.linear_velocity,
+            ref.position,
+            ref.orientation,
+            ref.velocity,
+            ref.acceleration,
+        )
         return PositionOutput(
-            AttitudeSetpoint(stamp, (phi_d, theta_d, psi_d)),
-            ThrustSetpoint(stamp, u1),
-            Adaptation(stamp, bound.estimate),
+            AttitudeSetpoint(stamp_ns, angles),
+            ThrustSetpoint(stamp_ns, u1),
+            Adaptation(stamp_ns, bound.estimate),
             clamped,
             e1,
         )
-
-    def _clamps(self, fx0: float, fy0: float, fz0: float, fz: float, u1: float) -> Vec3:
-        """Which way each axis's output is clamped (+1 above, -1 below, 0 free), from the force
-        before (``fx0``, ``fy0``, ``fz0``) and after (``fz``) :func:`tilt_clamp`: x, y by the tilt
-        clamp (the horizontal force scaled: each held in the direction of its own component), z by
-        the vertical-force floor or a collective ``u1`` outside the nominal rotors' range."""
-        sx = sy = 0.0
-        if math.sqrt(fx0 * fx0 + fy0 * fy0) > fz * self._tan_tilt:
-            sx, sy = sign(fx0), sign(fy0)
-        lo, hi = self._u1_range
-        sz = -1.0 if (fz != fz0 or u1 < lo) else (1.0 if u1 > hi else 0.0)
-        return (sx, sy, sz)
