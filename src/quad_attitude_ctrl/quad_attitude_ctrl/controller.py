@@ -148,7 +148,9 @@ class FilterCoefficients(NamedTuple):
 def filter_coefficients(wn: float, zeta: float, dt: float) -> FilterCoefficients:
     """The coefficients of the filter with natural frequency ``wn`` and damping ``zeta`` at step ``dt``."""
     (p00, p01), (p10, p11) = zoh_second_order(wn, zeta, dt)[0]
-    return FilterCoefficients((p00, p01, p10, p11), zoh_second_order(wn, zeta, dt)[1], wn * wn, 2.0 * zeta * wn)
+    return FilterCoefficients(
+        (p00, p01, p10, p11), zoh_second_order(wn, zeta, dt)[1], wn * wn, 2.0 * zeta * wn
+    )
 
 
 @kernel
@@ -178,7 +180,8 @@ def command_filter(
 
 
 class CommandFilter:
-    """x'' = wn^2 (r - x) - 2 zeta wn x', exact ZOH discretisation at step ``dt`` (3 axes; :func:`command_filter`)."""
+    """x'' = wn^2 (r - x) - 2 zeta wn x', exact ZOH discretisation at step ``dt``, 3 axes
+    (:func:`command_filter`)."""
 
     __slots__ = ("coefficients", "started", "x", "xd")
 
@@ -239,7 +242,7 @@ def attitude_coefficients(params: AttitudeCtrlParams, nominal: VehicleParams) ->
     )  # fmt: skip
 
 
-_NO_FILTER = FilterCoefficients((1.0, 0.0, 0.0, 1.0), (0.0, 0.0), 0.0, 0.0)
+NO_FILTER = FilterCoefficients((1.0, 0.0, 0.0, 1.0), (0.0, 0.0), 0.0, 0.0)
 """Stands in for the filter's coefficients when it is off (never read then)."""
 
 
@@ -259,9 +262,7 @@ def attitude_law(
     altitude: float,
     angles: Vec3,
     u1: float,
-) -> tuple[
-    tuple[tuple[float, float, float, float], bool, bool, bool], Vec3, Vec3, Vec3, Vec3, Vec3, Vec3
-]:
+) -> tuple[tuple[tuple[float, float, float, float], bool, bool, bool], Vec3, Vec3, Vec3, Vec3, Vec3, Vec3]:
     """One update of the inner loop (the module docstring) from the measured attitude ``q``, body
     rates and ``altitude`` (m) and the setpoint ``angles`` (rad) and thrust ``u1`` (N), with the
     filter at (``fx``, ``fxd``, ``started``): (the mixer's result (:func:`quad_common.mixer.mix`),
@@ -350,12 +351,13 @@ class AttitudeController:
     def update(
         self, stamp_ns: int, odom: Odom, attitude: AttitudeSetpoint, thrust: ThrustSetpoint
     ) -> AttitudeOutput:
-        """One inner-loop step at ``stamp_ns`` from the latest measured state and setpoints (:func:`attitude_law`)."""
+        """One inner-loop step at ``stamp_ns`` from the latest measured state and setpoints
+        (:func:`attitude_law`)."""
         bound, filt = self.bound, self.filter
         u1 = thrust.thrust
         if filt is None:
             m, torque, e3, bound.estimate, bound.integral, _, _ = attitude_law(
-                self.coefficients, bound.coefficients, self.mixer.coefficients, _NO_FILTER,
+                self.coefficients, bound.coefficients, self.mixer.coefficients, NO_FILTER,
                 bound.estimate, bound.integral, _ZERO3, _ZERO3, True,
                 odom.orientation, odom.angular_velocity, odom.position[2], attitude.angles, u1,
             )  # fmt: skip

@@ -458,7 +458,13 @@ class AdaptiveBound:
     def update(self, s: Vec3, dt: float, sat: Vec3 | None = None) -> None:
         """One step of the adaptation (:func:`adapt`); ``sat`` the loop's clamp directions."""
         self.estimate, self.integral = adapt(
-            self.coefficients, self.estimate, self.integral, s, dt, _FREE if sat is None else sat, sat is not None
+            self.coefficients,
+            self.estimate,
+            self.integral,
+            s,
+            dt,
+            _FREE if sat is None else sat,
+            sat is not None,
         )
 
     def set_gains(self, kp: Vec3, kd: Vec3) -> None:

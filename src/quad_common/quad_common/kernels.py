@@ -22,14 +22,19 @@ What a kernel may use, so that numba can compile it:
 
 from __future__ import annotations
 
-import ctypes
-import ctypes.util
+import hashlib
 import importlib.util
+import inspect
 import math
+import os
+import sys
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, Generic, TypeVar
 
-__all__ = ["HAVE_NUMBA", "jit", "kernel", "remainder"]
+import numpy as np
+
+__all__ = ["HAVE_NUMBA", "jit", "kernel", "remainder", "vehicles"]
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -39,6 +44,8 @@ HAVE_NUMBA = importlib.util.find_spec("numba") is not None
 _pending: list[Callable[..., Any]] = []
 """Kernels defined before numba was loaded, registered with it when it is."""
 _numba: Any = None
+_sources: set[str] = {__file__}
+"""The source files of every kernel (and jit function) so far: the compiled loops' cache key."""
 _register: Callable[[Callable[..., Any]], Any] | None = None
 
 
@@ -46,6 +53,7 @@ def kernel(fn: F) -> F:
     """Mark ``fn`` a kernel: returned unchanged (a plain Python function), and registered with
     numba, once the batched loop loads it, so that compiled code calling ``fn`` compiles it too.
     numba is not imported here (it takes 0.3-0.5 s: the nodes do not pay it)."""
+    _sources.add(inspect.getfile(fn))
     if _register is not None:
         _register(fn)
     else:
@@ -58,6 +66,23 @@ def remainder(x: float, y: float) -> float:
     return math.remainder(x, y)
 
 
+def _remainder_port(x: float, y: float) -> float:
+    """CPython's ``math.remainder`` (``m_remainder`` in Modules/mathmodule.c), operation for
+    operation, for compiled code (numba has no ``math.fmod``; its ``np.fmod`` is C's): fmod is
+    exact, and so is every step after it."""
+    absx = math.fabs(x)
+    absy = math.fabs(y)
+    m = np.fmod(absx, absy)
+    c = absy - m
+    if m < c:
+        r = m
+    elif m > c:
+        r = -c
+    else:  # half-way: the quotient rounds to even
+        r = m - 2.0 * np.fmod(0.5 * (absx - m), absy)
+    return math.copysign(1.0, x) * r
+
+
 def _load() -> Any:
     """numba, imported and given the kernels defined so far."""
     global _numba, _register
@@ -68,24 +93,38 @@ def _load() -> Any:
     import numba
     from numba.extending import overload, register_jitable
 
-    libm = ctypes.CDLL(ctypes.util.find_library("m"))
-    c_remainder = libm.remainder
-    c_remainder.restype = ctypes.c_double
-    c_remainder.argtypes = (ctypes.c_double, ctypes.c_double)
-
     @overload(remainder, jit_options={"nopython": True})
     def _remainder_jit(x, y):  # type: ignore[no-untyped-def]  # numba compares the signatures as written
         def impl(x, y):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
-            return c_remainder(x, y)
+            return _remainder_port(x, y)
 
         return impl
 
+    register_jitable(_remainder_port)
     for fn in _pending:
         register_jitable(fn)
     _pending.clear()
     _register = register_jitable
     _numba = numba
     return numba
+
+
+def _cache_dir() -> str | None:
+    """Where compiled loops are kept: a directory named by the hash of every kernel's module
+    source (and numba's and Python's versions), so that a change to any kernel compiles afresh;
+    None (no cache) when a kernel has no source file."""
+    h = hashlib.sha256(f"{sys.version} numba {_numba.__version__}".encode())
+    for path in sorted(_sources):
+        if not os.path.isfile(path):
+            return None
+        h.update(path.encode())
+        h.update(Path(path).read_bytes())
+    root = os.environ.get("QUADSIM_KERNEL_CACHE") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
+        "quadsim",
+        "kernels",
+    )
+    return os.path.join(root, h.hexdigest()[:20])
 
 
 class _Compiled(Generic[F]):
@@ -100,7 +139,12 @@ class _Compiled(Generic[F]):
     def __call__(self, *args: Any) -> Any:
         c = self._compiled
         if c is None:
-            c = self._compiled = _load().njit(self.py_func)
+            numba = _load()
+            _sources.add(inspect.getfile(self.py_func))
+            where = _cache_dir()
+            if where is not None:
+                numba.config.CACHE_DIR = where
+            c = self._compiled = numba.njit(self.py_func, cache=where is not None)
         return c(*args)
 
 
@@ -108,7 +152,18 @@ def jit(fn: F) -> F:
     """``fn`` compiled by numba (nopython, no fast-math) on its first call, for the batched loop's
     loops over vehicles. A jit function calls kernels, not other jit functions.
 
-    Compiled once per process (a few seconds for the whole loop), not cached on disk: numba's
-    cache does not see a change in a kernel of another module, and a stale copy is exactly the
-    second implementation the kernels exist to remove."""
+    Compiled once (about 13 s for the whole batched loop) and kept on disk under a directory named
+    by the hash of every kernel module's source (:func:`_cache_dir`; ``QUADSIM_KERNEL_CACHE``
+    moves it): numba's own cache key sees only the file of the compiled function, not a change
+    to a kernel it calls in another module, and a stale copy would be exactly the second
+    implementation the kernels exist to remove."""
     return _Compiled(fn)  # type: ignore[return-value]
+
+
+def vehicles(values: Any) -> Any:
+    """The per-vehicle values (coefficients NamedTuples of one type) as a list a jit function can
+    index: a numba typed list."""
+    from numba.typed import List
+
+    _load()
+    return List(values)

@@ -112,7 +112,9 @@ class MixerCoefficients(NamedTuple):
     """Priority ``thrust`` (else ``roll_pitch``)."""
 
 
-def mixer_coefficients(vehicle: VehicleParams, limits: bool, priority: Priority = "thrust") -> MixerCoefficients:
+def mixer_coefficients(
+    vehicle: VehicleParams, limits: bool, priority: Priority = "thrust"
+) -> MixerCoefficients:
     """The coefficients of the mixer of ``vehicle`` (ValueError naming an unknown ``priority``)."""
     if priority not in PRIORITIES:
         raise ValueError(f"mixer priority must be one of {', '.join(PRIORITIES)}, got {priority!r}")

@@ -180,7 +180,9 @@ class DynamicsCore:
 
     def check(self) -> Status:
         """Whether the current state is inside the envelope (:func:`envelope_code`)."""
-        return STATUS_CODES[envelope_code(self.plant.x, self._max_distance2, self._max_speed2, self._max_rate2)]
+        return STATUS_CODES[
+            envelope_code(self.plant.x, self._max_distance2, self._max_speed2, self._max_rate2)
+        ]
 
 
 STATUS_CODES = (Status.RUNNING, Status.NONFINITE, Status.FLYAWAY, Status.OVERSPEED, Status.OVERSPIN)

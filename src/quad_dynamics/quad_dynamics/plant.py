@@ -326,7 +326,11 @@ def rk4_step(
         w4 = c4
     _, _, _, vx, vy, vz, qw, qx, qy, qz, p, q, r, _, _, _, _ = x
     (wx, wy, wz), (fx, fy, fz), (tx, ty, tz), m, (ix, iy, iz) = exo
-    (ld0, ld1, ld2), (md0, md1, md2), (wa0, wa1, wa2) = pc.linear_drag, pc.angular_drag, pc.air_angular_velocity
+    (ld0, ld1, ld2), (md0, md1, md2), (wa0, wa1, wa2) = (
+        pc.linear_drag,
+        pc.angular_drag,
+        pc.air_angular_velocity,
+    )
     g, alpha, arm_alpha, alpha_d, ir, inv_tau = pc.g, pc.alpha, pc.arm_alpha, pc.alpha_d, pc.ir, pc.inv_tau
     h = pc.dt
     hh = 0.5 * h  # stages 2 and 3
@@ -617,7 +621,6 @@ def acceleration(
     )
 
 
-
 class Plant:
     """Integrates the state of :mod:`quad_dynamics.plant` with fixed-step RK4.
 
@@ -732,5 +735,11 @@ class Plant:
         (:func:`acceleration`)."""
         eff = self.efficiency
         return acceleration(
-            self.coefficients, self.x, cmd, exo, eff is not None, _INTACT if eff is None else eff, self.on_ground
+            self.coefficients,
+            self.x,
+            cmd,
+            exo,
+            eff is not None,
+            _INTACT if eff is None else eff,
+            self.on_ground,
         )

@@ -327,7 +327,8 @@ class PositionController:
         self.bound.keep(estimate, was_on, integral)
 
     def update(self, stamp_ns: int, odom: Odom, ref: ReferencePoint) -> PositionOutput:
-        """One outer-loop step at ``stamp_ns`` from the latest measured state and reference (:func:`position_law`)."""
+        """One outer-loop step at ``stamp_ns`` from the latest measured state and reference
+        (:func:`position_law`)."""
         bound = self.bound
         angles, u1, clamped, e1, bound.estimate, bound.integral, _ = position_law(
             self.coefficients,

@@ -16,12 +16,11 @@ import re
 import numpy as np
 import pytest
 
-from quad_dynamics.core import EnvelopeParams, Status
-from quad_dynamics.plant import MotorParams
-from quadsim.sim import batch
+from quad_dynamics.core import Status
+from quad_position_ctrl import controller as position_controller
 from quadsim.sim.batch import BatchError, fly_batch, structure, unsupported
 from quadsim.sim.flight import FlightResult, fly
-from quadsim.sim.scenario import load_raw, load_scenario, scenario_from_mapping
+from quadsim.sim.scenario import load_raw, load_scenario, scenario_from_mapping, shipped_scenarios
 from quadsim.study.summary import summarize
 
 pytestmark = pytest.mark.slow  # every test flies batches of whole scenarios
@@ -186,7 +185,6 @@ def test_integral_variant_batches_bit_for_bit_with_stops() -> None:
     over = {**PRINTED_START, "controller.type": "adaptive_integral"}
     scs = [_sample(rng, i, 2.5, envelope=d, overrides=over) for i, d in enumerate(limits)]
     assert all(unsupported(s) is None for s in scs) and len({structure(s) for s in scs}) == 1
-    assert dict(structure(scs[0]))["controller.position.adaptive.integral"] == "on"
     results = fly_batch(scs)
     assert any(r.status is Status.FLYAWAY for r in results)
     for sc, b in zip(scs, results, strict=True):
@@ -296,20 +294,74 @@ def test_structural_variants_equal_fly(variant: str) -> None:
         _assert_same(fly(sc), b)
 
 
+# ------------------------------------------------------------------ every shipped scenario, every law
+
+
+@pytest.mark.parametrize("controller", ["adaptive", "adaptive_integral", "pd"])
+@pytest.mark.parametrize("name", sorted(shipped_scenarios()))
+def test_every_shipped_scenario_and_law_equals_fly(name: str, controller: str) -> None:
+    """Each shipped scenario (sensors, Dryden, payload, ground, take-off included) with each batched
+    law, two vehicles with their own seeds and masses: equal to their single flights, bit for bit."""
+    over = [f"controller.type={controller}"]
+    mass = load_scenario(name).plant.vehicle.mass
+    scs = [
+        load_scenario(name, [*over, f"seed={7 + i}", f"plant.vehicle.mass={mass * (1.0 + 0.03 * i)}"], duration=1.5)
+        for i in range(2)
+    ]
+    assert unsupported(scs[0]) is None and structure(scs[0]) == structure(scs[1])
+    for sc, b in zip(scs, fly_batch(scs), strict=True):
+        _assert_same(fly(sc), b, exact=True)
+
+
+def test_switches_differ_within_one_batch() -> None:
+    """Motor lag, limits, ground, mixer priority, filter, adaptation shape: each vehicle runs the
+    kernels with its own coefficients, so one batch mixes them (and each equals its flight)."""
+    rng = np.random.default_rng(17)
+    over = [
+        {"plant.motor.lag_enabled": False},
+        {"controller.attitude.mixer_priority": "roll_pitch", "controller.position.adaptive.shape": "scalar"},
+        {"plant.ground": False, "controller.attitude.filter_frequency": 0.0},
+        {"controller.attitude.adaptive.boundary_layer": 0.0, "plant.motor.limits_enabled": False},
+    ]
+    scs = [_sample(rng, i, 1.5, payload=True, overrides=o) for i, o in enumerate(over)]
+    assert len({structure(s) for s in scs}) == 1
+    for sc, b in zip(scs, fly_batch(scs), strict=True):
+        _assert_same(fly(sc), b, exact=True)
+
+
+def test_a_coefficient_changed_in_its_one_place_moves_both_paths(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The law is written once: the position loop's tilt limit changed where its coefficients are
+    made moves the single loop and the batch alike (equal to each other, not to the unchanged)."""
+    sc = load_scenario(FEASIBLE, duration=2.0)
+    before = fly(sc)
+    make = position_controller.position_coefficients
+
+    def narrower(params: object, nominal: object) -> object:
+        c = make(params, nominal)  # type: ignore[arg-type]
+        return c._replace(tan_tilt=0.5 * c.tan_tilt)
+
+    monkeypatch.setattr(position_controller, "position_coefficients", narrower)
+    a = fly(sc)
+    (b,) = fly_batch([sc])
+    assert a.log.tilt_clamps > before.log.tilt_clamps and a.log.position != before.log.position
+    _assert_same(a, b, exact=True)
+
+
 # ------------------------------------------------------------------ structure and errors
 
 
-def test_structure_ignores_per_vehicle_numbers_and_names_the_switches() -> None:
+def test_structure_ignores_per_vehicle_numbers_and_switches_and_names_the_schedule() -> None:
     rng = np.random.default_rng(1)
     a, b = _sample(rng, 0, 2.0), _sample(rng, 3, 2.0, payload=True)
     assert a.plant.vehicle.mass != b.plant.vehicle.mass and b.plant.payload.enabled
     assert structure(a) == structure(b) and hash(structure(a)) == hash(structure(b))
+    lag = _sample(rng, 4, 2.0, overrides={"plant.motor.lag_enabled": False})
+    assert structure(lag) == structure(a)
     cases = {
         "controller.type": {"controller.type": "pd"},
-        "plant.motor.lag_enabled": {"plant.motor.lag_enabled": False},
         "duration": {"duration": 2.5},
-        "environment.force.terms": {"environment.force": {"terms": [{"kind": "step", "t0": 1.0}]}},
         "controller.position.rate": {"controller.position.rate": 50.0},
+        "sensors.measured.delay": {"sensors.measured.delay": 0.01},
         "reference": {"reference": {"kind": "hover"}},
     }
     for key, overrides in cases.items():
@@ -326,79 +378,24 @@ def _with(sc: object, **changes: object) -> object:
 def test_unsupported_names_the_key() -> None:
     sc = load_scenario(FEASIBLE, duration=1.0)
     assert unsupported(sc) is None
+    for source in ("mocap", "gps_baro"):
+        assert (
+            unsupported(load_scenario(FEASIBLE, [f"sensors.measured.source={source}"], duration=1.0)) is None
+        )
     cases = {
-        "sensors.measured.source: mocap is not batched": ["sensors.measured.source=mocap"],
-        "sensors.measured.source: gps_baro is not batched": ["sensors.measured.source=gps_baro"],
         "sensors.measured.enabled": ["sensors.measured.enabled=false"],
-        "environment.wind.turbulence: Dryden turbulence is not batched": [
-            "environment.wind.turbulence={sigma_u: 1.0}"
-        ],
-        "environment.force.terms[1].kind: random terms are not batched": [
-            "environment.force={terms: [{kind: constant, value: 1.0}, {kind: random, low: -1, high: 1}]}"
-        ],
-        "environment.wind.gusts.terms[0].kind: random": ["environment.wind.gusts={terms: [{kind: random}]}"],
+        "controller.position.failsafe.enabled": ["controller.position.failsafe.enabled=true"],
+        "controller.attitude.failsafe.enabled": ["controller.attitude.failsafe.enabled=true"],
     }
     for reason, overrides in cases.items():
         s = load_scenario(FEASIBLE, overrides, duration=1.0)
         why = unsupported(s)
         assert why is not None and why.startswith(reason), why
-        with pytest.raises(BatchError, match=r"^" + re.escape(reason.split(":")[0]) + r": .*\(scenario 1, "):
+        with pytest.raises(BatchError, match=r"^" + re.escape(reason) + r": .*\(scenario 1, "):
             fly_batch([sc, s])
     se3 = _with(sc, controller=_with(sc.controller, type="se3"))
-    assert unsupported(se3) == "controller.type: se3 is not batched"
-
-
-def test_unknown_fields_off_their_default_are_reported(monkeypatch: pytest.MonkeyPatch) -> None:
-    """A field this module does not reproduce is fine at its default and reported otherwise."""
-    monkeypatch.setitem(batch._KNOWN_FIELDS, MotorParams, frozenset(("lag_enabled", "limits_enabled")))
-    sc = load_scenario(FEASIBLE, duration=1.0)
-    assert sc.plant.motor.time_constant == MotorParams().time_constant
-    assert unsupported(sc) is None
-    lagged = load_scenario(FEASIBLE, ["plant.motor.time_constant=0.03"], duration=1.0)
-    assert unsupported(lagged) == "plant.motor.time_constant is not batched"
-
-    @dataclasses.dataclass(frozen=True)
-    class Envelope2(EnvelopeParams):
-        max_tilt: float = 1.0
-
-    other = _with(sc, envelope=Envelope2())
-    assert unsupported(other) == "envelope: Envelope2 is not batched"
+    assert unsupported(se3) == "controller.type: se3 is not batched (its law has no kernel)"
 
 
 def test_empty_batch() -> None:
     assert fly_batch([]) == []
-
-
-# ------------------------------------------------------------------ the element-wise functions
-
-
-def _bits(x: np.ndarray) -> np.ndarray:
-    return np.asarray(x, dtype=np.float64).view(np.int64)
-
-
-def test_remainder_is_math_remainder_bit_for_bit() -> None:
-    rng = np.random.default_rng(0)
-    tp = 2.0 * math.pi
-    edge = [0.0, -0.0, math.pi, -math.pi, tp, -tp, 2 * tp, -2 * tp, 3 * math.pi, -3 * math.pi, 5 * math.pi]
-    edge += [math.nextafter(math.pi, 0.0), math.nextafter(math.pi, 4.0), math.nextafter(-math.pi, 0.0)]
-    edge += [math.nextafter(tp, 0.0), math.nextafter(-tp, 0.0), 1e-300, -1e-300, 1e6 + 0.1, -7e5, math.nan]
-    x = np.concatenate((rng.uniform(-20.0, 20.0, 20_000), rng.uniform(-1e-3, 1e-3, 1000), edge))
-    got = batch._remainder_2pi(x)
-    want = np.array([math.remainder(v, tp) for v in x.tolist()])
-    finite = ~np.isnan(want)
-    assert np.array_equal(_bits(got[finite]), _bits(want[finite]))
-    assert np.isnan(got[~finite]).all()
-
-
-def test_transcendentals_round_like_libm() -> None:
-    """The batched sin/cos/asin/atan2 give math's floats (numpy's own arcsin/arctan2 do not here)."""
-    rng = np.random.default_rng(2)
-    x = rng.uniform(-30.0, 30.0, 5000)
-    y = rng.uniform(-1.0, 1.0, 5000)
-    z = rng.uniform(-1.0, 1.0, 5000)
-    assert np.array_equal(_bits(batch._sin(x)), _bits([math.sin(v) for v in x.tolist()]))
-    assert np.array_equal(_bits(batch._cos(x)), _bits([math.cos(v) for v in x.tolist()]))
-    assert np.array_equal(_bits(batch._asin(y)), _bits([math.asin(v) for v in y.tolist()]))
-    want = [math.atan2(a, b) for a, b in zip(y.tolist(), z.tolist(), strict=True)]
-    assert np.array_equal(_bits(batch._atan2(y, z)), _bits(want))
-    assert batch._atan2(y.reshape(50, 100), z.reshape(50, 100)).shape == (50, 100)
