@@ -304,8 +304,9 @@ def test_every_shipped_scenario_and_law_equals_fly(name: str, controller: str) -
     law, two vehicles with their own seeds and masses: equal to their single flights, bit for bit."""
     over = [f"controller.type={controller}"]
     mass = load_scenario(name).plant.vehicle.mass
-    scs = [
-        load_scenario(name, [*over, f"seed={7 + i}", f"plant.vehicle.mass={mass * (1.0 + 0.03 * i)}"], duration=1.5)
+    scs = [  # fmt: skip
+        load_scenario(name, [*over, f"seed={7 + i}", f"plant.vehicle.mass={mass * (1.0 + 0.03 * i)}"],
+                      duration=1.5)
         for i in range(2)
     ]
     assert unsupported(scs[0]) is None and structure(scs[0]) == structure(scs[1])
