@@ -304,10 +304,8 @@ def test_every_shipped_scenario_and_law_equals_fly(name: str, controller: str) -
     law, two vehicles with their own seeds and masses: equal to their single flights, bit for bit."""
     over = [f"controller.type={controller}"]
     mass = load_scenario(name).plant.vehicle.mass
-    scs = [
-        load_scenario(name, [*over, f"seed={7 + i}", f"plant.vehicle.mass={mass * (1.0 + 0.03 * i)}"], duration=d)
-        for i, d in enumerate((1.5, 1.5))
-    ]
+    keys = [[*over, f"seed={7 + i}", f"plant.vehicle.mass={mass * (1.0 + 0.03 * i)}"] for i in range(2)]
+    scs = [load_scenario(name, k, duration=1.5) for k in keys]
     assert unsupported(scs[0]) is None and structure(scs[0]) == structure(scs[1])
     for sc, b in zip(scs, fly_batch(scs), strict=True):
         _assert_same(fly(sc), b, exact=True)
