@@ -34,13 +34,15 @@ from typing import Any, Generic, TypeVar
 
 import numpy as np
 
-__all__ = ["HAVE_NUMBA", "jit", "kernel", "remainder", "vehicles"]
+__all__ = ["HAVE_NUMBA", "KERNELS", "jit", "kernel", "remainder", "vehicles"]
 
 F = TypeVar("F", bound=Callable[..., Any])
 
 HAVE_NUMBA = importlib.util.find_spec("numba") is not None
 """numba is installed (it is pinned in requirements.txt; the cores run without it)."""
 
+KERNELS: list[Callable[..., Any]] = []
+"""Every kernel defined so far, in definition order."""
 _pending: list[Callable[..., Any]] = []
 """Kernels defined before numba was loaded, registered with it when it is."""
 _numba: Any = None
@@ -54,6 +56,7 @@ def kernel(fn: F) -> F:
     numba, once the batched loop loads it, so that compiled code calling ``fn`` compiles it too.
     numba is not imported here (it takes 0.3-0.5 s: the nodes do not pay it)."""
     _sources.add(inspect.getfile(fn))
+    KERNELS.append(fn)
     if _register is not None:
         _register(fn)
     else:

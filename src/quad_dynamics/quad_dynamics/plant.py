@@ -306,14 +306,14 @@ def rk4_step(
     The position does not enter f, so its stage values are not formed; with the motor lag
     off the rotor speeds are the held command and their terms are computed once.
     """
+    (h, (ld0, ld1, ld2), (md0, md1, md2), (wa0, wa1, wa2), g, alpha, arm_alpha, alpha_d, ir, inv_tau,
+     lag, limits, lo, hi, _) = pc  # fmt: skip
     c1, c2, c3, c4 = cmd
-    if pc.limits:
-        lo, hi = pc.wmin, pc.wmax
+    if limits:
         c1 = lo if c1 < lo else (hi if c1 > hi else c1)
         c2 = lo if c2 < lo else (hi if c2 > hi else c2)
         c3 = lo if c3 < lo else (hi if c3 > hi else c3)
         c4 = lo if c4 < lo else (hi if c4 > hi else c4)
-    lag = pc.lag
     if lag:
         w1 = x[13]
         w2 = x[14]
@@ -326,13 +326,6 @@ def rk4_step(
         w4 = c4
     _, _, _, vx, vy, vz, qw, qx, qy, qz, p, q, r, _, _, _, _ = x
     (wx, wy, wz), (fx, fy, fz), (tx, ty, tz), m, (ix, iy, iz) = exo
-    (ld0, ld1, ld2), (md0, md1, md2), (wa0, wa1, wa2) = (
-        pc.linear_drag,
-        pc.angular_drag,
-        pc.air_angular_velocity,
-    )
-    g, alpha, arm_alpha, alpha_d, ir, inv_tau = pc.g, pc.alpha, pc.arm_alpha, pc.alpha_d, pc.ir, pc.inv_tau
-    h = pc.dt
     hh = 0.5 * h  # stages 2 and 3
     hq = 0.5 * hh  # the same for 2 dq/dt
     hq4 = 0.5 * h  # stage 4, for 2 dq/dt
