@@ -90,8 +90,8 @@ def test_every_kernel_compiled_equals_its_python_form(monkeypatch: pytest.Monkey
     monkeypatch.undo()
     flown = {k: c for k, c in calls.items() if c}
     names = {f"{k.__module__}.{k.__name__}" for k in flown}
-    must_fly = ("rk4_step", "contact", "position_law", "attitude_law", "command_filter", "mix", "adapt", "robust")
-    for must in must_fly:
+    must_fly = ("rk4_step", "contact", "position_law", "attitude_law", "command_filter", "mix", "adapt")
+    for must in (*must_fly, "robust"):
         assert any(n.endswith("." + must) for n in names), must
     checked = 0
     for k, args_list in flown.items():
