@@ -32,21 +32,23 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
-from quad_common.frames import Mat3, Vec3, euler_from_matrix, matrix_from_quat
+from quad_common.frames import Mat3, Quat, Vec3, euler_from_matrix, matrix_from_quat
+from quad_common.kernels import kernel
 from quad_common.params import ParameterError, Params, check_len, check_range
 from quad_common.vehicle import VehicleParams
 from quad_common.wire import Adaptation, AttitudeSetpoint, Odom, ReferencePoint, ThrustSetpoint
-from quad_position_ctrl.controller import (
-    PositionCtrlParams,
-    PositionOutput,
-    desired_yaw,
-    idle_output,
-    landed,
-    tilt_clamp,
-)
+from quad_position_ctrl.controller import PositionCtrlParams, PositionOutput, tilt_clamp, yaw_of
 
-__all__ = ["Se3PositionController", "Se3PositionParams", "desired_rotation"]
+__all__ = [
+    "Se3PositionCoefficients",
+    "Se3PositionController",
+    "Se3PositionParams",
+    "desired_rotation",
+    "se3_position_coefficients",
+    "se3_position_law",
+]
 
 _ZERO3 = (0.0, 0.0, 0.0)
 
@@ -71,6 +73,7 @@ class Se3PositionParams(Params):
         check_range(self, "kv", 0.0, lo_open=True)
 
 
+@kernel
 def desired_rotation(fx: float, fy: float, fz: float, psi: float) -> Mat3:
     """Lee's R_d = [b1d b2d b3d] (columns) from a force F (N, |F| > 0) and a yaw psi (rad).
 
@@ -88,6 +91,65 @@ def desired_rotation(fx: float, fy: float, fz: float, psi: float) -> Mat3:
     return ((x0, y0, z0), (x1, y1, z1), (x2, y2, z2))
 
 
+class Se3PositionCoefficients(NamedTuple):
+    """What :func:`se3_position_law` needs (public, frozen; :func:`se3_position_coefficients`)."""
+
+    mass: float
+    """Nominal mass, kg."""
+    g: float
+    """Nominal gravity, m/s^2."""
+    kx: Vec3
+    kv: Vec3
+    fz_min: float
+    """Floor of F_z, N."""
+    tan_tilt: float
+    ground_idle: bool
+    ground_idle_height: float
+    """m."""
+
+
+def se3_position_coefficients(
+    params: Se3PositionParams, loop: PositionCtrlParams, nominal: VehicleParams
+) -> Se3PositionCoefficients:
+    """The coefficients of the SE(3) outer loop with ``params`` in ``loop`` around ``nominal``."""
+    m, g = nominal.mass, nominal.gravity
+    return Se3PositionCoefficients(
+        m, g, params.kx, params.kv, loop.min_vertical_force * m * g, math.tan(loop.max_tilt),
+        loop.ground_idle, loop.ground_idle_height,
+    )  # fmt: skip
+
+
+@kernel
+def se3_position_law(
+    c: Se3PositionCoefficients, p: Vec3, q: Quat, vb: Vec3, pd: Vec3, ref_q: Quat, vd: Vec3, ad: Vec3
+) -> tuple[Vec3, float, bool, Vec3, bool]:
+    """One update of the SE(3) outer loop (the module docstring) from the measured position,
+    attitude and body velocity and the reference: (the ZYX angles of R_d rad, U1 N, tilt clamped,
+    x_d - x m, landed). Landed (``ground_idle``): level at psi_d, no thrust."""
+    psi_d = yaw_of(ref_q[0], ref_q[3])
+    h = c.ground_idle_height
+    if c.ground_idle and pd[2] <= h and vd[2] <= 0.0 and p[2] < h:
+        return (0.0, 0.0, psi_d), 0.0, False, (pd[0] - p[0], pd[1] - p[1], pd[2] - p[2]), True
+    m = c.mass
+    g = c.g
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = matrix_from_quat(q)
+    bx, by, bz = vb
+    v0 = r00 * bx + r01 * by + r02 * bz
+    v1 = r10 * bx + r11 * by + r12 * bz
+    v2 = r20 * bx + r21 * by + r22 * bz
+    ex0, ex1, ex2 = p[0] - pd[0], p[1] - pd[1], p[2] - pd[2]
+    kx, kv = c.kx, c.kv
+    fx = m * (-kx[0] * ex0 - kv[0] * (v0 - vd[0]) + ad[0])
+    fy = m * (-kx[1] * ex1 - kv[1] * (v1 - vd[1]) + ad[1])
+    fz = m * (-kx[2] * ex2 - kv[2] * (v2 - vd[2]) + ad[2] + g)
+    fx, fy, fz, clamped = tilt_clamp(fx, fy, fz, c.fz_min, c.tan_tilt)
+    angles = euler_from_matrix(desired_rotation(fx, fy, fz, psi_d))
+    u1 = fx * r02 + fy * r12 + fz * r22
+    if u1 < 0.0:
+        u1 = 0.0
+    return angles, u1, clamped, (-ex0, -ex1, -ex2), False
+
+
 class Se3PositionController:
     """The SE(3) outer loop of one vehicle; ``update`` is called at ``loop.rate``.
 
@@ -101,7 +163,8 @@ class Se3PositionController:
         self.loop = loop
         self.nominal = nominal
         self.dt = 1.0 / loop.rate
-        self._tan_tilt = math.tan(loop.max_tilt)
+        self.coefficients = se3_position_coefficients(params, loop, nominal)
+        """The frozen numbers :func:`se3_position_law` flies with."""
 
     def reconfigure(
         self, params: Se3PositionParams, loop: PositionCtrlParams, nominal: VehicleParams | None = None
@@ -115,38 +178,16 @@ class Se3PositionController:
         Se3PositionController.__init__(self, params, loop, self.nominal if nominal is None else nominal)
 
     def update(self, stamp_ns: int, odom: Odom, ref: ReferencePoint) -> PositionOutput:
-        """One outer-loop step at ``stamp_ns`` from the latest measured state and reference.
-
-        ``position_error`` is x_d - x (the paper loop's e1 sign), m.
-        """
-        prm = self.params
-        if self.loop.ground_idle and landed(self.loop, odom, ref):
-            return idle_output(stamp_ns, ref, odom, _ZERO3)
-        m = self.nominal.mass
-        g = self.nominal.gravity
-        qw, qx, qy, qz = odom.orientation
-        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = matrix_from_quat((qw, qx, qy, qz))
-        bx, by, bz = odom.linear_velocity
-        v0 = r00 * bx + r01 * by + r02 * bz
-        v1 = r10 * bx + r11 * by + r12 * bz
-        v2 = r20 * bx + r21 * by + r22 * bz
-        p = odom.position
-        pd, vd, ad = ref.position, ref.velocity, ref.acceleration
-        ex0, ex1, ex2 = p[0] - pd[0], p[1] - pd[1], p[2] - pd[2]
-        kx, kv = prm.kx, prm.kv
-        fx = m * (-kx[0] * ex0 - kv[0] * (v0 - vd[0]) + ad[0])
-        fy = m * (-kx[1] * ex1 - kv[1] * (v1 - vd[1]) + ad[1])
-        fz = m * (-kx[2] * ex2 - kv[2] * (v2 - vd[2]) + ad[2] + g)
-        fx, fy, fz, clamped = tilt_clamp(fx, fy, fz, self.loop.min_vertical_force * m * g, self._tan_tilt)
-        psi_d = desired_yaw(ref)
-        angles = euler_from_matrix(desired_rotation(fx, fy, fz, psi_d))
-        u1 = fx * r02 + fy * r12 + fz * r22
-        if u1 < 0.0:
-            u1 = 0.0
+        """One outer-loop step at ``stamp_ns`` from the latest measured state and reference
+        (:func:`se3_position_law`). ``position_error`` is x_d - x (the paper loop's e1 sign), m."""
+        angles, u1, clamped, e1, _ = se3_position_law(
+            self.coefficients, odom.position, odom.orientation, odom.linear_velocity,
+            ref.position, ref.orientation, ref.velocity, ref.acceleration,
+        )  # fmt: skip
         return PositionOutput(
             AttitudeSetpoint(stamp_ns, angles),
             ThrustSetpoint(stamp_ns, u1),
             Adaptation(stamp_ns, _ZERO3),
             clamped,
-            (-ex0, -ex1, -ex2),
+            e1,
         )

@@ -297,7 +297,7 @@ def test_structural_variants_equal_fly(variant: str) -> None:
 # ------------------------------------------------------------------ every shipped scenario, every law
 
 
-@pytest.mark.parametrize("controller", ["adaptive", "adaptive_integral", "pd"])
+@pytest.mark.parametrize("controller", ["adaptive", "adaptive_integral", "pd", "se3"])
 @pytest.mark.parametrize("name", sorted(shipped_scenarios()))
 def test_every_shipped_scenario_and_law_equals_fly(name: str, controller: str) -> None:
     """Each shipped scenario (sensors, Dryden, payload, ground, take-off included) with each batched
@@ -391,8 +391,8 @@ def test_unsupported_names_the_key() -> None:
         assert why is not None and why.startswith(reason), why
         with pytest.raises(BatchError, match=r"^" + re.escape(reason) + r": .*\(scenario 1, "):
             fly_batch([sc, s])
-    se3 = _with(sc, controller=_with(sc.controller, type="se3"))
-    assert unsupported(se3) == "controller.type: se3 is not batched (its law has no kernel)"
+    own = _with(sc, controller=_with(sc.controller, type="examples/pid.py:Pid"))
+    assert unsupported(own) == "controller.type: examples/pid.py:Pid is not batched (its law has no kernel)"
 
 
 def test_empty_batch() -> None:

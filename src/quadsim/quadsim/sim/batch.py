@@ -29,14 +29,16 @@ from typing import Any
 
 import numpy as np
 
-from quad_attitude_ctrl.controller import NO_FILTER, AttitudeController, attitude_law
+from quad_attitude_ctrl.controller import NO_FILTER, attitude_law, command_filter
+from quad_attitude_ctrl.se3 import se3_attitude_law
 from quad_common.frames import euler_from_quat
 from quad_common.kernels import HAVE_NUMBA, jit, vehicles
 from quad_common.validate import Limits, predicate
 from quad_common.wire import Odom
 from quad_dynamics.core import STATUS_CODES, Status, envelope_code, truth_of
 from quad_dynamics.plant import Exogenous, acceleration, contact, rk4_step
-from quad_position_ctrl.controller import PositionController, position_law
+from quad_position_ctrl.controller import position_law
+from quad_position_ctrl.se3 import se3_position_law
 from quad_reference.trajectories import to_wire
 from quadsim.sim.flight import FlightLog, FlightResult, Stages
 from quadsim.sim.highband import HighBandBatch
@@ -59,7 +61,7 @@ class _Desync(Exception):
 # What can be batched
 # --------------------------------------------------------------------------------------------
 
-_BATCHED_TYPES = ("adaptive", "adaptive_integral", "pd")
+_BATCHED_TYPES = ("adaptive", "adaptive_integral", "pd", "se3")
 """Controller types the batched path flies: the laws whose kernels it calls."""
 
 
@@ -227,6 +229,44 @@ def _attitude_loop(cs, acs, mcs, fcs, est, integ, fx, fxd, started, odom, sp, u1
 
 
 @jit
+def _se3_position_loop(pcs, odom, pd, rq, vd, ad, sp, u1, clamped):  # type: ignore[no-untyped-def]
+    """quad_position_ctrl.se3.se3_position_law of every vehicle (as :func:`_position_loop`)."""
+    for i in range(odom.shape[1]):
+        angles, t, c, _, _ = se3_position_law(
+            pcs[i], (odom[0, i], odom[1, i], odom[2, i]), (odom[3, i], odom[4, i], odom[5, i], odom[6, i]),
+            (odom[7, i], odom[8, i], odom[9, i]), pd, rq, vd, ad,
+        )  # fmt: skip
+        sp[0, i], sp[1, i], sp[2, i] = angles
+        u1[i] = t
+        clamped[i] = c
+
+
+@jit
+def _se3_attitude_loop(cs, mcs, fcs, fx, fxd, started, odom, sp, u1, cmd, saturated):  # type: ignore[no-untyped-def]
+    """The command filter and quad_attitude_ctrl.se3.se3_attitude_law of every vehicle (as
+    :func:`_attitude_loop`)."""
+    for i in range(odom.shape[1]):
+        c = cs[i]
+        angles = (sp[0, i], sp[1, i], sp[2, i])
+        if c.filter_on:
+            xd, dxd, ddxd = command_filter(
+                fcs[i], (fx[0, i], fx[1, i], fx[2, i]), (fxd[0, i], fxd[1, i], fxd[2, i]), started[i], angles
+            )
+            fx[0, i], fx[1, i], fx[2, i] = xd
+            fxd[0, i], fxd[1, i], fxd[2, i] = dxd
+        else:
+            xd, dxd, ddxd = angles, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+        started[i] = True
+        m, _, _, _, _ = se3_attitude_law(
+            c, mcs[i], xd, dxd, ddxd, (odom[3, i], odom[4, i], odom[5, i], odom[6, i]),
+            (odom[10, i], odom[11, i], odom[12, i]), u1[i],
+        )  # fmt: skip
+        w = m[0]
+        cmd[0, i], cmd[1, i], cmd[2, i], cmd[3, i] = w[0], w[1], w[2], w[3]
+        saturated[i] = m[1] or m[2] or m[3]
+
+
+@jit
 def _euler_loop(S, out):  # type: ignore[no-untyped-def]
     """quad_common.frames.euler_from_quat of every vehicle's true attitude into ``out`` (3, N)."""
     for i in range(S.shape[1]):
@@ -335,7 +375,6 @@ class _CoreMeasured:
 class _Batch:
     """State and stepping of one batch (see the module docstring)."""
 
-    _LISTS = ("pcs", "ppc", "pac", "ac", "aac", "mc", "fc")
     _ARRAYS = (
         "S", "on_ground", "cmd", "limits", "eff_k", "eff", "codes", "pos_est", "pos_int", "att_est",
         "att_int", "fx", "fxd", "started", "sp", "u1", "clamped", "saturated", "acc", "euler", "ids",
@@ -355,18 +394,21 @@ class _Batch:
         self.reference = stages[0].reference
         self.step_ns = stages[0].dynamics.step_ns
         plants = [s.dynamics.plant for s in stages]
-        pos: list[PositionController] = [s.position.law for s in stages]
-        att: list[AttitudeController] = [s.attitude.law for s in stages]
+        pos: list[Any] = [s.position.law for s in stages]
+        att: list[Any] = [s.attitude.law for s in stages]
+        self.se3 = sc0.controller.type == "se3"
+        """The SE(3) laws (no adaptive term) in place of the paper's."""
         # The cores' public coefficients, per vehicle (Python lists, kept for compaction).
         self._coef: dict[str, list[Any]] = {
             "pcs": [p.coefficients for p in plants],
             "ppc": [c.coefficients for c in pos],
-            "pac": [c.bound.coefficients for c in pos],
             "ac": [c.coefficients for c in att],
-            "aac": [c.bound.coefficients for c in att],
             "mc": [c.mixer.coefficients for c in att],
             "fc": [c.filter.coefficients if c.filter is not None else NO_FILTER for c in att],
         }
+        if not self.se3:
+            self._coef["pac"] = [c.bound.coefficients for c in pos]
+            self._coef["aac"] = [c.bound.coefficients for c in att]
         self._typed()
         self.S = np.array([p.x for p in plants], dtype=np.float64).T.copy()
         self.on_ground = np.array([p.on_ground for p in plants], dtype=np.bool_)
@@ -381,10 +423,13 @@ class _Batch:
         )
         self.eff = np.array([e.factors for e in effs], dtype=np.float64).T.copy()
         self.codes = np.zeros(n, dtype=np.int64)
-        self.pos_est = np.array([c.bound.estimate for c in pos], dtype=np.float64).T.copy()
-        self.pos_int = np.array([c.bound.integral for c in pos], dtype=np.float64).T.copy()
-        self.att_est = np.array([c.bound.estimate for c in att], dtype=np.float64).T.copy()
-        self.att_int = np.array([c.bound.integral for c in att], dtype=np.float64).T.copy()
+        def state(laws: list[Any], name: str) -> np.ndarray:
+            """(3, N) of each law's adaptive term's ``name`` (zero for the SE(3) laws, which have none)."""
+            rows = [(0.0, 0.0, 0.0) if self.se3 else getattr(c.bound, name) for c in laws]
+            return np.array(rows, dtype=np.float64).T.copy()
+
+        self.pos_est, self.pos_int = state(pos, "estimate"), state(pos, "integral")
+        self.att_est, self.att_int = state(att, "estimate"), state(att, "integral")
         self.fx = np.zeros((3, n))
         self.fxd = np.zeros((3, n))
         self.started = np.zeros(n, dtype=np.bool_)
@@ -418,8 +463,8 @@ class _Batch:
         self.final: list[tuple[tuple, tuple, tuple, tuple]] = [((0.0,) * 3,) * 4] * n
 
     def _typed(self) -> None:
-        for name in self._LISTS:
-            setattr(self, name, vehicles(self._coef[name]))
+        for name, values in self._coef.items():
+            setattr(self, name, vehicles(values))
 
     # ---------------------------------------------------------------------------- run
 
@@ -431,10 +476,16 @@ class _Batch:
     def _position_update(self, k: int, j: int) -> None:
         """The reference and the position law of every vehicle; log entry j."""
         ref = to_wire(self.reference.sample(k * self.dt), k * self.step_ns)
-        _position_loop(
-            self.ppc, self.pac, self.pos_est, self.pos_int, self.measured.odom, ref.position,
-            ref.orientation, ref.velocity, ref.acceleration, self.sp, self.u1, self.clamped,
-        )  # fmt: skip
+        if self.se3:
+            _se3_position_loop(
+                self.ppc, self.measured.odom, ref.position, ref.orientation, ref.velocity, ref.acceleration,
+                self.sp, self.u1, self.clamped,
+            )  # fmt: skip
+        else:
+            _position_loop(
+                self.ppc, self.pac, self.pos_est, self.pos_int, self.measured.odom, ref.position,
+                ref.orientation, ref.velocity, ref.acceleration, self.sp, self.u1, self.clamped,
+            )  # fmt: skip
         _euler_loop(self.S, self.euler)
         sel = self._sel()
         self.log_t.append(k * self.dt)
@@ -450,10 +501,16 @@ class _Batch:
 
     def _attitude_update(self) -> None:
         """The attitude law (command filter, law (14), mixer) of every vehicle -> self.cmd."""
-        _attitude_loop(
-            self.ac, self.aac, self.mc, self.fc, self.att_est, self.att_int, self.fx, self.fxd,
-            self.started, self.measured.att_odom, self.sp, self.u1, self.cmd, self.saturated,
-        )  # fmt: skip
+        if self.se3:
+            _se3_attitude_loop(
+                self.ac, self.mc, self.fc, self.fx, self.fxd, self.started, self.measured.att_odom, self.sp,
+                self.u1, self.cmd, self.saturated,
+            )  # fmt: skip
+        else:
+            _attitude_loop(
+                self.ac, self.aac, self.mc, self.fc, self.att_est, self.att_int, self.fx, self.fxd,
+                self.started, self.measured.att_odom, self.sp, self.u1, self.cmd, self.saturated,
+            )  # fmt: skip
         sel = self._sel()
         self.attitude_updates[sel] += 1
         self.mixer_saturations[sel] += self.saturated
@@ -520,8 +577,8 @@ class _Batch:
         for name in self._ARRAYS:
             setattr(self, name, getattr(self, name)[..., keep])
         flags = keep.tolist()
-        for name in self._LISTS:
-            self._coef[name] = [c for c, f in zip(self._coef[name], flags, strict=True) if f]
+        for name, values in self._coef.items():
+            self._coef[name] = [c for c, f in zip(values, flags, strict=True) if f]
         self._typed()
         self.highband.compact(keep)
         self.exogenous.compact(keep)
