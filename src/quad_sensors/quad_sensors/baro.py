@@ -21,9 +21,11 @@ far outside its 11 km validity) the sensor reads 0 Pa (plus noise) instead of fa
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
+from quad_common.kernels import kernel
 from quad_common.params import Params, check_nonneg, check_positive, check_range
 from quad_common.schedule import decimation
 from quad_common.wire import BaroSample, Odom
@@ -34,9 +36,11 @@ __all__ = [
     "LAPSE_RATE",
     "P0",
     "T0",
+    "BaroCoefficients",
     "BaroParams",
     "Barometer",
     "altitude_from_pressure",
+    "baro_pressure",
     "pressure_from_altitude",
 ]
 
@@ -61,6 +65,7 @@ def pressure_from_altitude(h: float, p0: float = P0) -> float:
     return p0 * base**EXPONENT
 
 
+@kernel
 def altitude_from_pressure(p: float, p0: float = P0) -> float:
     """Altitude (m above mean sea level) of the ISA static pressure ``p`` (Pa); inverse of
     :func:`pressure_from_altitude`. Pressures <= 0 give the model's top, T0/L = 44330.8 m."""
@@ -92,6 +97,27 @@ class BaroParams(Params):
         check_range(self, "ground_altitude_msl", -500.0, 9000.0)
 
 
+class BaroCoefficients(NamedTuple):
+    """What :func:`baro_pressure` needs of one barometer (``Barometer.coefficients``)."""
+
+    h0: float
+    """Altitude above mean sea level of the world origin, m."""
+    p0: float
+    """Sea-level reference pressure, Pa."""
+    noisy: bool
+    """noise_std > 0: one noise value is drawn per sample."""
+
+
+@kernel
+def baro_pressure(c: BaroCoefficients, z: float, noise: float) -> float:
+    """The pressure sample (Pa) at world height ``z`` (m); ``noise`` (Pa) is added when ``c.noisy``."""
+    base = 1.0 - (c.h0 + z) / _H_SCALE
+    p = c.p0 * base**EXPONENT if base > 0.0 else 0.0
+    if c.noisy:
+        p += noise
+    return p
+
+
 class Barometer:
     """The barometer. ``sample`` is called at the steps it is due (every ``n`` steps)."""
 
@@ -99,15 +125,17 @@ class Barometer:
         self.params = params
         self.n = decimation(params.rate_hz, dt, "baro.rate_hz")
         """Decimation of the base step."""
-        self._noise = NormalStream(rng, params.noise_std)
-        self._variance = params.noise_std * params.noise_std
-        self._h0 = params.ground_altitude_msl
-        self._p0 = params.p0
+        self.noise = NormalStream(rng, params.noise_std)
+        """The pressure noise, Pa (one value per sample when ``coefficients.noisy``)."""
+        self.variance = params.noise_std * params.noise_std
+        """The samples' variance field, Pa^2."""
+        self.coefficients = BaroCoefficients(
+            float(params.ground_altitude_msl), float(params.p0), params.noise_std > 0.0
+        )
+        """What :func:`baro_pressure` needs."""
 
     def sample(self, stamp_ns: int, truth: Odom) -> BaroSample:
         """The pressure sample (Pa) at the altitude of ``truth``."""
-        base = 1.0 - (self._h0 + truth.position[2]) / _H_SCALE
-        p = self._p0 * base**EXPONENT if base > 0.0 else 0.0
-        if self._noise.std > 0.0:
-            p += self._noise.draw()
-        return BaroSample(stamp_ns, p, self._variance)
+        c = self.coefficients
+        p = baro_pressure(c, truth.position[2], self.noise.draw() if c.noisy else 0.0)
+        return BaroSample(stamp_ns, p, self.variance)

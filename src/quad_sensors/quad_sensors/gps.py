@@ -25,13 +25,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from quad_common.frames import Vec3
+from quad_common.kernels import kernel
 from quad_common.params import Params, check_nonneg, check_positive, check_range
 from quad_common.schedule import decimation
 from quad_common.wire import GpsSample, Odom
+from quad_sensors.kernel_support import hypot
 from quad_sensors.noise import NormalStream, spawn
 
 __all__ = [
@@ -39,10 +42,17 @@ __all__ = [
     "WGS84_E2",
     "WGS84_F",
     "Gps",
+    "GpsCoefficients",
     "GpsParams",
     "LocalTangentFrame",
+    "TangentFrame",
+    "ecef_to_enu",
     "ecef_to_geodetic",
+    "enu_to_ecef",
+    "enu_to_geodetic",
     "geodetic_to_ecef",
+    "geodetic_to_enu",
+    "gps_fix",
     "meridian_radius",
 ]
 
@@ -57,6 +67,7 @@ WGS84_E2 = WGS84_F * (2.0 - WGS84_F)
 _EP2 = WGS84_E2 / (1.0 - WGS84_E2)  # second eccentricity squared
 
 
+@kernel
 def geodetic_to_ecef(lat_deg: float, lon_deg: float, alt: float) -> Vec3:
     """ECEF position (m) of WGS-84 latitude, longitude (deg) and ellipsoidal height ``alt`` (m)."""
     lat = math.radians(lat_deg)
@@ -66,9 +77,10 @@ def geodetic_to_ecef(lat_deg: float, lon_deg: float, alt: float) -> Vec3:
     return ((n + alt) * c * math.cos(lon), (n + alt) * c * math.sin(lon), (n * (1.0 - WGS84_E2) + alt) * s)
 
 
+@kernel
 def ecef_to_geodetic(x: float, y: float, z: float) -> Vec3:
     """WGS-84 (latitude deg, longitude deg, ellipsoidal height m) of an ECEF position (m)."""
-    p = math.hypot(x, y)
+    p = hypot(x, y)
     lon = math.atan2(y, x)
     if p < 1e-9:  # on the polar axis
         return (math.copysign(90.0, z), math.degrees(lon), abs(z) - WGS84_B)
@@ -93,46 +105,85 @@ def meridian_radius(lat_deg: float) -> float:
     return WGS84_A * (1.0 - WGS84_E2) / (1.0 - WGS84_E2 * s * s) ** 1.5
 
 
+class TangentFrame(NamedTuple):
+    """A local tangent frame as kernels take it (``LocalTangentFrame.coefficients``): the origin's
+    ECEF position (m) and its east, north and up unit vectors in ECEF."""
+
+    o: Vec3
+    e: Vec3
+    n: Vec3
+    u: Vec3
+
+
+@kernel
+def enu_to_ecef(f: TangentFrame, x: float, y: float, z: float) -> Vec3:
+    """ECEF (m) of the ENU point (m) of the frame ``f``."""
+    o, e, n, u = f.o, f.e, f.n, f.u
+    return (
+        o[0] + e[0] * x + n[0] * y + u[0] * z,
+        o[1] + e[1] * x + n[1] * y + u[1] * z,
+        o[2] + e[2] * x + n[2] * y + u[2] * z,
+    )
+
+
+@kernel
+def ecef_to_enu(f: TangentFrame, x: float, y: float, z: float) -> Vec3:
+    """ENU (m) in the frame ``f`` of the ECEF point (m)."""
+    o, e, n, u = f.o, f.e, f.n, f.u
+    dx, dy, dz = x - o[0], y - o[1], z - o[2]
+    return (
+        e[0] * dx + e[1] * dy + e[2] * dz,
+        n[0] * dx + n[1] * dy + n[2] * dz,
+        u[0] * dx + u[1] * dy + u[2] * dz,
+    )
+
+
+@kernel
+def enu_to_geodetic(f: TangentFrame, x: float, y: float, z: float) -> Vec3:
+    """(latitude deg, longitude deg, ellipsoidal height m) of the ENU point (m) of the frame ``f``."""
+    ex, ey, ez = enu_to_ecef(f, x, y, z)
+    return ecef_to_geodetic(ex, ey, ez)
+
+
+@kernel
+def geodetic_to_enu(f: TangentFrame, lat_deg: float, lon_deg: float, alt: float) -> Vec3:
+    """ENU (m) in the frame ``f`` of the geodetic point (deg, deg, m); inverse of :func:`enu_to_geodetic`."""
+    ex, ey, ez = geodetic_to_ecef(lat_deg, lon_deg, alt)
+    return ecef_to_enu(f, ex, ey, ez)
+
+
 class LocalTangentFrame:
     """World ENU (m) about a geodetic origin (deg, deg, m) and back, exact (ECEF route)."""
 
     def __init__(self, lat0: float, lon0: float, alt0: float) -> None:
         self.origin = (float(lat0), float(lon0), float(alt0))
-        self._o = geodetic_to_ecef(lat0, lon0, alt0)
         lat = math.radians(lat0)
         lon = math.radians(lon0)
         sf, cf = math.sin(lat), math.cos(lat)
         sl, cl = math.sin(lon), math.cos(lon)
-        self._e = (-sl, cl, 0.0)
-        self._n = (-sf * cl, -sf * sl, cf)
-        self._u = (cf * cl, cf * sl, sf)
+        self.coefficients = TangentFrame(
+            geodetic_to_ecef(lat0, lon0, alt0),
+            (-sl, cl, 0.0),
+            (-sf * cl, -sf * sl, cf),
+            (cf * cl, cf * sl, sf),
+        )
+        """The frame as the kernels take it."""
 
     def enu_to_ecef(self, x: float, y: float, z: float) -> Vec3:
         """ECEF (m) of the ENU point (m)."""
-        o, e, n, u = self._o, self._e, self._n, self._u
-        return (
-            o[0] + e[0] * x + n[0] * y + u[0] * z,
-            o[1] + e[1] * x + n[1] * y + u[1] * z,
-            o[2] + e[2] * x + n[2] * y + u[2] * z,
-        )
+        return enu_to_ecef(self.coefficients, x, y, z)
 
     def ecef_to_enu(self, x: float, y: float, z: float) -> Vec3:
         """ENU (m) of the ECEF point (m)."""
-        o, e, n, u = self._o, self._e, self._n, self._u
-        dx, dy, dz = x - o[0], y - o[1], z - o[2]
-        return (
-            e[0] * dx + e[1] * dy + e[2] * dz,
-            n[0] * dx + n[1] * dy + n[2] * dz,
-            u[0] * dx + u[1] * dy + u[2] * dz,
-        )
+        return ecef_to_enu(self.coefficients, x, y, z)
 
     def enu_to_geodetic(self, x: float, y: float, z: float) -> Vec3:
         """(latitude deg, longitude deg, ellipsoidal height m) of the ENU point (m)."""
-        return ecef_to_geodetic(*self.enu_to_ecef(x, y, z))
+        return enu_to_geodetic(self.coefficients, x, y, z)
 
     def geodetic_to_enu(self, lat_deg: float, lon_deg: float, alt: float) -> Vec3:
         """ENU (m) of the geodetic point (deg, deg, m); inverse of :meth:`enu_to_geodetic`."""
-        return self.ecef_to_enu(*geodetic_to_ecef(lat_deg, lon_deg, alt))
+        return geodetic_to_enu(self.coefficients, lat_deg, lon_deg, alt)
 
 
 @dataclass(frozen=True)
@@ -162,6 +213,29 @@ class GpsParams(Params):
         check_nonneg(self, "horizontal_noise_std", "vertical_noise_std")
 
 
+class GpsCoefficients(NamedTuple):
+    """What :func:`gps_fix` needs of one receiver (``Gps.coefficients``)."""
+
+    frame: TangentFrame
+    """The world's geodetic origin."""
+    h_noisy: bool
+    """horizontal_noise_std > 0: two values (east, north) are drawn per fix."""
+    v_noisy: bool
+    """vertical_noise_std > 0: one value (up) is drawn per fix."""
+
+
+@kernel
+def gps_fix(c: GpsCoefficients, x: float, y: float, z: float, ne: float, nn: float, nu: float) -> Vec3:
+    """(latitude deg, longitude deg, height m) of the fix of the ENU position (m); the errors ``ne``,
+    ``nn`` (when ``c.h_noisy``) and ``nu`` (when ``c.v_noisy``), m, are added before the conversion."""
+    if c.h_noisy:
+        x += ne
+        y += nn
+    if c.v_noisy:
+        z += nu
+    return enu_to_geodetic(c.frame, x, y, z)
+
+
 class Gps:
     """The GPS receiver. ``sample`` is called at the steps it is due (every ``n`` steps)."""
 
@@ -171,18 +245,28 @@ class Gps:
         """Decimation of the base step."""
         self.frame = LocalTangentFrame(params.lat0, params.lon0, params.alt0)
         ch = spawn(rng, 2)
-        self._h_noise = NormalStream(ch[0], params.horizontal_noise_std)
-        self._v_noise = NormalStream(ch[1], params.vertical_noise_std)
+        self.h_noise = NormalStream(ch[0], params.horizontal_noise_std)
+        """East then north error per fix, m (when ``coefficients.h_noisy``)."""
+        self.v_noise = NormalStream(ch[1], params.vertical_noise_std)
+        """Up error per fix, m (when ``coefficients.v_noisy``)."""
         sh2 = params.horizontal_noise_std**2
-        self._variance = (sh2, sh2, params.vertical_noise_std**2)
+        self.variance = (sh2, sh2, params.vertical_noise_std**2)
+        """The fixes' variance field (east, north, up), m^2."""
+        self.coefficients = GpsCoefficients(
+            self.frame.coefficients, params.horizontal_noise_std > 0.0, params.vertical_noise_std > 0.0
+        )
+        """What :func:`gps_fix` needs."""
 
     def sample(self, stamp_ns: int, truth: Odom) -> GpsSample:
         """The fix of the position of ``truth``."""
         x, y, z = truth.position
-        if self._h_noise.std > 0.0:
-            x += self._h_noise.draw()
-            y += self._h_noise.draw()
-        if self._v_noise.std > 0.0:
-            z += self._v_noise.draw()
-        lat, lon, alt = self.frame.enu_to_geodetic(x, y, z)
-        return GpsSample(stamp_ns, lat, lon, alt, self._variance)
+        c = self.coefficients
+        if c.h_noisy:
+            h = self.h_noise
+            ne = h.draw()
+            nn = h.draw()
+        else:
+            ne = nn = 0.0
+        nu = self.v_noise.draw() if c.v_noisy else 0.0
+        lat, lon, alt = gps_fix(c, x, y, z, ne, nn, nu)
+        return GpsSample(stamp_ns, lat, lon, alt, self.variance)

@@ -29,17 +29,21 @@ Default densities are those of the ADIS16448 used by the RotorS/PX4 Gazebo IMU p
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
-from quad_common.frames import Vec3, matrix_from_quat
+from quad_common.frames import Quat, Vec3
+from quad_common.kernels import kernel
 from quad_common.params import Params, check_len, check_nonneg, check_positive, check_range
 from quad_common.schedule import decimation
 from quad_common.wire import ImuSample, Odom
+from quad_sensors.kernel_support import matrix_from_quat
 from quad_sensors.noise import RowSource, normal_block, random_walk_block, rotation_block, spawn
 
-__all__ = ["Imu", "ImuParams"]
+__all__ = ["NOISE_WIDTH", "Imu", "ImuCoefficients", "ImuParams", "imu_sample"]
 
 _new_tuple = tuple.__new__
 """Builds a NamedTuple from a tuple of its fields without the Python-level ``__new__``."""
@@ -82,6 +86,61 @@ class ImuParams(Params):
         check_range(self, "attitude_noise", 0.0, 0.5)
 
 
+NOISE_WIDTH = 10
+"""Values per noise row: gyro error (3), accel error (3), attitude error quaternion (4)."""
+
+
+class ImuCoefficients(NamedTuple):
+    """What :func:`imu_sample` needs of one IMU (``Imu.coefficients``)."""
+
+    g: float
+    """Gravity, m/s^2."""
+    gyro_err: bool
+    """The gyro has noise, a bias walk or an initial bias (the row's gyro error is added)."""
+    accel_err: bool
+    """The accelerometer has noise, a bias walk or an initial bias."""
+    att_err: bool
+    """The attitude estimate has noise."""
+    noisy: bool
+    """Any of the three: a noise row is drawn per sample (else none is, and ``e`` is ignored)."""
+
+
+@kernel
+def imu_sample(
+    c: ImuCoefficients, q: Quat, om: Vec3, accel_world: Vec3, e: Sequence[float]
+) -> tuple[Quat, Vec3, Vec3]:
+    """(orientation, gyro, specific force) of the IMU sample of the true orientation ``q``, body
+    rates ``om`` and world kinematic acceleration ``accel_world`` (m/s^2); ``e`` the sample's noise
+    row (:data:`NOISE_WIDTH` values, read only when ``c.noisy``)."""
+    w, x, y, z = q
+    # R^T (a + g e3) with R = matrix_from_quat(q).
+    ax, ay, az = accel_world
+    az = az + c.g
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = matrix_from_quat(q)
+    fx = r00 * ax + r10 * ay + r20 * az
+    fy = r01 * ax + r11 * ay + r21 * az
+    fz = r02 * ax + r12 * ay + r22 * az
+    if c.gyro_err:
+        om = (om[0] + e[0], om[1] + e[1], om[2] + e[2])
+    if c.accel_err:
+        fx += e[3]
+        fy += e[4]
+        fz += e[5]
+    if c.att_err:
+        bw, bx, by, bz = e[6], e[7], e[8], e[9]
+        # q * dq (Hamilton), renormalised; keeps the sign of q.
+        qw = w * bw - x * bx - y * by - z * bz
+        qx = w * bx + x * bw + y * bz - z * by
+        qy = w * by - x * bz + y * bw + z * bx
+        qz = w * bz + x * by - y * bx + z * bw
+        s = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        q = (qw * s, qx * s, qy * s, qz * s)
+    return q, om, (fx, fy, fz)
+
+
+_NO_ROW = (0.0,) * NOISE_WIDTH
+
+
 class Imu:
     """The IMU of one vehicle. ``sample`` is called at the steps it is due (every ``n`` steps).
 
@@ -107,15 +166,17 @@ class Imu:
             params.accel_bias_walk_density * root_period,
             params.attitude_noise,
         )
-        self._g = float(g)
         self._bg = tuple(float(b) for b in params.gyro_bias_initial)
         self._ba = tuple(float(b) for b in params.accel_bias_initial)
         sgn, sgw, san, saw, satt = self._std
-        self._gyro_err = sgn > 0.0 or sgw > 0.0 or any(b != 0.0 for b in self._bg)
-        self._accel_err = san > 0.0 or saw > 0.0 or any(b != 0.0 for b in self._ba)
-        self._att_err = satt > 0.0
-        noisy = self._gyro_err or self._accel_err or self._att_err
-        self._rows = RowSource(self._fill, self.BLOCK_ROWS) if noisy else None
+        gyro_err = sgn > 0.0 or sgw > 0.0 or any(b != 0.0 for b in self._bg)
+        accel_err = san > 0.0 or saw > 0.0 or any(b != 0.0 for b in self._ba)
+        att_err = satt > 0.0
+        noisy = gyro_err or accel_err or att_err
+        self.coefficients = ImuCoefficients(float(g), gyro_err, accel_err, att_err, noisy)
+        """What :func:`imu_sample` needs."""
+        self.noise: RowSource | None = RowSource(self._fill, self.BLOCK_ROWS) if noisy else None
+        """The noise rows (one per sample) when ``coefficients.noisy``, else None."""
 
     def _fill(self, rows: int) -> np.ndarray:
         """Rows [gyro error (3), accel error (3), attitude error quaternion (4)] of ``rows`` samples."""
@@ -133,30 +194,7 @@ class Imu:
 
     def sample(self, stamp_ns: int, truth: Odom, accel_world: Vec3) -> ImuSample:
         """The IMU sample of the state ``truth`` with world kinematic acceleration ``accel_world`` (m/s^2)."""
-        q = truth.orientation
-        w, x, y, z = q
-        # R^T (a + g e3) with R = matrix_from_quat(q).
-        ax, ay, az = accel_world
-        az = az + self._g
-        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = matrix_from_quat(q)
-        fx = r00 * ax + r10 * ay + r20 * az
-        fy = r01 * ax + r11 * ay + r21 * az
-        fz = r02 * ax + r12 * ay + r22 * az
-        om = truth.angular_velocity
-        if self._rows is not None:
-            g0, g1, g2, a0, a1, a2, bw, bx, by, bz = self._rows.next()
-            if self._gyro_err:
-                om = (om[0] + g0, om[1] + g1, om[2] + g2)
-            if self._accel_err:
-                fx += a0
-                fy += a1
-                fz += a2
-            if self._att_err:
-                # q * dq (Hamilton), renormalised; keeps the sign of q.
-                qw = w * bw - x * bx - y * by - z * bz
-                qx = w * bx + x * bw + y * bz - z * by
-                qy = w * by - x * bz + y * bw + z * bx
-                qz = w * bz + x * by - y * bx + z * bw
-                s = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-                q = (qw * s, qx * s, qy * s, qz * s)
-        return _new_tuple(ImuSample, (stamp_ns, q, om, (fx, fy, fz)))
+        noise = self.noise
+        e = noise.next() if noise is not None else _NO_ROW
+        q, om, f = imu_sample(self.coefficients, truth.orientation, truth.angular_velocity, accel_world, e)
+        return _new_tuple(ImuSample, (stamp_ns, q, om, f))

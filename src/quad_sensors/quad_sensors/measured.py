@@ -51,11 +51,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 
-from quad_common.frames import Quat, Vec3, quat_rotate, quat_rotate_inverse
+from quad_common.frames import Quat, Vec3
+from quad_common.kernels import kernel
 from quad_common.params import (
     OMIT_AT_DEFAULT,
     ParameterError,
@@ -67,20 +68,33 @@ from quad_common.params import (
 from quad_common.schedule import decimation
 from quad_common.wire import BaroSample, GpsSample, ImuSample, MocapSample, Odom
 from quad_sensors.baro import BaroParams, altitude_from_pressure
-from quad_sensors.gps import GpsParams, LocalTangentFrame
+from quad_sensors.gps import GpsParams, LocalTangentFrame, TangentFrame, geodetic_to_enu
+from quad_sensors.kernel_support import quat_rotate, quat_rotate_inverse
 from quad_sensors.noise import NormalStream, spawn
 
 __all__ = [
     "SOURCES",
     "VELOCITY_SOURCES",
     "Differentiator",
+    "MeasuredCoefficients",
     "MeasuredParams",
     "MeasuredState",
+    "baro_height",
+    "baro_velocity",
+    "differentiator_gain",
     "differentiator_lag",
+    "gps_baro_output",
+    "gps_velocity",
+    "low_passed_difference",
+    "mocap_output",
+    "mocap_velocity",
 ]
 
 _NAN3 = (math.nan, math.nan, math.nan)
 _NAN4 = (math.nan, math.nan, math.nan, math.nan)
+_ZERO3 = (0.0, 0.0, 0.0)
+_new_tuple = tuple.__new__
+"""Builds a NamedTuple from a tuple of its fields without the Python-level ``__new__``."""
 
 Source = Literal["mocap", "gps_baro", "truth"]
 VelocitySource = Literal["truth_noise", "differentiated"]
@@ -140,6 +154,19 @@ def differentiator_lag(period: float, tau: float) -> float:
     return 0.5 * period + period * (1.0 - a) / a
 
 
+@kernel
+def differentiator_gain(tau: float, h: float) -> float:
+    """The low-pass's gain ``a = 1 - exp(-h / tau)`` for a sample interval ``h`` (s); 1 for tau = 0."""
+    return -math.expm1(-h / tau) if tau > 0.0 else 1.0
+
+
+@kernel
+def low_passed_difference(v: float, a: float, inv_h: float, p: float, p_prev: float) -> float:
+    """One axis of :class:`Differentiator`: the estimate ``v`` moved by the gain ``a`` towards the
+    difference quotient of the positions ``p_prev`` then ``p`` (m), ``inv_h`` = 1 / interval (1/s)."""
+    return v + a * ((p - p_prev) * inv_h - v)
+
+
 class Differentiator:
     """Low-passed finite difference of position samples (any number of axes), starting at rest."""
 
@@ -161,15 +188,127 @@ class Differentiator:
             h = (stamp_ns - t_prev) * 1e-9
             if h != self._h:
                 self._h = h
-                self._a = -math.expm1(-h / self._tau) if self._tau > 0.0 else 1.0
+                self._a = differentiator_gain(self._tau, h)
             a = self._a
             inv_h = 1.0 / h
             self.value = tuple(
-                v + a * ((pi - qi) * inv_h - v) for v, pi, qi in zip(self.value, p, self._p, strict=True)
+                low_passed_difference(v, a, inv_h, pi, qi)
+                for v, pi, qi in zip(self.value, p, self._p, strict=True)
             )
         self._t = stamp_ns
         self._p = p
         return self.value
+
+
+class MeasuredCoefficients(NamedTuple):
+    """What the measured-state kernels need of one estimator (``MeasuredState.coefficients``)."""
+
+    timeout_ns: float
+    """Age (ns) beyond which a source is lost (inf: never)."""
+    noisy: bool
+    """velocity_noise_std > 0 (``truth_noise``): noise is drawn per position sample."""
+    differentiated: bool
+    """velocity_source is ``differentiated``."""
+    tau: float
+    """velocity_tau, s."""
+    p0: float
+    """The barometer's sea-level pressure, Pa."""
+    h0: float
+    """The barometer's ground altitude above mean sea level, m."""
+    frame: TangentFrame
+    """The GPS's geodetic origin."""
+
+
+@kernel
+def mocap_velocity(noisy: bool, q: Quat, q_cap: Quat, v_cap: Vec3, d: Vec3) -> Vec3:
+    """``truth_noise`` body velocity of a mocap sample of orientation ``q``, made from the true
+    orientation ``q_cap`` and body velocity ``v_cap``; ``d`` the world velocity error (when ``noisy``)."""
+    vb = v_cap
+    if q[0] == q_cap[0] and q[1] == q_cap[1] and q[2] == q_cap[2] and q[3] == q_cap[3]:
+        if noisy:
+            e = quat_rotate_inverse(q, d)
+            vb = (vb[0] + e[0], vb[1] + e[1], vb[2] + e[2])
+        return vb
+    vw = quat_rotate(q_cap, vb)
+    if noisy:
+        vw = (vw[0] + d[0], vw[1] + d[1], vw[2] + d[2])
+    return quat_rotate_inverse(q, vw)
+
+
+@kernel
+def gps_velocity(noisy: bool, q_cap: Quat, v_cap: Vec3, n_e: float, n_n: float) -> tuple[float, float]:
+    """``truth_noise`` east and north velocity (m/s) at a GPS fix made from the true orientation
+    ``q_cap`` and body velocity ``v_cap``; ``n_e``, ``n_n`` the errors (when ``noisy``)."""
+    vw = quat_rotate(q_cap, v_cap)
+    if noisy:
+        return (vw[0] + n_e, vw[1] + n_n)
+    return (vw[0], vw[1])
+
+
+@kernel
+def baro_velocity(noisy: bool, q_cap: Quat, v_cap: Vec3, n_u: float) -> float:
+    """``truth_noise`` up velocity (m/s) at a barometer sample made from the true orientation
+    ``q_cap`` and body velocity ``v_cap``; ``n_u`` the error (when ``noisy``)."""
+    vz = quat_rotate(q_cap, v_cap)[2]
+    if noisy:
+        vz += n_u
+    return vz
+
+
+@kernel
+def baro_height(c: MeasuredCoefficients, pressure: float) -> float:
+    """World height (m) of a barometer pressure (Pa)."""
+    return altitude_from_pressure(pressure, c.p0) - c.h0
+
+
+@kernel
+def mocap_output(
+    c: MeasuredCoefficients,
+    stamp_ns: int,
+    pos_ns: int,
+    imu_ns: int,
+    pos: Vec3,
+    q: Quat,
+    vb: Vec3,
+    gyro: Vec3,
+    q_imu: Quat,
+) -> tuple[Vec3, Quat, Vec3, Vec3]:
+    """(position, orientation, body velocity, body rates) of the ``mocap`` source at ``stamp_ns``
+    from the held mocap pose and velocity (``pos_ns``) and IMU sample (``imu_ns``); NaN for a
+    source older than the timeout (the orientation then from the AHRS while it is fresh)."""
+    lim = c.timeout_ns
+    imu_ok = stamp_ns - imu_ns <= lim
+    w = gyro if imu_ok else _NAN3
+    if stamp_ns - pos_ns > lim:  # motion capture lost: attitude from the AHRS
+        return _NAN3, q_imu if imu_ok else _NAN4, _NAN3, w
+    return pos, q, vb, w
+
+
+@kernel
+def gps_baro_output(
+    c: MeasuredCoefficients,
+    stamp_ns: int,
+    imu_ns: int,
+    xy_ns: int,
+    z_ns: int,
+    x: float,
+    y: float,
+    z: float,
+    vx: float,
+    vy: float,
+    vz: float,
+    gyro: Vec3,
+    q_imu: Quat,
+) -> tuple[Vec3, Quat, Vec3, Vec3]:
+    """(position, orientation, body velocity, body rates) of the ``gps_baro`` source at ``stamp_ns``
+    from the held GPS (``xy_ns``), barometer (``z_ns``) and IMU (``imu_ns``) values; NaN for a
+    source older than the timeout."""
+    lim = c.timeout_ns
+    if stamp_ns - imu_ns > lim:
+        return _NAN3, _NAN4, _NAN3, _NAN3
+    if stamp_ns - xy_ns > lim or stamp_ns - z_ns > lim:
+        return _NAN3, q_imu, _NAN3, gyro
+    return (x, y, z), q_imu, quat_rotate_inverse(q_imu, (vx, vy, vz)), gyro
 
 
 class MeasuredState:
@@ -191,22 +330,31 @@ class MeasuredState:
         timeout: float = math.inf,
     ) -> None:
         self.params = params
-        self._timeout_ns = math.inf if math.isinf(timeout) else round(timeout * 1e9)
-        """Age (ns) beyond which a source is lost (the suite derives it, see ``timeout``)."""
+        timeout_ns = math.inf if math.isinf(timeout) else round(timeout * 1e9)
         rate = params.rate_hz if params.rate_hz is not None else imu_rate_hz
         self.n = decimation(rate, dt, "measured.rate_hz")
         """Decimation of the base step."""
         self.source = params.source
         baro = baro if baro is not None else BaroParams()
         gps = gps if gps is not None else GpsParams()
-        self._p0 = baro.p0
-        self._h0 = baro.ground_altitude_msl
-        self._frame = LocalTangentFrame(gps.lat0, gps.lon0, gps.alt0)
+        frame = LocalTangentFrame(gps.lat0, gps.lon0, gps.alt0)
         ch = spawn(rng, 2)
-        self._noise = NormalStream(ch[0], params.velocity_noise_std)
-        self._noise_up = NormalStream(ch[1], params.velocity_noise_std)
+        self.noise = NormalStream(ch[0], params.velocity_noise_std)
+        """Velocity errors: world x, y, z per mocap sample, or east, north per GPS fix."""
+        self.noise_up = NormalStream(ch[1], params.velocity_noise_std)
+        """Up velocity error per barometer sample (``gps_baro``)."""
         diff = params.velocity_source == "differentiated"
         tau = params.velocity_tau
+        self.coefficients = MeasuredCoefficients(
+            float(timeout_ns),
+            self.noise.std > 0.0,
+            diff,
+            float(tau),
+            float(baro.p0),
+            float(baro.ground_altitude_msl),
+            frame.coefficients,
+        )
+        """What the measured-state kernels need (``timeout_ns``: the suite derives it, see ``timeout``)."""
         self._diff3 = Differentiator(tau, 3) if diff else None
         self._diff_xy = Differentiator(tau, 2) if diff else None
         self._diff_z = Differentiator(tau, 1) if diff else None
@@ -240,76 +388,83 @@ class MeasuredState:
         if self._diff3 is not None:
             self._vb = quat_rotate_inverse(q, self._diff3.update(s.stamp_ns, s.position))  # type: ignore[arg-type]
             return
-        vb = captured.linear_velocity
-        noisy = self._noise.std > 0.0
-        if q == captured.orientation:
-            if noisy:
-                d = quat_rotate_inverse(q, self._noise.draw3())
-                vb = (vb[0] + d[0], vb[1] + d[1], vb[2] + d[2])
-        else:
-            vw = quat_rotate(captured.orientation, vb)
-            if noisy:
-                d = self._noise.draw3()
-                vw = (vw[0] + d[0], vw[1] + d[1], vw[2] + d[2])
-            vb = quat_rotate_inverse(q, vw)
-        self._vb = vb
+        noisy = self.coefficients.noisy
+        d = self.noise.draw3() if noisy else _ZERO3
+        self._vb = mocap_velocity(noisy, q, captured.orientation, captured.linear_velocity, d)
 
     def on_gps(self, s: GpsSample, captured: Odom) -> None:
         """A new GPS fix, made from the true state ``captured``."""
         if self.source != "gps_baro":
             return
-        x, y, _ = self._frame.geodetic_to_enu(s.latitude, s.longitude, s.altitude)
+        c = self.coefficients
+        x, y, _ = geodetic_to_enu(c.frame, s.latitude, s.longitude, s.altitude)
         self._xy = (x, y)
         self._xy_ns = s.stamp_ns
         if self._diff_xy is not None:
             self._vxy = self._diff_xy.update(s.stamp_ns, (x, y))
             return
-        vw = quat_rotate(captured.orientation, captured.linear_velocity)
-        if self._noise.std > 0.0:
-            self._vxy = (vw[0] + self._noise.draw(), vw[1] + self._noise.draw())
+        if c.noisy:
+            noise = self.noise
+            n_e = noise.draw()
+            n_n = noise.draw()
         else:
-            self._vxy = (vw[0], vw[1])
+            n_e = n_n = 0.0
+        self._vxy = gps_velocity(c.noisy, captured.orientation, captured.linear_velocity, n_e, n_n)
 
     def on_baro(self, s: BaroSample, captured: Odom) -> None:
         """A new barometer sample, made from the true state ``captured``."""
         if self.source != "gps_baro":
             return
-        z = altitude_from_pressure(s.pressure, self._p0) - self._h0
+        c = self.coefficients
+        z = baro_height(c, s.pressure)
         self._z = z
         self._z_ns = s.stamp_ns
         if self._diff_z is not None:
             self._vz = self._diff_z.update(s.stamp_ns, (z,))[0]
             return
-        vz = quat_rotate(captured.orientation, captured.linear_velocity)[2]
-        if self._noise_up.std > 0.0:
-            vz += self._noise_up.draw()
-        self._vz = vz
+        n_u = self.noise_up.draw() if c.noisy else 0.0
+        self._vz = baro_velocity(c.noisy, captured.orientation, captured.linear_velocity, n_u)
 
     # ---------------------------------------------------------------------------- output
 
     def output(self, stamp_ns: int, truth: Odom) -> Odom | None:
         """The measured odometry at ``stamp_ns`` (``truth``: the plant state of this step)."""
         src = self.source
-        lim = self._timeout_ns
         if src == "mocap":
             if self._pos is None or self._gyro is None:
                 return None
-            imu_ok = stamp_ns - self._imu_ns <= lim
-            w = self._gyro if imu_ok else _NAN3
-            if stamp_ns - self._pos_ns > lim:  # motion capture lost: attitude from the AHRS
-                q = self._q_imu if imu_ok else _NAN4
-                return Odom(stamp_ns, _NAN3, q, _NAN3, w)  # type: ignore[arg-type]
-            return Odom(stamp_ns, self._pos, self._q, self._vb, w)  # type: ignore[arg-type]
+            fields = mocap_output(
+                self.coefficients,
+                stamp_ns,
+                self._pos_ns,
+                self._imu_ns,
+                self._pos,
+                self._q,  # type: ignore[arg-type]
+                self._vb,
+                self._gyro,
+                self._q_imu,  # type: ignore[arg-type]
+            )
+            return _new_tuple(Odom, (stamp_ns, *fields))
         if src == "gps_baro":
             if self._xy is None or self._z is None or self._gyro is None:
                 return None
-            if stamp_ns - self._imu_ns > lim:
-                return Odom(stamp_ns, _NAN3, _NAN4, _NAN3, _NAN3)
-            q = self._q_imu
-            if stamp_ns - self._xy_ns > lim or stamp_ns - self._z_ns > lim:
-                return Odom(stamp_ns, _NAN3, q, _NAN3, self._gyro)  # type: ignore[arg-type]
-            vb = quat_rotate_inverse(q, (self._vxy[0], self._vxy[1], self._vz))  # type: ignore[arg-type]
-            return Odom(stamp_ns, (self._xy[0], self._xy[1], self._z), q, vb, self._gyro)  # type: ignore[arg-type]
+            xy, vxy = self._xy, self._vxy
+            fields = gps_baro_output(
+                self.coefficients,
+                stamp_ns,
+                self._imu_ns,
+                self._xy_ns,
+                self._z_ns,
+                xy[0],
+                xy[1],
+                self._z,
+                vxy[0],
+                vxy[1],
+                self._vz,
+                self._gyro,
+                self._q_imu,  # type: ignore[arg-type]
+            )
+            return _new_tuple(Odom, (stamp_ns, *fields))
         if truth.stamp_ns == stamp_ns:
             return truth
         return Odom(

@@ -17,16 +17,20 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
+from quad_common.frames import Quat, Vec3
+from quad_common.kernels import kernel
 from quad_common.params import ParameterError, Params, check_nonneg, check_positive, check_range
 from quad_common.schedule import decimation
 from quad_common.wire import MocapSample, Odom
 from quad_sensors.noise import RowSource, normal_block, rotation_block, spawn
 
-__all__ = ["Mocap", "MocapParams", "latency_steps"]
+__all__ = ["NOISE_WIDTH", "Mocap", "MocapCoefficients", "MocapParams", "latency_steps", "mocap_pose"]
 
 
 def latency_steps(latency: float, dt: float, key: str = "latency") -> int:
@@ -64,6 +68,42 @@ class MocapParams(Params):
         check_range(self, "latency", 0.0, 1.0)
 
 
+NOISE_WIDTH = 7
+"""Values per noise row: position error (3), attitude error quaternion (4)."""
+
+
+class MocapCoefficients(NamedTuple):
+    """What :func:`mocap_pose` needs of one mocap system (``Mocap.coefficients``)."""
+
+    pos_err: bool
+    """position_noise_std > 0."""
+    att_err: bool
+    """attitude_noise_std > 0."""
+    noisy: bool
+    """Either: a noise row is drawn per sample (else none is, and ``e`` is ignored)."""
+
+
+@kernel
+def mocap_pose(c: MocapCoefficients, pos: Vec3, q: Quat, e: Sequence[float]) -> tuple[Vec3, Quat]:
+    """(position, orientation) of the pose sample of the captured true pose; ``e`` the sample's
+    noise row (:data:`NOISE_WIDTH` values, read only when ``c.noisy``)."""
+    if c.pos_err:
+        pos = (pos[0] + e[0], pos[1] + e[1], pos[2] + e[2])
+    if c.att_err:
+        w, x, y, z = q
+        bw, bx, by, bz = e[3], e[4], e[5], e[6]
+        qw = w * bw - x * bx - y * by - z * bz
+        qx = w * bx + x * bw + y * bz - z * by
+        qy = w * by - x * bz + y * bw + z * bx
+        qz = w * bz + x * by - y * bx + z * bw
+        s = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        q = (qw * s, qx * s, qy * s, qz * s)
+    return pos, q
+
+
+_NO_ROW = (0.0,) * NOISE_WIDTH
+
+
 class Mocap:
     """The motion-capture system; ``rng`` feeds two channels (position, attitude)."""
 
@@ -77,10 +117,13 @@ class Mocap:
         """Delay in base steps."""
         self._line: deque[Odom] = deque(maxlen=self.latency_steps + 1)
         self._ch = spawn(rng, 2)
-        self._pos_err = params.position_noise_std > 0.0
-        self._att_err = params.attitude_noise_std > 0.0
-        noisy = self._pos_err or self._att_err
-        self._rows = RowSource(self._fill, self.BLOCK_ROWS) if noisy else None
+        pos_err = params.position_noise_std > 0.0
+        att_err = params.attitude_noise_std > 0.0
+        noisy = pos_err or att_err
+        self.coefficients = MocapCoefficients(pos_err, att_err, noisy)
+        """What :func:`mocap_pose` needs."""
+        self.noise: RowSource | None = RowSource(self._fill, self.BLOCK_ROWS) if noisy else None
+        """The noise rows (one per sample) when ``coefficients.noisy``, else None."""
         self.captured: Odom | None = None
         """The true state the last sample was made from."""
 
@@ -103,19 +146,7 @@ class Mocap:
         """The pose sample delivered now (``truth`` is the current state; the pose is ``latency`` old)."""
         cap = self._line[0] if self._line else truth
         self.captured = cap
-        pos = cap.position
-        q = cap.orientation
-        if self._rows is not None:
-            e = self._rows.next()
-            if self._pos_err:
-                pos = (pos[0] + e[0], pos[1] + e[1], pos[2] + e[2])
-            if self._att_err:
-                w, x, y, z = q
-                bw, bx, by, bz = e[3], e[4], e[5], e[6]
-                qw = w * bw - x * bx - y * by - z * bz
-                qx = w * bx + x * bw + y * bz - z * by
-                qy = w * by - x * bz + y * bw + z * bx
-                qz = w * bz + x * by - y * bx + z * bw
-                s = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-                q = (qw * s, qx * s, qy * s, qz * s)
+        noise = self.noise
+        e = noise.next() if noise is not None else _NO_ROW
+        pos, q = mocap_pose(self.coefficients, cap.position, cap.orientation, e)
         return MocapSample(stamp_ns, pos, q)

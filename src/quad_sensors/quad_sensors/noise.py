@@ -65,11 +65,21 @@ class NormalStream:
         """Standard deviation of every draw, channel unit."""
         return self._std
 
-    def _refill(self) -> None:
+    @property
+    def block_size(self) -> int:
+        """Values drawn per refill."""
+        return self._n
+
+    def block(self) -> np.ndarray:
+        """The next ``block_size`` values of the channel as an array (what a refill takes), for a
+        consumer that indexes them itself (:mod:`quadsim.sim.batched_sensors`). Only one of
+        ``block`` and ``draw``/``draw3`` may be used on one stream. Exact zeros when ``std == 0``."""
         if self._std == 0.0:
-            self._buf = [0.0] * self._n
-        else:
-            self._buf = (self._rng.standard_normal(self._n) * self._std).tolist()
+            return np.zeros(self._n)
+        return self._rng.standard_normal(self._n) * self._std
+
+    def _refill(self) -> None:
+        self._buf = self.block().tolist()
         self._i = 0
 
     def draw(self) -> float:
@@ -144,11 +154,22 @@ class RowSource:
         self._rows: list[list[float]] = []
         self._i = 0
 
+    @property
+    def block_rows(self) -> int:
+        """Rows produced per refill."""
+        return self._n
+
+    def block(self) -> np.ndarray:
+        """The next ``block_rows`` rows as an array (what a refill takes), for a consumer that
+        indexes them itself (:mod:`quadsim.sim.batched_sensors`). Only one of ``block`` and
+        ``next`` may be used on one source."""
+        return self._fill(self._n)
+
     def next(self) -> list[float]:
         """The next row."""
         i = self._i
         if i >= len(self._rows):
-            self._rows = self._fill(self._n).tolist()
+            self._rows = self.block().tolist()
             i = 0
         self._i = i + 1
         return self._rows[i]
