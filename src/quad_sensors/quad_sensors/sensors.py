@@ -172,6 +172,8 @@ class SensorSuite:
                     f"({self._n_meas * dt!r} s, measured.rate_hz)",
                 )
             self._delay = deque(maxlen=steps // self._n_meas + 1)
+        self.delay_outputs = self._delay.maxlen - 1 if self._delay is not None else 0  # type: ignore[operator]
+        """MeasuredParams.delay in output periods (0: none)."""
 
     @property
     def decimations(self) -> dict[str, int]:
