@@ -12,7 +12,7 @@ from quad_common.kernels import jit
 from quad_dynamics.core import DynamicsCore
 from quad_sensors import baro, gps, imu, measured, mocap
 from quad_sensors.sensors import SensorSuite
-from quadsim.sim.batched_sensors import MeasuredBatch, truth_body_velocity, unsupported
+from quadsim.sim.batched_sensors import MeasuredBatch, unsupported
 from quadsim.sim.flight import Stages, fly
 from quadsim.sim.scenario import load_scenario, shipped_scenarios
 
@@ -160,13 +160,6 @@ def test_unsupported_names_the_faults() -> None:
     assert all(unsupported(load_scenario(n).sensors) is None for n in shipped_scenarios())
 
 
-def test_truth_body_velocity_is_the_plants() -> None:
-    _, truths, _ = _recorded("paper-sim-feasible")
-    xs = _recorded("paper-sim-feasible")[0]
-    for x, t in zip(xs, truths, strict=True):
-        assert truth_body_velocity(tuple(x[6:10]), tuple(x[3:6])) == t.linear_velocity
-
-
 # ---------------------------------------------------------------------------- kernels
 
 
@@ -222,7 +215,6 @@ def _cases(rng):
         (measured.baro_height, (mc, rng.uniform(80000.0, 102000.0))),
         (measured.mocap_output, (mc, *stamps[:3], _v(rng), _unit(rng), _v(rng), _v(rng), _unit(rng))),
         (measured.gps_baro_output, (mc, *stamps, *_v(rng, 6), _v(rng), _unit(rng))),
-        (truth_body_velocity, (_unit(rng), _v(rng))),
     ]
 
 

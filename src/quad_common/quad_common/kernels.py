@@ -34,7 +34,7 @@ from typing import Any, Generic, TypeVar
 
 import numpy as np
 
-__all__ = ["HAVE_NUMBA", "KERNELS", "jit", "kernel", "remainder", "vehicles"]
+__all__ = ["HAVE_NUMBA", "KERNELS", "hypot", "jit", "kernel", "remainder", "vehicles"]
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -67,6 +67,67 @@ def kernel(fn: F) -> F:
 def remainder(x: float, y: float) -> float:
     """IEEE 754 remainder of x by y (``math.remainder``; exact, so every implementation agrees)."""
     return math.remainder(x, y)
+
+
+def hypot(x: float, y: float) -> float:
+    """``math.hypot(x, y)``, the same float in compiled code: CPython computes it with its own
+    algorithm, not the C library's ``hypot`` that numba would call (they differ in the last bit
+    about once in 2,000 GPS fixes), so compiled code runs :func:`_hypot_port`, CPython's."""
+    return math.hypot(x, y)
+
+
+_DBL_MIN = 2.2250738585072014e-308
+
+
+def _hypot_port(x: float, y: float) -> float:
+    """CPython 3.11's ``math.hypot`` of two coordinates (``vector_norm`` in Modules/mathmodule.c:
+    lossless scaling, Dekker's exact products, the differential correction), operation for
+    operation, for compiled code; ``test_kernels`` checks it against ``math.hypot``."""
+    a, b = math.fabs(x), math.fabs(y)
+    if math.isnan(a) or math.isnan(b):
+        return math.inf if math.isinf(a) or math.isinf(b) else math.nan
+    mx = a if a >= b else b
+    if math.isinf(mx):
+        return mx
+    if mx == 0.0:
+        return mx
+    f = 1.0
+    e = math.frexp(mx)[1]
+    if e < -1023:  # subnormal: scaled to normal first, as CPython does
+        a, b, mx, f = a / _DBL_MIN, b / _DBL_MIN, mx / _DBL_MIN, _DBL_MIN
+        e = math.frexp(mx)[1]
+    scale = math.ldexp(1.0, -e)
+    csum, frac1, frac2 = 1.0, 0.0, 0.0
+    for v in (a, b):
+        v *= scale
+        ph, pl = _dl_mul(v, v)
+        sh = csum + ph
+        sl = ph - (sh - csum)
+        csum = sh
+        frac1 += pl
+        frac2 += sl
+    h = math.sqrt(csum - 1.0 + (frac1 + frac2))
+    ph, pl = _dl_mul(-h, h)
+    sh = csum + ph
+    sl = ph - (sh - csum)
+    csum = sh
+    frac1 += pl
+    frac2 += sl
+    v = csum - 1.0 + (frac1 + frac2)
+    h += v / (2.0 * h)
+    return f * (h / scale)
+
+
+def _dl_mul(x: float, y: float) -> tuple[float, float]:
+    """Dekker's mul12: x y as an exact sum hi + lo."""
+    p = x * y
+    t = x * 134217729.0
+    xh = t - (t - x)
+    xl = x - xh
+    t = y * 134217729.0
+    yh = t - (t - y)
+    yl = y - yh
+    return p, (((xh * yh - p) + xh * yl) + xl * yh) + xl * yl
 
 
 def _remainder_port(x: float, y: float) -> float:
@@ -103,6 +164,15 @@ def _load() -> Any:
 
         return impl
 
+    @overload(hypot, jit_options={"nopython": True})
+    def _hypot_jit(x, y):  # type: ignore[no-untyped-def]
+        def impl(x, y):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+            return _hypot_port(x, y)
+
+        return impl
+
+    register_jitable(_dl_mul)
+    register_jitable(_hypot_port)
     register_jitable(_remainder_port)
     for fn in _pending:
         register_jitable(fn)

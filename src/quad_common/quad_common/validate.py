@@ -35,6 +35,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from typing import Any, NamedTuple
 
+from quad_common.frames import Quat, Vec3
+from quad_common.kernels import kernel
 from quad_common.params import Params, check_positive, check_range
 from quad_common.topics import by_key
 from quad_common.vehicle import VehicleParams
@@ -301,32 +303,71 @@ def _field_fault(name: str, rule: str, x: Any, lim: Limits) -> Rejection | None:
 # --------------------------------------------------------------------------------------------
 
 
-def _fast_odom(lim: Limits) -> Callable[[Any], bool]:
-    p = lim.max_position
+class OdomBounds(NamedTuple):
+    """The ranges of :func:`odom_in_bounds` from one :class:`Limits` (public, frozen)."""
+
+    p: float
+    """Largest |coordinate|, m."""
+    q_lo: float
+    """Smallest |q|^2."""
+    q_hi: float
+    """Largest |q|^2."""
+    s2: float
+    """Largest speed^2, m^2/s^2."""
+    r2: float
+    """Largest body rate^2, rad^2/s^2."""
+
+
+def odom_bounds(lim: Limits) -> OdomBounds:
+    """The ranges of :func:`odom_in_bounds` and :func:`attitude_in_bounds` from ``lim``."""
     q_lo, q_hi = (1.0 - lim.quaternion_tolerance) ** 2, (1.0 + lim.quaternion_tolerance) ** 2
     s2, r2 = lim.max_speed * lim.max_speed, lim.max_body_rate * lim.max_body_rate
+    return OdomBounds(lim.max_position, q_lo, q_hi, s2, r2)
+
+
+@kernel
+def odom_in_bounds(b: OdomBounds, pos: Vec3, q: Quat, v: Vec3, w: Vec3) -> bool:
+    """The fast check of a measured state (position, quaternion, body velocity, body rates): True
+    means valid; False is decided by the field-by-field rules (:func:`predicate`)."""
+    p = b.p
+    px, py, pz = pos
+    qw, qx, qy, qz = q
+    a, bb, c = v
+    d, e, f = w
+    return (
+        -p <= px <= p
+        and -p <= py <= p
+        and -p <= pz <= p
+        and b.q_lo <= qw * qw + qx * qx + qy * qy + qz * qz <= b.q_hi
+        and a * a + bb * bb + c * c <= b.s2
+        and d * d + e * e + f * f <= b.r2
+    )
+
+
+@kernel
+def attitude_in_bounds(b: OdomBounds, q: Quat, w: Vec3) -> bool:
+    """The fast check of the attitude loop's part of a measured state (quaternion, body rates)."""
+    qw, qx, qy, qz = q
+    d, e, f = w
+    return b.q_lo <= qw * qw + qx * qx + qy * qy + qz * qz <= b.q_hi and d * d + e * e + f * f <= b.r2
+
+
+def _fast_odom(lim: Limits) -> Callable[[Any], bool]:
+    b = odom_bounds(lim)
 
     def ok(v: Any) -> bool:
-        _, (px, py, pz), (qw, qx, qy, qz), (a, b, c), (d, e, f) = v
-        return (
-            -p <= px <= p
-            and -p <= py <= p
-            and -p <= pz <= p
-            and q_lo <= qw * qw + qx * qx + qy * qy + qz * qz <= q_hi
-            and a * a + b * b + c * c <= s2
-            and d * d + e * e + f * f <= r2
-        )
+        _, pos, q, vel, w = v
+        return odom_in_bounds(b, pos, q, vel, w)
 
     return ok
 
 
 def _fast_odom_attitude(lim: Limits) -> Callable[[Any], bool]:
-    q_lo, q_hi = (1.0 - lim.quaternion_tolerance) ** 2, (1.0 + lim.quaternion_tolerance) ** 2
-    r2 = lim.max_body_rate * lim.max_body_rate
+    b = odom_bounds(lim)
 
     def ok(v: Any) -> bool:
-        _, (qw, qx, qy, qz), (d, e, f) = v
-        return q_lo <= qw * qw + qx * qx + qy * qy + qz * qz <= q_hi and d * d + e * e + f * f <= r2
+        _, q, w = v
+        return attitude_in_bounds(b, q, w)
 
     return ok
 

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from quad_common import kernels
-from quad_common.kernels import jit, remainder
+from quad_common.kernels import hypot, jit, remainder
 
 pytestmark = pytest.mark.slow  # compiles every kernel
 
@@ -120,12 +120,24 @@ def test_remainder_compiled_is_math_remainder_bit_for_bit() -> None:
     assert math.isnan(f(math.nan, tp))
 
 
+def test_hypot_compiled_is_cpythons_bit_for_bit() -> None:
+    """CPython's own hypot, not the C library's (which differs in the last bit now and then)."""
+    rng = np.random.default_rng(4)
+    big = rng.uniform(-7e6, 7e6, (20_000, 2)).tolist()
+    wide = (rng.standard_normal((20_000, 2)) * 10.0 ** rng.uniform(-320, 300, (20_000, 2))).tolist()
+    edge = [(0.0, 0.0), (-0.0, 0.0), (5e-324, 5e-324), (1e308, 1e308), (3.0, 4.0), (math.inf, math.nan)]
+    f = _compiled(hypot, 2)
+    for x, y in [*big, *wide, *edge]:
+        assert _same(math.hypot(x, y), f(x, y)), (x, y)
+
+
 def test_kernels_do_not_import_numba() -> None:
     """The nodes import the cores without numba (0.3-0.5 s of start-up): only jit loads it."""
     import subprocess
 
     code = (
-        "import sys, quad_dynamics.plant, quad_position_ctrl.controller, quad_attitude_ctrl.controller;"
+        "import sys, quad_dynamics.core, quad_position_ctrl.config, quad_attitude_ctrl.config;"
+        "import quad_sensors.sensors, quad_common.validate;"
         "print('numba' in sys.modules)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

@@ -30,11 +30,10 @@ from typing import NamedTuple
 import numpy as np
 
 from quad_common.frames import Vec3
-from quad_common.kernels import kernel
+from quad_common.kernels import hypot, kernel
 from quad_common.params import Params, check_nonneg, check_positive, check_range
 from quad_common.schedule import decimation
 from quad_common.wire import GpsSample, Odom
-from quad_sensors.kernel_support import hypot
 from quad_sensors.noise import NormalStream, spawn
 
 __all__ = [

@@ -35,12 +35,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from quad_common.frames import Quat, Vec3
+from quad_common.frames import Quat, Vec3, matrix_from_quat
 from quad_common.kernels import kernel
 from quad_common.params import Params, check_len, check_nonneg, check_positive, check_range
 from quad_common.schedule import decimation
 from quad_common.wire import ImuSample, Odom
-from quad_sensors.kernel_support import matrix_from_quat
 from quad_sensors.noise import RowSource, normal_block, random_walk_block, rotation_block, spawn
 
 __all__ = ["NOISE_WIDTH", "Imu", "ImuCoefficients", "ImuParams", "imu_sample"]

@@ -55,7 +55,7 @@ from typing import Literal, NamedTuple
 
 import numpy as np
 
-from quad_common.frames import Quat, Vec3
+from quad_common.frames import Quat, Vec3, quat_rotate, quat_rotate_inverse
 from quad_common.kernels import kernel
 from quad_common.params import (
     OMIT_AT_DEFAULT,
@@ -69,7 +69,6 @@ from quad_common.schedule import decimation
 from quad_common.wire import BaroSample, GpsSample, ImuSample, MocapSample, Odom
 from quad_sensors.baro import BaroParams, altitude_from_pressure
 from quad_sensors.gps import GpsParams, LocalTangentFrame, TangentFrame, geodetic_to_enu
-from quad_sensors.kernel_support import quat_rotate, quat_rotate_inverse
 from quad_sensors.noise import NormalStream, spawn
 
 __all__ = [

@@ -33,13 +33,16 @@ from quad_attitude_ctrl.controller import NO_FILTER, attitude_law, command_filte
 from quad_attitude_ctrl.se3 import se3_attitude_law
 from quad_common.frames import euler_from_quat
 from quad_common.kernels import HAVE_NUMBA, jit, vehicles
-from quad_common.validate import Limits, predicate
+from quad_common.validate import Limits, attitude_in_bounds, odom_bounds, odom_in_bounds, predicate
 from quad_common.wire import Odom
 from quad_dynamics.core import STATUS_CODES, Status, envelope_code, truth_of
 from quad_dynamics.plant import Exogenous, acceleration, contact, rk4_step
 from quad_position_ctrl.controller import position_law
 from quad_position_ctrl.se3 import se3_position_law
 from quad_reference.trajectories import to_wire
+from quadsim.sim.batched_sensors import MeasuredBatch
+from quadsim.sim.batched_sensors import structure as sensor_structure
+from quadsim.sim.batched_sensors import unsupported as sensor_stage_unsupported
 from quadsim.sim.flight import FlightLog, FlightResult, Stages
 from quadsim.sim.highband import HighBandBatch
 from quadsim.sim.scenario import Scenario
@@ -367,6 +370,78 @@ class _CoreMeasured:
         self.att_odom = self.att_odom[:, keep]
 
 
+class _StageMeasured(_CoreMeasured):
+    """The measured state from the batched sensor stage (:class:`~quadsim.sim.batched_sensors.MeasuredBatch`,
+    the sensors' kernels compiled), each loop's newest valid one kept as in :class:`_CoreMeasured`:
+    the fast bounds check (:func:`quad_common.validate.odom_in_bounds`) compiled, the field-by-field
+    rules of :func:`quad_common.validate.predicate` for a state it does not pass."""
+
+    def __init__(self, stages: list[Stages], dt: float) -> None:
+        super().__init__(stages)
+        self.stage = MeasuredBatch(self.suites, dt)
+        self.imu_decimation = self.stage.imu_decimation
+        bounds = []
+        for s in stages:
+            bounds.append(odom_bounds(Limits.for_vehicle(s.config.position.nominal)))
+            bounds.append(odom_bounds(Limits.for_vehicle(s.config.attitude.nominal)))
+        self._bounds = bounds
+        self.bounds = vehicles(bounds)
+        n = len(stages)
+        self.ok = np.zeros((2, n), dtype=np.bool_)
+
+    def step(self, k: int, S: np.ndarray, acc: np.ndarray | None) -> tuple[bool, bool] | None:
+        mask = self.stage.step(k, S, acc)
+        if mask is None or not mask.any():
+            return None
+        if not mask.all():
+            raise _Desync
+        o = self.stage.odom
+        ok = self.ok
+        if not _valid_loop(self.bounds, o, ok):
+            for i in np.flatnonzero(~(ok[0] & ok[1])).tolist():  # the exact rules decide
+                c = o[:, i].tolist()
+                m = Odom(k * self.step_ns, (c[0], c[1], c[2]), (c[3], c[4], c[5], c[6]), (c[7], c[8], c[9]),
+                         (c[10], c[11], c[12]))  # fmt: skip
+                p_ok, a_ok, same = self.checks[i]
+                ok[0, i] = p_ok(m)
+                ok[1, i] = ok[0, i] if same and ok[0, i] else a_ok(m)
+        pos_ok, att_ok = ok[0], ok[1]
+        n = pos_ok.size
+        np_, na = int(pos_ok.sum()), int(att_ok.sum())
+        if np_ not in (0, n) or na not in (0, n):
+            raise _Desync
+        if np_:
+            np.copyto(self.odom, o)
+        if na:
+            np.copyto(self.att_odom, o)
+        return np_ == n, na == n
+
+    def compact(self, keep: np.ndarray) -> None:
+        super().compact(keep)
+        self.stage.compact(keep)
+        flags = keep.tolist()
+        self._bounds = [b for i, b in enumerate(self._bounds) if flags[i // 2]]
+        self.bounds = vehicles(self._bounds)
+        self.ok = self.ok[:, keep]
+
+
+@jit
+def _valid_loop(bounds, o, ok):  # type: ignore[no-untyped-def]
+    """quad_common.validate.odom_in_bounds (position loop) and attitude_in_bounds (attitude loop)
+    of every vehicle's measured state ``o`` (13, N) into ``ok`` (2, N); whether all passed."""
+    every = True
+    for i in range(o.shape[1]):
+        pos = (o[0, i], o[1, i], o[2, i])
+        q = (o[3, i], o[4, i], o[5, i], o[6, i])
+        w = (o[10, i], o[11, i], o[12, i])
+        a = odom_in_bounds(bounds[2 * i], pos, q, (o[7, i], o[8, i], o[9, i]), w)
+        b = attitude_in_bounds(bounds[2 * i + 1], q, w)
+        ok[0, i] = a
+        ok[1, i] = b
+        every = every and a and b
+    return every
+
+
 # --------------------------------------------------------------------------------------------
 # The batch
 # --------------------------------------------------------------------------------------------
@@ -440,7 +515,7 @@ class _Batch:
         self.acc = np.zeros((3, n))
         self.euler = np.zeros((3, n))
         self.exogenous = _CoreExogenous(stages)
-        self.measured = _CoreMeasured(stages)
+        self.measured = self._measured(stages)
         # Logs, by original vehicle index.
         self.n_updates = len(range(0, self.steps, self.n_pos))
         u = self.n_updates
@@ -461,6 +536,16 @@ class _Batch:
         self.end_step = np.full(n, self.steps, dtype=np.int64)
         self.n_logged = np.zeros(n, dtype=np.int64)
         self.final: list[tuple[tuple, tuple, tuple, tuple]] = [((0.0,) * 3,) * 4] * n
+
+    def _measured(self, stages: list[Stages]) -> _CoreMeasured:
+        """The batched sensor stage where it reproduces the vehicles' sensors, else each vehicle's own."""
+        suites = [s.sensors for s in stages]
+        if (
+            all(sensor_stage_unsupported(s.sensors) is None for s in self.scenarios)
+            and len({sensor_structure(s) for s in suites}) == 1
+        ):
+            return _StageMeasured(stages, self.dt)
+        return _CoreMeasured(stages)
 
     def _typed(self) -> None:
         for name, values in self._coef.items():

@@ -31,13 +31,14 @@ from collections.abc import Hashable, Sequence
 
 import numpy as np
 
-from quad_common.kernels import jit, kernel
+from quad_common.frames import quat_rotate_inverse
+from quad_common.kernels import jit, vehicles
 from quad_common.schedule import dt_ns
+from quad_dynamics.core import truth_of
 from quad_sensors.baro import BaroCoefficients, baro_pressure
 from quad_sensors.gps import GpsCoefficients, LocalTangentFrame, geodetic_to_enu, gps_fix
 from quad_sensors.imu import NOISE_WIDTH as IMU_WIDTH
 from quad_sensors.imu import ImuCoefficients, imu_sample
-from quad_sensors.kernel_support import quat_rotate_inverse
 from quad_sensors.measured import (
     MeasuredCoefficients,
     baro_height,
@@ -54,12 +55,7 @@ from quad_sensors.mocap import MocapCoefficients, mocap_pose
 from quad_sensors.noise import NormalStream, RowSource
 from quad_sensors.sensors import SensorSuite, SensorSuiteParams
 
-__all__ = ["MeasuredBatch", "structure", "truth_body_velocity", "unsupported"]
-
-try:
-    from numba.typed import List as _TypedList
-except ImportError:  # pragma: no cover - numba is pinned; jit() says what is missing
-    _TypedList = list
+__all__ = ["MeasuredBatch", "structure", "unsupported"]
 
 _SOURCES = {"truth": 0, "mocap": 1, "gps_baro": 2}
 
@@ -109,19 +105,6 @@ def structure(suite: SensorSuite) -> Hashable:
     )
 
 
-@kernel
-def truth_body_velocity(q: tuple, v: tuple) -> tuple[float, float, float]:
-    """The body velocity of the world velocity ``v`` at orientation ``q``, as
-    ``quad_dynamics.core.DynamicsCore.truth`` computes it (the same operations, so the same floats)."""
-    qw, qx, qy, qz = q
-    vx, vy, vz = v
-    vx2, vy2, vz2 = 2.0 * vx, 2.0 * vy, 2.0 * vz
-    bvx = (1.0 - 2.0 * (qy * qy + qz * qz)) * vx + (qx * qy + qw * qz) * vy2 + (qx * qz - qw * qy) * vz2
-    bvy = (qx * qy - qw * qz) * vx2 + (1.0 - 2.0 * (qx * qx + qz * qz)) * vy + (qy * qz + qw * qx) * vz2
-    bvz = (qx * qz + qw * qy) * vx2 + (qy * qz - qw * qx) * vy2 + (1.0 - 2.0 * (qx * qx + qy * qy)) * vz
-    return (bvx, bvy, bvz)
-
-
 def _step(
     k,
     step_ns,
@@ -158,10 +141,10 @@ def _step(
     due_meas = n_meas != 0 and k % n_meas == 0
     nv = S.shape[1]
     for v in range(nv):
-        pos = (S[0, v], S[1, v], S[2, v])
-        q = (S[6, v], S[7, v], S[8, v], S[9, v])
-        vb = truth_body_velocity(q, (S[3, v], S[4, v], S[5, v]))
-        w = (S[10, v], S[11, v], S[12, v])
+        pos, q, vb, w = truth_of(
+            (S[0, v], S[1, v], S[2, v], S[3, v], S[4, v], S[5, v], S[6, v], S[7, v], S[8, v], S[9, v],
+             S[10, v], S[11, v], S[12, v])
+        )  # fmt: skip
         mc = cmeas[v]
         if n_imu != 0 and k % n_imu == 0:
             c = ci[v]
@@ -382,10 +365,7 @@ def _kernel_step():  # type: ignore[no-untyped-def]
 
 
 def _typed(items: list) -> object:
-    out = _TypedList()
-    for x in items:
-        out.append(x)
-    return out
+    return vehicles(items)
 
 
 _NO_IMU = ImuCoefficients(9.81, False, False, False, False)
