@@ -12,6 +12,8 @@ import enum
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import partial
+from typing import NamedTuple
 
 import numpy as np
 
@@ -28,8 +30,14 @@ __all__ = [
     "DynamicsCore",
     "EnvelopeParams",
     "EnvironmentParams",
+    "InertiaModel",
+    "MassModel",
     "Status",
     "envelope_code",
+    "inertia_at",
+    "inertia_model",
+    "mass_at",
+    "mass_model",
     "truth_of",
 ]
 
@@ -221,56 +229,102 @@ def envelope_code(x: Sequence[float], max_distance2: float, max_speed2: float, m
     return 0
 
 
+class MassModel(NamedTuple):
+    """The mass over time (public, frozen): ``m0`` (kg), ``m1`` = m0 + the payload's mass from
+    ``time`` (s) on when ``payload``."""
+
+    payload: bool
+    time: float
+    m0: float
+    m1: float
+
+
+class InertiaModel(NamedTuple):
+    """The principal inertia over time (public, frozen), kg m^2: the drift from ``base`` to
+    ``base + delta`` over [t_start, t_end] (``final`` = base + 1.0 delta from t_end on) when
+    ``drift``, then ``added`` from ``time`` (s) on when ``payload``."""
+
+    drift: bool
+    t_start: float
+    t_end: float
+    span: float
+    """t_end - t_start, s."""
+    base: Vec3
+    delta: Vec3
+    final: Vec3
+    payload: bool
+    time: float
+    added: Vec3
+
+
+def mass_model(p: PlantParams) -> MassModel:
+    """The coefficients of :func:`mass_at` (:meth:`PlantParams.mass_at`'s floats)."""
+    m0, pay = p.vehicle.mass, p.payload
+    return MassModel(pay.enabled, pay.time, m0, m0 + pay.mass)
+
+
+def inertia_model(p: PlantParams) -> InertiaModel:
+    """The coefficients of :func:`inertia_at` (:meth:`PlantParams.inertia_at`'s floats)."""
+    bx, by, bz = p.vehicle.inertia
+    d, pay = p.inertia_drift, p.payload
+    ex, ey, ez = d.inertia_end
+    dx, dy, dz = ex - bx, ey - by, ez - bz
+    ax, ay, az = pay.inertia
+    return InertiaModel(
+        d.enabled,
+        d.t_start,
+        d.t_end,
+        d.t_end - d.t_start,
+        (bx, by, bz),
+        (dx, dy, dz),
+        (bx + 1.0 * dx, by + 1.0 * dy, bz + 1.0 * dz),
+        pay.enabled,
+        pay.time,
+        (ax, ay, az),
+    )
+
+
+@kernel
+def mass_at(c: MassModel, t: float) -> float:
+    """The mass at t (s), kg."""
+    return c.m1 if c.payload and t >= c.time else c.m0
+
+
+@kernel
+def inertia_at(c: InertiaModel, t: float) -> Vec3:
+    """The principal inertia at t (s), kg m^2: the drift ``I0 + s (I_end - I0)`` with
+    ``s = min((t - t_start) / (t_end - t_start), 1)`` (s = 1 exactly from t_end on), then the
+    payload added from its time on (the floats of :meth:`PlantParams.inertia_at`)."""
+    bx, by, bz = c.base
+    if c.drift and t > c.t_start:
+        if t >= c.t_end:
+            ix, iy, iz = c.final
+        else:
+            s = (t - c.t_start) / c.span
+            if s > 1.0:
+                s = 1.0
+            dx, dy, dz = c.delta
+            ix, iy, iz = bx + s * dx, by + s * dy, bz + s * dz
+    else:
+        ix, iy, iz = bx, by, bz
+    if c.payload and t >= c.time:
+        ax, ay, az = c.added
+        ix += ax
+        iy += ay
+        iz += az
+    return (ix, iy, iz)
+
+
 def _mass_model(p: PlantParams) -> tuple[float | None, Callable[[float], float]]:
-    """(the mass if constant else None, t (s) -> :meth:`PlantParams.mass_at`), kg (same floats)."""
-    m0 = p.vehicle.mass
-    pay = p.payload
-    if not pay.enabled:
-        return m0, p.mass_at
-    t_pay, m1 = pay.time, m0 + pay.mass
-
-    def mass_at(t: float) -> float:
-        return m1 if t >= t_pay else m0
-
-    return None, mass_at
+    """(the mass if constant else None, t (s) -> :func:`mass_at`), kg."""
+    if not p.payload.enabled:
+        return p.vehicle.mass, p.mass_at
+    return None, partial(mass_at, mass_model(p))
 
 
 def _inertia_model(p: PlantParams) -> tuple[Vec3 | None, Callable[[float], Vec3]]:
-    """(the inertia if constant else None, t (s) -> :meth:`PlantParams.inertia_at`), kg m^2.
-
-    The function gives the floats of ``inertia_at``: the drift ``I0 + s (I_end - I0)`` with
-    ``s = min((t - t_start) / (t_end - t_start), 1)`` (s = 1 exactly from t_end on), then the
-    payload added from its time on; the values after the ramp and the payload are precomputed.
-    """
-    bx, by, bz = p.vehicle.inertia
-    d, pay = p.inertia_drift, p.payload
-    if not d.enabled and not pay.enabled:
+    """(the inertia if constant else None, t (s) -> :func:`inertia_at`), kg m^2."""
+    if not p.inertia_drift.enabled and not p.payload.enabled:
+        bx, by, bz = p.vehicle.inertia
         return (bx, by, bz), p.inertia_at
-    drift = d.enabled
-    t0, t1 = d.t_start, d.t_end
-    span = t1 - t0
-    ex, ey, ez = d.inertia_end
-    dx, dy, dz = ex - bx, ey - by, ez - bz
-    fx, fy, fz = bx + 1.0 * dx, by + 1.0 * dy, bz + 1.0 * dz
-    payload = pay.enabled
-    t_pay = pay.time
-    ax, ay, az = pay.inertia
-
-    def inertia_at(t: float) -> Vec3:
-        if drift and t > t0:
-            if t >= t1:
-                ix, iy, iz = fx, fy, fz
-            else:
-                s = (t - t0) / span
-                if s > 1.0:
-                    s = 1.0
-                ix, iy, iz = bx + s * dx, by + s * dy, bz + s * dz
-        else:
-            ix, iy, iz = bx, by, bz
-        if payload and t >= t_pay:
-            ix += ax
-            iy += ay
-            iz += az
-        return (ix, iy, iz)
-
-    return None, inertia_at
+    return None, partial(inertia_at, inertia_model(p))

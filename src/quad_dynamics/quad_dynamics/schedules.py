@@ -50,31 +50,47 @@ inside the sum of bounds.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Literal
+from functools import partial
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 
 from quad_common.frames import Vec3
+from quad_common.kernels import kernel
 from quad_common.params import ParameterError, Params, check_nonneg, check_positive, from_mapping
 
 __all__ = [
     "MAX_RANDOM_TABLE",
     "TERM_KINDS",
     "AxisSpec",
+    "CompiledTerm",
+    "ConstantCoefficients",
     "ConstantTerm",
+    "ImpulseCoefficients",
     "ImpulseTerm",
+    "RampCoefficients",
     "RampTerm",
+    "RandomCoefficients",
     "RandomTerm",
     "Schedule",
     "ScheduleParams",
+    "SineCoefficients",
     "SineTerm",
+    "StepCoefficients",
     "StepTerm",
     "Term",
+    "add_to_axis",
     "axis_index",
+    "constant_value",
+    "impulse_value",
     "make_schedule",
+    "ramp_value",
+    "random_value",
     "schedule_from_mapping",
+    "sine_value",
+    "step_value",
 ]
 
 AxisSpec = int | str
@@ -103,6 +119,164 @@ def _zero(t: float) -> float:
     return 0.0
 
 
+# ---------------------------------------------------------------------- kernels: each term's value
+# One function per term kind (quad_common.kernels): the schedules below call them as Python, the
+# batched loop (quadsim.sim.batched_exogenous) from compiled loops over vehicles.
+
+
+class ConstantCoefficients(NamedTuple):
+    """A :class:`ConstantTerm`: value (unit of the signal)."""
+
+    value: float
+
+
+class StepCoefficients(NamedTuple):
+    """A :class:`StepTerm`: switch time t0 (s), value."""
+
+    t0: float
+    value: float
+
+
+class ImpulseCoefficients(NamedTuple):
+    """An :class:`ImpulseTerm`: the pulse [t0, t1) (s, t1 = t0 + width) and its height."""
+
+    t0: float
+    t1: float
+    value: float
+
+
+class RampCoefficients(NamedTuple):
+    """A :class:`RampTerm`: t0, t1 (s), v0, v1 and slope = (v1 - v0) / (t1 - t0) (per s)."""
+
+    t0: float
+    t1: float
+    v0: float
+    v1: float
+    slope: float
+
+
+class SineCoefficients(NamedTuple):
+    """A :class:`SineTerm`: value = offset + amplitude sin(omega t + phase), omega in rad/s."""
+
+    offset: float
+    amplitude: float
+    omega: float
+    phase: float
+
+
+class RandomCoefficients(NamedTuple):
+    """A :class:`RandomTerm` once drawn (its tables apart): the bounds, the hold ``period`` (s),
+    the smoothing ``tau`` (s, 0 = none) and ``last``, the index of the table's last segment."""
+
+    low: float
+    high: float
+    period: float
+    tau: float
+    last: int
+
+
+@kernel
+def constant_value(c: ConstantCoefficients, t: float) -> float:
+    """A constant term's value at t (s)."""
+    return c.value
+
+
+@kernel
+def step_value(c: StepCoefficients, t: float) -> float:
+    """A step term's value at t (s)."""
+    return c.value if t >= c.t0 else 0.0
+
+
+@kernel
+def impulse_value(c: ImpulseCoefficients, t: float) -> float:
+    """An impulse term's value at t (s)."""
+    return c.value if c.t0 <= t < c.t1 else 0.0
+
+
+@kernel
+def ramp_value(c: RampCoefficients, t: float) -> float:
+    """A ramp term's value at t (s)."""
+    if t <= c.t0:
+        return c.v0
+    if t >= c.t1:
+        return c.v1
+    return c.v0 + c.slope * (t - c.t0)
+
+
+@kernel
+def sine_value(c: SineCoefficients, t: float) -> float:
+    """A sine term's value at t (s)."""
+    return c.offset + c.amplitude * math.sin(c.omega * t + c.phase)
+
+
+@kernel
+def random_value(c: RandomCoefficients, u: Sequence[float], y: Sequence[float], t: float) -> float:
+    """A random term's value at t (s) from its tables: ``u`` the draws (one per segment), ``y`` the
+    smoothing filter's state at the segment starts (unused when tau = 0). Lists in Python, float64
+    arrays when compiled."""
+    period = c.period
+    last = c.last
+    if c.tau == 0.0:
+        j = int(t // period) if t > 0.0 else 0
+        return u[j if j < last else last]
+    if t <= 0.0:
+        return y[0]
+    j = int(t // period)
+    if j > last:
+        j = last
+    uj = u[j]
+    d = t - j * period
+    if d < 0.0:  # max(d, 0.0), as Python's max picks it (-0.0 and nan stay)
+        d = 0.0
+    e = math.exp(-d / c.tau)
+    v = uj + (y[j] - uj) * e
+    return c.low if v < c.low else c.high if v > c.high else v
+
+
+@kernel
+def add_to_axis(acc: Vec3, axis: int, v: float) -> Vec3:
+    """``acc`` (a schedule's running sum) with a term's value ``v`` added to ``axis`` (0, 1, 2; 3 = all)."""
+    x, y, z = acc
+    if axis == 0:
+        return (x + v, y, z)
+    if axis == 1:
+        return (x, y + v, z)
+    if axis == 2:
+        return (x, y, z + v)
+    return (x + v, y + v, z + v)
+
+
+def _frozen(values: Sequence[float]) -> np.ndarray:
+    a = np.array(values, dtype=np.float64)
+    a.flags.writeable = False
+    return a
+
+
+_NONE = _frozen(())
+
+
+class CompiledTerm(NamedTuple):
+    """One term of a :class:`Schedule`, compiled for its run (public, frozen): its kind, its axis
+    (0, 1, 2; 3 = all), the coefficients of its kernel and, for a random term, its tables."""
+
+    kind: str
+    """A key of :data:`TERM_KINDS`."""
+    axis: int
+    coefficients: tuple
+    """ConstantCoefficients, StepCoefficients, ... (the kernel ``<kind>_value``'s first argument)."""
+    u: np.ndarray = _NONE
+    """Random: the draws, one per segment (float64, read-only; empty otherwise)."""
+    y: np.ndarray = _NONE
+    """Random with tau > 0: the smoothing filter's state at the segment starts (empty otherwise)."""
+
+    def function(self) -> ScalarFn:
+        """t (s) -> the term's value: its kernel with the coefficients bound (tables as lists)."""
+        if self.kind == "random":
+            u = self.u.tolist()
+            return partial(random_value, self.coefficients, u, self.y.tolist() if self.y.size else u)
+        return partial(_KERNELS[self.kind], self.coefficients)
+
+
 @dataclass(frozen=True)
 class _TermBase(Params):
     axis: int | str = "all"
@@ -113,7 +287,11 @@ class _TermBase(Params):
 
     def compile(self, rng: np.random.Generator | None, duration: float) -> ScalarFn:
         """The scalar function t (s) -> value, unit of the signal."""
-        raise NotImplementedError
+        return self.prepare(rng, duration).function()
+
+    def prepare(self, rng: np.random.Generator | None, duration: float) -> CompiledTerm:
+        """The term compiled for a run of ``duration`` s (a random term draws its tables here)."""
+        return CompiledTerm(self.kind, axis_index(self.axis), self.coefficients())  # type: ignore[attr-defined]
 
     def bound(self, duration: float) -> tuple[float, float]:
         """(min, max) of the term over t in [0, duration] s."""
@@ -128,9 +306,9 @@ class ConstantTerm(_TermBase):
     value: float = 0.0
     """Unit of the signal."""
 
-    def compile(self, rng: np.random.Generator | None, duration: float) -> ScalarFn:
-        v = float(self.value)
-        return lambda t: v
+    def coefficients(self) -> ConstantCoefficients:
+        """The coefficients of :func:`constant_value`."""
+        return ConstantCoefficients(float(self.value))
 
     def bound(self, duration: float) -> tuple[float, float]:
         return (float(self.value), float(self.value))
@@ -146,9 +324,9 @@ class StepTerm(_TermBase):
     value: float = 0.0
     """Unit of the signal."""
 
-    def compile(self, rng: np.random.Generator | None, duration: float) -> ScalarFn:
-        t0, v = float(self.t0), float(self.value)
-        return lambda t: v if t >= t0 else 0.0
+    def coefficients(self) -> StepCoefficients:
+        """The coefficients of :func:`step_value`."""
+        return StepCoefficients(float(self.t0), float(self.value))
 
     def bound(self, duration: float) -> tuple[float, float]:
         vals = []
@@ -180,9 +358,9 @@ class ImpulseTerm(_TermBase):
         """Time integral of the pulse, value * width (unit of the signal times s)."""
         return self.value * self.width
 
-    def compile(self, rng: np.random.Generator | None, duration: float) -> ScalarFn:
-        t0, t1, v = float(self.t0), float(self.t0 + self.width), float(self.value)
-        return lambda t: v if t0 <= t < t1 else 0.0
+    def coefficients(self) -> ImpulseCoefficients:
+        """The coefficients of :func:`impulse_value`."""
+        return ImpulseCoefficients(float(self.t0), float(self.t0 + self.width), float(self.value))
 
     def bound(self, duration: float) -> tuple[float, float]:
         t1 = self.t0 + self.width
@@ -213,18 +391,10 @@ class RampTerm(_TermBase):
         if not self.t1 > self.t0:
             raise ParameterError("t1", f"must be > t0 = {self.t0}, got {self.t1}")
 
-    def compile(self, rng: np.random.Generator | None, duration: float) -> ScalarFn:
+    def coefficients(self) -> RampCoefficients:
+        """The coefficients of :func:`ramp_value`."""
         t0, t1, v0, v1 = float(self.t0), float(self.t1), float(self.v0), float(self.v1)
-        slope = (v1 - v0) / (t1 - t0)
-
-        def f(t: float) -> float:
-            if t <= t0:
-                return v0
-            if t >= t1:
-                return v1
-            return v0 + slope * (t - t0)
-
-        return f
+        return RampCoefficients(t0, t1, v0, v1, (v1 - v0) / (t1 - t0))
 
     def bound(self, duration: float) -> tuple[float, float]:
         # Piecewise linear and continuous: the extremes lie at the ends or the breakpoints.
@@ -252,13 +422,12 @@ class SineTerm(_TermBase):
         super().validate()
         check_nonneg(self, "frequency_hz")
 
-    def coefficients(self) -> tuple[float, float, float, float]:
-        """(offset, amplitude, angular frequency rad/s, phase rad): value = off + a sin(w t + ph)."""
-        return (float(self.offset), float(self.amplitude), _TWO_PI * self.frequency_hz, float(self.phase))
-
-    def compile(self, rng: np.random.Generator | None, duration: float) -> ScalarFn:
-        off, a, w, ph = self.coefficients()
-        return lambda t: off + a * math.sin(w * t + ph)
+    def coefficients(self) -> SineCoefficients:
+        """(offset, amplitude, angular frequency rad/s, phase rad): value = off + a sin(w t + ph);
+        the coefficients of :func:`sine_value`."""
+        return SineCoefficients(
+            float(self.offset), float(self.amplitude), _TWO_PI * self.frequency_hz, float(self.phase)
+        )
 
     def bound(self, duration: float) -> tuple[float, float]:
         """Exact extremes over [0, duration]: offset -/+ |amplitude| once a full period fits,
@@ -315,7 +484,8 @@ class RandomTerm(_TermBase):
         """Number of segments drawn for ``duration`` s: floor(duration / period) + 1."""
         return math.floor(duration / self.period) + 1
 
-    def compile(self, rng: np.random.Generator | None, duration: float) -> ScalarFn:
+    def prepare(self, rng: np.random.Generator | None, duration: float) -> CompiledTerm:
+        """Draw the table for ``duration`` s: one integer from ``rng`` seeds the term's own stream."""
         if rng is None:
             raise ValueError("a random schedule term needs a numpy.random.Generator")
         n = self.table_size(duration)
@@ -326,33 +496,16 @@ class RandomTerm(_TermBase):
         lo, hi, period = float(self.low), float(self.high), float(self.period)
         u = own.uniform(lo, hi, size=n).tolist()
         u = [min(max(v, lo), hi) for v in u]
-        last = n - 1
-        if self.tau == 0.0:
-
-            def f(t: float) -> float:
-                j = int(t // period) if t > 0.0 else 0
-                return u[j if j < last else last]
-
-            return f
-
         tau = float(self.tau)
+        c = RandomCoefficients(lo, hi, period, tau, n - 1)
+        axis = axis_index(self.axis)
+        if tau == 0.0:
+            return CompiledTerm(self.kind, axis, c, _frozen(u))
         a = math.exp(-period / tau)
         y = [u[0]] * n  # filter state at the segment starts, y(0) = u_0
         for j in range(1, n):
             y[j] = u[j - 1] + (y[j - 1] - u[j - 1]) * a
-
-        def g(t: float) -> float:
-            if t <= 0.0:
-                return y[0]
-            j = int(t // period)
-            if j > last:
-                j = last
-            uj = u[j]
-            e = math.exp(-max(t - j * period, 0.0) / tau)
-            v = uj + (y[j] - uj) * e
-            return lo if v < lo else hi if v > hi else v
-
-        return g
+        return CompiledTerm(self.kind, axis, c, _frozen(u), _frozen(y))
 
     def bound(self, duration: float) -> tuple[float, float]:
         """(low, high): the range the term is guaranteed to stay in (a realisation may not reach it)."""
@@ -368,6 +521,15 @@ TERM_KINDS: dict[str, type] = {
     "ramp": RampTerm,
     "sine": SineTerm,
     "random": RandomTerm,
+}
+
+_KERNELS: dict[str, Callable[..., float]] = {
+    "constant": constant_value,
+    "step": step_value,
+    "impulse": impulse_value,
+    "ramp": ramp_value,
+    "sine": sine_value,
+    "random": random_value,
 }
 
 
@@ -398,14 +560,16 @@ class Schedule:
     axis is still ``0.0`` plus its terms in term order.
     """
 
-    __slots__ = ("_bound", "_terms", "constant", "duration", "evaluator", "params")
+    __slots__ = ("_bound", "_terms", "constant", "duration", "evaluator", "params", "terms")
 
     def __init__(self, params: ScheduleParams, rng: np.random.Generator | None, duration: float) -> None:
         if not (math.isfinite(duration) and duration >= 0.0):
             raise ParameterError("duration", f"must be finite and >= 0, got {duration!r}")
         self.params = params
         self.duration = float(duration)
-        self._terms = tuple((t.compile(rng, self.duration), axis_index(t.axis)) for t in params.terms)
+        self.terms: tuple[CompiledTerm, ...] = tuple(t.prepare(rng, self.duration) for t in params.terms)
+        """The terms compiled for the run (their kernels' coefficients and tables), in order."""
+        self._terms = tuple((t.function(), t.axis) for t in self.terms)
         lo = [0.0, 0.0, 0.0]
         hi = [0.0, 0.0, 0.0]
         for term in params.terms:
@@ -441,17 +605,12 @@ class Schedule:
         # At most one term per axis: axis i is 0.0 + term_i(t).
         if sorted(axes) == [0, 1, 2] and all(isinstance(t, SineTerm) for t in terms):
             by_axis = sorted(zip(axes, terms, strict=True), key=lambda p: p[0])
-            (o0, a0, w0, p0), (o1, a1, w1, p1), (o2, a2, w2, p2) = (t.coefficients() for _, t in by_axis)
+            c0, c1, c2 = (t.coefficients() for _, t in by_axis)
             # off + a sin(.) is -0.0 only when off is -0.0: otherwise 0.0 + it is the same float.
-            if not any(o == 0.0 and math.copysign(1.0, o) < 0.0 for o in (o0, o1, o2)):
-                sin = math.sin
+            if not any(c.offset == 0.0 and math.copysign(1.0, c.offset) < 0.0 for c in (c0, c1, c2)):
 
                 def sines(t: float) -> Vec3:
-                    return (
-                        o0 + a0 * sin(w0 * t + p0),
-                        o1 + a1 * sin(w1 * t + p1),
-                        o2 + a2 * sin(w2 * t + p2),
-                    )
+                    return (sine_value(c0, t), sine_value(c1, t), sine_value(c2, t))
 
                 return sines
         fns: list[ScalarFn] = [_zero, _zero, _zero]
@@ -466,20 +625,10 @@ class Schedule:
 
     def value(self, t: float) -> Vec3:
         """The signal at time ``t`` (s), unit of the signal; a pure function of t."""
-        x = y = z = 0.0
+        acc = (0.0, 0.0, 0.0)
         for fn, ax in self._terms:
-            v = fn(t)
-            if ax == 0:
-                x += v
-            elif ax == 1:
-                y += v
-            elif ax == 2:
-                z += v
-            else:
-                x += v
-                y += v
-                z += v
-        return (x, y, z)
+            acc = add_to_axis(acc, ax, fn(t))
+        return acc
 
     def bound(self) -> tuple[Vec3, Vec3]:
         """(lo, hi) per axis over t in [0, duration]: the sum of the exact term bounds."""

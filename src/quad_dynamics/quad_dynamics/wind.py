@@ -50,16 +50,20 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 
 from quad_common.frames import Vec3
+from quad_common.kernels import kernel
 from quad_common.params import ParameterError, Params, check_nonneg, check_positive, from_mapping
 from quad_dynamics.schedules import Schedule, ScheduleParams, make_schedule, schedule_from_mapping
 
 __all__ = [
     "FT",
+    "NOISE_BLOCK",
+    "DrydenCoefficients",
+    "DrydenNoise",
     "DrydenParams",
     "Wind",
     "WindParams",
@@ -67,8 +71,10 @@ __all__ = [
     "dryden_autocovariance",
     "dryden_low_altitude",
     "dryden_state_space",
+    "dryden_step",
     "make_wind",
     "stationary_covariance",
+    "turbulent_wind",
     "wind_from_mapping",
 ]
 
@@ -79,7 +85,8 @@ _H_MIN_FT = 10.0
 _H_MAX_FT = 1000.0
 _NOISE_INTENSITY = math.pi
 """E[n(t) n(s)] = pi delta(t - s): unit one-sided PSD over angular frequency."""
-_BLOCK = 4096
+NOISE_BLOCK = 4096
+"""Steps of turbulence noise drawn at a time (:meth:`DrydenNoise.block`)."""
 
 
 def _low_altitude_lengths(altitude: float) -> tuple[float, float, float]:
@@ -261,6 +268,104 @@ class _Filter:
         self.init_factor = _sqrt_psd(self.p)
 
 
+State5 = tuple[float, float, float, float, float]
+"""A Dryden filter state (x_u, x_v1, x_v2, x_w1, x_w2), or the noise of one step, m/s."""
+
+
+class DrydenCoefficients(NamedTuple):
+    """The discretised Dryden filters of one :class:`Wind` (public, frozen): state
+    x = (x_u, x_v1, x_v2, x_w1, x_w2), output (u, v, w) = C x, x_{k+1} = Ad x_k + e_k (zeros for a
+    component whose intensity is zero), and the world direction of the u axis."""
+
+    au: float
+    """Ad of u (1 x 1)."""
+    cu: float
+    """C of u, m/s."""
+    av11: float
+    av12: float
+    av21: float
+    av22: float
+    """Ad of v (2 x 2, row-major)."""
+    cv1: float
+    cv2: float
+    """C of v, m/s."""
+    aw11: float
+    aw12: float
+    aw21: float
+    aw22: float
+    """Ad of w (2 x 2, row-major)."""
+    cw1: float
+    cw2: float
+    """C of w, m/s."""
+    axis_cos: float
+    axis_sin: float
+    """cos, sin of the u axis's heading in the world x-y plane: u = (cos, sin, 0), v = (-sin, cos, 0)."""
+
+
+@kernel
+def dryden_step(c: DrydenCoefficients, x: State5, e: State5) -> tuple[Vec3, State5]:
+    """The turbulence (u, v, w) = C x_k of step k (m/s, along the turbulence axes) and the next
+    state x_{k+1} = Ad x_k + e_k, for the filter state ``x`` and the step's noise ``e`` (a row of
+    :meth:`DrydenNoise.block`)."""
+    xu, v1, v2, w1, w2 = x
+    eu, ev1, ev2, ew1, ew2 = e
+    u = c.cu * xu
+    v = c.cv1 * v1 + c.cv2 * v2
+    w = c.cw1 * w1 + c.cw2 * w2
+    nxt = (
+        c.au * xu + eu,
+        c.av11 * v1 + c.av12 * v2 + ev1,
+        c.av21 * v1 + c.av22 * v2 + ev2,
+        c.aw11 * w1 + c.aw12 * w2 + ew1,
+        c.aw21 * w1 + c.aw22 * w2 + ew2,
+    )
+    return (u, v, w), nxt
+
+
+@kernel
+def turbulent_wind(c: DrydenCoefficients, steady: Vec3, turbulence: Vec3) -> Vec3:
+    """The wind (world, m/s): ``steady`` (mean plus gusts) plus the ``turbulence`` (u, v, w) turned
+    to the world."""
+    mx, my, mz = steady
+    u, v, w = turbulence
+    cs, sn = c.axis_cos, c.axis_sin
+    return (mx + (cs * u - sn * v), my + (sn * u + cs * v), mz + w)
+
+
+class DrydenNoise:
+    """The white noise of a :class:`Wind`'s turbulence, from its private stream: the stationary
+    initial state first, then the noise e_k of the steps, :data:`NOISE_BLOCK` steps at a time.
+
+    :meth:`Wind.turbulence_noise` gives a fresh one at the start of the stream, so that another
+    loop (the batched one) draws each vehicle's noise exactly as its :class:`Wind` does."""
+
+    def __init__(self, filters: Mapping[str, _Filter], rng: np.random.Generator) -> None:
+        self._fu, self._fv, self._fw = filters.get("u"), filters.get("v"), filters.get("w")
+        self._rng = rng
+
+    def initial_state(self) -> State5:
+        """x_0, drawn from the stationary covariance (the stream's first five normals)."""
+        fu, fv, fw = self._fu, self._fv, self._fw
+        z = self._rng.standard_normal(5)
+        xu = (fu.init_factor @ z[0:1]) if fu else np.zeros(1)
+        xv = (fv.init_factor @ z[1:3]) if fv else np.zeros(2)
+        xw = (fw.init_factor @ z[3:5]) if fw else np.zeros(2)
+        return (float(xu[0]), float(xv[0]), float(xv[1]), float(xw[0]), float(xw[1]))
+
+    def block(self) -> np.ndarray:
+        """The noise of the next :data:`NOISE_BLOCK` steps, (NOISE_BLOCK, 5): rows e_k."""
+        z = self._rng.standard_normal((NOISE_BLOCK, 5))
+        out = np.zeros((NOISE_BLOCK, 5))
+        fu, fv, fw = self._fu, self._fv, self._fw
+        if fu:
+            out[:, 0:1] = z[:, 0:1] @ fu.noise_factor.T
+        if fv:
+            out[:, 1:3] = z[:, 1:3] @ fv.noise_factor.T
+        if fw:
+            out[:, 3:5] = z[:, 3:5] @ fw.noise_factor.T
+        return out
+
+
 class Wind:
     """Wind generator: :meth:`step` returns the wind (world, m/s) at t_k = k dt and advances k.
 
@@ -281,15 +386,18 @@ class Wind:
         self.k = 0
         """Index of the step the next :meth:`step` call returns."""
         seed = int(rng.integers(0, 2**62))
+        self._seed = seed
         gust_rng = np.random.default_rng([seed, 1])
         if params.gusts.has_random and duration is None:
             raise ParameterError("duration", "random gust terms need the run duration (s)")
         self.gusts: Schedule = make_schedule(params.gusts, gust_rng, 0.0 if duration is None else duration)
         self._gust_value = self.gusts.evaluator
-        self._has_gusts = bool(params.gusts.terms)
-        self._mean = tuple(float(m) for m in params.mean)
+        self.has_gusts = bool(params.gusts.terms)
+        """True when the wind has gust terms: it is then ``mean + gusts(t_k)``, else ``mean`` (as is)."""
+        self.mean: Vec3 = tuple(float(m) for m in params.mean)  # type: ignore[assignment]
+        """Mean wind, world ENU, m/s."""
 
-        mx, my, mz = self._mean
+        mx, my, mz = self.mean
         horizontal = math.hypot(mx, my)
         if horizontal > 0.0:
             self._cu, self._su = mx / horizontal, my / horizontal
@@ -302,7 +410,7 @@ class Wind:
         self._turbulent = turb.enabled
         # Mean plus gusts when that does not depend on time (the same sums as in step), else None.
         self._steady: Vec3 | None = None
-        if not self._has_gusts:
+        if not self.has_gusts:
             self._steady = (mx, my, mz)
         elif self.gusts.constant is not None:
             gx, gy, gz = self.gusts.constant
@@ -313,8 +421,9 @@ class Wind:
         self.turbulence: Vec3 = (0.0, 0.0, 0.0)
         """(u, v, w) of the last :meth:`step`, m/s, along :attr:`axes` (zero while off)."""
         self.filters: dict[str, _Filter] = {}
+        self.dryden: DrydenCoefficients | None = None
+        """The turbulence filters (:func:`dryden_step`), None when the turbulence is off."""
         if self._turbulent:
-            self._turb_rng = np.random.default_rng([seed, 0])
             for comp, sigma, length in (
                 ("u", turb.sigma_u, turb.L_u),
                 ("v", turb.sigma_v, turb.L_v),
@@ -327,36 +436,31 @@ class Wind:
     # ------------------------------------------------------------------ turbulence recursion
     def _setup_recursion(self) -> None:
         fu, fv, fw = self.filters.get("u"), self.filters.get("v"), self.filters.get("w")
-        self._au = float(fu.ad[0, 0]) if fu else 0.0
-        self._cu_out = float(fu.c[0, 0]) if fu else 0.0
         zero2 = (0.0, 0.0, 0.0, 0.0)
-        self._av = tuple(float(x) for x in fv.ad.ravel()) if fv else zero2
-        self._cv = tuple(float(x) for x in fv.c.ravel()) if fv else (0.0, 0.0)
-        self._aw = tuple(float(x) for x in fw.ad.ravel()) if fw else zero2
-        self._cw = tuple(float(x) for x in fw.c.ravel()) if fw else (0.0, 0.0)
+        av = tuple(float(x) for x in fv.ad.ravel()) if fv else zero2
+        aw = tuple(float(x) for x in fw.ad.ravel()) if fw else zero2
+        cv = tuple(float(x) for x in fv.c.ravel()) if fv else (0.0, 0.0)
+        cw = tuple(float(x) for x in fw.c.ravel()) if fw else (0.0, 0.0)
+        self.dryden = DrydenCoefficients(
+            float(fu.ad[0, 0]) if fu else 0.0,
+            float(fu.c[0, 0]) if fu else 0.0,
+            *av,
+            *cv,
+            *aw,
+            *cw,
+            self._cu,
+            self._su,
+        )
         # Stationary initial state, then the noise in blocks, all from the private stream.
-        z = self._turb_rng.standard_normal(5)
-        xu = (fu.init_factor @ z[0:1]) if fu else np.zeros(1)
-        xv = (fv.init_factor @ z[1:3]) if fv else np.zeros(2)
-        xw = (fw.init_factor @ z[3:5]) if fw else np.zeros(2)
-        self._xu = float(xu[0])
-        self._xv = (float(xv[0]), float(xv[1]))
-        self._xw = (float(xw[0]), float(xw[1]))
+        self._source = self.turbulence_noise()
+        self._x = self._source.initial_state()
         self._noise: list[list[float]] = []
         self._noise_i = 0
 
-    def _draw_block(self) -> None:
-        z = self._turb_rng.standard_normal((_BLOCK, 5))
-        out = np.zeros((_BLOCK, 5))
-        fu, fv, fw = self.filters.get("u"), self.filters.get("v"), self.filters.get("w")
-        if fu:
-            out[:, 0:1] = z[:, 0:1] @ fu.noise_factor.T
-        if fv:
-            out[:, 1:3] = z[:, 1:3] @ fv.noise_factor.T
-        if fw:
-            out[:, 3:5] = z[:, 3:5] @ fw.noise_factor.T
-        self._noise = out.tolist()
-        self._noise_i = 0
+    def turbulence_noise(self) -> DrydenNoise:
+        """A fresh source of this wind's turbulence noise, at the start of its private stream:
+        it draws what this Wind draws, in the same order (the initial state, then the blocks)."""
+        return DrydenNoise(self.filters, np.random.default_rng([self._seed, 0]))
 
     # ------------------------------------------------------------------ public
     @property
@@ -373,35 +477,22 @@ class Wind:
         """Wind velocity at t_k (world ENU, m/s), held over step k; then k advances by one."""
         steady = self._steady
         if steady is None:
-            mx, my, mz = self._mean
+            mx, my, mz = self.mean
             gx, gy, gz = self._gust_value(self.k * self.dt)
-            mx, my, mz = mx + gx, my + gy, mz + gz
-        else:
-            mx, my, mz = steady
+            steady = (mx + gx, my + gy, mz + gz)
         self.k += 1
         if not self._turbulent:
-            return (mx, my, mz) if steady is None else steady
+            return steady
         # Turbulence output y_k = C x_k, then x_{k+1} = Ad x_k + e_k.
         if self._noise_i >= len(self._noise):
-            self._draw_block()
-        eu, ev1, ev2, ew1, ew2 = self._noise[self._noise_i]
+            self._noise = self._source.block().tolist()
+            self._noise_i = 0
+        e = self._noise[self._noise_i]
         self._noise_i += 1
-        xu = self._xu
-        v1, v2 = self._xv
-        w1, w2 = self._xw
-        cv1, cv2 = self._cv
-        cw1, cw2 = self._cw
-        u = self._cu_out * xu
-        v = cv1 * v1 + cv2 * v2
-        w = cw1 * w1 + cw2 * w2
-        self._xu = self._au * xu + eu
-        a11, a12, a21, a22 = self._av
-        self._xv = (a11 * v1 + a12 * v2 + ev1, a21 * v1 + a22 * v2 + ev2)
-        a11, a12, a21, a22 = self._aw
-        self._xw = (a11 * w1 + a12 * w2 + ew1, a21 * w1 + a22 * w2 + ew2)
-        self.turbulence = (u, v, w)
-        c, s = self._cu, self._su
-        return (mx + (c * u - s * v), my + (s * u + c * v), mz + w)
+        c = self.dryden
+        turbulence, self._x = dryden_step(c, self._x, e)  # type: ignore[arg-type]
+        self.turbulence = turbulence
+        return turbulent_wind(c, steady, turbulence)  # type: ignore[arg-type]
 
 
 def make_wind(params: WindParams, rng: np.random.Generator, dt: float, duration: float | None = None) -> Wind:
