@@ -287,7 +287,8 @@ def inertia_model(p: PlantParams) -> InertiaModel:
 @kernel
 def mass_at(c: MassModel, t: float) -> float:
     """The mass at t (s), kg."""
-    return c.m1 if c.payload and t >= c.time else c.m0
+    payload, time, m0, m1 = c
+    return m1 if payload and t >= time else m0
 
 
 @kernel
@@ -295,20 +296,21 @@ def inertia_at(c: InertiaModel, t: float) -> Vec3:
     """The principal inertia at t (s), kg m^2: the drift ``I0 + s (I_end - I0)`` with
     ``s = min((t - t_start) / (t_end - t_start), 1)`` (s = 1 exactly from t_end on), then the
     payload added from its time on (the floats of :meth:`PlantParams.inertia_at`)."""
-    bx, by, bz = c.base
-    if c.drift and t > c.t_start:
-        if t >= c.t_end:
-            ix, iy, iz = c.final
+    drift, t_start, t_end, span, base, delta, final, payload, time, added = c
+    bx, by, bz = base
+    if drift and t > t_start:
+        if t >= t_end:
+            ix, iy, iz = final
         else:
-            s = (t - c.t_start) / c.span
+            s = (t - t_start) / span
             if s > 1.0:
                 s = 1.0
-            dx, dy, dz = c.delta
+            dx, dy, dz = delta
             ix, iy, iz = bx + s * dx, by + s * dy, bz + s * dz
     else:
         ix, iy, iz = bx, by, bz
-    if c.payload and t >= c.time:
-        ax, ay, az = c.added
+    if payload and t >= time:
+        ax, ay, az = added
         ix += ax
         iy += ay
         iz += az

@@ -196,17 +196,19 @@ def impulse_value(c: ImpulseCoefficients, t: float) -> float:
 @kernel
 def ramp_value(c: RampCoefficients, t: float) -> float:
     """A ramp term's value at t (s)."""
-    if t <= c.t0:
-        return c.v0
-    if t >= c.t1:
-        return c.v1
-    return c.v0 + c.slope * (t - c.t0)
+    t0, t1, v0, v1, slope = c
+    if t <= t0:
+        return v0
+    if t >= t1:
+        return v1
+    return v0 + slope * (t - t0)
 
 
 @kernel
 def sine_value(c: SineCoefficients, t: float) -> float:
     """A sine term's value at t (s)."""
-    return c.offset + c.amplitude * math.sin(c.omega * t + c.phase)
+    offset, amplitude, omega, phase = c
+    return offset + amplitude * math.sin(omega * t + phase)
 
 
 @kernel
@@ -214,9 +216,8 @@ def random_value(c: RandomCoefficients, u: Sequence[float], y: Sequence[float], 
     """A random term's value at t (s) from its tables: ``u`` the draws (one per segment), ``y`` the
     smoothing filter's state at the segment starts (unused when tau = 0). Lists in Python, float64
     arrays when compiled."""
-    period = c.period
-    last = c.last
-    if c.tau == 0.0:
+    low, high, period, tau, last = c
+    if tau == 0.0:
         j = int(t // period) if t > 0.0 else 0
         return u[j if j < last else last]
     if t <= 0.0:
@@ -228,9 +229,9 @@ def random_value(c: RandomCoefficients, u: Sequence[float], y: Sequence[float], 
     d = t - j * period
     if d < 0.0:  # max(d, 0.0), as Python's max picks it (-0.0 and nan stay)
         d = 0.0
-    e = math.exp(-d / c.tau)
+    e = math.exp(-d / tau)
     v = uj + (y[j] - uj) * e
-    return c.low if v < c.low else c.high if v > c.high else v
+    return low if v < low else high if v > high else v
 
 
 @kernel

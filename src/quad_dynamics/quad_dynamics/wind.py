@@ -307,17 +307,18 @@ def dryden_step(c: DrydenCoefficients, x: State5, e: State5) -> tuple[Vec3, Stat
     """The turbulence (u, v, w) = C x_k of step k (m/s, along the turbulence axes) and the next
     state x_{k+1} = Ad x_k + e_k, for the filter state ``x`` and the step's noise ``e`` (a row of
     :meth:`DrydenNoise.block`)."""
+    au, cu, av11, av12, av21, av22, cv1, cv2, aw11, aw12, aw21, aw22, cw1, cw2, _, _ = c
     xu, v1, v2, w1, w2 = x
     eu, ev1, ev2, ew1, ew2 = e
-    u = c.cu * xu
-    v = c.cv1 * v1 + c.cv2 * v2
-    w = c.cw1 * w1 + c.cw2 * w2
+    u = cu * xu
+    v = cv1 * v1 + cv2 * v2
+    w = cw1 * w1 + cw2 * w2
     nxt = (
-        c.au * xu + eu,
-        c.av11 * v1 + c.av12 * v2 + ev1,
-        c.av21 * v1 + c.av22 * v2 + ev2,
-        c.aw11 * w1 + c.aw12 * w2 + ew1,
-        c.aw21 * w1 + c.aw22 * w2 + ew2,
+        au * xu + eu,
+        av11 * v1 + av12 * v2 + ev1,
+        av21 * v1 + av22 * v2 + ev2,
+        aw11 * w1 + aw12 * w2 + ew1,
+        aw21 * w1 + aw22 * w2 + ew2,
     )
     return (u, v, w), nxt
 
