@@ -219,6 +219,19 @@ def test_compact():
     assert eb.block(4700, 5).shape == (5, ROWS, 0)
 
 
+def test_at_step_by_step():
+    """at(k): step by step, as the batched loop takes them, with a compact between two blocks' steps."""
+    scs = [_everything(0), _scenario("outdoor-wind", seed=2), _specialised(1)]
+    eb = ExogenousBatch([Stages(sc).dynamics for sc in scs])
+    want = [_reference(Stages(sc).dynamics, 600) for sc in scs]
+    for k in range(300):
+        assert eb.at(k).tolist() == [list(r) for r in zip(*(w[k] for w in want), strict=True)]
+        assert eb.at(k).shape == (ROWS, 3)
+    eb.compact(np.array([True, False, True]))
+    for k in range(300, 600):
+        assert eb.at(k).tolist() == [list(r) for r in zip(want[0][k], want[2][k], strict=True)]
+
+
 def test_blocks_in_order_and_cores_untouched():
     """Blocks follow each other from step 0; the cores are only read (they fly on the same)."""
     sc = _scenario("outdoor-wind", seed=5)

@@ -275,7 +275,7 @@ class CompiledTerm(NamedTuple):
         if self.kind == "random":
             u = self.u.tolist()
             return partial(random_value, self.coefficients, u, self.y.tolist() if self.y.size else u)
-        return partial(_KERNELS[self.kind], self.coefficients)
+        return partial(globals()[_KERNELS[self.kind].__name__], self.coefficients)  # as the module holds it
 
 
 @dataclass(frozen=True)

@@ -78,10 +78,12 @@ from quad_dynamics.wind import (
     turbulent_wind,
 )
 
-__all__ = ["ROWS", "ExogenousBatch", "unsupported"]
+__all__ = ["AT_BLOCK", "ROWS", "ExogenousBatch", "unsupported"]
 
 ROWS = 13
 """Rows per step and vehicle: wind 0-2, force 3-5, torque 6-8, mass 9, inertia 10-12."""
+AT_BLOCK = 256
+"""Steps :meth:`ExogenousBatch.at` computes at a time."""
 
 _KIND_CODES = {"constant": 0, "step": 1, "impulse": 2, "ramp": 3, "sine": 4, "random": 5}
 """Schedule term kinds and their codes in the packed arrays (-1: no term)."""
@@ -403,6 +405,18 @@ class ExogenousBatch:
         self.inertia = np.array([_floats(inertia_model(c.params)) for c in cores], dtype=np.float64).reshape(
             n, 18
         )
+        self._buf = np.empty((0, ROWS, n))
+        self._buf_k0 = 0
+
+    def at(self, k: int) -> np.ndarray:
+        """The inputs of step k, (13, N) (a view, valid until the next call): steps are taken in
+        order (k = 0, 1, 2, ...; the same k again is fine), computed :data:`AT_BLOCK` at a time."""
+        j = k - self._buf_k0
+        if not 0 <= j < self._buf.shape[0]:
+            self._buf_k0 = self.k
+            self._buf = self.block(k, AT_BLOCK)
+            j = 0
+        return self._buf[j]
 
     def block(self, k0: int, b: int, out: np.ndarray | None = None) -> np.ndarray:
         """The inputs of steps k0 .. k0 + b - 1, shape (b, 13, N): ``out[j, :, i]`` is vehicle i's
@@ -448,4 +462,5 @@ class ExogenousBatch:
         for name in ("kinds", "axes", "coef", "toff", "yoff", "tlen"):
             s[name] = np.ascontiguousarray(s[name][keep])
         self._sources = [src for src, kp in zip(self._sources, keep, strict=True) if kp]
+        self._buf = np.ascontiguousarray(self._buf[:, :, keep])
         self.n = int(keep.sum())
