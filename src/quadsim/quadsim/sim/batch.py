@@ -40,6 +40,8 @@ from quad_dynamics.plant import Exogenous, acceleration, contact, rk4_step
 from quad_position_ctrl.controller import position_law
 from quad_position_ctrl.se3 import se3_position_law
 from quad_reference.trajectories import to_wire
+from quadsim.sim.batched_exogenous import ExogenousBatch
+from quadsim.sim.batched_exogenous import unsupported as exogenous_unsupported
 from quadsim.sim.batched_sensors import MeasuredBatch
 from quadsim.sim.batched_sensors import structure as sensor_structure
 from quadsim.sim.batched_sensors import unsupported as sensor_stage_unsupported
@@ -514,7 +516,11 @@ class _Batch:
         self.saturated = np.zeros(n, dtype=np.bool_)
         self.acc = np.zeros((3, n))
         self.euler = np.zeros((3, n))
-        self.exogenous = _CoreExogenous(stages)
+        cores = [s.dynamics for s in stages]
+        staged = all(exogenous_unsupported(sc.plant, sc.environment) is None for sc in scenarios)
+        self.exogenous: _CoreExogenous | ExogenousBatch = (
+            ExogenousBatch(cores) if staged else _CoreExogenous(stages)
+        )
         self.measured = self._measured(stages)
         # Logs, by original vehicle index.
         self.n_updates = len(range(0, self.steps, self.n_pos))
