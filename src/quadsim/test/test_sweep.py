@@ -157,12 +157,12 @@ def test_small_groups_fly_alone_and_unbatchable_runs_are_reported() -> None:
     assert [t.batched for t in tasks] == [True, True] and sorted(i for t in tasks for i in t.indices) == list(
         range(20)
     )
-    tasks, _ = plan_tasks(scenarios[:5], workers=2)
+    tasks, _ = plan_tasks(scenarios[:1], workers=2)
     assert not any(t.batched for t in tasks)
-    mocap = SweepPlan("hover", 2, overrides=("sensors.measured.source=mocap",)).scenarios()
-    tasks, reasons = plan_tasks(mocap, workers=1, min_batch=1)
+    own = SweepPlan("hover", 2, overrides=("controller.type=examples/pid.py:Pid",)).scenarios()
+    tasks, reasons = plan_tasks(own, workers=1, min_batch=1)
     assert not any(t.batched for t in tasks) and list(reasons.values()) == [2]
-    assert "mocap" in next(iter(reasons))
+    assert "examples/pid.py:Pid" in next(iter(reasons))
 
 
 @pytest.mark.slow

@@ -89,9 +89,9 @@ SCHEMA = 1
 """Version of ``sweep.json``."""
 MAX_BATCH = 512
 """Default largest number of runs in one task (one batch)."""
-MIN_BATCH = 16
-"""Smaller groups fly one by one on ``fly``: a batch costs ~0.45 ms per step whatever its size,
-one ``fly`` ~25 us (benchmarks/run_batch.py), so below ~20 vehicles batching is slower."""
+MIN_BATCH = 2
+"""Smaller groups fly on ``fly``: a batch costs about one ``fly`` per step whatever its size (28 us
+against 30 us on paper-sim-feasible; benchmarks/run_batch.py), so two vehicles already gain."""
 METRIC_KEYS = (
     "completed",
     "failed",
