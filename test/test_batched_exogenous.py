@@ -26,6 +26,8 @@ from quadsim.sim.batched_exogenous import ROWS, ExogenousBatch, unsupported
 from quadsim.sim.flight import Stages
 from quadsim.sim.scenario import load_raw, scenario_from_mapping, shipped_scenarios
 
+pytestmark = pytest.mark.slow  # compiles the stage's loops and flies whole scenarios
+
 STEPS = wnd.NOISE_BLOCK + 400
 """Steps compared: across the first turbulence noise block."""
 BLOCKS = (1, 255, 256, 3000, 333)

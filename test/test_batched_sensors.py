@@ -16,6 +16,8 @@ from quadsim.sim.batched_sensors import MeasuredBatch, unsupported
 from quadsim.sim.flight import Stages, fly
 from quadsim.sim.scenario import load_scenario, shipped_scenarios
 
+pytestmark = pytest.mark.slow  # compiles the stage's loops and flies whole scenarios
+
 STEPS = 3000
 
 # Per vehicle: a seed and noise settings that keep the structure (which code runs when).

@@ -199,6 +199,12 @@ IMPORT_KEYS = {
     "matplotlib": "python3-matplotlib",
     "mcap": "mcap",
     "rotorpy": "rotorpy",
+    "numba": "python3-numba",
+}
+OPTIONAL_IMPORTS = {
+    # numba compiles the kernels for the batched loop (quadsim, which declares it); the kernels
+    # module imports it only when asked to compile, so the cores and nodes run without it.
+    "quad_common/quad_common/kernels.py": {"numba"},
 }
 # docs/conventions.md: pure cores never import rclpy or a message package; node modules
 # (``*_node.py``), quadsim and the node runtime quad_ros (the lockstep node base, ROS parameters
@@ -243,7 +249,7 @@ def test_imports_are_declared(pkg: str) -> None:
                     todo.append(dep)
     missing = {}
     for path in _modules(pkg):
-        names = _imports(path) - {pkg}
+        names = _imports(path) - {pkg} - OPTIONAL_IMPORTS.get(str(path.relative_to(SRC)), set())
         undeclared = {n for n in names if (n in PKGS or _is_ros(n)) and n not in direct}
         undeclared |= {IMPORT_KEYS[n] for n in names if n in IMPORT_KEYS and IMPORT_KEYS[n] not in closure}
         if undeclared:
@@ -296,6 +302,7 @@ def test_requirements_are_exact_pins_of_what_the_project_needs() -> None:
         "colcon-python-setup-py",
         "setuptools",
         "rotorpy",
+        "numba",
     }
     assert needed <= set(pins), needed - set(pins)
     # colcon-core 0.21 declares setuptools<80.
