@@ -21,6 +21,12 @@ mode           what the loop commands
 Recovery: the update at which every input is fresh again is a ``nominal`` one (the law resumes
 from its own state; the hold point and the timers are forgotten). The mode is part of every
 update's output, published by the nodes and recorded.
+
+Kernels (:mod:`quad_common.kernels`): the mode machine is :func:`failsafe_mode` over the frozen
+:class:`FailsafeCoefficients`, the modes coded as ints (:data:`NOMINAL` 0, :data:`HOLD` 1,
+:data:`LAND` 2; :data:`MODES` maps a code to its :class:`Mode`); each loop's wrapper
+(``quad_position_ctrl.failsafe``, ``quad_attitude_ctrl.failsafe``) builds on it, with one
+whole-update kernel per law for the batched loop.
 """
 
 from __future__ import annotations
@@ -28,10 +34,26 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
+from quad_common.kernels import kernel
 from quad_common.params import Params, check_positive, check_range
 
-__all__ = ["FailsafeParams", "Mode", "hover_thrust_step"]
+__all__ = [
+    "HOLD",
+    "LAND",
+    "MODES",
+    "NOMINAL",
+    "FailsafeCoefficients",
+    "FailsafeParams",
+    "Mode",
+    "failsafe_coefficients",
+    "failsafe_mode",
+    "hover_thrust_step",
+]
+
+NOMINAL, HOLD, LAND = 0, 1, 2
+"""The mode codes the kernels return."""
 
 
 class Mode(enum.Enum):
@@ -40,6 +62,10 @@ class Mode(enum.Enum):
     NOMINAL = "nominal"
     HOLD = "hold"
     LAND = "land"
+
+
+MODES = (Mode.NOMINAL, Mode.HOLD, Mode.LAND)
+"""The :class:`Mode` of each mode code (``MODES[code]``)."""
 
 
 @dataclass(frozen=True)
@@ -72,6 +98,62 @@ class FailsafeParams(Params):
         return round(seconds * 1e9)
 
 
+class FailsafeCoefficients(NamedTuple):
+    """What the failsafe kernels need of one loop (public, frozen; :func:`failsafe_coefficients`)."""
+
+    state_timeout_ns: int
+    """``state_timeout`` in ns: a measured state older than this is lost."""
+    setpoint_timeout_ns: int
+    """``setpoint_timeout`` in ns."""
+    land_after_ns: int
+    """``land_after`` in ns: lost longer than this, ``land``."""
+    descent_rate: float
+    """m/s."""
+    open_loop_drop: float
+    """Fraction of the hover (attitude loop: the held) thrust taken off in open-loop ``land``."""
+    hover_tau: float
+    """Time constant of the hover-thrust estimate, s."""
+    dt: float
+    """The loop's period, s (the hover-thrust estimate's step; 0 where unused)."""
+    drag_drop: float
+    """Position loop: ``m_nom k1_z descent_rate``, N (the drag force of the descent rate); 0 elsewhere."""
+
+
+def failsafe_coefficients(
+    params: FailsafeParams, dt: float = 0.0, drag_drop: float = 0.0
+) -> FailsafeCoefficients:
+    """The coefficients of ``params`` for a loop of period ``dt`` (s) and ``drag_drop`` (N)."""
+    return FailsafeCoefficients(
+        params.ns(params.state_timeout),
+        params.ns(params.setpoint_timeout),
+        params.ns(params.land_after),
+        float(params.descent_rate),
+        float(params.open_loop_drop),
+        float(params.hover_tau),
+        float(dt),
+        float(drag_drop),
+    )
+
+
+@kernel
+def failsafe_mode(
+    fc: FailsafeCoefficients, active: bool, since_ns: int, state_ok: bool, setpoint_ok: bool, now_ns: int
+) -> tuple[int, bool, int, bool, int]:
+    """The mode machine of one update at ``now_ns``: from whether an input was lost at the previous
+    update (``active``, since ``since_ns``) and whether the measured state and the setpoint are
+    fresh now, (mode code, active, since_ns, entered: the loss starts at this update (the hold is
+    taken now), lost for ns). Every input fresh: ``NOMINAL`` (the loss forgotten)."""
+    if state_ok and setpoint_ok:
+        return NOMINAL, False, 0, False, 0
+    entered = not active
+    if entered:
+        since_ns = now_ns
+    lost_for = now_ns - since_ns
+    mode = LAND if lost_for > fc.land_after_ns else HOLD
+    return mode, True, since_ns, entered, lost_for
+
+
+@kernel
 def hover_thrust_step(estimate: float, vertical_thrust: float, dt: float, tau: float) -> float:
     """One step of the first-order estimate of the hover thrust (N): exact for a held input."""
     a = 1.0 - math.exp(-dt / tau)
