@@ -16,6 +16,14 @@ steps k with ``start <= k dt < end`` (``end`` None: to the end of the run):
 
 The faults are pure functions of the step and the clean sample: no random numbers, so a faulted
 run keeps every noise stream of the clean one.
+
+Kernels (:mod:`quad_common.kernels`), shared by :class:`FaultInjector` and the batched sensor
+stage (:mod:`quadsim.sim.batched_sensors`): the faults of one sensor are its *windows*, rows
+``(k0, k1, kind, bias_x, bias_y, bias_z)`` of floats (``k1`` inf: open; ``kind`` a code:
+:data:`DROPOUT` 1, :data:`FREEZE` 2, :data:`BIAS` 3; :data:`NONE` 0 for no fault), as a tuple of
+tuples or a float64 array; :func:`active_fault` picks the row acting at step k,
+:func:`fault_memory` keeps the last clean and the frozen sample, :func:`biased_vector`,
+:func:`biased_pressure` and :func:`biased_fix` add a bias.
 """
 
 from __future__ import annotations
@@ -25,11 +33,31 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 from quad_common.frames import Vec3
+from quad_common.kernels import kernel
 from quad_common.params import ParameterError, Params, check_len, check_nonneg
 from quad_common.wire import BaroSample, GpsSample, ImuSample, MocapSample
-from quad_sensors.gps import LocalTangentFrame
+from quad_sensors.gps import LocalTangentFrame, TangentFrame, enu_to_geodetic, geodetic_to_enu
 
-__all__ = ["FaultInjector", "SensorFault"]
+__all__ = [
+    "BIAS",
+    "DROPOUT",
+    "FREEZE",
+    "KINDS",
+    "NONE",
+    "FaultInjector",
+    "SensorFault",
+    "active_fault",
+    "biased_fix",
+    "biased_pressure",
+    "biased_vector",
+    "fault_memory",
+    "fault_windows",
+]
+
+NONE, DROPOUT, FREEZE, BIAS = 0, 1, 2, 3
+"""Fault kind codes (NONE: no fault acts)."""
+KINDS = {"dropout": DROPOUT, "freeze": FREEZE, "bias": BIAS}
+"""The code of each :attr:`SensorFault.kind`."""
 
 Sensor = Literal["mocap", "gps", "baro", "imu"]
 Kind = Literal["dropout", "freeze", "bias"]
@@ -62,52 +90,116 @@ class SensorFault(Params):
             raise ParameterError("bias", f"is for kind 'bias' only, got {self.bias} with kind {self.kind!r}")
 
 
+Window = tuple[float, float, float, float, float, float]
+"""(k0, k1, kind code, bias x, y, z): a fault over the steps k0 <= k < k1 (k1 inf: open)."""
+
+
+def fault_windows(faults: tuple[SensorFault, ...], dt: float) -> tuple[Window, ...]:
+    """The windows of ``faults`` (one sensor's, in their order) at the base step ``dt`` (s)."""
+    return tuple(
+        (
+            float(round(f.start / dt)),
+            math.inf if f.end is None else float(round(f.end / dt)),
+            float(KINDS[f.kind]),
+            float(f.bias[0]),
+            float(f.bias[1]),
+            float(f.bias[2]),
+        )
+        for f in faults
+    )
+
+
+@kernel
+def active_fault(k: int, windows: Any) -> int:
+    """The row of ``windows`` (tuple of :data:`Window` or float64 array (F, 6)) acting at step k:
+    the first listed when windows overlap; -1 when none acts."""
+    for i in range(len(windows)):
+        w = windows[i]
+        if k >= w[0] and k < w[1]:
+            return i
+    return -1
+
+
+@kernel
+def fault_memory(kind: int, clean: Any, last: Any, has_last: bool, frozen: Any, has_frozen: bool) -> Any:
+    """What a sensor's fault keeps, per sample: from the fault acting (``kind``), the clean sample,
+    the last clean one (``has_last``: there is one) and the frozen one (``has_frozen``), (the
+    sample's values before any bias: the frozen ones under ``FREEZE``, else the clean ones; the
+    new last, has_last, frozen, has_frozen). A freeze repeats the last clean sample before it (the
+    clean one when there is none) until no fault acts. The samples are any values of one type
+    (the wire tuples, or tuples of floats in compiled code)."""
+    if kind == NONE:
+        return clean, clean, True, frozen, False
+    if kind == FREEZE:
+        if not has_frozen:
+            frozen = last if has_last else clean
+            has_frozen = True
+        return frozen, last, has_last, frozen, has_frozen
+    return clean, last, has_last, frozen, has_frozen
+
+
+@kernel
+def biased_vector(v: Vec3, w: Any) -> Vec3:
+    """``v`` plus the bias of the window row ``w`` (its entries 3, 4, 5)."""
+    return (v[0] + w[3], v[1] + w[4], v[2] + w[5])
+
+
+@kernel
+def biased_pressure(p: float, w: Any) -> float:
+    """The pressure ``p`` (Pa) plus the bias of the window row ``w`` (its entry 3)."""
+    return p + w[3]
+
+
+@kernel
+def biased_fix(f: TangentFrame, lat: float, lon: float, alt: float, w: Any) -> Vec3:
+    """The GPS fix (deg, deg, m) moved by the ENU bias (m) of the window row ``w`` in the frame ``f``."""
+    x, y, z = geodetic_to_enu(f, lat, lon, alt)
+    return enu_to_geodetic(f, x + w[3], y + w[4], z + w[5])
+
+
 class FaultInjector:
     """Applies the faults of one sensor to its samples (``apply`` per sample, in step order)."""
 
     def __init__(self, faults: tuple[SensorFault, ...], dt: float, frame: LocalTangentFrame | None = None):
-        self._windows = [
-            (round(f.start / dt), None if f.end is None else round(f.end / dt), f) for f in faults
-        ]
-        self._frame = frame
-        self._last_clean: Any = None
+        self.faults = faults
+        self.windows = fault_windows(faults, dt)
+        """The faults' windows (the kernels' form), in the order of :attr:`faults`."""
+        self._frame = frame.coefficients if frame is not None else None
+        self._last: Any = None
+        self._has_last = False
         self._frozen: Any = None
+        self._has_frozen = False
 
     def active(self, k: int) -> SensorFault | None:
         """The fault acting at step k (the first listed when windows overlap), else None."""
-        for k0, k1, f in self._windows:
-            if k >= k0 and (k1 is None or k < k1):
-                return f
-        return None
+        i = active_fault(k, self.windows)
+        return self.faults[i] if i >= 0 else None
 
     def apply(self, k: int, sample: Any) -> tuple[Any, bool]:
         """(the sample as published, whether consumers may use it as a measurement)."""
-        fault = self.active(k)
-        if fault is None:
-            self._last_clean = sample
-            self._frozen = None
+        i = active_fault(k, self.windows)
+        kind = NONE if i < 0 else int(self.windows[i][2])
+        values, self._last, self._has_last, self._frozen, self._has_frozen = fault_memory(
+            kind, sample, self._last, self._has_last, self._frozen, self._has_frozen
+        )
+        if kind == NONE:
             return sample, True
-        if fault.kind == "dropout":
+        if kind == DROPOUT:
             return _nan_like(sample), False
-        if fault.kind == "freeze":
-            if self._frozen is None:
-                self._frozen = self._last_clean if self._last_clean is not None else sample
-            return self._frozen._replace(stamp_ns=sample.stamp_ns), True
-        return self._biased(sample, fault.bias), True
+        if kind == FREEZE:
+            return values._replace(stamp_ns=sample.stamp_ns), True
+        return self._biased(sample, self.windows[i]), True
 
-    def _biased(self, s: Any, b: Vec3) -> Any:
+    def _biased(self, s: Any, w: Window) -> Any:
         if isinstance(s, MocapSample):
-            p = s.position
-            return s._replace(position=(p[0] + b[0], p[1] + b[1], p[2] + b[2]))
+            return s._replace(position=biased_vector(s.position, w))
         if isinstance(s, ImuSample):
-            w = s.angular_velocity
-            return s._replace(angular_velocity=(w[0] + b[0], w[1] + b[1], w[2] + b[2]))
+            return s._replace(angular_velocity=biased_vector(s.angular_velocity, w))
         if isinstance(s, BaroSample):
-            return s._replace(pressure=s.pressure + b[0])
+            return s._replace(pressure=biased_pressure(s.pressure, w))
         if isinstance(s, GpsSample):
             assert self._frame is not None
-            x, y, z = self._frame.geodetic_to_enu(s.latitude, s.longitude, s.altitude)
-            lat, lon, alt = self._frame.enu_to_geodetic(x + b[0], y + b[1], z + b[2])
+            lat, lon, alt = biased_fix(self._frame, s.latitude, s.longitude, s.altitude, w)
             return s._replace(latitude=lat, longitude=lon, altitude=alt)
         raise TypeError(f"no bias model for {type(s).__name__}")  # pragma: no cover
 

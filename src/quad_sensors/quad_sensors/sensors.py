@@ -153,6 +153,8 @@ class SensorSuite:
             for name in ("imu", "baro", "gps", "mocap")
             if any(f.sensor == name for f in p.faults)
         }
+        self.fault_injectors = self._faults
+        """The :class:`FaultInjector` of each faulty sensor (``imu``, ``baro``, ``gps``, ``mocap``)."""
         # Decimations; 0 marks a disabled sensor (never due).
         self._n_imu = self.imu.n if self.imu else 0
         self._n_baro = self.baro.n if self.baro else 0
