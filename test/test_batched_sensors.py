@@ -10,7 +10,7 @@ import pytest
 
 from quad_common.kernels import jit
 from quad_dynamics.core import DynamicsCore
-from quad_sensors import baro, gps, imu, measured, mocap
+from quad_sensors import baro, faults, gps, imu, measured, mocap
 from quad_sensors.sensors import SensorSuite
 from quadsim.sim.batched_sensors import MeasuredBatch, unsupported
 from quadsim.sim.flight import Stages, fly
@@ -85,15 +85,21 @@ def _recorded(name: str, extra: tuple[str, ...] = ()):
     return _RECORDED[name, extra]
 
 
-def _compare(name: str, extra: tuple[str, ...] = (), compact_at: int | None = None) -> None:
-    """Three vehicles (seeds and noise of VARIANTS, plus ``extra``) on the recorded truth of
-    ``name``: the batch's odom equals each suite's, float for float. With ``compact_at``, the
-    middle vehicle is dropped at that step and the other two must go on unchanged."""
-    scenario = load_scenario(name, list(extra))
+def _compare(
+    name: str,
+    extra: tuple[str, ...] = (),
+    compact_at: int | None = None,
+    per_vehicle: tuple[tuple[str, ...], ...] = ((), (), ()),
+) -> None:
+    """Three vehicles (seeds and noise of VARIANTS, plus ``extra``, plus ``per_vehicle[i]``) on
+    the recorded truth of ``name`` (with ``extra``): the batch's odom equals each suite's, float
+    for float. With ``compact_at``, the middle vehicle is dropped at that step and the other two
+    must go on unchanged."""
+    scenario = load_scenario(name, [*extra, *per_vehicle[0]])
     assert unsupported(scenario.sensors) is None
     xs, truths, accs = _recorded(name, extra)
-    singles = [_suite(name, i, extra) for i in range(3)]
-    batch = MeasuredBatch([_suite(name, i, extra) for i in range(3)], scenario.dt)
+    singles = [_suite(name, i, (*extra, *per_vehicle[i])) for i in range(3)]
+    batch = MeasuredBatch([_suite(name, i, (*extra, *per_vehicle[i])) for i in range(3)], scenario.dt)
     live = [0, 1, 2]
     n_imu = batch.imu_decimation
     published = 0
@@ -154,10 +160,91 @@ def test_compact_drops_a_vehicle_and_the_others_go_on(name: str) -> None:
     _compare(name, compact_at=1234)
 
 
-def test_unsupported_names_the_faults() -> None:
+def test_unsupported_refuses_nothing_now_faults_batch() -> None:
     sc = load_scenario("hover-disturbed", ["sensors.faults=[{sensor: mocap, kind: dropout, start: 1.0}]"])
-    assert unsupported(sc.sensors).startswith("sensors.faults")
+    assert unsupported(sc.sensors) is None
     assert all(unsupported(load_scenario(n).sensors) is None for n in shipped_scenarios())
+
+
+# ---------------------------------------------------------------------------- faults
+
+
+def _faults(*items: str) -> tuple[str, ...]:
+    return ("sensors.faults=[" + ", ".join("{" + i + "}" for i in items) + "]",) if items else ()
+
+
+# Per vehicle (three), different faults: every kind on every sensor, overlapping windows (the
+# first listed acts), a freeze straight after a bias (it repeats the last clean sample), a freeze
+# from t = 0 (no clean sample yet: the first one), open windows, and losses long enough for the
+# measured state's timeout (its NaN fields) and for a vehicle without any fault beside the others.
+MOCAP_FAULTS = (
+    (
+        _faults(
+            "sensor: mocap, kind: dropout, start: 0.5, end: 1.2",
+            "sensor: imu, kind: freeze, start: 1.5, end: 1.8",
+            "sensor: mocap, kind: bias, start: 2.0, end: 2.5, bias: [0.1, -0.2, 0.05]",
+        ),
+        _faults(
+            "sensor: mocap, kind: freeze, start: 0.3, end: 0.9",
+            "sensor: imu, kind: dropout, start: 1.0, end: 1.6",
+            "sensor: mocap, kind: dropout, start: 2.2",
+        ),
+        _faults(
+            "sensor: imu, kind: bias, start: 0.2, end: 2.0, bias: [0.01, -0.02, 0.03]",
+            "sensor: mocap, kind: bias, start: 0.5, end: 1.5, bias: [0.3, 0.0, -0.1]",
+            "sensor: mocap, kind: freeze, start: 1.0, end: 2.0",
+            "sensor: mocap, kind: freeze, start: 2.0",
+        ),
+    ),
+    ((), _faults("sensor: mocap, kind: dropout, start: 0.7, end: 1.9"), ()),
+)
+GPS_FAULTS = (
+    (
+        _faults(
+            "sensor: gps, kind: bias, start: 0.5, end: 1.5, bias: [1.0, -0.5, 0.3]",
+            "sensor: baro, kind: freeze, start: 1.0, end: 2.0",
+            "sensor: imu, kind: dropout, start: 2.2, end: 2.6",
+        ),
+        _faults(
+            "sensor: gps, kind: dropout, start: 0.4, end: 1.4",
+            "sensor: baro, kind: bias, start: 1.5, end: 2.5, bias: [40.0, 0.0, 0.0]",
+            "sensor: gps, kind: freeze, start: 2.0",
+        ),
+        _faults(
+            "sensor: baro, kind: dropout, start: 0.3, end: 1.0",
+            "sensor: gps, kind: freeze, start: 0.0, end: 0.5",
+            "sensor: imu, kind: freeze, start: 1.0, end: 1.5",
+            "sensor: imu, kind: bias, start: 1.2, end: 2.5, bias: [0.0, 0.05, 0.0]",
+        ),
+    ),
+    (
+        _faults("sensor: gps, kind: dropout, start: 0.2"),
+        (),
+        _faults("sensor: baro, kind: dropout, start: 1.0"),
+    ),
+)
+
+
+@pytest.mark.parametrize(
+    "extra", [(), ("sensors.measured.velocity_source=differentiated",)], ids=["noise", "diff"]
+)
+@pytest.mark.parametrize(
+    ("name", "faults"),
+    [
+        ("hover-disturbed", MOCAP_FAULTS[0]),
+        ("hover-disturbed", MOCAP_FAULTS[1]),
+        ("outdoor-wind", GPS_FAULTS[0]),
+        ("outdoor-wind", GPS_FAULTS[1]),
+        ("hover", MOCAP_FAULTS[0]),
+    ],
+    ids=["mocap-a", "mocap-b", "gps-a", "gps-b", "truth"],
+)
+def test_faulted_measured_state_equals_the_suites(name: str, faults, extra: tuple[str, ...]) -> None:
+    _compare(name, extra, per_vehicle=faults)
+
+
+def test_faulted_compact_keeps_each_vehicles_faults() -> None:
+    _compare("outdoor-wind", compact_at=1500, per_vehicle=GPS_FAULTS[0])
 
 
 # ---------------------------------------------------------------------------- kernels
@@ -188,6 +275,10 @@ def _cases(rng):
     row = rng.standard_normal(10)
     row[6:10] = _unit(rng)
     stamps = [int(x) for x in rng.integers(0, 10**8, 4)]
+    wins = tuple(
+        (float(k0), float(k0 + rng.integers(1, 30)) if b() else math.inf, float(rng.integers(1, 4)), *_v(rng))
+        for k0 in rng.integers(0, 50, 3)
+    )
     return [
         (
             imu.imu_sample,
@@ -215,6 +306,15 @@ def _cases(rng):
         (measured.baro_height, (mc, rng.uniform(80000.0, 102000.0))),
         (measured.mocap_output, (mc, *stamps[:3], _v(rng), _unit(rng), _v(rng), _v(rng), _unit(rng))),
         (measured.gps_baro_output, (mc, *stamps, *_v(rng, 6), _v(rng), _unit(rng))),
+        (faults.active_fault, (int(rng.integers(0, 60)), wins)),
+        (faults.active_fault, (int(rng.integers(0, 60)), np.array(wins))),
+        (faults.fault_memory, (int(rng.integers(4)), _v(rng, 7), _v(rng, 7), b(), _v(rng, 7), b())),
+        (faults.biased_vector, (_v(rng), wins[0])),
+        (faults.biased_pressure, (rng.uniform(80000.0, 102000.0), wins[1])),
+        (
+            faults.biased_fix,
+            (f, rng.uniform(-80, 80), rng.uniform(-180, 180), rng.uniform(-100, 3000), wins[2]),
+        ),
     ]
 
 

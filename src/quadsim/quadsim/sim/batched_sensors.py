@@ -21,7 +21,15 @@ being its own generator). The kernels take the samples as arguments; they never 
 
 Structure. The vehicles must share what decides which code runs when (:func:`structure`: the
 decimations, the sources, the enabled sensors, the mocap latency and the output delay); their
-parameters (noise, biases, sites, gravity, time constants, timeouts) may differ.
+parameters (noise, biases, sites, gravity, time constants, timeouts) may differ, and so may their
+sensor faults (``sensors.faults``: any number per sensor, any windows, kinds and biases).
+
+Faults. Each sample goes through the fault kernels of :mod:`quad_sensors.faults`
+(``active_fault``, ``fault_memory``, ``biased_vector``, ``biased_pressure``, ``biased_fix``) as the
+suite's ``FaultInjector`` applies them: the windows of every vehicle and sensor in one array
+(padded with windows that never act), the last clean and the frozen sample's values per vehicle
+and sensor held here; a dropped sample is not handed to the measured state (so its position and
+rates age into the timeout's NaN exactly as in the single loop).
 """
 
 from __future__ import annotations
@@ -32,10 +40,21 @@ from collections.abc import Hashable, Sequence
 import numpy as np
 
 from quad_common.frames import quat_rotate_inverse
-from quad_common.kernels import jit, vehicles
+from quad_common.kernels import jit, kernel, vehicles
 from quad_common.schedule import dt_ns
 from quad_dynamics.core import truth_of
 from quad_sensors.baro import BaroCoefficients, baro_pressure
+from quad_sensors.faults import (
+    BIAS,
+    DROPOUT,
+    FREEZE,
+    NONE,
+    active_fault,
+    biased_fix,
+    biased_pressure,
+    biased_vector,
+    fault_memory,
+)
 from quad_sensors.gps import GpsCoefficients, LocalTangentFrame, geodetic_to_enu, gps_fix
 from quad_sensors.imu import NOISE_WIDTH as IMU_WIDTH
 from quad_sensors.imu import ImuCoefficients, imu_sample
@@ -80,15 +99,45 @@ _MAX_DRAW = 3
 
 _NAN = math.nan
 
+_FAULTY = ("imu", "baro", "gps", "mocap")
+"""The sensors in the order of the fault arrays' second axis."""
+_F_IMU, _F_BARO, _F_GPS, _F_MOCAP = 0, 1, 2, 3
+_FW = 7
+"""Values a fault keeps of a sample: IMU AHRS q 4 and gyro 3; barometer pressure; GPS latitude,
+longitude, altitude; mocap position 3 and q 4 (the fields the measured state reads)."""
+_NEVER = (math.inf, math.inf, 0.0, 0.0, 0.0, 0.0)
+"""A window that never acts (pads the fault arrays)."""
+
 
 def unsupported(sensors_params: SensorSuiteParams) -> str | None:
-    """The key of what :class:`MeasuredBatch` cannot reproduce, with the reason; None when it can."""
-    if sensors_params.faults:
-        return (
-            "sensors.faults: injected sensor faults are not batched (the freeze and dropout "
-            "bookkeeping of quad_sensors.faults has no batched form yet)"
-        )
+    """The key of what :class:`MeasuredBatch` cannot reproduce, with the reason; None when it can
+    (today: every suite)."""
     return None
+
+
+@kernel
+def _faulted(
+    k: int,
+    win: np.ndarray,
+    mem: np.ndarray,
+    has: np.ndarray,
+    clean: tuple[float, float, float, float, float, float, float],
+) -> tuple[int, int, tuple[float, float, float, float, float, float, float]]:  # pragma: no cover - compiled
+    """One sample of one sensor through its faults (windows ``win`` (F, 6), kept values ``mem``
+    (2, 7): last clean, frozen; ``has`` (2,)): (kind, window row, the values before any bias)."""
+    i = active_fault(k, win)
+    kind = NONE if i < 0 else int(win[i, 2])
+    last = (mem[0, 0], mem[0, 1], mem[0, 2], mem[0, 3], mem[0, 4], mem[0, 5], mem[0, 6])
+    frozen = (mem[1, 0], mem[1, 1], mem[1, 2], mem[1, 3], mem[1, 4], mem[1, 5], mem[1, 6])
+    values, last, has_last, frozen, has_frozen = fault_memory(
+        kind, clean, last, has[0] != 0, frozen, has[1] != 0
+    )
+    for j in range(_FW):
+        mem[0, j] = last[j]
+        mem[1, j] = frozen[j]
+    has[0] = 1 if has_last else 0
+    has[1] = 1 if has_frozen else 0
+    return kind, i, values
 
 
 def structure(suite: SensorSuite) -> Hashable:
@@ -133,6 +182,9 @@ def _step(
     val_end,
     odom,
     mask,
+    fwin,
+    fmem,
+    fhas,
 ):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
     """One base step of every vehicle (compiled). Returns (published any, a buffer needs a refill)."""
     n_imu, n_baro, n_gps, n_mocap, n_meas = dec[0], dec[1], dec[2], dec[3], dec[4]
@@ -140,6 +192,7 @@ def _step(
     refill = False
     due_meas = n_meas != 0 and k % n_meas == 0
     nv = S.shape[1]
+    nf = fwin.shape[2]
     for v in range(nv):
         pos, q, vb, w = truth_of(
             (S[0, v], S[1, v], S[2, v], S[3, v], S[4, v], S[5, v], S[6, v], S[7, v], S[8, v], S[9, v],
@@ -155,12 +208,26 @@ def _step(
                 if j + 1 >= imu_rows.shape[1]:
                     refill = True
             qm, om, _ = imu_sample(c, q, w, (acc[0, v], acc[1, v], acc[2, v]), e)
-            for i in range(3):
-                fs[v, _GYRO + i] = om[i]
-            for i in range(4):
-                fs[v, _QIMU + i] = qm[i]
-            ist[v, _IMU_NS] = stamp
-            ist[v, _HAS_GYRO] = 1
+            usable = True
+            if nf != 0:
+                kind, fi, fv = _faulted(
+                    k, fwin[v, _F_IMU], fmem[v, _F_IMU], fhas[v, _F_IMU],
+                    (qm[0], qm[1], qm[2], qm[3], om[0], om[1], om[2]),
+                )  # fmt: skip
+                if kind == DROPOUT:
+                    usable = False
+                elif kind == FREEZE:
+                    qm = (fv[0], fv[1], fv[2], fv[3])
+                    om = (fv[4], fv[5], fv[6])
+                elif kind == BIAS:
+                    om = biased_vector(om, fwin[v, _F_IMU, fi])
+            if usable:
+                for i in range(3):
+                    fs[v, _GYRO + i] = om[i]
+                for i in range(4):
+                    fs[v, _QIMU + i] = qm[i]
+                ist[v, _IMU_NS] = stamp
+                ist[v, _HAS_GYRO] = 1
         if n_baro != 0 and k % n_baro == 0:
             c = cb[v]
             noise = 0.0
@@ -169,7 +236,18 @@ def _step(
                 noise = vals[_BARO, v, j]
                 val_i[_BARO, v] = j + 1
             p = baro_pressure(c, pos[2], noise)
-            if src == 2:
+            usable = True
+            if nf != 0:
+                kind, fi, fv = _faulted(
+                    k, fwin[v, _F_BARO], fmem[v, _F_BARO], fhas[v, _F_BARO], (p, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+                )
+                if kind == DROPOUT:
+                    usable = False
+                elif kind == FREEZE:
+                    p = fv[0]
+                elif kind == BIAS:
+                    p = biased_pressure(p, fwin[v, _F_BARO, fi])
+            if src == 2 and usable:
                 z = baro_height(mc, p)
                 fs[v, _Z] = z
                 ist[v, _Z_NS] = stamp
@@ -206,7 +284,18 @@ def _step(
                 nu = vals[_GPS_V, v, j]
                 val_i[_GPS_V, v] = j + 1
             lat, lon, alt = gps_fix(c, pos[0], pos[1], pos[2], ne, nn, nu)
-            if src == 2:
+            usable = True
+            if nf != 0:
+                kind, fi, fv = _faulted(
+                    k, fwin[v, _F_GPS], fmem[v, _F_GPS], fhas[v, _F_GPS], (lat, lon, alt, 0.0, 0.0, 0.0, 0.0)
+                )
+                if kind == DROPOUT:
+                    usable = False
+                elif kind == FREEZE:
+                    lat, lon, alt = fv[0], fv[1], fv[2]
+                elif kind == BIAS:
+                    lat, lon, alt = biased_fix(c.frame, lat, lon, alt, fwin[v, _F_GPS, fi])
+            if src == 2 and usable:
                 x, y, _ = geodetic_to_enu(mc.frame, lat, lon, alt)
                 fs[v, _XY] = x
                 fs[v, _XY + 1] = y
@@ -264,7 +353,20 @@ def _step(
                 if j + 1 >= mocap_rows.shape[1]:
                     refill = True
             mpos, mq = mocap_pose(c, cpos, cq, e)
-            if src == 1:
+            usable = True
+            if nf != 0:
+                kind, fi, fv = _faulted(
+                    k, fwin[v, _F_MOCAP], fmem[v, _F_MOCAP], fhas[v, _F_MOCAP],
+                    (mpos[0], mpos[1], mpos[2], mq[0], mq[1], mq[2], mq[3]),
+                )  # fmt: skip
+                if kind == DROPOUT:
+                    usable = False
+                elif kind == FREEZE:
+                    mpos = (fv[0], fv[1], fv[2])
+                    mq = (fv[3], fv[4], fv[5], fv[6])
+                elif kind == BIAS:
+                    mpos = biased_vector(mpos, fwin[v, _F_MOCAP, fi])
+            if src == 1 and usable:
                 for i in range(3):
                     fs[v, _POS + i] = mpos[i]
                 for i in range(4):
@@ -426,6 +528,7 @@ class MeasuredBatch:
         self._dline = np.zeros((self.delay + 1, n, 13))
         self._acc0 = np.zeros((3, n))
         self._coefficients()
+        self._fault_arrays()
         self._noise_sources()
         self._imu_rows = np.zeros((n, self._imu_block, IMU_WIDTH))
         self._imu_i = np.zeros(n, dtype=np.int64)
@@ -461,6 +564,22 @@ class MeasuredBatch:
                 for x in s
             ]
         )
+
+    def _fault_arrays(self) -> None:
+        """Every vehicle's fault windows per sensor (padded with windows that never act) and what
+        its faults keep (the last clean and the frozen sample)."""
+        n = len(self.suites)
+        injectors = [s.fault_injectors for s in self.suites]
+        width = max([0, *(len(f.windows) for d in injectors for f in d.values())])
+        self._fwin = np.empty((n, len(_FAULTY), width, 6))
+        self._fwin[...] = _NEVER
+        for v, d in enumerate(injectors):
+            for si, name in enumerate(_FAULTY):
+                rows = d[name].windows if name in d else ()
+                if rows:
+                    self._fwin[v, si, : len(rows)] = rows
+        self._fmem = np.zeros((n, len(_FAULTY), 2, _FW))
+        self._fhas = np.zeros((n, len(_FAULTY), 2), dtype=np.int64)
 
     def _noise_sources(self) -> None:
         s = self.suites
@@ -557,6 +676,9 @@ class MeasuredBatch:
             self._val_end,
             self.odom,
             self._mask,
+            self._fwin,
+            self._fmem,
+            self._fhas,
         )
         if refill:
             for v in range(len(self.suites)):
@@ -586,4 +708,7 @@ class MeasuredBatch:
         self._imu_src = [self._imu_src[i] for i in idx]
         self._mocap_src = [self._mocap_src[i] for i in idx]
         self._streams = [[row[i] for i in idx] for row in self._streams]
+        self._fwin = np.ascontiguousarray(self._fwin[keep])
+        self._fmem = np.ascontiguousarray(self._fmem[keep])
+        self._fhas = np.ascontiguousarray(self._fhas[keep])
         self._coefficients()
