@@ -311,6 +311,36 @@ def test_every_shipped_scenario_and_law_equals_fly(name: str, controller: str) -
         _assert_same(fly(sc), b, exact=True)
 
 
+@pytest.mark.parametrize("controller", ["adaptive", "se3"])
+def test_faults_and_failsafes_per_vehicle_equal_fly(controller: str) -> None:
+    """Each vehicle its own sensor faults (a mocap dropout of its own length, an IMU freeze), both
+    loops' failsafes: every vehicle goes through its own hold, land or recovery, as in its flight."""
+    base = [
+        f"controller.type={controller}",
+        "sensors.measured.source=mocap",
+        "sensors.measured.rate_hz=1000.0",
+        "controller.position.failsafe.enabled=true",
+        "controller.attitude.failsafe.enabled=true",
+    ]
+    faults = [
+        "[{sensor: mocap, kind: dropout, start: 1.0, end: 1.3}]",
+        "[{sensor: mocap, kind: dropout, start: 0.8}]",
+        "[{sensor: imu, kind: freeze, start: 1.2, end: 1.5},"
+        " {sensor: mocap, kind: bias, start: 1.6, bias: [0.1, 0, 0]}]",
+    ]
+    keys = [[*base, f"sensors.faults={f}", f"seed={i}"] for i, f in enumerate(faults)]
+    scs = [load_scenario("hover", k, duration=4.0) for k in keys]
+    assert len({structure(s) for s in scs}) == 1
+    results = fly_batch(scs)
+    modes = []
+    for sc, b in zip(scs, results, strict=True):
+        a = fly(sc)
+        _assert_same(a, b, exact=True)
+        assert b.log.modes == a.log.modes
+        modes.append(tuple(m for _, _, m in a.log.modes))
+    assert ("hold", "nominal") in {m[:2] for m in modes} and any("land" in m for m in modes)
+
+
 def test_switches_differ_within_one_batch() -> None:
     """Motor lag, limits, ground, mixer priority, filter, adaptation shape: each vehicle runs the
     kernels with its own coefficients, so one batch mixes them (and each equals its flight)."""
@@ -357,6 +387,7 @@ def test_structure_ignores_per_vehicle_numbers_and_switches_and_names_the_schedu
     assert structure(lag) == structure(a)
     cases = {
         "controller.type": {"controller.type": "pd"},
+        "controller.position.failsafe.enabled": {"controller.position.failsafe.enabled": True},
         "duration": {"duration": 2.5},
         "controller.position.rate": {"controller.position.rate": 50.0},
         "sensors.measured.delay": {"sensors.measured.delay": 0.01},
@@ -382,8 +413,6 @@ def test_unsupported_names_the_key() -> None:
         )
     cases = {
         "sensors.measured.enabled": ["sensors.measured.enabled=false"],
-        "controller.position.failsafe.enabled": ["controller.position.failsafe.enabled=true"],
-        "controller.attitude.failsafe.enabled": ["controller.attitude.failsafe.enabled=true"],
     }
     for reason, overrides in cases.items():
         s = load_scenario(FEASIBLE, overrides, duration=1.0)

@@ -30,14 +30,18 @@ from typing import Any
 import numpy as np
 
 from quad_attitude_ctrl.controller import NO_FILTER, attitude_law, command_filter
+from quad_attitude_ctrl.failsafe import attitude_failsafe_update, se3_attitude_failsafe_update
 from quad_attitude_ctrl.se3 import se3_attitude_law
+from quad_common.adaptive import AdaptiveParams, adaptive_coefficients
+from quad_common.failsafe import MODES
 from quad_common.frames import euler_from_quat
-from quad_common.kernels import HAVE_NUMBA, jit, vehicles
+from quad_common.kernels import HAVE_NUMBA, jit, kernel, vehicles
 from quad_common.validate import Limits, attitude_in_bounds, odom_bounds, odom_in_bounds, predicate
 from quad_common.wire import Odom
 from quad_dynamics.core import STATUS_CODES, Status, envelope_code, truth_of
 from quad_dynamics.plant import Exogenous, acceleration, contact, rk4_step
 from quad_position_ctrl.controller import position_law
+from quad_position_ctrl.failsafe import position_failsafe_update, se3_position_failsafe_update
 from quad_position_ctrl.se3 import se3_position_law
 from quad_reference.trajectories import to_wire
 from quadsim.sim.batched_exogenous import ExogenousBatch
@@ -79,10 +83,6 @@ def unsupported(scenario: Scenario) -> str | None:
         return "numba is not installed: the batched loop compiles the kernels with it"
     if c.type not in _BATCHED_TYPES:
         return f"controller.type: {c.type} is not batched (its law has no kernel)"
-    if c.position.failsafe.enabled:
-        return "controller.position.failsafe.enabled: the failsafe's mode machine is not batched"
-    if c.attitude.failsafe.enabled:
-        return "controller.attitude.failsafe.enabled: the failsafe's mode machine is not batched"
     if not sc.sensors.measured.enabled:
         return "sensors.measured.enabled: false (no measured state: nothing flies)"
     return None
@@ -92,8 +92,11 @@ def structure(scenario: Scenario) -> Hashable:
     """What must be equal for scenarios to fly in one batch: a tuple of (scenario key, value).
 
     The step, the number of steps, the loop decimations, the measured state's timing (its source,
-    rate, delay, the rates and latencies of the sensors behind it and their injected faults: when
-    a valid measured state arrives), the controller type and the reference. Everything else may
+    rate, delay, the rates and latencies of the sensors behind it: when the first measured state
+    arrives), the controller type, whether each loop has a failsafe, and the reference. Injected
+    faults may differ: each vehicle keeps its own newest valid measured state and its stamp (a
+    batch whose vehicles get their first valid state at different position updates is flown
+    vehicle by vehicle instead). Everything else may
     differ between the vehicles of a batch, switches included: each vehicle runs the kernels with
     its own coefficients."""
     sc = scenario
@@ -112,8 +115,9 @@ def structure(scenario: Scenario) -> Hashable:
         ("sensors.mocap", (s.mocap.rate_hz, s.mocap.latency) if s.mocap.enabled else None),
         ("sensors.gps.rate_hz", s.gps.rate_hz if s.gps.enabled else None),
         ("sensors.baro.rate_hz", s.baro.rate_hz if s.baro.enabled else None),
-        ("sensors.faults", s.faults),
         ("controller.type", sc.controller.type),
+        ("controller.position.failsafe.enabled", sc.controller.position.failsafe.enabled),
+        ("controller.attitude.failsafe.enabled", sc.controller.attitude.failsafe.enabled),
         ("reference", sc.reference),
     ]
     return tuple(items)
@@ -272,6 +276,95 @@ def _se3_attitude_loop(cs, mcs, fcs, fx, fxd, started, odom, sp, u1, cmd, satura
 
 
 @jit
+def _position_fs_loop(fcs, pcs, acs, fb, fi, ff, est, integ, odom, odom_ns, pd, rq, vd, ad, now, sp, u1, clamped, modes):  # type: ignore[no-untyped-def]  # noqa: E501
+    """quad_position_ctrl.failsafe.position_failsafe_update of every vehicle: law (13) inside its
+    failsafe; the failsafe state (``fb``, ``fi``, ``ff``: its bool, int and float parts) and the
+    mode code in place."""
+    for i in range(odom.shape[1]):
+        state = (fb[i], fi[i], ff[0, i], ff[1, i], ff[2, i], ff[3, i], ff[4, i])
+        angles, t, c, _, e, d, st, mode = position_failsafe_update(
+            fcs[i], pcs[i], acs[i], state, (est[0, i], est[1, i], est[2, i]),
+            (integ[0, i], integ[1, i], integ[2, i]), (odom[0, i], odom[1, i], odom[2, i]),
+            (odom[3, i], odom[4, i], odom[5, i], odom[6, i]), (odom[7, i], odom[8, i], odom[9, i]),
+            odom_ns[i], pd, rq, vd, ad, now, now,
+        )  # fmt: skip
+        est[0, i], est[1, i], est[2, i] = e
+        integ[0, i], integ[1, i], integ[2, i] = d
+        sp[0, i], sp[1, i], sp[2, i] = angles
+        u1[i] = t
+        clamped[i] = c
+        fb[i], fi[i] = st[0], st[1]
+        ff[0, i], ff[1, i], ff[2, i], ff[3, i], ff[4, i] = st[2], st[3], st[4], st[5], st[6]
+        modes[i] = mode
+
+
+@jit
+def _se3_position_fs_loop(fcs, pcs, fb, fi, ff, odom, odom_ns, pd, rq, vd, ad, now, sp, u1, clamped, modes):  # type: ignore[no-untyped-def]
+    """quad_position_ctrl.failsafe.se3_position_failsafe_update of every vehicle (as
+    :func:`_position_fs_loop`)."""
+    for i in range(odom.shape[1]):
+        state = (fb[i], fi[i], ff[0, i], ff[1, i], ff[2, i], ff[3, i], ff[4, i])
+        angles, t, c, _, st, mode = se3_position_failsafe_update(
+            fcs[i], pcs[i], state, (odom[0, i], odom[1, i], odom[2, i]),
+            (odom[3, i], odom[4, i], odom[5, i], odom[6, i]), (odom[7, i], odom[8, i], odom[9, i]),
+            odom_ns[i], pd, rq, vd, ad, now, now,
+        )  # fmt: skip
+        sp[0, i], sp[1, i], sp[2, i] = angles
+        u1[i] = t
+        clamped[i] = c
+        fb[i], fi[i] = st[0], st[1]
+        ff[0, i], ff[1, i], ff[2, i], ff[3, i], ff[4, i] = st[2], st[3], st[4], st[5], st[6]
+        modes[i] = mode
+
+
+@jit
+def _attitude_fs_loop(fcs, cs, acs, mcs, flt, fb, fi, ff, est, integ, fx, fxd, started, odom, odom_ns, sp, u1, sp_ns, now, cmd, saturated, modes):  # type: ignore[no-untyped-def]  # noqa: E501
+    """quad_attitude_ctrl.failsafe.attitude_failsafe_update of every vehicle (as
+    :func:`_attitude_loop`), the failsafe state and mode code in place."""
+    for i in range(odom.shape[1]):
+        state = (fb[i], fi[i], ff[0, i], ff[1, i])
+        m, _, _, e, d, x, xd, s, _, st, mode = attitude_failsafe_update(
+            fcs[i], cs[i], acs[i], mcs[i], flt[i], state, (est[0, i], est[1, i], est[2, i]),
+            (integ[0, i], integ[1, i], integ[2, i]), (fx[0, i], fx[1, i], fx[2, i]),
+            (fxd[0, i], fxd[1, i], fxd[2, i]), started[i], (odom[3, i], odom[4, i], odom[5, i], odom[6, i]),
+            (odom[10, i], odom[11, i], odom[12, i]), odom[2, i], odom_ns[i], (sp[0, i], sp[1, i], sp[2, i]),
+            sp_ns, u1[i], sp_ns, now,
+        )  # fmt: skip
+        est[0, i], est[1, i], est[2, i] = e
+        integ[0, i], integ[1, i], integ[2, i] = d
+        _fs_outputs(i, m, x, xd, s, st, mode, cmd, saturated, fx, fxd, started, fb, fi, ff, modes)
+
+
+@jit
+def _se3_attitude_fs_loop(fcs, cs, mcs, flt, fb, fi, ff, fx, fxd, started, odom, odom_ns, sp, u1, sp_ns, now, cmd, saturated, modes):  # type: ignore[no-untyped-def]  # noqa: E501
+    """quad_attitude_ctrl.failsafe.se3_attitude_failsafe_update of every vehicle (as
+    :func:`_attitude_fs_loop`)."""
+    for i in range(odom.shape[1]):
+        state = (fb[i], fi[i], ff[0, i], ff[1, i])
+        m, _, _, _, _, x, xd, s, _, st, mode = se3_attitude_failsafe_update(
+            fcs[i], cs[i], mcs[i], flt[i], state, (fx[0, i], fx[1, i], fx[2, i]),
+            (fxd[0, i], fxd[1, i], fxd[2, i]), started[i], (odom[3, i], odom[4, i], odom[5, i], odom[6, i]),
+            (odom[10, i], odom[11, i], odom[12, i]), odom_ns[i], (sp[0, i], sp[1, i], sp[2, i]), sp_ns, u1[i],
+            sp_ns, now,
+        )  # fmt: skip
+        _fs_outputs(i, m, x, xd, s, st, mode, cmd, saturated, fx, fxd, started, fb, fi, ff, modes)
+
+
+@kernel
+def _fs_outputs(i, m, x, xd, s, st, mode, cmd, saturated, fx, fxd, started, fb, fi, ff, modes):  # type: ignore[no-untyped-def]
+    """Vehicle i's rotor command, saturation, filter, failsafe state and mode into the arrays."""
+    w4 = m[0]
+    cmd[0, i], cmd[1, i], cmd[2, i], cmd[3, i] = w4[0], w4[1], w4[2], w4[3]
+    saturated[i] = m[1] or m[2] or m[3]
+    fx[0, i], fx[1, i], fx[2, i] = x
+    fxd[0, i], fxd[1, i], fxd[2, i] = xd
+    started[i] = s
+    fb[i], fi[i] = st[0], st[1]
+    ff[0, i], ff[1, i] = st[2], st[3]
+    modes[i] = mode
+
+
+@jit
 def _euler_loop(S, out):  # type: ignore[no-untyped-def]
     """quad_common.frames.euler_from_quat of every vehicle's true attitude into ``out`` (3, N)."""
     for i in range(S.shape[1]):
@@ -309,7 +402,8 @@ class _CoreExogenous:
 
 class _CoreMeasured:
     """Each vehicle's own :class:`~quad_sensors.sensors.SensorSuite` samples the true state, and
-    each loop keeps the newest measured state valid for it, as :func:`quadsim.sim.flight.fly` does."""
+    each loop keeps the newest measured state valid for it, with its stamp, as
+    :func:`quadsim.sim.flight.fly` does."""
 
     def __init__(self, stages: list[Stages]) -> None:
         self.suites = [s.sensors for s in stages]
@@ -321,21 +415,41 @@ class _CoreMeasured:
         """The newest measured state valid for the position loop, (13, N)."""
         self.att_odom = np.zeros((13, n))
         """The newest valid for the attitude loop."""
+        self.odom_ns = np.zeros(n, dtype=np.int64)
+        """Their stamps, ns."""
+        self.att_ns = np.zeros(n, dtype=np.int64)
+        self.has_pos = np.zeros(n, dtype=np.bool_)
+        """The position loop has had a valid measured state."""
+        self.has_att = np.zeros(n, dtype=np.bool_)
         self.checks = []
         for s in stages:
             pl = Limits.for_vehicle(s.config.position.nominal)
             al = Limits.for_vehicle(s.config.attitude.nominal)
             self.checks.append((predicate("odom", pl), predicate("odom_attitude", al), pl == al))
 
-    def step(self, k: int, S: np.ndarray, acc: np.ndarray | None) -> tuple[bool, bool] | None:
-        """Sample step k; None when no measured state was published, else whether every vehicle
-        now has a valid one for the position loop and for the attitude loop (_Desync when only some)."""
+    def _take(self, i: int, stamp: int, m: Odom) -> None:
+        """Measured state ``m`` of vehicle ``i``, kept for each loop it is valid for (fly's rules)."""
+        p_ok, a_ok, same = self.checks[i]
+        row = (*m.position, *m.orientation, *m.linear_velocity, *m.angular_velocity)
+        if p_ok(m):
+            self.odom[:, i] = row
+            self.odom_ns[i] = stamp
+            self.has_pos[i] = True
+            if same or a_ok(m):
+                self.att_odom[:, i] = row
+                self.att_ns[i] = stamp
+                self.has_att[i] = True
+        elif a_ok(m):
+            self.att_odom[:, i] = row
+            self.att_ns[i] = stamp
+            self.has_att[i] = True
+
+    def step(self, k: int, S: np.ndarray, acc: np.ndarray | None) -> None:
+        """Sample step k (the kept states change where a vehicle published a valid one)."""
         _truth_loop(S, self.truth)
         tr = self.truth.T.tolist()
         ac = acc.T.tolist() if acc is not None else None
         stamp = k * self.step_ns
-        got = 0
-        pos_ok = att_ok = 0
         for i, suite in enumerate(self.suites):
             t = tr[i]
             truth = Odom(
@@ -343,33 +457,15 @@ class _CoreMeasured:
             )
             a = (ac[i][0], ac[i][1], ac[i][2]) if ac is not None else (0.0, 0.0, 0.0)
             m = suite.step(k, truth, a).measured
-            if m is None:
-                continue
-            got += 1
-            p_ok, a_ok, same = self.checks[i]
-            row = (*m.position, *m.orientation, *m.linear_velocity, *m.angular_velocity)
-            if p_ok(m):
-                self.odom[:, i] = row
-                pos_ok += 1
-                if same or a_ok(m):
-                    self.att_odom[:, i] = row
-                    att_ok += 1
-            elif a_ok(m):
-                self.att_odom[:, i] = row
-                att_ok += 1
-        if not got:
-            return None
-        n = len(self.suites)
-        if got != n or pos_ok not in (0, n) or att_ok not in (0, n):
-            raise _Desync
-        return pos_ok == n, att_ok == n
+            if m is not None:
+                self._take(i, stamp, m)
 
     def compact(self, keep: np.ndarray) -> None:
-        self.suites = [s for s, k in zip(self.suites, keep.tolist(), strict=True) if k]
-        self.checks = [c for c, k in zip(self.checks, keep.tolist(), strict=True) if k]
-        self.truth = self.truth[:, keep]
-        self.odom = self.odom[:, keep]
-        self.att_odom = self.att_odom[:, keep]
+        flags = keep.tolist()
+        self.suites = [s for s, k in zip(self.suites, flags, strict=True) if k]
+        self.checks = [c for c, k in zip(self.checks, flags, strict=True) if k]
+        for name in ("truth", "odom", "att_odom", "odom_ns", "att_ns", "has_pos", "has_att"):
+            setattr(self, name, getattr(self, name)[..., keep])
 
 
 class _StageMeasured(_CoreMeasured):
@@ -388,35 +484,22 @@ class _StageMeasured(_CoreMeasured):
             bounds.append(odom_bounds(Limits.for_vehicle(s.config.attitude.nominal)))
         self._bounds = bounds
         self.bounds = vehicles(bounds)
-        n = len(stages)
-        self.ok = np.zeros((2, n), dtype=np.bool_)
+        self.ok = np.zeros((2, len(stages)), dtype=np.bool_)
 
-    def step(self, k: int, S: np.ndarray, acc: np.ndarray | None) -> tuple[bool, bool] | None:
+    def step(self, k: int, S: np.ndarray, acc: np.ndarray | None) -> None:
         mask = self.stage.step(k, S, acc)
         if mask is None or not mask.any():
-            return None
-        if not mask.all():
-            raise _Desync
+            return
         o = self.stage.odom
         ok = self.ok
-        if not _valid_loop(self.bounds, o, ok):
-            for i in np.flatnonzero(~(ok[0] & ok[1])).tolist():  # the exact rules decide
-                c = o[:, i].tolist()
-                m = Odom(k * self.step_ns, (c[0], c[1], c[2]), (c[3], c[4], c[5], c[6]), (c[7], c[8], c[9]),
-                         (c[10], c[11], c[12]))  # fmt: skip
-                p_ok, a_ok, same = self.checks[i]
-                ok[0, i] = p_ok(m)
-                ok[1, i] = ok[0, i] if same and ok[0, i] else a_ok(m)
-        pos_ok, att_ok = ok[0], ok[1]
-        n = pos_ok.size
-        np_, na = int(pos_ok.sum()), int(att_ok.sum())
-        if np_ not in (0, n) or na not in (0, n):
-            raise _Desync
-        if np_:
-            np.copyto(self.odom, o)
-        if na:
-            np.copyto(self.att_odom, o)
-        return np_ == n, na == n
+        stamp = k * self.step_ns
+        if _valid_loop(self.bounds, o, mask, ok, self.odom, self.att_odom, self.odom_ns, self.att_ns, stamp,
+                       self.has_pos, self.has_att):  # fmt: skip
+            return
+        for i in np.flatnonzero(mask & ~(ok[0] & ok[1])).tolist():  # the exact rules decide
+            c = o[:, i].tolist()
+            pos, q = (c[0], c[1], c[2]), (c[3], c[4], c[5], c[6])
+            self._take(i, stamp, Odom(stamp, pos, q, (c[7], c[8], c[9]), (c[10], c[11], c[12])))
 
     def compact(self, keep: np.ndarray) -> None:
         super().compact(keep)
@@ -428,11 +511,15 @@ class _StageMeasured(_CoreMeasured):
 
 
 @jit
-def _valid_loop(bounds, o, ok):  # type: ignore[no-untyped-def]
-    """quad_common.validate.odom_in_bounds (position loop) and attitude_in_bounds (attitude loop)
-    of every vehicle's measured state ``o`` (13, N) into ``ok`` (2, N); whether all passed."""
+def _valid_loop(bounds, o, mask, ok, odom, att_odom, odom_ns, att_ns, stamp, has_pos, has_att):  # type: ignore[no-untyped-def]
+    """For each vehicle that published (``mask``), quad_common.validate.odom_in_bounds (position
+    loop) and attitude_in_bounds (attitude loop) of its measured state ``o`` (13, N) into ``ok``
+    (2, N); a state that passes both is kept for both loops (with ``stamp``). Whether every
+    published state passed (else the exact rules decide the others)."""
     every = True
     for i in range(o.shape[1]):
+        if not mask[i]:
+            continue
         pos = (o[0, i], o[1, i], o[2, i])
         q = (o[3, i], o[4, i], o[5, i], o[6, i])
         w = (o[10, i], o[11, i], o[12, i])
@@ -440,7 +527,16 @@ def _valid_loop(bounds, o, ok):  # type: ignore[no-untyped-def]
         b = attitude_in_bounds(bounds[2 * i + 1], q, w)
         ok[0, i] = a
         ok[1, i] = b
-        every = every and a and b
+        if a and b:
+            for r in range(13):
+                odom[r, i] = o[r, i]
+                att_odom[r, i] = o[r, i]
+            odom_ns[i] = stamp
+            att_ns[i] = stamp
+            has_pos[i] = True
+            has_att[i] = True
+        else:
+            every = False
     return every
 
 
@@ -449,12 +545,25 @@ def _valid_loop(bounds, o, ok):  # type: ignore[no-untyped-def]
 # --------------------------------------------------------------------------------------------
 
 
+def _all_or_none(flags: np.ndarray) -> bool:
+    """Whether every vehicle's flag is set; _Desync when only some are (the schedule splits)."""
+    n = int(flags.sum())
+    if n and n != flags.size:
+        raise _Desync
+    return n != 0
+
+
+_NO_ADAPTATION = adaptive_coefficients(AdaptiveParams(enabled=False), (1.0, 1.0, 1.0), (1.0, 1.0, 1.0))
+"""Stands in for the adaptive term of a law that has none (the SE(3) laws; never read)."""
+
+
 class _Batch:
     """State and stepping of one batch (see the module docstring)."""
 
     _ARRAYS = (
         "S", "on_ground", "cmd", "limits", "eff_k", "eff", "codes", "pos_est", "pos_int", "att_est",
         "att_int", "fx", "fxd", "started", "sp", "u1", "clamped", "saturated", "acc", "euler", "ids",
+        "pfs_b", "pfs_i", "pfs_f", "afs_b", "afs_i", "afs_f", "pos_mode", "att_mode",
     )  # fmt: skip
 
     def __init__(self, scenarios: list[Scenario]) -> None:
@@ -475,6 +584,14 @@ class _Batch:
         att: list[Any] = [s.attitude.law for s in stages]
         self.se3 = sc0.controller.type == "se3"
         """The SE(3) laws (no adaptive term) in place of the paper's."""
+        self.pos_fs = sc0.controller.position.failsafe.enabled
+        """Each position law flies inside its failsafe (quad_position_ctrl.failsafe)."""
+        self.att_fs = sc0.controller.attitude.failsafe.enabled
+        pos_fs, att_fs = (pos if self.pos_fs else []), (att if self.att_fs else [])
+        if self.pos_fs:
+            pos = [f.law for f in pos_fs]
+        if self.att_fs:
+            att = [f.law for f in att_fs]
         # The cores' public coefficients, per vehicle (Python lists, kept for compaction).
         self._coef: dict[str, list[Any]] = {
             "pcs": [p.coefficients for p in plants],
@@ -486,6 +603,23 @@ class _Batch:
         if not self.se3:
             self._coef["pac"] = [c.bound.coefficients for c in pos]
             self._coef["aac"] = [c.bound.coefficients for c in att]
+        else:  # the failsafe loops take them either way (unused by the SE(3) laws)
+            self._coef["pac"] = self._coef["aac"] = [_NO_ADAPTATION] * n
+        if self.pos_fs:
+            self._coef["pfc"] = [f.coefficients for f in pos_fs]
+        if self.att_fs:
+            self._coef["afc"] = [f.coefficients for f in att_fs]
+        # The failsafes' states: bool, int and float parts (the kernels' state tuples).
+        self.pfs_b = np.array([f.state[0] for f in pos_fs] or [False] * n, dtype=np.bool_)
+        self.pfs_i = np.array([f.state[1] for f in pos_fs] or [0] * n, dtype=np.int64)
+        self.pfs_f = np.array([f.state[2:] for f in pos_fs] or [(0.0,) * 5] * n, dtype=np.float64).T.copy()
+        self.afs_b = np.array([f.state[0] for f in att_fs] or [False] * n, dtype=np.bool_)
+        self.afs_i = np.array([f.state[1] for f in att_fs] or [0] * n, dtype=np.int64)
+        self.afs_f = np.array([f.state[2:] for f in att_fs] or [(0.0,) * 2] * n, dtype=np.float64).T.copy()
+        self.pos_mode = np.zeros(n, dtype=np.int64)
+        self.att_mode = np.zeros(n, dtype=np.int64)
+        self.modes: list[list[tuple[float, str, str]]] = [[] for _ in range(n)]
+        """Failsafe mode changes per original vehicle (FlightLog.modes)."""
         self._typed()
         self.S = np.array([p.x for p in plants], dtype=np.float64).T.copy()
         self.on_ground = np.array([p.on_ground for p in plants], dtype=np.bool_)
@@ -566,8 +700,25 @@ class _Batch:
 
     def _position_update(self, k: int, j: int) -> None:
         """The reference and the position law of every vehicle; log entry j."""
-        ref = to_wire(self.reference.sample(k * self.dt), k * self.step_ns)
-        if self.se3:
+        now = k * self.step_ns
+        ref = to_wire(self.reference.sample(k * self.dt), now)
+        m = self.measured
+        if self.pos_fs:
+            before = self.pos_mode.copy()
+            if self.se3:
+                _se3_position_fs_loop(
+                    self.pfc, self.ppc, self.pfs_b, self.pfs_i, self.pfs_f, m.odom, m.odom_ns, ref.position,
+                    ref.orientation, ref.velocity, ref.acceleration, now, self.sp, self.u1, self.clamped,
+                    self.pos_mode,
+                )  # fmt: skip
+            else:
+                _position_fs_loop(
+                    self.pfc, self.ppc, self.pac, self.pfs_b, self.pfs_i, self.pfs_f, self.pos_est,
+                    self.pos_int, m.odom, m.odom_ns, ref.position, ref.orientation, ref.velocity,
+                    ref.acceleration, now, self.sp, self.u1, self.clamped, self.pos_mode,
+                )  # fmt: skip
+            self._log_modes(k, "position", before, self.pos_mode)
+        elif self.se3:
             _se3_position_loop(
                 self.ppc, self.measured.odom, ref.position, ref.orientation, ref.velocity, ref.acceleration,
                 self.sp, self.u1, self.clamped,
@@ -590,9 +741,31 @@ class _Batch:
         self.log_updates[sel, j] = self.attitude_updates[sel]
         self.highband.mark(j)
 
-    def _attitude_update(self) -> None:
+    def _log_modes(self, k: int, loop: str, before: np.ndarray, after: np.ndarray) -> None:
+        """Append each vehicle's failsafe mode change (FlightLog.modes)."""
+        changed = np.flatnonzero(before != after)
+        for row in changed.tolist():
+            self.modes[int(self.ids[row])].append((k * self.dt, loop, MODES[int(after[row])].value))
+
+    def _attitude_update(self, k: int) -> None:
         """The attitude law (command filter, law (14), mixer) of every vehicle -> self.cmd."""
-        if self.se3:
+        m = self.measured
+        if self.att_fs:
+            before = self.att_mode.copy()
+            if self.se3:
+                _se3_attitude_fs_loop(
+                    self.afc, self.ac, self.mc, self.fc, self.afs_b, self.afs_i, self.afs_f, self.fx,
+                    self.fxd, self.started, m.att_odom, m.att_ns, self.sp, self.u1, self.sp_ns,
+                    k * self.step_ns, self.cmd, self.saturated, self.att_mode,
+                )  # fmt: skip
+            else:
+                _attitude_fs_loop(
+                    self.afc, self.ac, self.aac, self.mc, self.fc, self.afs_b, self.afs_i, self.afs_f,
+                    self.att_est, self.att_int, self.fx, self.fxd, self.started, m.att_odom, m.att_ns,
+                    self.sp, self.u1, self.sp_ns, k * self.step_ns, self.cmd, self.saturated, self.att_mode,
+                )  # fmt: skip
+            self._log_modes(k, "attitude", before, self.att_mode)
+        elif self.se3:
             _se3_attitude_loop(
                 self.ac, self.mc, self.fc, self.fx, self.fxd, self.started, self.measured.att_odom, self.sp,
                 self.u1, self.cmd, self.saturated,
@@ -606,14 +779,16 @@ class _Batch:
         self.attitude_updates[sel] += 1
         self.mixer_saturations[sel] += self.saturated
 
+    sp_ns = 0
+    """Stamp of the setpoints the attitude loop flies on (the last position update), ns."""
+
     def run(self) -> None:
         steps = self.steps
         n_pos, n_att = self.n_pos, self.n_att
         meas = self.measured
         imu_n = meas.imu_decimation
         hb = self.highband
-        have_pos = have_att = False
-        have_sp = False
+        have_pos = have_att = have_sp = False
         j = 0
         for k in range(steps):
             exo = self.exogenous.at(k)
@@ -625,17 +800,18 @@ class _Batch:
                     self.pcs, self.S, self.cmd, exo, k, self.eff_k, self.eff, self.on_ground, self.acc
                 )
                 acc = self.acc
-            got = meas.step(k, self.S, acc)
-            if got is not None:
-                have_pos = have_pos or got[0]
-                have_att = have_att or got[1]
-            if have_pos and k % n_pos == 0:
-                self._position_update(k, j)
-                j += 1
-                have_sp = True
+            meas.step(k, self.S, acc)
+            if k % n_pos == 0:
+                have_pos = have_pos or _all_or_none(meas.has_pos)
+                if have_pos:
+                    self._position_update(k, j)
+                    j += 1
+                    have_sp = True
+                    self.sp_ns = k * self.step_ns
             if k % n_att == 0:
+                have_att = have_att or _all_or_none(meas.has_att)
                 if have_sp and have_att:
-                    self._attitude_update()
+                    self._attitude_update(k)
                 else:  # no measured state or setpoint yet: rotors at rest (the node does the same)
                     self.cmd[:] = 0.0
             stopped = _plant_loop(
@@ -696,6 +872,7 @@ class _Batch:
                 rotor_hf=self.highband.energy[i, :n].tolist(),
                 pos_integral=pi,
                 att_integral=ai,
+                modes=self.modes[i],
             )
             if n:
                 log.pos_estimate = pe
