@@ -490,7 +490,11 @@ class _StageMeasured(_CoreMeasured):
         mask = self.stage.step(k, S, acc)
         if mask is None or not mask.any():
             return
-        o = self.stage.odom
+        self._keep(k, self.stage.odom, mask)
+
+    def _keep(self, k: int, o: np.ndarray, mask: np.ndarray) -> None:
+        """Keep the published states ``o`` (13, N) of the vehicles in ``mask``, each for the loops
+        it is valid for."""
         ok = self.ok
         stamp = k * self.step_ns
         if _valid_loop(self.bounds, o, mask, ok, self.odom, self.att_odom, self.odom_ns, self.att_ns, stamp,
@@ -508,6 +512,40 @@ class _StageMeasured(_CoreMeasured):
         self._bounds = [b for i, b in enumerate(self._bounds) if flags[i // 2]]
         self.bounds = vehicles(self._bounds)
         self.ok = self.ok[:, keep]
+
+
+class _TruthMeasured(_StageMeasured):
+    """The ``truth`` source without delay: the measured state is the true state at the measured
+    rate (what :class:`~quad_sensors.sensors.SensorSuite` publishes for it, no sensor sample
+    entering it), so no sensor is sampled; the kept states and checks as in :class:`_StageMeasured`."""
+
+    def __init__(self, stages: list[Stages], dt: float) -> None:
+        _CoreMeasured.__init__(self, stages)
+        self.imu_decimation = 0  # no IMU sample feeds this measured state: no acceleration needed
+        self.n_meas = self.suites[0].decimations["measured"]
+        bounds = []
+        for s in stages:
+            bounds.append(odom_bounds(Limits.for_vehicle(s.config.position.nominal)))
+            bounds.append(odom_bounds(Limits.for_vehicle(s.config.attitude.nominal)))
+        self._bounds = bounds
+        self.bounds = vehicles(bounds)
+        self.ok = np.zeros((2, len(stages)), dtype=np.bool_)
+        self.mask = np.ones(len(stages), dtype=np.bool_)
+        self.stage = None
+
+    def step(self, k: int, S: np.ndarray, acc: np.ndarray | None) -> None:
+        if k % self.n_meas:
+            return
+        _truth_loop(S, self.truth)
+        self._keep(k, self.truth, self.mask)
+
+    def compact(self, keep: np.ndarray) -> None:
+        _CoreMeasured.compact(self, keep)
+        flags = keep.tolist()
+        self._bounds = [b for i, b in enumerate(self._bounds) if flags[i // 2]]
+        self.bounds = vehicles(self._bounds)
+        self.ok = self.ok[:, keep]
+        self.mask = self.mask[keep]
 
 
 @jit
@@ -680,6 +718,9 @@ class _Batch:
     def _measured(self, stages: list[Stages]) -> _CoreMeasured:
         """The batched sensor stage where it reproduces the vehicles' sensors, else each vehicle's own."""
         suites = [s.sensors for s in stages]
+        m = [sc.sensors.measured for sc in self.scenarios]
+        if all(x.source == "truth" and x.delay == 0.0 for x in m):
+            return _TruthMeasured(stages, self.dt)
         if (
             all(sensor_stage_unsupported(s.sensors) is None for s in self.scenarios)
             and len({sensor_structure(s) for s in suites}) == 1
