@@ -1,7 +1,8 @@
-"""Batched flight speed: N perturbed vehicles of paper-sim-feasible stepped together (quadsim.sim.batch).
+"""Batched flight speed: N perturbed vehicles of a scenario stepped together (quadsim.sim.batch).
 
     .venv/bin/python benchmarks/run_batch.py [--quick] [--sizes 1 10 100 500 1000] [--duration S]
                                              [--workers 2] [--runs 1000] [--profile N] [--json out.json]
+                                             [--scenario paper-sim-feasible]
 
 For each N: the wall time of ``fly_batch`` on N perturbed samples (set-up, stepping and building the
 N logs; the samples are made beforehand), runs/s, vehicle-steps/s, the cost of one step of the whole
@@ -9,8 +10,9 @@ batch and of one vehicle-step; then ``fly()`` on one vehicle for the ratio; then
 --runs runs cut into --workers batches, one per worker process (the lead's target: 1000 runs of 20 s
 in <= 60 s with 2 workers). Samples come from quadsim.study.sweep's sampler (VARIES): the mass,
 inertia z, a force amplitude, the wind, a gain; seed + run index. --quick: 2 s runs, N up to
-500. --profile N: the cProfile top of one batch of N. Wall-clock figures drop when other jobs
-share the 2 cores.
+500. --profile N: the cProfile top of one batch of N. --scenario another shipped scenario (e.g.
+``outdoor-wind``: GPS, barometer, IMU and Dryden turbulence): its mass, inertia z and seed vary.
+Wall-clock figures drop when other jobs share the 2 cores.
 """
 
 from __future__ import annotations
@@ -43,12 +45,17 @@ VARIES = (
     "environment.wind.mean+=normal(0.0, 1.0)",
     "controller.position.kp*=uniform(0.8, 1.2)",
 )
-"""The perturbations, as `quadsim sweep --vary` specs (seed + run index per run)."""
+"""The perturbations of paper-sim-feasible, as `quadsim sweep --vary` specs (seed + run index per run)."""
+OTHER_VARIES = VARIES[:2]
+"""Those of any other scenario: the mass and inertia z."""
+_scenario = NAME
 
 
 def samples(n: int, duration: float, seed: int = 0) -> list[Scenario]:
-    """n perturbed copies of paper-sim-feasible lasting ``duration`` s (the sweep's sampler)."""
-    return SweepPlan(NAME, n, tuple(parse_vary(v) for v in VARIES), duration=duration, seed=seed).scenarios()
+    """n perturbed copies of the scenario lasting ``duration`` s (the sweep's sampler)."""
+    varies = VARIES if _scenario == NAME else OTHER_VARIES
+    plan = SweepPlan(_scenario, n, tuple(parse_vary(v) for v in varies), duration=duration, seed=seed)
+    return plan.scenarios()
 
 
 def _row(label: str, runs: int, steps: int, wall: float) -> dict:
@@ -78,7 +85,10 @@ def main() -> int:
     ap.add_argument("--runs", type=int, default=1000, help="runs of the multi-process case (0: skip)")
     ap.add_argument("--profile", type=int, metavar="N", help="print the cProfile top of one batch of N")
     ap.add_argument("--json", type=Path)
+    ap.add_argument("--scenario", default=NAME, help="a shipped scenario (default %(default)s)")
     args = ap.parse_args()
+    global _scenario
+    _scenario = args.scenario
     duration = args.duration if args.duration is not None else (2.0 if args.quick else 20.0)
     sizes = args.sizes or ([1, 10, 100, 500] if args.quick else [1, 10, 100, 500, 1000])
     rows = []
@@ -117,7 +127,7 @@ def main() -> int:
         assert len(rmse) == len(scs)
         rows.append(_row(f"{args.runs} runs, {w} workers", args.runs, round(duration / one.dt), wall))
 
-    print(f"{NAME}, {duration:g} s at dt = 1 ms per run ({round(duration / one.dt)} steps)")
+    print(f"{_scenario}, {duration:g} s at dt = 1 ms per run ({round(duration / one.dt)} steps)")
     head = f"{'case':24} {'wall s':>8} {'runs/s':>9} {'veh-steps/s':>12} {'us/step':>9} {'us/veh-step':>12}"
     print(head)
     for row in rows:

@@ -16,6 +16,7 @@ import re
 import numpy as np
 import pytest
 
+from quad_common.controllers import ControllerFault
 from quad_dynamics.core import Status
 from quad_position_ctrl import controller as position_controller
 from quadsim.sim.batch import BatchError, fly_batch, structure, unsupported
@@ -375,6 +376,45 @@ def test_a_coefficient_changed_in_its_one_place_moves_both_paths(monkeypatch: py
     _assert_same(a, b, exact=True)
 
 
+# ------------------------------------------------------------------ a controller of one's own, on arrays
+
+
+def test_a_controller_written_on_arrays_batches_and_equals_its_single_flights() -> None:
+    """examples/batched_pid.py (batchable, numpy on floats or arrays): one instance flies the batch,
+    each vehicle's flight equals its single flight, where the same class flies one vehicle."""
+    spec = "examples/batched_pid.py:BatchedPid"
+    mass = load_scenario(FEASIBLE).plant.vehicle.mass
+    masses = (0.9 * mass, mass, 1.1 * mass)
+    keys = [[f"controller.type={spec}", f"plant.vehicle.mass={m}", f"seed={i}"] for i, m in enumerate(masses)]
+    scs = [load_scenario(FEASIBLE, k, duration=3.0) for k in keys]
+    assert all(unsupported(s) is None for s in scs) and len({structure(s) for s in scs}) == 1
+    for sc, b in zip(scs, fly_batch(scs), strict=True):
+        _assert_same(fly(sc), b, exact=True)
+    other = load_scenario(FEASIBLE, [f"controller.type={spec}", "controller.params.kp=5.0"], duration=3.0)
+    assert structure(other) != structure(scs[0])  # one instance per batch: its parameters split batches
+
+
+def test_a_controller_without_an_array_form_is_named_and_a_bad_array_answer_is_a_fault(
+    tmp_path: pytest.TempPathFactory,
+) -> None:
+    pid = load_scenario(FEASIBLE, ["controller.type=examples/pid.py:Pid"], duration=1.0)
+    assert unsupported(pid) == (
+        "controller.type: examples/pid.py:Pid is not batched: only a position-level class with an array form"
+        " batches (batchable; docs/controllers.md)"
+    )
+    bad = tmp_path / "bad.py"  # type: ignore[operator]
+    bad.write_text(
+        "from quad_common.controllers import AttitudeThrust\n"
+        "class Bad:\n    level = 'position'\n    batchable = True\n"
+        "    def __init__(self, nominal):\n        pass\n"
+        "    def update(self, stamp_ns, state, reference):\n"
+        "        return AttitudeThrust((0.0, 0.0), 1.0)\n"
+    )
+    sc = load_scenario(FEASIBLE, [f"controller.type={bad}:Bad"], duration=1.0)
+    with pytest.raises(ControllerFault, match=r"controller .*bad.py:Bad failed at step 0 .*3 angles"):
+        fly_batch([sc, sc])
+
+
 # ------------------------------------------------------------------ structure and errors
 
 
@@ -421,7 +461,7 @@ def test_unsupported_names_the_key() -> None:
         with pytest.raises(BatchError, match=r"^" + re.escape(reason) + r": .*\(scenario 1, "):
             fly_batch([sc, s])
     own = _with(sc, controller=_with(sc.controller, type="examples/pid.py:Pid"))
-    assert unsupported(own) == "controller.type: examples/pid.py:Pid is not batched (its law has no kernel)"
+    assert unsupported(own).startswith("controller.type: examples/pid.py:Pid is not batched: ")  # type: ignore[union-attr]
 
 
 def test_empty_batch() -> None:

@@ -23,6 +23,8 @@ What this module keeps of its own: grouping (:func:`structure`), the loop schedu
 
 from __future__ import annotations
 
+import functools
+import json
 import time
 from collections.abc import Hashable, Sequence
 from typing import Any
@@ -32,6 +34,7 @@ import numpy as np
 from quad_attitude_ctrl.controller import NO_FILTER, attitude_law, command_filter
 from quad_attitude_ctrl.failsafe import attitude_failsafe_update, se3_attitude_failsafe_update
 from quad_attitude_ctrl.se3 import se3_attitude_law
+from quad_common import controllers
 from quad_common.adaptive import AdaptiveParams, adaptive_coefficients
 from quad_common.failsafe import MODES
 from quad_common.frames import euler_from_quat
@@ -74,6 +77,20 @@ _BATCHED_TYPES = ("adaptive", "adaptive_integral", "pd", "se3")
 """Controller types the batched path flies: the laws whose kernels it calls."""
 
 
+@functools.lru_cache(maxsize=64)
+def _array_form(spec: str, output: str) -> str | None:
+    """None when the controller ``spec`` batches (a position-level class with ``batchable = True``:
+    its ``update`` takes the state of many vehicles as arrays), else why not."""
+    try:
+        loaded = controllers.load(spec, {"output": output})
+    except controllers.ControllerError as exc:
+        return exc.reason
+    arrays = getattr(loaded.cls, "batchable", False)
+    if loaded.adapter or loaded.level is not controllers.Level.POSITION or not arrays:
+        return "only a position-level class with an array form batches (batchable; docs/controllers.md)"
+    return None
+
+
 def unsupported(scenario: Scenario) -> str | None:
     """None when :func:`fly_batch` reproduces ``scenario`` exactly, else a one-line reason that
     starts with the scenario key (e.g. ``controller.type: se3 is not batched``)."""
@@ -82,10 +99,16 @@ def unsupported(scenario: Scenario) -> str | None:
     if not HAVE_NUMBA:  # pragma: no cover - numba is pinned
         return "numba is not installed: the batched loop compiles the kernels with it"
     if c.type not in _BATCHED_TYPES:
-        return f"controller.type: {c.type} is not batched (its law has no kernel)"
+        why = _array_form(c.type, c.output)
+        if why is not None:
+            return f"controller.type: {c.type} is not batched: {why}"
     if not sc.sensors.measured.enabled:
         return "sensors.measured.enabled: false (no measured state: nothing flies)"
     return None
+
+
+def _hashable(value: Any) -> Hashable:
+    return json.dumps(value, sort_keys=True, default=repr)
 
 
 def structure(scenario: Scenario) -> Hashable:
@@ -93,7 +116,8 @@ def structure(scenario: Scenario) -> Hashable:
 
     The step, the number of steps, the loop decimations, the measured state's timing (its source,
     rate, delay, the rates and latencies of the sensors behind it: when the first measured state
-    arrives), the controller type, whether each loop has a failsafe, and the reference. Injected
+    arrives), the controller type (and, for a controller of one's own, its parameters and nominal
+    model: one instance flies the batch), whether each loop has a failsafe, and the reference. Injected
     faults may differ: each vehicle keeps its own newest valid measured state and its stamp (a
     batch whose vehicles get their first valid state at different position updates is flown
     vehicle by vehicle instead). Everything else may
@@ -102,6 +126,7 @@ def structure(scenario: Scenario) -> Hashable:
     sc = scenario
     r = sc.rates()
     s = sc.sensors
+    shipped = sc.controller.type in _BATCHED_TYPES
     m = s.measured
     items: list[tuple[str, Hashable]] = [
         ("dt", sc.dt),
@@ -116,6 +141,8 @@ def structure(scenario: Scenario) -> Hashable:
         ("sensors.gps.rate_hz", s.gps.rate_hz if s.gps.enabled else None),
         ("sensors.baro.rate_hz", s.baro.rate_hz if s.baro.enabled else None),
         ("controller.type", sc.controller.type),
+        ("controller.params", None if shipped else _hashable(sc.controller.params)),
+        ("controller.nominal", None if shipped else sc.controller.nominal),
         ("controller.position.failsafe.enabled", sc.controller.position.failsafe.enabled),
         ("controller.attitude.failsafe.enabled", sc.controller.attitude.failsafe.enabled),
         ("reference", sc.reference),
@@ -620,9 +647,13 @@ class _Batch:
         plants = [s.dynamics.plant for s in stages]
         pos: list[Any] = [s.position.law for s in stages]
         att: list[Any] = [s.attitude.law for s in stages]
-        self.se3 = sc0.controller.type == "se3"
+        c0 = sc0.controller
+        self.user: Any = None if c0.type in _BATCHED_TYPES else stages[0].position.law
+        """A position-level controller of one's own on arrays (one instance for the batch), or None."""
+        self.user_spec = c0.type
+        self.se3 = (c0.type if self.user is None else c0.base) == "se3"
         """The SE(3) laws (no adaptive term) in place of the paper's."""
-        self.pos_fs = sc0.controller.position.failsafe.enabled
+        self.pos_fs = self.user is None and c0.position.failsafe.enabled
         """Each position law flies inside its failsafe (quad_position_ctrl.failsafe)."""
         self.att_fs = sc0.controller.attitude.failsafe.enabled
         pos_fs, att_fs = (pos if self.pos_fs else []), (att if self.att_fs else [])
@@ -631,15 +662,17 @@ class _Batch:
         if self.att_fs:
             att = [f.law for f in att_fs]
         # The cores' public coefficients, per vehicle (Python lists, kept for compaction).
+        if self.user is not None:  # the position loop's numbers are the user's; the slots unused
+            pos = [None] * n
         self._coef: dict[str, list[Any]] = {
             "pcs": [p.coefficients for p in plants],
-            "ppc": [c.coefficients for c in pos],
+            "ppc": [_NO_ADAPTATION if c is None else c.coefficients for c in pos],
             "ac": [c.coefficients for c in att],
             "mc": [c.mixer.coefficients for c in att],
             "fc": [c.filter.coefficients if c.filter is not None else NO_FILTER for c in att],
         }
         if not self.se3:
-            self._coef["pac"] = [c.bound.coefficients for c in pos]
+            self._coef["pac"] = [_NO_ADAPTATION if c is None else c.bound.coefficients for c in pos]
             self._coef["aac"] = [c.bound.coefficients for c in att]
         else:  # the failsafe loops take them either way (unused by the SE(3) laws)
             self._coef["pac"] = self._coef["aac"] = [_NO_ADAPTATION] * n
@@ -674,7 +707,7 @@ class _Batch:
         self.codes = np.zeros(n, dtype=np.int64)
         def state(laws: list[Any], name: str) -> np.ndarray:
             """(3, N) of each law's adaptive term's ``name`` (zero for the SE(3) laws, which have none)."""
-            rows = [(0.0, 0.0, 0.0) if self.se3 else getattr(c.bound, name) for c in laws]
+            rows = [(0.0, 0.0, 0.0) if self.se3 or c is None else getattr(c.bound, name) for c in laws]
             return np.array(rows, dtype=np.float64).T.copy()
 
         self.pos_est, self.pos_int = state(pos, "estimate"), state(pos, "integral")
@@ -688,6 +721,8 @@ class _Batch:
         self.saturated = np.zeros(n, dtype=np.bool_)
         self.acc = np.zeros((3, n))
         self.euler = np.zeros((3, n))
+        self.user_odom = np.zeros((13, n))
+        """Every original vehicle's measured state for the controller of one's own (never compacted)."""
         cores = [s.dynamics for s in stages]
         staged = all(exogenous_unsupported(sc.plant, sc.environment) is None for sc in scenarios)
         self.exogenous: _CoreExogenous | ExogenousBatch = (
@@ -744,7 +779,9 @@ class _Batch:
         now = k * self.step_ns
         ref = to_wire(self.reference.sample(k * self.dt), now)
         m = self.measured
-        if self.pos_fs:
+        if self.user is not None:
+            self._user_update(now, ref)
+        elif self.pos_fs:
             before = self.pos_mode.copy()
             if self.se3:
                 _se3_position_fs_loop(
@@ -781,6 +818,42 @@ class _Batch:
         self.log_saturated[sel, j] = self.mixer_saturations[sel]
         self.log_updates[sel, j] = self.attitude_updates[sel]
         self.highband.mark(j)
+
+    def _user_update(self, now: int, ref: Any) -> None:
+        """The controller of one's own, called once with every vehicle's measured state (each
+        field an array over the batch's vehicles, a stopped vehicle's frozen), checked as the
+        single loop's harness checks it (quad_position_ctrl.plugin): an exception, a command of
+        another form or a value that is not finite is a ControllerFault naming it, step and time."""
+        o = self.user_odom
+        o[:, self.ids] = self.measured.odom
+        state = Odom(
+            now, (o[0], o[1], o[2]), (o[3], o[4], o[5], o[6]), (o[7], o[8], o[9]), (o[10], o[11], o[12])
+        )
+        fault = functools.partial(controllers.ControllerFault, self.user_spec, now, self.step_ns)
+        try:
+            out = self.user.update(now, state, ref)
+        except Exception as exc:
+            raise fault(f"update raised {type(exc).__name__}: {exc}") from exc
+        if not isinstance(out, controllers.AttitudeThrust):
+            raise fault(f"update returned {type(out).__name__}, not AttitudeThrust")
+        n = o.shape[1]
+        try:
+            angles, thrust = out
+            a = np.stack([np.broadcast_to(np.asarray(x, dtype=np.float64), (n,)) for x in angles])
+            t = np.broadcast_to(np.asarray(thrust, dtype=np.float64), (n,))
+        except (TypeError, ValueError) as exc:
+            raise fault(f"AttitudeThrust needs 3 angles and a thrust of {n} vehicles each: {exc}") from None
+        if a.shape != (3, n):
+            raise fault(f"AttitudeThrust needs 3 angles, got {a.shape[0]}")
+        a, t = a[:, self.ids], t[self.ids]
+        bad = ~np.isfinite(a.sum(axis=0) + t)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            angles_i = tuple(a[:, i].tolist())
+            raise fault(f"not finite (vehicle {int(self.ids[i])}): angles {angles_i}, thrust {t[i]}")
+        self.sp[:] = a
+        self.u1[:] = t
+        self.clamped[:] = False
 
     def _log_modes(self, k: int, loop: str, before: np.ndarray, after: np.ndarray) -> None:
         """Append each vehicle's failsafe mode change (FlightLog.modes)."""
