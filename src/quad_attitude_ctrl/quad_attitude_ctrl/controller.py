@@ -39,7 +39,7 @@ from quad_common.adaptive import (
 )
 from quad_common.failsafe import FailsafeParams
 from quad_common.frames import Quat, Vec3
-from quad_common.kernels import kernel, remainder
+from quad_common.kernels import kernel
 from quad_common.mixer import Mixer, MixerCoefficients, MixResult, Priority, mix
 from quad_common.params import ParameterError, Params, check_len, check_nonneg, check_range
 from quad_common.vehicle import VehicleParams
@@ -165,7 +165,7 @@ def command_filter(
     g0, g1 = fc.gam
     wn2, c = fc.wn2, fc.c
     r0, r1 = r[0], r[1]
-    r2 = x[2] + remainder(r[2] - x[2], 2.0 * math.pi)  # yaw: follow the shortest way round
+    r2 = x[2] + math.remainder(r[2] - x[2], 2.0 * math.pi)  # yaw: follow the shortest way round
     x0 = p00 * x[0] + p01 * xd[0] + g0 * r0
     v0 = p10 * x[0] + p11 * xd[0] + g1 * r0
     x1 = p00 * x[1] + p01 * xd[1] + g0 * r1
@@ -286,7 +286,7 @@ def attitude_law(
         fx, fxd = xd, dxd
     else:
         xd, dxd, ddxd = angles, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
-    e3 = (xd[0] - phi, xd[1] - theta, remainder(xd[2] - psi, 2.0 * math.pi))
+    e3 = (xd[0] - phi, xd[1] - theta, math.remainder(xd[2] - psi, 2.0 * math.pi))
     e4 = (dxd[0] - dphi, dxd[1] - dth, dxd[2] - dpsi)
     if u1 <= 0.0 and c.idle_at_zero_thrust:  # landed: rotors idle, estimate held
         return mix(mc, 0.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), e3, estimate, integral, fx, fxd

@@ -31,7 +31,7 @@ from typing import NamedTuple
 
 from quad_attitude_ctrl.controller import AttitudeCtrlParams, AttitudeOutput, CommandFilter
 from quad_common.frames import Quat, Vec3, matrix_from_quat
-from quad_common.kernels import kernel, remainder
+from quad_common.kernels import kernel
 from quad_common.mixer import Mixer, MixerCoefficients, MixResult, mix
 from quad_common.params import ParameterError, Params, check_len, check_range
 from quad_common.vehicle import VehicleParams
@@ -160,7 +160,7 @@ def se3_attitude_law(
     phi = math.atan2(r21, r22)
     theta = math.asin(1.0 if -r20 > 1.0 else (-1.0 if -r20 < -1.0 else -r20))
     psi = math.atan2(r10, r00)
-    e3 = (phd - phi, thd - theta, remainder(psd - psi, 2.0 * math.pi))
+    e3 = (phd - phi, thd - theta, math.remainder(psd - psi, 2.0 * math.pi))
     if u1 <= 0.0 and c.idle_at_zero_thrust:  # landed: rotors idle, no torque
         u2 = u3 = u4 = 0.0
     return mix(mc, u1, u2, u3, u4), (u2, u3, u4), e3, (er0, er1, er2), (eo0, eo1, eo2)

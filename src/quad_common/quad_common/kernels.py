@@ -15,8 +15,9 @@ What a kernel may use, so that numba can compile it:
 - floats, ints, bools, tuples and NamedTuples of them, float64 arrays; no None (a switch is a
   bool in the coefficients), no objects, no dataclasses, no dicts, no strings;
 - plain loops and ``if``; no generators, comprehensions, ``zip`` or ``*args``;
-- ``math`` functions, and :func:`remainder` from here in place of ``math.remainder`` (which numba
-  lacks); other kernels, called directly;
+- ``math`` functions (``math.remainder``, which numba lacks, is given to it here), and
+  :func:`hypot` from here in place of ``math.hypot`` (numba's is the C library's, which rounds
+  differently from CPython's); other kernels, called directly;
 - each variable keeps one type on every path (``x = 0`` then ``x = 0.5`` is an int and a float).
 """
 
@@ -64,9 +65,10 @@ def kernel(fn: F) -> F:
     return fn
 
 
-def remainder(x: float, y: float) -> float:
-    """IEEE 754 remainder of x by y (``math.remainder``; exact, so every implementation agrees)."""
-    return math.remainder(x, y)
+remainder = math.remainder
+"""IEEE 754 remainder of x by y: ``math.remainder`` itself, which kernels call by that name (numba
+lacks it; compiled code gets :func:`_remainder_port`, CPython's algorithm: the remainder is exact,
+so every correct implementation agrees)."""
 
 
 def hypot(x: float, y: float) -> float:
@@ -157,7 +159,7 @@ def _load() -> Any:
     import numba
     from numba.extending import overload, register_jitable
 
-    @overload(remainder, jit_options={"nopython": True})
+    @overload(math.remainder, jit_options={"nopython": True})
     def _remainder_jit(x, y):  # type: ignore[no-untyped-def]  # numba compares the signatures as written
         def impl(x, y):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
             return _remainder_port(x, y)

@@ -326,14 +326,12 @@ def odom_bounds(lim: Limits) -> OdomBounds:
 
 
 @kernel
-def odom_in_bounds(b: OdomBounds, pos: Vec3, q: Quat, v: Vec3, w: Vec3) -> bool:
-    """The fast check of a measured state (position, quaternion, body velocity, body rates): True
-    means valid; False is decided by the field-by-field rules (:func:`predicate`)."""
+def odom_in_bounds(b: OdomBounds, v: tuple[int, Vec3, Quat, Vec3, Vec3]) -> bool:
+    """The fast check of a measured state ``v`` (an :class:`~quad_common.wire.Odom`: stamp, position,
+    quaternion, body velocity, body rates): True means valid; False is decided by the
+    field-by-field rules (:func:`predicate`)."""
+    _, (px, py, pz), (qw, qx, qy, qz), (a, bb, c), (d, e, f) = v
     p = b.p
-    px, py, pz = pos
-    qw, qx, qy, qz = q
-    a, bb, c = v
-    d, e, f = w
     return (
         -p <= px <= p
         and -p <= py <= p
@@ -345,31 +343,18 @@ def odom_in_bounds(b: OdomBounds, pos: Vec3, q: Quat, v: Vec3, w: Vec3) -> bool:
 
 
 @kernel
-def attitude_in_bounds(b: OdomBounds, q: Quat, w: Vec3) -> bool:
-    """The fast check of the attitude loop's part of a measured state (quaternion, body rates)."""
-    qw, qx, qy, qz = q
-    d, e, f = w
+def attitude_in_bounds(b: OdomBounds, v: tuple[int, Quat, Vec3]) -> bool:
+    """The fast check of the attitude loop's part of a measured state (stamp, quaternion, body rates)."""
+    _, (qw, qx, qy, qz), (d, e, f) = v
     return b.q_lo <= qw * qw + qx * qx + qy * qy + qz * qz <= b.q_hi and d * d + e * e + f * f <= b.r2
 
 
 def _fast_odom(lim: Limits) -> Callable[[Any], bool]:
-    b = odom_bounds(lim)
-
-    def ok(v: Any) -> bool:
-        _, pos, q, vel, w = v
-        return odom_in_bounds(b, pos, q, vel, w)
-
-    return ok
+    return functools.partial(odom_in_bounds, odom_bounds(lim))
 
 
 def _fast_odom_attitude(lim: Limits) -> Callable[[Any], bool]:
-    b = odom_bounds(lim)
-
-    def ok(v: Any) -> bool:
-        _, q, w = v
-        return attitude_in_bounds(b, q, w)
-
-    return ok
+    return functools.partial(attitude_in_bounds, odom_bounds(lim))
 
 
 READERS: dict[str, tuple[str, tuple[tuple[str, str], ...]]] = {

@@ -720,7 +720,10 @@ class Plant:
             self.coefficients, x, cmd, exo, eff is not None, _INTACT if eff is None else eff
         )
         if self._ground:
-            xn, self.on_ground = contact(self.coefficients, xn, x, self.thrust, exo, self.on_ground)
+            if xn[2] > 0.0:  # above the ground: contact() would return it as it is
+                self.on_ground = False
+            else:
+                xn, self.on_ground = contact(self.coefficients, xn, x, self.thrust, exo, self.on_ground)
         self.x = list(xn)
 
     def acceleration(self, cmd: tuple[float, float, float, float], exo: Exogenous) -> Vec3:

@@ -151,6 +151,17 @@ def test_statistics_are_numpys_and_skip_non_finite_values() -> None:
 # ------------------------------------------------------------------ running
 
 
+@pytest.mark.parametrize("controller", ["adaptive", "adaptive_integral", "pd", "se3"])
+def test_every_shipped_scenario_sweeps_batched(controller: str) -> None:
+    """Every shipped scenario with every shipped controller is planned on the batched loop."""
+    from quadsim.sim.scenario import shipped_scenarios
+
+    for name in shipped_scenarios():
+        scs = SweepPlan(name, 4, overrides=(f"controller.type={controller}",)).scenarios()
+        tasks, reasons = plan_tasks(scs, workers=2)
+        assert reasons == {} and all(t.batched for t in tasks), (name, reasons)
+
+
 def test_small_groups_fly_alone_and_unbatchable_runs_are_reported() -> None:
     scenarios = _plan(runs=20).scenarios()
     tasks, reasons = plan_tasks(scenarios, workers=2)

@@ -7,18 +7,23 @@ holds the values :func:`quadsim.sim.flight.fly` logs, float for float.
 
 Nothing here restates a law. Each vehicle's cores are built as the single loop builds them
 (:class:`quadsim.sim.flight.Stages`), and the batch steps them through the cores' own kernels
-(:mod:`quad_common.kernels`): the plant's ``rk4_step``, ``contact`` and ``envelope_code``, the
-position and attitude laws with their adaptive term, command filter and mixer, each vehicle with
-its own public coefficients, in loops over vehicles that numba compiles. numba keeps IEEE double
-arithmetic (no fast-math) and calls the C library's ``sin``, ``atan2`` ... as CPython does, so
-every vehicle's numbers are its single flight's (``test_batch`` compares every shipped scenario
-and controller, float for float). The exogenous inputs and the measured state come from each
-vehicle's own ``DynamicsCore`` and ``SensorSuite``, called per vehicle, where no batched stage
-reproduces them yet.
+(:mod:`quad_common.kernels`), each vehicle with its own public coefficients, in loops over vehicles
+that numba compiles: the plant's ``rk4_step``, ``contact`` and ``envelope_code``; the position and
+attitude laws (paper or SE(3)) with their adaptive term, command filter and mixer, inside their
+failsafes where the scenario has them; the exogenous inputs (:mod:`quadsim.sim.batched_exogenous`)
+and the sensors and measured state (:mod:`quadsim.sim.batched_sensors`), each vehicle with its own
+random streams drawn as its single flight draws them. numba keeps IEEE double arithmetic (no
+fast-math) and calls the C library's ``sin``, ``atan2`` ... as CPython does, so every vehicle's
+numbers are its single flight's (``test_batch`` compares every shipped scenario and controller,
+float for float). A controller of one's own written on arrays (``batchable``) is called once per
+update with every vehicle's state. Where a stage refuses a configuration, each vehicle's own
+``DynamicsCore`` or ``SensorSuite`` is stepped in its place (exact, slower).
 
 What this module keeps of its own: grouping (:func:`structure`), the loop schedule of
-:func:`quadsim.sim.flight.fly` over arrays, dropping vehicles that leave the envelope, logging.
-:func:`unsupported` names what does not batch, with its reason.
+:func:`quadsim.sim.flight.fly` over arrays, each loop's newest valid measured state per vehicle,
+dropping vehicles that leave the envelope, logging. :func:`unsupported` names what does not batch,
+with its reason. When the vehicles of a batch get their first valid measured state at different
+updates (a fault at the very start), the schedules differ and the batch flies vehicle by vehicle.
 """
 
 from __future__ import annotations
@@ -588,8 +593,8 @@ def _valid_loop(bounds, o, mask, ok, odom, att_odom, odom_ns, att_ns, stamp, has
         pos = (o[0, i], o[1, i], o[2, i])
         q = (o[3, i], o[4, i], o[5, i], o[6, i])
         w = (o[10, i], o[11, i], o[12, i])
-        a = odom_in_bounds(bounds[2 * i], pos, q, (o[7, i], o[8, i], o[9, i]), w)
-        b = attitude_in_bounds(bounds[2 * i + 1], q, w)
+        a = odom_in_bounds(bounds[2 * i], (stamp, pos, q, (o[7, i], o[8, i], o[9, i]), w))
+        b = attitude_in_bounds(bounds[2 * i + 1], (stamp, q, w))
         ok[0, i] = a
         ok[1, i] = b
         if a and b:
