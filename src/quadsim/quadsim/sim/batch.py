@@ -160,23 +160,35 @@ def structure(scenario: Scenario) -> Hashable:
 # --------------------------------------------------------------------------------------------
 
 
+@kernel
+def _state_of(S, i):  # type: ignore[no-untyped-def]
+    """Vehicle i's plant state, the 17-tuple of quad_dynamics.plant, from S (17, N)."""
+    return (
+        S[0, i], S[1, i], S[2, i], S[3, i], S[4, i], S[5, i], S[6, i], S[7, i], S[8, i],
+        S[9, i], S[10, i], S[11, i], S[12, i], S[13, i], S[14, i], S[15, i], S[16, i],
+    )  # fmt: skip
+
+
+@kernel
+def _exogenous_of(exo, i):  # type: ignore[no-untyped-def]
+    """Vehicle i's exogenous inputs (quad_dynamics.plant.Exogenous) from their rows (13, N)."""
+    return Exogenous(
+        (exo[0, i], exo[1, i], exo[2, i]),
+        (exo[3, i], exo[4, i], exo[5, i]),
+        (exo[6, i], exo[7, i], exo[8, i]),
+        exo[9, i],
+        (exo[10, i], exo[11, i], exo[12, i]),
+    )
+
+
 @jit
 def _plant_loop(pcs, S, cmd, exo, k, eff_k, eff, on_ground, limits, codes):  # type: ignore[no-untyped-def]
     """rk4_step, contact and envelope_code (quad_dynamics) of every vehicle: S (17, N) in place,
     the envelope code of each into ``codes``; the number of vehicles that left it."""
     stopped = 0
     for i in range(S.shape[1]):
-        x = (
-            S[0, i], S[1, i], S[2, i], S[3, i], S[4, i], S[5, i], S[6, i], S[7, i], S[8, i],
-            S[9, i], S[10, i], S[11, i], S[12, i], S[13, i], S[14, i], S[15, i], S[16, i],
-        )  # fmt: skip
-        e = Exogenous(
-            (exo[0, i], exo[1, i], exo[2, i]),
-            (exo[3, i], exo[4, i], exo[5, i]),
-            (exo[6, i], exo[7, i], exo[8, i]),
-            exo[9, i],
-            (exo[10, i], exo[11, i], exo[12, i]),
-        )
+        x = _state_of(S, i)
+        e = _exogenous_of(exo, i)
         pc = pcs[i]
         eff_on = eff_k[i] >= 0 and k >= eff_k[i]
         xn, thrust, _ = rk4_step(
@@ -199,17 +211,8 @@ def _plant_loop(pcs, S, cmd, exo, k, eff_k, eff, on_ground, limits, codes):  # t
 def _acceleration_loop(pcs, S, cmd, exo, k, eff_k, eff, on_ground, out):  # type: ignore[no-untyped-def]
     """quad_dynamics.plant.acceleration of every vehicle into ``out`` (3, N)."""
     for i in range(S.shape[1]):
-        e = Exogenous(
-            (exo[0, i], exo[1, i], exo[2, i]),
-            (exo[3, i], exo[4, i], exo[5, i]),
-            (exo[6, i], exo[7, i], exo[8, i]),
-            exo[9, i],
-            (exo[10, i], exo[11, i], exo[12, i]),
-        )
-        x = (
-            S[0, i], S[1, i], S[2, i], S[3, i], S[4, i], S[5, i], S[6, i], S[7, i], S[8, i],
-            S[9, i], S[10, i], S[11, i], S[12, i], S[13, i], S[14, i], S[15, i], S[16, i],
-        )  # fmt: skip
+        e = _exogenous_of(exo, i)
+        x = _state_of(S, i)
         eff_on = eff_k[i] >= 0 and k >= eff_k[i]
         a = acceleration(
             pcs[i], x, (cmd[0, i], cmd[1, i], cmd[2, i], cmd[3, i]), e, eff_on,
@@ -322,12 +325,7 @@ def _position_fs_loop(fcs, pcs, acs, fb, fi, ff, est, integ, odom, odom_ns, pd, 
         )  # fmt: skip
         est[0, i], est[1, i], est[2, i] = e
         integ[0, i], integ[1, i], integ[2, i] = d
-        sp[0, i], sp[1, i], sp[2, i] = angles
-        u1[i] = t
-        clamped[i] = c
-        fb[i], fi[i] = st[0], st[1]
-        ff[0, i], ff[1, i], ff[2, i], ff[3, i], ff[4, i] = st[2], st[3], st[4], st[5], st[6]
-        modes[i] = mode
+        _position_fs_outputs(i, angles, t, c, st, mode, sp, u1, clamped, fb, fi, ff, modes)
 
 
 @jit
@@ -341,12 +339,7 @@ def _se3_position_fs_loop(fcs, pcs, fb, fi, ff, odom, odom_ns, pd, rq, vd, ad, n
             (odom[3, i], odom[4, i], odom[5, i], odom[6, i]), (odom[7, i], odom[8, i], odom[9, i]),
             odom_ns[i], pd, rq, vd, ad, now, now,
         )  # fmt: skip
-        sp[0, i], sp[1, i], sp[2, i] = angles
-        u1[i] = t
-        clamped[i] = c
-        fb[i], fi[i] = st[0], st[1]
-        ff[0, i], ff[1, i], ff[2, i], ff[3, i], ff[4, i] = st[2], st[3], st[4], st[5], st[6]
-        modes[i] = mode
+        _position_fs_outputs(i, angles, t, c, st, mode, sp, u1, clamped, fb, fi, ff, modes)
 
 
 @jit
@@ -380,6 +373,17 @@ def _se3_attitude_fs_loop(fcs, cs, mcs, flt, fb, fi, ff, fx, fxd, started, odom,
             sp_ns, now,
         )  # fmt: skip
         _fs_outputs(i, m, x, xd, s, st, mode, cmd, saturated, fx, fxd, started, fb, fi, ff, modes)
+
+
+@kernel
+def _position_fs_outputs(i, angles, t, c, st, mode, sp, u1, clamped, fb, fi, ff, modes):  # type: ignore[no-untyped-def]
+    """Vehicle i's setpoints, failsafe state and mode into the arrays."""
+    sp[0, i], sp[1, i], sp[2, i] = angles
+    u1[i] = t
+    clamped[i] = c
+    fb[i], fi[i] = st[0], st[1]
+    ff[0, i], ff[1, i], ff[2, i], ff[3, i], ff[4, i] = st[2], st[3], st[4], st[5], st[6]
+    modes[i] = mode
 
 
 @kernel
