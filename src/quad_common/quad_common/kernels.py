@@ -8,7 +8,7 @@ the batched loop (:mod:`quadsim.sim.batch`) calls the same function from numba-c
 over vehicles. numba compiles IEEE double arithmetic without fast-math (no reassociation, no
 fused multiply-add) and calls the C library for ``math.sin``, ``cos``, ``atan2``, ``asin``,
 ``sqrt`` as CPython does, so the compiled form gives the same floats; ``test_kernels`` checks
-every kernel against its Python form, float for float, on random arguments.
+every kernel against its Python form, float for float, on the arguments real flights give it.
 
 What a kernel may use, so that numba can compile it:
 

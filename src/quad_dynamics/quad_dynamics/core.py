@@ -111,9 +111,9 @@ class DynamicsCore:
         self._torque_at = self.torque.evaluator
         self._mass_const, self._mass_at = _mass_model(plant)
         self._inertia_const, self._inertia_at = _inertia_model(plant)
-        self._max_distance2 = envelope.max_distance**2
-        self._max_speed2 = envelope.max_speed**2
-        self._max_rate2 = envelope.max_body_rate**2
+        self.envelope_limits = (envelope.max_distance**2, envelope.max_speed**2, envelope.max_body_rate**2)
+        """The squared distance (m^2), speed (m^2/s^2) and body rate (rad^2/s^2) of
+        :func:`envelope_code` (public, frozen)."""
         self._exo = Exogenous(
             (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), plant.vehicle.mass, plant.vehicle.inertia
         )
@@ -188,9 +188,7 @@ class DynamicsCore:
 
     def check(self) -> Status:
         """Whether the current state is inside the envelope (:func:`envelope_code`)."""
-        return STATUS_CODES[
-            envelope_code(self.plant.x, self._max_distance2, self._max_speed2, self._max_rate2)
-        ]
+        return STATUS_CODES[envelope_code(self.plant.x, *self.envelope_limits)]
 
 
 STATUS_CODES = (Status.RUNNING, Status.NONFINITE, Status.FLYAWAY, Status.OVERSPEED, Status.OVERSPIN)

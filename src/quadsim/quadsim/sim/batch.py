@@ -704,10 +704,7 @@ class _Batch:
         self.S = np.array([p.x for p in plants], dtype=np.float64).T.copy()
         self.on_ground = np.array([p.on_ground for p in plants], dtype=np.bool_)
         self.cmd = np.zeros((4, n))
-        envs = [s.dynamics.envelope for s in stages]
-        self.limits = np.array(
-            [(e.max_distance**2, e.max_speed**2, e.max_body_rate**2) for e in envs], dtype=np.float64
-        ).T.copy()
+        self.limits = np.array([s.dynamics.envelope_limits for s in stages], dtype=np.float64).T.copy()
         effs = [sc.plant.rotor_efficiency for sc in scenarios]
         self.eff_k = np.array(
             [(-1 if (k := e.first_step(self.dt)) is None else k) for e in effs], dtype=np.int64
