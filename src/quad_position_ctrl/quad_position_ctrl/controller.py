@@ -55,7 +55,6 @@ __all__ = [
     "PositionCtrlParams",
     "PositionOutput",
     "arcsin_mapping",
-    "idle_output",
     "landed",
     "position_coefficients",
     "position_law",
@@ -145,28 +144,11 @@ def yaw_of(rw: float, rz: float) -> float:
     return (2.0 * math.atan2(rz, rw) + math.pi) % (2.0 * math.pi) - math.pi
 
 
-def desired_yaw(ref: ReferencePoint) -> float:
-    """psi_d of the reference's yaw-only quaternion, rad, wrapped to [-pi, pi)."""
-    return yaw_of(ref.orientation[0], ref.orientation[3])
-
-
-def landed(prm: PositionCtrlParams, odom: Odom, ref: ReferencePoint) -> bool:
-    """The ``ground_idle`` condition: on (or just above) the ground with a grounded, non-rising reference."""
-    h = prm.ground_idle_height
-    return prm.ground_idle and ref.position[2] <= h and ref.velocity[2] <= 0.0 and odom.position[2] < h
-
-
-def idle_output(stamp_ns: int, ref: ReferencePoint, odom: Odom, estimate: Vec3) -> PositionOutput:
-    """What a landed vehicle publishes: zero thrust, level attitude at psi_d, the held estimate."""
-    psi_d = desired_yaw(ref)
-    pd, p = ref.position, odom.position
-    return PositionOutput(
-        AttitudeSetpoint(stamp_ns, (0.0, 0.0, psi_d)),
-        ThrustSetpoint(stamp_ns, 0.0),
-        Adaptation(stamp_ns, estimate),
-        False,
-        (pd[0] - p[0], pd[1] - p[1], pd[2] - p[2]),
-    )
+@kernel
+def landed(ground_idle: bool, height: float, zd: float, vzd: float, z: float) -> bool:
+    """The ``ground_idle`` condition: on (or just above) the ground, below ``height`` m, with a
+    grounded, non-rising reference (``zd`` m, ``vzd`` m/s; ``z`` the measured altitude, m)."""
+    return ground_idle and zd <= height and vzd <= 0.0 and z < height
 
 
 @kernel
@@ -267,8 +249,7 @@ def position_law(
     the estimates held."""
     psi_d = yaw_of(ref_q[0], ref_q[3])
     e1 = (pd[0] - p[0], pd[1] - p[1], pd[2] - p[2])
-    h = pc.ground_idle_height
-    if pc.ground_idle and pd[2] <= h and vd[2] <= 0.0 and p[2] < h:
+    if landed(pc.ground_idle, pc.ground_idle_height, pd[2], vd[2], p[2]):
         return (0.0, 0.0, psi_d), 0.0, False, e1, estimate, integral, True
     m = pc.mass
     g = pc.g

@@ -39,7 +39,7 @@ from quad_common.kernels import kernel
 from quad_common.params import ParameterError, Params, check_len, check_range
 from quad_common.vehicle import VehicleParams
 from quad_common.wire import Adaptation, AttitudeSetpoint, Odom, ReferencePoint, ThrustSetpoint
-from quad_position_ctrl.controller import PositionCtrlParams, PositionOutput, tilt_clamp, yaw_of
+from quad_position_ctrl.controller import PositionCtrlParams, PositionOutput, landed, tilt_clamp, yaw_of
 
 __all__ = [
     "Se3PositionCoefficients",
@@ -127,8 +127,7 @@ def se3_position_law(
     attitude and body velocity and the reference: (the ZYX angles of R_d rad, U1 N, tilt clamped,
     x_d - x m, landed). Landed (``ground_idle``): level at psi_d, no thrust."""
     psi_d = yaw_of(ref_q[0], ref_q[3])
-    h = c.ground_idle_height
-    if c.ground_idle and pd[2] <= h and vd[2] <= 0.0 and p[2] < h:
+    if landed(c.ground_idle, c.ground_idle_height, pd[2], vd[2], p[2]):
         return (0.0, 0.0, psi_d), 0.0, False, (pd[0] - p[0], pd[1] - p[1], pd[2] - p[2]), True
     m = c.mass
     g = c.g
