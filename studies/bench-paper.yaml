@@ -9,9 +9,9 @@
 # Every controller gets the scenario's reference and feed-forward, its nominal model and the gains
 # its section of the scenario declares (controller.position / attitude / se3 / integral, or a
 # plugin's params). Intensities are the same numbers on both scenarios (one is a 5 kg, the other a
-# 1.5 kg vehicle: the when-to-fail column says how much each takes). Wind without turbulence and the
-# disturbances as constants keep paper-sim-feasible on the batched loop; hover-disturbed (motion
-# capture) and se3 fly the single loop (bench.json says which, per cell).
+# 1.5 kg vehicle: the when-to-fail column says how much each takes). Every shipped controller flies
+# every cell on the batched loop; a controller of one's own does where it has an array form
+# (docs/controllers.md), else the single loop (bench.json says which, per cell).
 suite: paper
 version: 1
 scenarios: [paper-sim-feasible, hover-disturbed]
