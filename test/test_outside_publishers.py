@@ -98,7 +98,12 @@ def _ready(proc: subprocess.Popen) -> None:
 
 def _stop_outside(proc: subprocess.Popen) -> dict[str, int]:
     proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=30)
+    try:
+        out, err = proc.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        proc.kill()  # not left publishing on a domain the next test leases
+        proc.communicate()
+        raise
     assert proc.returncode == 0, err
     return json.loads(out.strip().splitlines()[-1])["sent"]
 
@@ -255,7 +260,11 @@ def _controllers(
 ) -> dict[str, subprocess.Popen]:
     """The two controller nodes started by hand, free-running, from ``quadsim params --rtf 1``, with
     ``extra`` ROS arguments for both and ``overrides[name]`` for one (a node refuses an override of
-    a topic it does not have, as it refuses any parameter it does not declare)."""
+    a topic it does not have, as it refuses any parameter it does not declare). They die with this
+    process, and :func:`_stop` kills one that outlives its SIGINT: a free-running node left behind
+    publishes motor commands into whatever graph next leases its domain."""
+    from quad_ros.forkstart import die_with_parent
+
     params = tmp_path / "free.yaml"
     done = run_cli("params", "hover", "--rtf", "1", "--out", str(params))
     assert done.returncode == 0, done.stderr
@@ -281,6 +290,7 @@ def _controllers(
             stderr=subprocess.STDOUT,
             text=True,
             env=_env(domain),
+            preexec_fn=partial(die_with_parent, os.getpid()),
         )
     return procs
 
@@ -290,8 +300,15 @@ def _stop(procs: dict[str, subprocess.Popen]) -> dict[str, str]:
     for proc in procs.values():
         if proc.poll() is None:
             proc.send_signal(signal.SIGINT)
+    late = []
     for name, proc in procs.items():
-        out[name] = proc.communicate(timeout=30)[0]
+        try:
+            out[name] = proc.communicate(timeout=30)[0]
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            out[name] = proc.communicate()[0]
+            late.append(name)
+    assert not late, f"{late} did not exit within 30 s of SIGINT (killed)"
     return out
 
 
