@@ -514,6 +514,10 @@ class _StageMeasured(_CoreMeasured):
         super().__init__(stages)
         self.stage = MeasuredBatch(self.suites, dt)
         self.imu_decimation = self.stage.imu_decimation
+        self._setup_bounds(stages)
+
+    def _setup_bounds(self, stages: list[Stages]) -> None:
+        """Each vehicle's fast-check bounds, position loop then attitude loop."""
         bounds = []
         for s in stages:
             bounds.append(odom_bounds(Limits.for_vehicle(s.config.position.nominal)))
@@ -544,6 +548,9 @@ class _StageMeasured(_CoreMeasured):
     def compact(self, keep: np.ndarray) -> None:
         super().compact(keep)
         self.stage.compact(keep)
+        self._compact_bounds(keep)
+
+    def _compact_bounds(self, keep: np.ndarray) -> None:
         flags = keep.tolist()
         self._bounds = [b for i, b in enumerate(self._bounds) if flags[i // 2]]
         self.bounds = vehicles(self._bounds)
@@ -559,13 +566,7 @@ class _TruthMeasured(_StageMeasured):
         _CoreMeasured.__init__(self, stages)
         self.imu_decimation = 0  # no IMU sample feeds this measured state: no acceleration needed
         self.n_meas = self.suites[0].decimations["measured"]
-        bounds = []
-        for s in stages:
-            bounds.append(odom_bounds(Limits.for_vehicle(s.config.position.nominal)))
-            bounds.append(odom_bounds(Limits.for_vehicle(s.config.attitude.nominal)))
-        self._bounds = bounds
-        self.bounds = vehicles(bounds)
-        self.ok = np.zeros((2, len(stages)), dtype=np.bool_)
+        self._setup_bounds(stages)
         self.mask = np.ones(len(stages), dtype=np.bool_)
         self.stage = None
 
@@ -577,10 +578,7 @@ class _TruthMeasured(_StageMeasured):
 
     def compact(self, keep: np.ndarray) -> None:
         _CoreMeasured.compact(self, keep)
-        flags = keep.tolist()
-        self._bounds = [b for i, b in enumerate(self._bounds) if flags[i // 2]]
-        self.bounds = vehicles(self._bounds)
-        self.ok = self.ok[:, keep]
+        self._compact_bounds(keep)
         self.mask = self.mask[keep]
 
 
